@@ -1,0 +1,1 @@
+"""Robot agent processes: route from assignment, motion, proximity yielding."""

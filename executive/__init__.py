@@ -1,0 +1,1 @@
+"""Imperative shell of bcov-mission: CLI, Zenoh bus, supervisor, recorder."""

@@ -1,0 +1,60 @@
+"""Object shapes as shapely polygons (Section II: convex objects in the plane).
+
+Circles and ellipses become *circumscribed* polygons: the polygon contains the
+true curve, so any point at least r from the polygon is at least r from the
+true object, and the stand-off constraint of the sensor model can only be
+over-satisfied.  The chord-to-arc gap is bounded by ``SAGITTA`` times the
+radius, small against any sensor band.
+"""
+
+from __future__ import annotations
+
+import math
+
+import shapely
+from shapely.geometry import Polygon
+
+from planner.mission import SiteObject
+
+__all__ = ["CURVE_SEGMENTS", "shape_of", "shapes_of"]
+
+CURVE_SEGMENTS = 128
+"""Vertices used for a circle or an ellipse; the relative sagitta is 1 - cos(pi/128) = 3e-4."""
+
+
+def _circumscribed_ellipse(cx: float, cy: float, a: float, b: float, angle_deg: float) -> Polygon:
+    n = CURVE_SEGMENTS
+    # Tangent polygon of the unit circle scaled affinely: an affine map keeps
+    # tangency, so the polygon circumscribes the ellipse too.
+    scale = 1.0 / math.cos(math.pi / n)
+    th = math.radians(angle_deg)
+    c, s = math.cos(th), math.sin(th)
+    pts = []
+    for i in range(n):
+        t = 2.0 * math.pi * i / n
+        x, y = a * scale * math.cos(t), b * scale * math.sin(t)
+        pts.append((cx + c * x - s * y, cy + s * x + c * y))
+    return Polygon(pts)
+
+
+def shape_of(obj: SiteObject) -> Polygon:
+    """The object's region as a counter-clockwise shapely Polygon.
+
+    Assumes exactly one shape field is set (``mission.load`` checks this).
+    """
+    if obj.circle is not None:
+        (cx, cy), r = obj.circle.center, obj.circle.radius
+        poly = _circumscribed_ellipse(cx, cy, r, r, 0.0)
+    elif obj.ellipse is not None:
+        (cx, cy), (a, b) = obj.ellipse.center, obj.ellipse.axes
+        poly = _circumscribed_ellipse(cx, cy, a, b, obj.ellipse.angle)
+    elif obj.polygon is not None:
+        poly = Polygon(obj.polygon)
+    else:
+        raise ValueError(f"object {obj.id!r} has no shape")
+    return shapely.geometry.polygon.orient(poly, sign=1.0)
+
+
+def shapes_of(objects: list[SiteObject]) -> list[Polygon]:
+    """``shape_of`` for each object, in order."""
+    return [shape_of(o) for o in objects]
