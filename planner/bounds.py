@@ -1,0 +1,117 @@
+"""A valid lower bound on the longest tour of the min-max kRPP (Section IV).
+
+Two bounds, the larger is returned:
+
+* **Round trip.** The robot serving required edge e = (u, v) drives at least
+  d(s, u) + c(e) + d(v, t) (the cheaper orientation), so the maximum tour is at
+  least the largest such trip.
+* **Total over k.** The k walks together form one connected walk through the
+  depot that covers every required edge, so their total length is at least the
+  required length plus the cheapest deadheading such a walk needs.  That
+  deadheading contains a T-join of the odd vertices (at least the minimum
+  matching of the odd vertices on shortest-path distances) and connects the
+  components of the required edges and the depot (at least half the MST over the
+  components, by the Steiner ratio).  For the all-required case (k-CPP) this is
+  the Chinese-postman length, so the bound is CPP / k.  With integral costs the
+  maximum is integral and the bound is rounded up.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+
+import numpy as np
+
+from planner.connect import components
+from planner.postman import EXACT_MATCHING_LIMIT, min_weight_perfect_matching, odd_vertices
+
+__all__ = ["lower_bound", "round_trip_bound", "total_bound"]
+
+
+def round_trip_bound(net, sp, required: Sequence[int], start: int, end: int) -> float:
+    """Largest start -> edge -> end trip over the (reachable) required edges."""
+    if not required:
+        return 0.0
+    u, v, c = net._arrays
+    idx = np.asarray(required, dtype=np.int64)
+    eu, ev, ec = u[idx], v[idx], c[idx]
+    d = sp.dist
+    trip = np.minimum(d[start, eu] + d[ev, end], d[start, ev] + d[eu, end]) + ec
+    trip = trip[np.isfinite(trip)]
+    return float(trip.max()) if len(trip) else 0.0
+
+
+def _matching_lb(sp, odd: list[int]) -> float:
+    if not odd:
+        return 0.0
+    if len(odd) <= EXACT_MATCHING_LIMIT:
+        return float(sum(sp.dist[a, b] for a, b in min_weight_perfect_matching(sp, odd)))
+    # every vertex is matched at least as far as its nearest other odd vertex
+    sub = sp.dist[np.ix_(odd, odd)].copy()
+    np.fill_diagonal(sub, np.inf)
+    return float(sub.min(axis=1).sum() / 2.0)
+
+
+def _mst_weight(w: np.ndarray) -> float:
+    c = len(w)
+    if c <= 1:
+        return 0.0
+    in_tree = np.zeros(c, dtype=bool)
+    in_tree[0] = True
+    best = w[0].copy()
+    total = 0.0
+    for _ in range(c - 1):
+        cand = np.where(in_tree, np.inf, best)
+        j = int(np.argmin(cand))
+        total += float(cand[j])
+        in_tree[j] = True
+        best = np.minimum(best, w[j])
+    return total
+
+
+def total_bound(net, sp, required: Sequence[int], start: int, end: int, k: int) -> float:
+    """Lower bound on the total length of the k walks together."""
+    req = [e for e in required if np.isfinite(sp.dist[start, net.edges[e].u])]
+    if not req:
+        return 0.0
+    length = float(sum(net.edges[e].cost for e in req))
+    odd = set(odd_vertices(net, req))
+    if start != end and k % 2 == 1:
+        odd ^= {start, end}
+    dead_match = _matching_lb(sp, sorted(odd))
+    comps = components(net, req, extra=[start, end])
+    if len(comps) > 1:
+        arrs = [np.asarray(cv, dtype=np.int64) for cv in comps]
+        verts = np.concatenate(arrs)
+        offsets = np.cumsum([0] + [len(a) for a in arrs[:-1]])
+        sub = sp.dist[np.ix_(verts, verts)]
+        w = np.minimum.reduceat(np.minimum.reduceat(sub, offsets, axis=0), offsets, axis=1)
+        dead_conn = _mst_weight(w) / 2.0
+    else:
+        dead_conn = 0.0
+    return length + max(dead_match, dead_conn)
+
+
+def lower_bound(net, sp, k: int, required: Sequence[int] | None = None, start: int | None = None, end: int | None = None) -> float:
+    """A valid lower bound on the longest of ``k`` tours serving ``required``.
+
+    Parameters
+    ----------
+    net, sp : Network, ShortestPaths
+    k : int
+        Number of robots (>= 1).
+    required : sequence of int, optional
+        Edges to serve (default: all required edges of ``net``).
+    start, end : int, optional
+        Every robot's start and end vertex (default: the depot).
+    """
+    req = list(net.required if required is None else required)
+    s = net.depot if start is None else start
+    t = s if end is None else end
+    if not req:
+        return 0.0 if s == t else float(sp.dist[s, t])
+    lb = max(round_trip_bound(net, sp, req, s, t), total_bound(net, sp, req, s, t, k) / k)
+    if all(float(e.cost).is_integer() for e in net.edges):
+        lb = float(math.ceil(lb - 1e-9))
+    return lb

@@ -1,0 +1,197 @@
+"""The routing network of the kRPP (Section IV): an undirected weighted multigraph
+with a required edge subset, and its all-pairs shortest paths.
+
+Section IV of Williams & Burdick (ICRA 2006) works on the inspection graph, but
+every step only needs vertices, undirected edges with costs and the required
+flag, so the planner runs on this small value type.  That is also what lets the
+heuristic be measured on the standard arc-routing instances (``planner.carp``).
+
+All-pairs shortest paths are computed once per network with
+``scipy.sparse.csgraph`` (C code) and kept as a read-only value; for each vertex
+pair the cheapest of its parallel edges is remembered, so a path can be turned
+back into edge ids.
+"""
+
+from __future__ import annotations
+
+import functools
+from typing import TYPE_CHECKING
+
+import msgspec
+import numpy as np
+from scipy.sparse import csr_matrix
+from scipy.sparse.csgraph import shortest_path
+
+from planner.errors import PlannerError
+
+if TYPE_CHECKING:  # pragma: no cover
+    from planner.graph import InspectionGraph
+
+__all__ = ["NetEdge", "Network", "ShortestPaths", "network_from_graph", "shortest_paths", "make_network"]
+
+
+class NetEdge(msgspec.Struct, frozen=True):
+    """An undirected edge ``u``-``v`` of cost ``cost`` (``id`` is its index)."""
+
+    id: int
+    u: int
+    v: int
+    cost: float
+    required: bool
+
+
+class Network(msgspec.Struct, frozen=True, dict=True):
+    """Undirected multigraph: vertices ``0..n_vertices-1``, edge id == index.
+
+    Parallel edges and self-loops are allowed.
+    """
+
+    n_vertices: int
+    edges: tuple[NetEdge, ...]
+    depot: int
+
+    @functools.cached_property
+    def required(self) -> tuple[int, ...]:
+        """Ids of the required edges, ascending."""
+        return tuple(e.id for e in self.edges if e.required)
+
+    @functools.cached_property
+    def _arrays(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        m = len(self.edges)
+        u = np.fromiter((e.u for e in self.edges), dtype=np.int64, count=m)
+        v = np.fromiter((e.v for e in self.edges), dtype=np.int64, count=m)
+        c = np.fromiter((e.cost for e in self.edges), dtype=np.float64, count=m)
+        return u, v, c
+
+
+def make_network(n_vertices: int, edges, depot: int) -> Network:
+    """Build and validate a Network from ``(u, v, cost, required)`` tuples.
+
+    Raises
+    ------
+    PlannerError
+        On a vertex out of range, a negative or non-finite cost, or a bad depot.
+    """
+    out = []
+    for i, (u, v, cost, required) in enumerate(edges):
+        out.append(NetEdge(i, int(u), int(v), float(cost), bool(required)))
+    net = Network(int(n_vertices), tuple(out), int(depot))
+    _validate(net)
+    return net
+
+
+def _validate(net: Network) -> None:
+    n = net.n_vertices
+    if n < 1:
+        raise PlannerError(f"network has {n} vertices; need at least 1")
+    if not 0 <= net.depot < n:
+        raise PlannerError(f"depot {net.depot} is not a vertex (0..{n - 1})")
+    for i, e in enumerate(net.edges):
+        if e.id != i:
+            raise PlannerError(f"edge at index {i} has id {e.id}; edge ids must equal their index")
+        if not (0 <= e.u < n and 0 <= e.v < n):
+            raise PlannerError(f"edge {i} ({e.u}, {e.v}) has an endpoint outside 0..{n - 1}")
+        if not (np.isfinite(e.cost) and e.cost >= 0):
+            raise PlannerError(f"edge {i} has cost {e.cost}; costs must be finite and >= 0")
+
+
+def network_from_graph(graph: InspectionGraph) -> Network:
+    """The routing network of an inspection graph (Section III -> IV).
+
+    Vertex and edge ids are kept, so tours map straight back to the graph's
+    edges and their waypoints.
+    """
+    net = Network(
+        len(graph.vertices),
+        tuple(NetEdge(e.id, e.u, e.v, float(e.cost), bool(e.required)) for e in graph.edges),
+        graph.depot,
+    )
+    _validate(net)
+    return net
+
+
+class ShortestPaths:
+    """All-pairs shortest paths of a Network; read-only after construction.
+
+    Attributes
+    ----------
+    dist : numpy.ndarray
+        ``(n, n)`` float distances, ``inf`` where unreachable.
+    """
+
+    __slots__ = ("dist", "_pred", "_pair_keys", "_pair_edge", "_n", "_net")
+
+    def __init__(self, net: Network, dist: np.ndarray, pred: np.ndarray, pair_keys: np.ndarray, pair_edge: np.ndarray):
+        self.dist = dist
+        self.dist.setflags(write=False)
+        self._pred = pred
+        self._pred.setflags(write=False)
+        self._pair_keys = pair_keys
+        self._pair_edge = pair_edge
+        self._n = net.n_vertices
+        self._net = net
+
+    def distance(self, a: int, b: int) -> float:
+        """Shortest-path distance from ``a`` to ``b`` (``inf`` if unreachable)."""
+        return float(self.dist[a, b])
+
+    def cheapest_edge(self, a: int, b: int) -> int:
+        """Id of the cheapest edge between ``a`` and ``b`` (``-1`` if none)."""
+        lo, hi = (a, b) if a < b else (b, a)
+        key = lo * self._n + hi
+        i = int(np.searchsorted(self._pair_keys, key))
+        if i < len(self._pair_keys) and self._pair_keys[i] == key:
+            return int(self._pair_edge[i])
+        return -1
+
+    def path_vertices(self, a: int, b: int) -> list[int]:
+        """Vertices of the cheapest ``a`` -> ``b`` path, both ends included."""
+        if a == b:
+            return [a]
+        if not np.isfinite(self.dist[a, b]):
+            raise PlannerError(f"vertex {b} is unreachable from vertex {a}")
+        row = self._pred[a]
+        out = [b]
+        x = b
+        while x != a:
+            x = int(row[x])
+            out.append(x)
+        out.reverse()
+        return out
+
+    def path_edges(self, a: int, b: int) -> list[tuple[int, int, int]]:
+        """The cheapest ``a`` -> ``b`` path as ``[(edge_id, from_v, to_v), ...]`` (empty if a == b)."""
+        vs = self.path_vertices(a, b)
+        return [(self.cheapest_edge(x, y), x, y) for x, y in zip(vs, vs[1:])]
+
+
+def shortest_paths(net: Network) -> ShortestPaths:
+    """All-pairs shortest paths of ``net`` (Dijkstra in C, computed once).
+
+    Self-loops never shorten a path and are ignored; of parallel edges only the
+    cheapest one counts (and is the one a path is recovered through).
+    """
+    n = net.n_vertices
+    u, v, c = net._arrays
+    ids = np.arange(len(u), dtype=np.int64)
+    keep = u != v
+    u, v, c, ids = u[keep], v[keep], c[keep], ids[keep]
+    lo = np.minimum(u, v)
+    hi = np.maximum(u, v)
+    keys = lo * n + hi
+    # cheapest edge per pair, lowest id on ties (lexsort: last key is primary)
+    order = np.lexsort((ids, c, keys))
+    keys_s = keys[order]
+    first = np.ones(len(keys_s), dtype=bool)
+    first[1:] = keys_s[1:] != keys_s[:-1]
+    sel = order[first]
+    pair_keys = keys[sel]
+    pair_edge = ids[sel]
+    mat = csr_matrix((c[sel], (lo[sel], hi[sel])), shape=(n, n))
+    if len(sel):
+        dist, pred = shortest_path(mat, method="D", directed=False, return_predecessors=True)
+    else:
+        dist = np.full((n, n), np.inf)
+        np.fill_diagonal(dist, 0.0)
+        pred = np.full((n, n), -9999, dtype=np.int32)
+    return ShortestPaths(net, np.ascontiguousarray(dist), pred, pair_keys, pair_edge)

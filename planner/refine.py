@@ -1,0 +1,80 @@
+"""Step 4 of the kRPP heuristic, Section IV-A.4: refine a postman tour.
+
+Each required edge of the robot is served at its first traversal; every other
+traversal only moves the robot (deadheading).  A maximal run of deadheading
+steps between two services - which includes every retraced sequence of edges -
+is replaced by the shortest path between its ends when that path is shorter.
+Once the last required edge is served the robot goes to ``end`` (the depot,
+which may differ from the start vertex) by the shortest path.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Collection
+
+from planner.tour import Step, Tour, tour_from_steps
+
+__all__ = ["refine", "served_order", "path_steps"]
+
+_EPS = 1e-9
+
+
+def path_steps(sp, a: int, b: int) -> list[Step]:
+    """The shortest path ``a`` -> ``b`` as Steps (empty when ``a == b``)."""
+    return [Step(eid, x, y) for eid, x, y in sp.path_edges(a, b)]
+
+
+def served_order(tour: Tour, required: Collection[int]) -> list[Step]:
+    """The step serving each edge of ``required``: its first traversal, in walk order."""
+    need = set(required)
+    out = []
+    for s in tour.steps:
+        if s.edge in need:
+            need.discard(s.edge)
+            out.append(s)
+    return out
+
+
+def refine(net, sp, tour: Tour, required: Collection[int], end: int) -> Tour:
+    """Shortcut deadheading runs and finish at ``end`` (Section IV-A.4).
+
+    Parameters
+    ----------
+    net, sp : Network, ShortestPaths
+    tour : Tour
+        A walk serving every edge of ``required`` (typically a postman tour).
+    required : collection of int
+        The edges this robot must serve; other traversals are deadheading.
+    end : int
+        Where the robot must finish.
+
+    Returns
+    -------
+    Tour
+        A walk ``tour.start`` -> ``end`` serving ``required`` in the same order,
+        never longer than ``tour`` plus the shortest path from its end to ``end``.
+    """
+    need = set(int(e) for e in required)
+    steps = list(tour.steps)
+    out: list[Step] = []
+    cur = tour.start
+    run_cost = 0.0
+    run: list[Step] = []
+    for s in steps:
+        if s.edge in need:
+            need.discard(s.edge)
+            # close the deadheading run cur -> s.start
+            if run_cost > sp.dist[cur, s.start] + _EPS:
+                out.extend(path_steps(sp, cur, s.start))
+            else:
+                out.extend(run)
+            out.append(s)
+            cur = s.end
+            run, run_cost = [], 0.0
+        else:
+            run.append(s)
+            run_cost += net.edges[s.edge].cost
+    # after the last service: shortest path to `end`
+    out.extend(path_steps(sp, cur, end))
+    return tour_from_steps(net, tour.start, end, out)
+
