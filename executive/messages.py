@@ -1,0 +1,410 @@
+"""Every message on the mission bus (Williams & Burdick ICRA 2006, Sections IV-V).
+
+All messages are msgspec Structs in one tagged union (tag field ``"type"``, the
+tag is the class name), JSON on the wire.  Every message carries ``stamp``: the
+sender's ``time.time()`` when it was made (the recorder's MCAP publish_time).
+
+Schema evolution: a new field gets a default and goes last; a field's type never
+changes.  Every plan-bearing message carries ``plan_seq``; anything older than
+the plan a receiver holds is stale and is dropped.
+
+Each channel has one decoder built once (:data:`DECODERS`); :func:`decode` turns
+bytes into a message or a drop reason (``garbage``, ``wrong_type``), and
+:class:`DropCounter` counts drops by reason so that bad traffic shows in status
+and is never fatal.  :func:`message_type` gives the message type of a key
+expression (the recorder uses it for its MCAP schemas).
+"""
+
+from __future__ import annotations
+
+import time
+from collections import Counter
+from typing import Any, Literal, Union
+
+import msgspec
+
+from planner.graph import InspectionGraph
+from planner.mission import SiteObject
+
+__all__ = [
+    "RobotState",
+    "Message",
+    "Assignment",
+    "Heartbeat",
+    "Pose",
+    "Progress",
+    "TourReport",
+    "GraphMessage",
+    "AgentState",
+    "Control",
+    "Status",
+    "RobotRemove",
+    "RobotAdd",
+    "Ignore",
+    "AddObject",
+    "Pause",
+    "Resume",
+    "Abort",
+    "Replan",
+    "Command",
+    "COMMAND_TYPES",
+    "Reply",
+    "RobotStatus",
+    "MissionStatus",
+    "MissionEvent",
+    "CommandRecord",
+    "DECODERS",
+    "DropCounter",
+    "DropReason",
+    "decode",
+    "encode",
+    "message_type",
+    "graph_digest",
+]
+
+RobotState = Literal[
+    "starting",  # connected, no assignment yet
+    "planning",  # computing its tour
+    "driving",
+    "waiting",  # proximity: yielding to another robot (Section IV-B)
+    "holding",  # operator pause
+    "returning",  # stood down / aborted: driving home
+    "home",  # tour finished, at its end vertex
+]
+
+DropReason = Literal["garbage", "wrong_type", "unknown_robot", "stale_plan_seq", "wrong_key", "bad_graph"]
+
+
+def _now() -> float:
+    return time.time()
+
+
+class Message(msgspec.Struct, tag_field="type", tag=True, kw_only=True):
+    """Base of every bus message (the tag is the class name)."""
+
+
+# --- robot -> everyone -------------------------------------------------------
+
+
+class Heartbeat(Message):
+    """``bcov/M/robot/R/heartbeat`` at 10 Hz: the agent is alive and not hung."""
+
+    robot: str
+    seq: int
+    state: RobotState
+    plan_seq: int
+    stamp: float = msgspec.field(default_factory=_now)
+
+
+class Pose(Message):
+    """``bcov/M/robot/R/pose`` at 10 Hz; also the input of proximity yielding."""
+
+    robot: str
+    x: float
+    y: float
+    heading: float
+    plan_seq: int
+    state: RobotState
+    remaining: float
+    """Distance left on the robot's current tour."""
+    stamp: float = msgspec.field(default_factory=_now)
+
+
+class Progress(Message):
+    """``bcov/M/robot/R/progress``: an edge of the tour started or finished."""
+
+    robot: str
+    plan_seq: int
+    tour_index: int
+    """Index of the step in the robot's current tour (TourReport.edges)."""
+    edge: int
+    fraction: float
+    x: float
+    y: float
+    event: Literal["start", "finish"]
+    edges_done: list[int]
+    """Every required edge this robot has inspected since it started (cumulative)."""
+    stamp: float = msgspec.field(default_factory=_now)
+    from_vertex: int = -1
+    to_vertex: int = -1
+    """The vertex the robot is driving to on ``edge`` (a revised tour starts there)."""
+
+
+class TourReport(Message):
+    """``bcov/M/robot/R/tour``: the route the agent computed for its assignment."""
+
+    robot: str
+    plan_seq: int
+    start: int
+    end: int
+    edges: list[int]
+    """Edge ids in driving order."""
+    waypoints: list[tuple[float, float]]
+    length: float
+    stamp: float = msgspec.field(default_factory=_now)
+    vertices: list[int] = []
+    """Vertex sequence of the tour: vertices[i] -> vertices[i+1] drives edges[i]."""
+
+
+class AgentState(Message):
+    """Reply of the agent's ``bcov/M/robot/R/state`` queryable (used by ``supervisor --resume``)."""
+
+    robot: str
+    plan_seq: int
+    state: RobotState
+    assigned: list[int]
+    """Required edge ids of the assignment the agent holds."""
+    edges_done: list[int]
+    tour_index: int
+    edge: int
+    to_vertex: int
+    x: float
+    y: float
+    graph_digest: str
+    stamp: float = msgspec.field(default_factory=_now)
+    active: bool = True
+
+
+# --- supervisor -> robots ----------------------------------------------------
+
+
+class Assignment(Message):
+    """``bcov/M/assign/R``: the required edges robot R must inspect under plan ``plan_seq``.
+
+    ``active=False`` (always with no edges) tells the robot to stand down: it
+    drives to ``end_vertex`` and takes no further part in the plan."""
+
+    plan_seq: int
+    robot: str
+    edges: list[int]
+    start_vertex: int
+    end_vertex: int
+    graph_digest: str
+    stamp: float = msgspec.field(default_factory=_now)
+    active: bool = True
+    reason: str = ""
+
+
+class GraphMessage(Message):
+    """Reply of ``bcov/M/supervisor/graph``: the inspection graph and its digest."""
+
+    mission: str
+    digest: str
+    speed: float
+    """team.speed (distance units per second, before the time scale)."""
+    graph: InspectionGraph
+    stamp: float = msgspec.field(default_factory=_now)
+    proximity: float = 0.0
+    """Suggested proximity radius (Section IV-B), from the sensor band."""
+
+
+class Control(Message):
+    """``bcov/M/supervisor/control``: fleet-wide hold (operator pause/resume)."""
+
+    seq: int
+    paused: bool
+    stamp: float = msgspec.field(default_factory=_now)
+
+
+# --- operator commands (queries on bcov/M/supervisor/command) ------------------
+
+
+class Status(Message):
+    stamp: float = msgspec.field(default_factory=_now)
+
+
+class RobotRemove(Message):
+    robot: str
+    stamp: float = msgspec.field(default_factory=_now)
+
+
+class RobotAdd(Message):
+    count: int = 1
+    stamp: float = msgspec.field(default_factory=_now)
+
+
+class Ignore(Message):
+    """Stop requiring the inspection of these objects."""
+
+    ids: list[str]
+    stamp: float = msgspec.field(default_factory=_now)
+
+
+class AddObject(Message):
+    objects: list[SiteObject]
+    stamp: float = msgspec.field(default_factory=_now)
+
+
+class Pause(Message):
+    stamp: float = msgspec.field(default_factory=_now)
+
+
+class Resume(Message):
+    stamp: float = msgspec.field(default_factory=_now)
+
+
+class Abort(Message):
+    stamp: float = msgspec.field(default_factory=_now)
+
+
+class Replan(Message):
+    stamp: float = msgspec.field(default_factory=_now)
+
+
+Command = Union[Status, RobotRemove, RobotAdd, Ignore, AddObject, Pause, Resume, Abort, Replan]
+COMMAND_TYPES: tuple[type, ...] = (Status, RobotRemove, RobotAdd, Ignore, AddObject, Pause, Resume, Abort, Replan)
+
+
+# --- supervisor -> operators / recorder ----------------------------------------
+
+
+class RobotStatus(msgspec.Struct, kw_only=True):
+    robot: str
+    state: str
+    """An agent state, or "lost" / "removed" / "stood_down"."""
+    alive: bool
+    plan_seq: int
+    edge: int
+    remaining: float
+    assigned: int
+    """Required edges assigned and not yet inspected."""
+    done: int
+    """Required edges this robot has inspected."""
+    x: float
+    y: float
+
+
+class MissionStatus(Message):
+    """``bcov/M/supervisor/status`` at 2 Hz."""
+
+    mission: str
+    phase: Literal["running", "paused", "finished", "aborted", "failed"]
+    plan_seq: int
+    required: int
+    inspected: int
+    coverage: float
+    """Fraction of the required edges inspected, in [0, 1]."""
+    robots: list[RobotStatus]
+    dropped: dict[str, int]
+    uninspected_objects: list[str]
+    ignored: list[str]
+    elapsed: float
+    graph_digest: str
+    stamp: float = msgspec.field(default_factory=_now)
+    message: str = ""
+
+
+class MissionEvent(Message):
+    """``bcov/M/supervisor/events``: lost, replanned, joined, command, finished, aborted, failed, spawn, ..."""
+
+    kind: str
+    robot: str = ""
+    detail: str = ""
+    plan_seq: int = 0
+    stamp: float = msgspec.field(default_factory=_now)
+    robots: list[str] = []
+    """Robot ids the event concerns (``spawn``: the agents ``start`` must launch)."""
+
+
+class Reply(Message):
+    """The supervisor's answer to a Command."""
+
+    ok: bool
+    command: str
+    message: str
+    status: MissionStatus | None = None
+    stamp: float = msgspec.field(default_factory=_now)
+
+
+class CommandRecord(Message):
+    """``bcov/M/supervisor/commands``: every handled command and its reply."""
+
+    command: Command
+    reply: Reply
+    stamp: float = msgspec.field(default_factory=_now)
+
+
+# --- channels ------------------------------------------------------------------
+
+# Channel name (last key segment(s)) -> message type.
+_CHANNEL_TYPES: dict[str, Any] = {
+    "heartbeat": Heartbeat,
+    "pose": Pose,
+    "progress": Progress,
+    "tour": TourReport,
+    "state": AgentState,
+    "assign": Assignment,
+    "graph": GraphMessage,
+    "control": Control,
+    "command": Command,
+    "reply": Reply,
+    "status": MissionStatus,
+    "events": MissionEvent,
+    "commands": CommandRecord,
+}
+
+DECODERS: dict[str, msgspec.json.Decoder] = {name: msgspec.json.Decoder(tp) for name, tp in _CHANNEL_TYPES.items()}
+"""One decoder per channel, built once."""
+
+_ENCODER = msgspec.json.Encoder()
+
+
+def encode(msg: Any) -> bytes:
+    """JSON bytes of a message."""
+    return _ENCODER.encode(msg)
+
+
+def decode(channel: str, payload: bytes) -> tuple[Any, DropReason | None]:
+    """Decode ``payload`` of ``channel``: ``(message, None)`` or ``(None, reason)``."""
+    try:
+        return DECODERS[channel].decode(payload), None
+    except msgspec.ValidationError:
+        return None, "wrong_type"
+    except (msgspec.DecodeError, UnicodeDecodeError, ValueError, TypeError):
+        return None, "garbage"
+
+
+def message_type(key: str) -> Any | None:
+    """The message type published (or answered) on key expression ``key``, or None.
+
+    ``bcov/M/robot/R/<channel>``, ``bcov/M/assign/R``, ``bcov/M/supervisor/<channel>``;
+    the command queryable gives the ``Command`` union (its replies are ``Reply``)."""
+    parts = key.split("/")
+    if len(parts) < 3 or parts[0] != "bcov":
+        return None
+    if len(parts) == 4 and parts[2] == "assign":
+        return Assignment
+    if len(parts) == 5 and parts[2] == "robot":
+        if parts[4] == "alive":
+            return None
+        return _CHANNEL_TYPES.get(parts[4]) if parts[4] in ("heartbeat", "pose", "progress", "tour", "state") else None
+    if len(parts) == 4 and parts[2] == "supervisor":
+        return (
+            _CHANNEL_TYPES.get(parts[3])
+            if parts[3] in ("graph", "control", "command", "status", "events", "commands")
+            else None
+        )
+    return None
+
+
+def graph_digest(graph: InspectionGraph) -> str:
+    """sha256 of the graph's canonical JSON (agents recompute it to verify the graph they fetched)."""
+    import hashlib
+
+    return hashlib.sha256(_ENCODER.encode(graph)).hexdigest()
+
+
+class DropCounter:
+    """Counts dropped bus messages by reason (shown in MissionStatus.dropped)."""
+
+    def __init__(self) -> None:
+        self.counts: Counter[str] = Counter()
+
+    def drop(self, reason: str) -> None:
+        self.counts[reason] += 1
+
+    def as_dict(self) -> dict[str, int]:
+        return dict(self.counts)
+
+    def total(self) -> int:
+        return sum(self.counts.values())
