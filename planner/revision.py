@@ -1,0 +1,422 @@
+"""Plan revision, Section V of Williams & Burdick (ICRA 2006).
+
+When robots are lost (failed or retasked), robots join, objects stop needing
+inspection or new objects appear, the plan is revised from the mission state
+instead of being recomputed from scratch:
+
+* V-1, unvisited edges: E'_R is the required edges not yet inspected (plus new
+  ones).  A live robot finishes the edge it is on; a lost robot's current edge
+  goes back into E'_R.
+* V-2, representatives: a live robot's representative is its next required
+  edge (in its tour) that is still in E'_R; a new robot's representative
+  maximises the summed distance to the existing ones.  The partition step of
+  Section IV-A.1 (``planner.partition.partition`` with ``representatives=``)
+  groups E'_R around them.
+* V-3, new depots: a live robot starts from the end vertex of its current edge
+  (v'_depot,i); a new robot starts at the depot.
+* V-4, tours: connect, postman tour and refine (``planner.krpp.route``) from that
+  start vertex, ending at the original depot.  With ``method="improved"`` the
+  balance phase of ``planner.krpp.improve`` runs on the revised groups first.
+
+Beyond the paper:
+
+* keep-or-revise (the paper leaves it to future work, end of VI-B): when a
+  robot's remaining original tour still serves its whole new group and is no
+  longer than the revised tour, the robot keeps the original remainder;
+* every robot lost is a value (:class:`AllLost`) listing the uninspected edges;
+* new objects: :func:`remap_state` maps the inspection state onto a rebuilt
+  graph by boundary coverage, and :func:`nearest_free_vertex` maps a robot's
+  position onto it (see ``planner.simulate`` for the whole procedure).
+
+Revision reuses the given all-pairs shortest paths; it never recomputes them.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from typing import Literal
+
+import msgspec
+
+from planner.errors import EventError
+from planner.tour import Step, Tour
+
+__all__ = [
+    "RobotPlan",
+    "CurrentPlan",
+    "Progress",
+    "MissionState",
+    "Changes",
+    "RobotRevision",
+    "Revision",
+    "AllLost",
+    "RevisionResult",
+    "initial_plan",
+    "revise",
+    "tour_remainder",
+    "remap_state",
+    "nearest_free_vertex",
+]
+
+_EPS = 1e-9
+Method = Literal["improved", "paper"]
+
+
+class RobotPlan(msgspec.Struct, frozen=True):
+    """One robot of the current plan: its tour and the required edges it serves.
+
+    ``group`` None means "the required edges its tour traverses".
+    """
+
+    robot: str
+    tour: Tour
+    group: tuple[int, ...] | None = None
+
+
+class CurrentPlan(msgspec.Struct, frozen=True):
+    """The plan being executed.
+
+    ``required`` is the set of edges the mission still requires (after earlier
+    drops and additions); None means every required edge of the network.
+    """
+
+    robots: tuple[RobotPlan, ...]
+    required: frozenset[int] | None = None
+
+
+class Progress(msgspec.Struct, frozen=True):
+    """Where a robot is in its tour: driving step ``step`` with ``fraction`` of it done.
+
+    ``step == len(tour.steps)`` means the tour is finished (the robot is at
+    ``tour.end``).  ``fraction == 0`` means the robot is at the step's start
+    vertex and has not committed to it.
+    """
+
+    step: int = 0
+    fraction: float = 0.0
+
+
+class MissionState(msgspec.Struct, frozen=True):
+    """Progress of each robot (missing robots: not started) and the required
+    edges already inspected."""
+
+    progress: dict[str, Progress] = {}
+    inspected: frozenset[int] = frozenset()
+
+
+class Changes(msgspec.Struct, frozen=True):
+    """What happened: robots lost (failed or retasked), robots added at the
+    depot, required edges dropped (their objects are ignored), edges newly
+    required."""
+
+    lost: frozenset[str] = frozenset()
+    added: tuple[str, ...] = ()
+    dropped: frozenset[int] = frozenset()
+    new_required: frozenset[int] = frozenset()
+
+
+class RobotRevision(msgspec.Struct, frozen=True):
+    """One live robot after revision.
+
+    ``finishing`` is the edge it completes before its new tour (None when it
+    is at a vertex); ``finish_length`` the distance left on it.  ``tour``
+    starts at ``start`` (v'_depot,i) and ends at the depot.  ``kept`` is True
+    when the robot keeps the remainder of its original tour.
+    """
+
+    robot: str
+    group: tuple[int, ...]
+    start: int
+    tour: Tour
+    kept: bool
+    representative: int | None
+    finishing: int | None
+    finish_length: float
+    added: bool = False
+
+    @property
+    def remaining_length(self) -> float:
+        """Distance left to drive: the rest of the current edge plus the tour."""
+        return self.finish_length + self.tour.length
+
+
+class Revision(msgspec.Struct, frozen=True, tag="revised"):
+    """The revised plan (Section V).
+
+    ``remaining`` is E'_R, ``committed`` the required edges live robots are
+    finishing, ``returned`` the required edges lost robots were driving (now
+    back in E'_R).  ``plan`` is the new :class:`CurrentPlan` (tours from the
+    new start vertices) to feed into the next revision.
+    """
+
+    robots: tuple[RobotRevision, ...]
+    remaining: tuple[int, ...]
+    committed: tuple[int, ...]
+    returned: tuple[int, ...]
+    required: frozenset[int]
+    plan: CurrentPlan
+
+    @property
+    def max_length(self) -> float:
+        return max((r.remaining_length for r in self.robots), default=0.0)
+
+
+class AllLost(msgspec.Struct, frozen=True, tag="all_lost"):
+    """Every robot is lost: the required edges left uninspected (ascending)."""
+
+    uninspected: tuple[int, ...]
+    required: frozenset[int]
+
+
+RevisionResult = Revision | AllLost
+
+
+def initial_plan(robots: Sequence[str], tours: Sequence[Tour], groups: Sequence[Sequence[int]] | None = None, required: frozenset[int] | None = None) -> CurrentPlan:
+    """A :class:`CurrentPlan` from a kRPP plan's tours (and groups), robot ``i`` driving ``tours[i]``."""
+    if len(robots) != len(tours) or (groups is not None and len(groups) != len(tours)):
+        raise EventError(f"{len(robots)} robots for {len(tours)} tours")
+    return CurrentPlan(
+        tuple(RobotPlan(r, t, None if groups is None else tuple(int(e) for e in g)) for r, t, g in zip(robots, tours, groups or [None] * len(tours))),
+        required,
+    )
+
+
+def tour_remainder(net, tour: Tour, progress: Progress) -> tuple[int | None, float, Tour]:
+    """Split a tour at a robot's position.
+
+    Returns ``(finishing, finish_length, rest)``: the edge the robot is
+    committed to (None at a vertex), the distance left on it, and the rest of
+    the tour from the vertex where the robot is free again (v'_depot,i).
+    """
+    n = len(tour.steps)
+    j, f = progress.step, progress.fraction
+    if not 0 <= j <= n:
+        raise EventError(f"progress step {j} is outside the tour (0..{n})")
+    if not (0.0 <= f <= 1.0) or math.isnan(f):
+        raise EventError(f"progress fraction {f} is outside [0, 1]")
+    if j == n:
+        return None, 0.0, Tour(tour.end, tour.end, (), 0.0)
+    s = tour.steps[j]
+    if f <= 0.0:
+        rest = tour.steps[j:]
+        start = s.start
+        finishing, left = None, 0.0
+    else:
+        rest = tour.steps[j + 1 :]
+        start = s.end
+        finishing, left = s.edge, (1.0 - f) * net.edges[s.edge].cost
+    return finishing, left, Tour(start, tour.end, rest, float(sum(net.edges[x.edge].cost for x in rest)))
+
+
+def revise(
+    net,
+    sp,
+    plan: CurrentPlan,
+    state: MissionState,
+    changes: Changes = Changes(),
+    *,
+    method: Method = "improved",
+    end: int | None = None,
+    keep: bool = True,
+    improve_options: dict | None = None,
+) -> RevisionResult:
+    """Revise a plan after robots are lost or added and edges dropped or added (Section V).
+
+    Parameters
+    ----------
+    net, sp : Network, ShortestPaths
+        The routing network and its all-pairs shortest paths (reused, never
+        recomputed).
+    plan : CurrentPlan
+        The plan being driven.
+    state : MissionState
+        Each robot's progress and the required edges already inspected.
+    changes : Changes
+        Robots lost and added, edges dropped and newly required.
+    method : {"improved", "paper"}
+        "paper": V-1..V-4 exactly.  "improved": also the balance phase of
+        ``planner.krpp.improve`` from the new start vertices.
+    end : int, optional
+        Where every tour ends (default: the network's depot).
+    keep : bool
+        Apply keep-or-revise (default True).
+
+    Returns
+    -------
+    Revision or AllLost
+        The revised plan, or (every robot lost) the uninspected edges.
+
+    Raises
+    ------
+    EventError
+        On an unknown robot, a duplicate robot name, a bad progress value, or
+        an edge id that is not in the network.
+    """
+    from planner.krpp import route  # late: krpp imports the whole kRPP pipeline
+    from planner.partition import partition
+
+    depot = net.depot if end is None else int(end)
+    names = [r.robot for r in plan.robots]
+    if len(set(names)) != len(names):
+        raise EventError(f"duplicate robot names in the plan: {names}")
+    known = set(names)
+    for r in sorted(changes.lost):
+        if r not in known:
+            raise EventError(f"unknown robot {r!r}; robots are {', '.join(names) or 'none'}")
+    for r in state.progress:
+        if r not in known:
+            raise EventError(f"progress given for unknown robot {r!r}")
+    for r in changes.added:
+        if r in known:
+            raise EventError(f"robot {r!r} already exists")
+    if len(set(changes.added)) != len(changes.added):
+        raise EventError(f"duplicate added robots: {list(changes.added)}")
+    m = len(net.edges)
+    for what, ids in (("inspected", state.inspected), ("dropped", changes.dropped), ("new required", changes.new_required)):
+        for e in ids:
+            if not 0 <= int(e) < m:
+                raise EventError(f"{what} edge {e} is not an edge of the network (0..{m - 1})")
+
+    base = frozenset(net.required) if plan.required is None else frozenset(plan.required)
+    required = (base | frozenset(changes.new_required)) - frozenset(changes.dropped)
+    inspected = frozenset(state.inspected)
+
+    # V-1 / V-3: where each robot is free again, and what it is finishing
+    live: list[tuple[RobotPlan, int | None, float, Tour]] = []
+    lost_current: set[int] = set()
+    for rp in plan.robots:
+        prog = state.progress.get(rp.robot, Progress())
+        finishing, left, rest = tour_remainder(net, rp.tour, prog)
+        if rp.robot in changes.lost:
+            if finishing is not None:
+                lost_current.add(finishing)
+            continue
+        live.append((rp, finishing, left, rest))
+    committed = {f for _, f, _, _ in live if f is not None and f in required and f not in inspected}
+    remaining_set = required - inspected - committed
+    returned = tuple(sorted(e for e in lost_current if e in remaining_set))
+
+    if not live and not changes.added:
+        return AllLost(tuple(sorted(required - inspected)), required)
+
+    remaining = sorted(remaining_set)
+
+    # V-2: representatives
+    reps: list[int | None] = []
+    used: set[int] = set()
+    for rp, _, _, rest in live:
+        group = set(rp.group) if rp.group is not None else required
+        rep = None
+        for s in rest.steps:
+            if s.edge in group and s.edge in remaining_set and s.edge not in used:
+                rep = s.edge
+                break
+        if rep is not None:
+            used.add(rep)
+        reps.append(rep)
+    starts = [rest.start for _, _, _, rest in live] + [depot] * len(changes.added)
+    reps.extend([None] * len(changes.added))
+    k = len(starts)
+    groups = partition(net, sp, remaining, k, depot=depot, representatives=reps)
+
+    if method == "improved" and remaining:
+        from planner.krpp import improve
+
+        groups = _improved_groups(improve(net, sp, groups, starts, depot, **(improve_options or {})), k)
+
+    # V-4 and keep-or-revise
+    out: list[RobotRevision] = []
+    for i in range(k):
+        group = tuple(int(e) for e in groups[i])
+        start = starts[i]
+        tour = route(net, sp, list(group), start, depot)
+        kept = False
+        if i < len(live):
+            rp, finishing, left, rest = live[i]
+            name = rp.robot
+            if keep and rest.end == depot and set(group) <= {s.edge for s in rest.steps} and rest.length <= tour.length + _EPS:
+                tour, kept = rest, True
+            out.append(RobotRevision(name, group, start, tour, kept, reps[i], finishing, left, False))
+        else:
+            name = changes.added[i - len(live)]
+            out.append(RobotRevision(name, group, start, tour, False, None, None, 0.0, True))
+    new_plan = CurrentPlan(tuple(RobotPlan(r.robot, r.tour, r.group) for r in out), required)
+    return Revision(tuple(out), tuple(remaining), tuple(sorted(committed)), returned, required, new_plan)
+
+
+def _improved_groups(result, k: int) -> list[list[int]]:
+    """Accept ``improve``'s return value: groups, or (groups, tours)."""
+    groups = result
+    if isinstance(result, tuple) and len(result) == 2 and not (result and isinstance(result[0], int)):
+        first = result[0]
+        if len(first) == k and all(isinstance(g, (list, tuple)) for g in first):
+            groups = first
+    return [list(g) for g in groups]
+
+
+# ---------------------------------------------------------------------------
+# New objects (beyond the paper)
+# ---------------------------------------------------------------------------
+
+
+def remap_state(graph, objects, sensor, paths, *, done_fraction: float = 1.0) -> frozenset[int]:
+    """Required edges of a (rebuilt) graph already inspected by the executed paths.
+
+    A required edge counts as done when every boundary sample of its objects
+    that the edge itself inspects is already inspected by ``paths``
+    (``planner.coverage`` decides what inspects what).
+
+    Parameters
+    ----------
+    graph : InspectionGraph
+    objects : list of SiteObject
+        The mission's objects (the edges' ``objects`` name them).
+    sensor : Sensor
+    paths : sequence of polylines
+        What the robots drove (and, for live robots, the rest of the edge they
+        are committed to).
+    """
+    from planner.coverage import covered_mask
+
+    by_id = {o.id: o for o in objects}
+    paths = [list(p) for p in paths if len(p) >= 2]
+    done = set()
+    for e in graph.edges:
+        if not e.required:
+            continue
+        objs = [by_id[o] for o in e.objects if o in by_id]
+        if not objs:
+            continue
+        if not paths:
+            continue
+        mine = covered_mask(objs, sensor, [list(e.waypoints)])
+        have = covered_mask(objs, sensor, paths)
+        need = [m for m in mine]
+        if all(all(h or not n for h, n in zip(hv, nv)) for hv, nv in zip(have, need)):
+            done.add(e.id)
+    return frozenset(done)
+
+
+def nearest_free_vertex(graph, point: tuple[float, float], shapes) -> int | None:
+    """The vertex nearest ``point`` joined to it by a straight segment that enters no object.
+
+    ``shapes`` are the objects' shapely polygons.  Returns None when no vertex
+    is reachable that way.
+    """
+    import shapely
+    from shapely.geometry import LineString, Point
+
+    px, py = point
+    order = sorted(graph.vertices, key=lambda v: (math.hypot(v.x - px, v.y - py), v.id))
+    tree = shapely.STRtree(list(shapes)) if len(shapes) else None
+    for v in order:
+        d = math.hypot(v.x - px, v.y - py)
+        geom = Point(px, py) if d < _EPS else LineString([(px, py), (v.x, v.y)])
+        if tree is None:
+            return v.id
+        hits = tree.query(geom, predicate="intersects")
+        # entering an object = meeting its interior; touching its boundary is allowed
+        if not any(not shapes[int(h)].touches(geom) for h in hits):
+            return v.id
+    return None
