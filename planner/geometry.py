@@ -1,0 +1,157 @@
+"""Plane geometry for the inspection graph (Williams & Burdick, ICRA 2006, Section III).
+
+Offset curves S_min / S_max of convex objects, exterior tangent points from a
+point to a convex curve, vectorised segment-versus-object tests and polyline
+helpers.  Everything works on shapely 2 geometry arrays and numpy so that the
+graph of a 100-object site builds in well under a second.
+
+Offset curves are *outer* polylines: the buffer polygon's chords are pushed out
+by ``1 / cos(pi / (4 * QUAD_SEGS))`` so that every point of the polyline, not
+only its vertices, is at least the nominal distance from the object.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Sequence
+
+import numpy as np
+import shapely
+from shapely import STRtree
+from shapely.geometry import Polygon
+
+__all__ = [
+    "QUAD_SEGS",
+    "offset_region",
+    "offset_ring",
+    "ring_feet",
+    "tangent_indices",
+    "segments_cross",
+    "segments_near",
+    "polyline_length",
+    "resample",
+    "ring_slice",
+]
+
+QUAD_SEGS = 32
+"""Buffer segments per quarter circle: chord sag 1 - cos(pi/128) = 3e-4."""
+
+_CHORD = 1.0 / math.cos(math.pi / (4 * QUAD_SEGS))
+
+
+def offset_region(shape: Polygon, distance: float, *, quad_segs: int = QUAD_SEGS) -> Polygon:
+    """The closed region within ``distance`` of ``shape`` (a slightly outer polygon)."""
+    return shapely.buffer(shape, distance * (1.0 / math.cos(math.pi / (4 * quad_segs))), quad_segs=quad_segs)
+
+
+def offset_ring(shape: Polygon, distance: float, *, spacing: float | None = None) -> np.ndarray:
+    """The offset curve of ``shape`` at ``distance`` as an ``(n, 2)`` array.
+
+    Counter-clockwise, not closed (the last vertex is not repeated).  Every
+    point of the closed polyline is at least ``distance`` from ``shape``.  With
+    ``spacing``, long chords are subdivided so no gap exceeds it.
+    """
+    region = shapely.buffer(shape, distance * _CHORD, quad_segs=QUAD_SEGS)
+    ring = shapely.geometry.polygon.orient(region, sign=1.0).exterior
+    if spacing is not None:
+        ring = shapely.segmentize(ring, spacing)
+    return np.asarray(ring.coords)[:-1]
+
+
+def ring_feet(shape: Polygon, ring: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Nearest boundary points of ``shape`` (feet) and unit outward normals for ring points."""
+    boundary = shape.exterior
+    pts = shapely.points(ring)
+    along = shapely.line_locate_point(boundary, pts)
+    feet = shapely.get_coordinates(shapely.line_interpolate_point(boundary, along))
+    d = ring - feet
+    norm = np.hypot(d[:, 0], d[:, 1])
+    norm[norm == 0.0] = 1.0
+    return feet, d / norm[:, None]
+
+
+def tangent_indices(point: Sequence[float], ring: np.ndarray) -> tuple[int, int] | None:
+    """Indices of the two exterior tangent points from ``point`` to a convex CCW ring.
+
+    Returns ``None`` when the point is not outside the ring.  The first index
+    is where the part of the curve visible from the point begins (walking
+    counter-clockwise), the second where it ends.
+    """
+    px, py = float(point[0]), float(point[1])
+    a = ring
+    b = np.roll(ring, -1, axis=0)
+    # Edge i (a_i -> b_i) is visible from p when p is strictly on its right (outside).
+    cross = (b[:, 0] - a[:, 0]) * (py - a[:, 1]) - (b[:, 1] - a[:, 1]) * (px - a[:, 0])
+    scale = np.hypot(b[:, 0] - a[:, 0], b[:, 1] - a[:, 1]) * max(1.0, math.hypot(px, py))
+    visible = cross < -1e-12 * scale
+    if not visible.any() or visible.all():
+        return None
+    prev = np.roll(visible, 1)
+    starts = np.flatnonzero(visible & ~prev)
+    ends = np.flatnonzero(~visible & prev)
+    if len(starts) != 1 or len(ends) != 1:
+        # Numerical noise on nearly collinear edges: take the longest visible run.
+        n = len(visible)
+        best, best_len = None, -1
+        for s in starts:
+            k = s
+            while visible[k % n]:
+                k += 1
+            if k - s > best_len:
+                best, best_len = (int(s), int(k % n)), k - s
+        return best
+    return int(starts[0]), int(ends[0])
+
+
+def segments_cross(starts: np.ndarray, ends: np.ndarray, tree: STRtree) -> np.ndarray:
+    """Boolean mask: segment i (starts[i] -> ends[i]) intersects some geometry of ``tree``."""
+    n = len(starts)
+    if n == 0:
+        return np.zeros(0, dtype=bool)
+    lines = shapely.linestrings(np.stack([starts, ends], axis=1))
+    hit = np.zeros(n, dtype=bool)
+    idx = tree.query(lines, predicate="intersects")
+    hit[idx[0]] = True
+    return hit
+
+
+def segments_near(starts: np.ndarray, ends: np.ndarray, tree: STRtree, distance: float) -> np.ndarray:
+    """Boolean mask: segment i comes within ``distance`` of some geometry of ``tree``."""
+    n = len(starts)
+    if n == 0:
+        return np.zeros(0, dtype=bool)
+    lines = shapely.linestrings(np.stack([starts, ends], axis=1))
+    hit = np.zeros(n, dtype=bool)
+    idx = tree.query(lines, predicate="dwithin", distance=distance)
+    hit[idx[0]] = True
+    return hit
+
+
+def polyline_length(points: np.ndarray | Sequence[Sequence[float]]) -> float:
+    """Length of an open polyline."""
+    p = np.asarray(points, dtype=float)
+    if len(p) < 2:
+        return 0.0
+    d = np.diff(p, axis=0)
+    return float(np.hypot(d[:, 0], d[:, 1]).sum())
+
+
+def resample(points: np.ndarray | Sequence[Sequence[float]], step: float) -> np.ndarray:
+    """Points every ``step`` along an open polyline, both ends included."""
+    p = np.asarray(points, dtype=float)
+    if len(p) < 2:
+        return p.copy()
+    d = np.hypot(*np.diff(p, axis=0).T)
+    s = np.concatenate([[0.0], np.cumsum(d)])
+    n = max(1, int(math.ceil(s[-1] / step)))
+    t = np.linspace(0.0, s[-1], n + 1)
+    return np.column_stack([np.interp(t, s, p[:, 0]), np.interp(t, s, p[:, 1])])
+
+
+def ring_slice(ring: np.ndarray, a: int, b: int) -> np.ndarray:
+    """Vertices ``a, a+1, ..., b`` of a cyclic ring (counter-clockwise; whole loop if a == b)."""
+    n = len(ring)
+    if b <= a:
+        b += n
+    idx = np.arange(a, b + 1) % n
+    return ring[idx]
