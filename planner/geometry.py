@@ -20,6 +20,9 @@ import shapely
 from shapely import STRtree
 from shapely.geometry import Polygon
 
+from planner.mission import SiteObject
+from planner.shapes import CURVE_SEGMENTS
+
 __all__ = [
     "QUAD_SEGS",
     "offset_region",
@@ -27,6 +30,7 @@ __all__ = [
     "ring_feet",
     "tangent_indices",
     "segments_cross",
+    "segments_cross_objects",
     "segments_near",
     "polyline_length",
     "resample",
@@ -112,6 +116,81 @@ def segments_cross(starts: np.ndarray, ends: np.ndarray, tree: STRtree) -> np.nd
     hit = np.zeros(n, dtype=bool)
     idx = tree.query(lines, predicate="intersects")
     hit[idx[0]] = True
+    return hit
+
+
+def _origin_distance(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Distance from the origin to each segment a_i b_i."""
+    d = b - a
+    dd = (d * d).sum(axis=1)
+    dd[dd == 0.0] = 1.0
+    t = np.clip(-(a * d).sum(axis=1) / dd, 0.0, 1.0)
+    p = a + t[:, None] * d
+    return np.hypot(p[:, 0], p[:, 1])
+
+
+def _polygon_hits(a: np.ndarray, b: np.ndarray, verts: np.ndarray) -> np.ndarray:
+    """Separating-axis test of segments a_i b_i against one convex CCW polygon (strict overlap)."""
+    nxt = np.roll(verts, -1, axis=0)
+    normal = np.column_stack([nxt[:, 1] - verts[:, 1], verts[:, 0] - nxt[:, 0]])  # outward for CCW
+    c = (normal * verts).sum(axis=1)
+    pa = a @ normal.T - c  # (n_seg, m) > 0: outside edge line
+    pb = b @ normal.T - c
+    tol = 1e-12 * np.abs(c).max(initial=1.0)
+    separated = ((pa >= -tol) & (pb >= -tol)).any(axis=1)
+    d = b - a
+    side = d[:, :1] * (verts[None, :, 1] - a[:, 1:2]) - d[:, 1:2] * (verts[None, :, 0] - a[:, :1])
+    separated |= (side >= 0).all(axis=1) | (side <= 0).all(axis=1)
+    return ~separated
+
+
+def segments_cross_objects(
+    starts: np.ndarray, ends: np.ndarray, objects: Sequence[SiteObject], shapes: Sequence[Polygon]
+) -> np.ndarray:
+    """Boolean mask: segment i (starts[i] -> ends[i]) overlaps the interior of some object.
+
+    Same answer as ``shapely.intersects`` against ``shapes`` (up to segments that
+    only touch a boundary), but vectorised per object: a bounding-box filter,
+    then an exact test in numpy (circles and ellipses through their inscribed
+    and circumscribed curves, polygons by separating axes); only the rare
+    segments that pass between the true curve and its circumscribed polygon
+    go to shapely.
+    """
+    starts = np.asarray(starts, dtype=float)
+    ends = np.asarray(ends, dtype=float)
+    hit = np.zeros(len(starts), dtype=bool)
+    if len(starts) == 0:
+        return hit
+    lo = np.minimum(starts, ends)
+    hi = np.maximum(starts, ends)
+    outer = 1.0 / math.cos(math.pi / CURVE_SEGMENTS)
+    for obj, shape in zip(objects, shapes):
+        x0, y0, x1, y1 = shape.bounds
+        cand = np.flatnonzero(~hit & (lo[:, 0] < x1) & (hi[:, 0] > x0) & (lo[:, 1] < y1) & (hi[:, 1] > y0))
+        if len(cand) == 0:
+            continue
+        a, b = starts[cand], ends[cand]
+        if obj.circle is not None or obj.ellipse is not None:
+            if obj.circle is not None:
+                (cx, cy), ax, ay, th = obj.circle.center, obj.circle.radius, obj.circle.radius, 0.0
+            else:
+                (cx, cy), (ax, ay), th = obj.ellipse.center, obj.ellipse.axes, math.radians(obj.ellipse.angle)
+            co, si = math.cos(th), math.sin(th)
+
+            def local(p: np.ndarray) -> np.ndarray:
+                x, y = p[:, 0] - cx, p[:, 1] - cy
+                return np.column_stack([(co * x + si * y) / ax, (-si * x + co * y) / ay])
+
+            d = _origin_distance(local(a), local(b))
+            inside = d < 1.0
+            unsure = ~inside & (d <= outer * (1.0 + 1e-9))
+            if unsure.any():
+                lines = shapely.linestrings(np.stack([a[unsure], b[unsure]], axis=1))
+                inside[unsure] = shapely.intersects(lines, shape)
+            hit[cand[inside]] = True
+        else:
+            verts = np.asarray(shape.exterior.coords)[:-1]
+            hit[cand[_polygon_hits(a, b, verts)]] = True
     return hit
 
 

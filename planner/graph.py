@@ -19,7 +19,7 @@ from planner.geometry import (
     polyline_length,
     ring_feet,
     ring_slice,
-    segments_cross,
+    segments_cross_objects,
     segments_near,
     tangent_indices,
 )
@@ -274,7 +274,7 @@ def _construct(mission: Mission, clock: Callable[[], float] | None) -> tuple[Ins
 
     xy = np.asarray(b.xy, dtype=float)
     iu, iv = np.triu_indices(len(xy), k=1)
-    blocked = segments_cross(xy[iu], xy[iv], tree)
+    blocked = segments_cross_objects(xy[iu], xy[iv], objects, shapes)
     iu, iv = iu[~blocked], iv[~blocked]
     lap("connectivity")
 
