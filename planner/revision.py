@@ -326,11 +326,12 @@ def revise(
         groups = _improved_groups(improve(net, sp, groups, starts, depot, **(improve_options or {})), k)
 
     # V-4 and keep-or-revise
+    polish = method == "improved"
     out: list[RobotRevision] = []
     for i in range(k):
         group = tuple(int(e) for e in groups[i])
         start = starts[i]
-        tour = route(net, sp, list(group), start, depot)
+        tour = route(net, sp, list(group), start, depot, polish=polish)
         kept = False
         if i < len(live):
             rp, finishing, left, rest = live[i]
@@ -341,8 +342,40 @@ def revise(
         else:
             name = changes.added[i - len(live)]
             out.append(RobotRevision(name, group, start, tour, False, None, None, 0.0, True))
+    if keep and not changes.added and live:
+        held = _keep_all(net, sp, live, remaining_set, required, depot, reps)
+        if held is not None and max(r.remaining_length for r in held) <= max(r.remaining_length for r in out) + _EPS:
+            out = held
     new_plan = CurrentPlan(tuple(RobotPlan(r.robot, r.tour, r.group) for r in out), required)
     return Revision(tuple(out), tuple(remaining), tuple(sorted(committed)), returned, required, new_plan)
+
+
+def _keep_all(net, sp, live, remaining_set, required, depot, reps) -> list[RobotRevision] | None:
+    """Plan-level keep-or-revise: every live robot keeps its own remaining
+    edges and the rest of its tour (refined: deadheading shortcut, so never
+    longer), if together they still serve all of E'_R."""
+    from planner.refine import refine
+
+    claimed: set[int] = set()
+    out = []
+    for (rp, finishing, left, rest), rep in zip(live, reps):
+        mine = set(rp.group) if rp.group is not None else set(required)
+        group = []
+        for s in rest.steps:
+            if s.edge in mine and s.edge in remaining_set and s.edge not in claimed:
+                claimed.add(s.edge)
+                group.append(s.edge)
+        out.append((rp, finishing, left, rest, tuple(group), rep))
+    if claimed != remaining_set or any(rest.end != depot for _, _, _, rest, _, _ in out):
+        return None
+    held = []
+    for rp, finishing, left, rest, group, rep in out:
+        tour = refine(net, sp, rest, group, depot) if rest.steps else rest
+        kept = tour.steps == rest.steps
+        if tour.length > rest.length + _EPS:  # pragma: no cover - refine never lengthens a tour ending at `end`
+            tour, kept = rest, True
+        held.append(RobotRevision(rp.robot, group, rest.start, tour, kept, rep if rep in group else (group[0] if group else None), finishing, left, False))
+    return held
 
 
 def _improved_groups(result, k: int) -> list[list[int]]:
