@@ -1,7 +1,96 @@
-"""CLI commands (placeholder module, filled in by its owner)."""
+"""`bcov-mission graph`: build the inspection graph (Section III), print a summary or JSON, plot it."""
+
+from __future__ import annotations
+
+import json
+import time
+from pathlib import Path
+from typing import Any
 
 import typer
 
+from executive.cli_common import fail, handles_errors
+from planner.graph import InspectionGraph, build_graph_timed
+from planner.mission import load
+
+__all__ = ["register", "graph_json", "summary_lines"]
+
+
+def graph_json(graph: InspectionGraph) -> dict[str, Any]:
+    """The ``--json`` document: vertices, depot, edges with waypoints, stats."""
+    return {
+        "vertices": [{"id": v.id, "x": v.x, "y": v.y} for v in graph.vertices],
+        "depot": graph.depot,
+        "edges": [
+            {
+                "id": e.id,
+                "u": e.u,
+                "v": e.v,
+                "required": e.required,
+                "kind": e.kind,
+                "cost": e.cost,
+                "objects": list(e.objects),
+                "waypoints": [list(p) for p in e.waypoints],
+            }
+            for e in graph.edges
+        ],
+        "stats": _stats(graph),
+    }
+
+
+def _stats(graph: InspectionGraph) -> dict[str, int]:
+    return {
+        "vertices": len(graph.vertices),
+        "edges": len(graph.edges),
+        "required_edges": sum(1 for e in graph.edges if e.required),
+        "inspection_regions": graph.inspection_regions,
+        "multiview_regions": graph.multiview_regions,
+    }
+
+
+def summary_lines(name: str, graph: InspectionGraph, timings: dict[str, float]) -> list[str]:
+    """Human summary: sizes, regions, edges by kind, time of each step."""
+    s = _stats(graph)
+    kinds: dict[str, int] = {}
+    for e in graph.edges:
+        kinds[e.kind] = kinds.get(e.kind, 0) + 1
+    lines = [
+        f"{name}: |V| = {s['vertices']}, |E| = {s['edges']}, |E_R| = {s['required_edges']}",
+        f"regions: {s['inspection_regions']} inspection, {s['multiview_regions']} multiview",
+        "edges by kind: " + ", ".join(f"{k} {kinds[k]}" for k in ("gvg", "direct", "tangent", "boundary", "connect") if k in kinds),
+        "step times (ms): " + ", ".join(f"{k} {v * 1e3:.1f}" for k, v in timings.items()),
+        f"total: {sum(timings.values()) * 1e3:.1f} ms",
+    ]
+    return lines
+
+
+@handles_errors
+def graph_cmd(
+    mission: Path = typer.Argument(..., help="Mission file (TOML).", metavar="MISSION", show_default=False),
+    as_json: bool = typer.Option(False, "--json", help="Print the graph as JSON."),
+    plot: Path | None = typer.Option(None, "--plot", help="Save a figure (.png or .svg).", metavar="FILE"),
+) -> None:
+    """Build the inspection graph of MISSION (Section III) and print a summary, or JSON."""
+    if plot is not None and plot.suffix.lower() not in (".png", ".svg"):
+        fail(f"{plot}: --plot needs a .png or .svg file name")
+    m = load(mission)
+    graph, timings = build_graph_timed(m, time.perf_counter)
+    if as_json:
+        typer.echo(json.dumps(graph_json(graph)))
+    else:
+        for line in summary_lines(m.name, graph, timings):
+            typer.echo(line)
+    if plot is not None:
+        from planner.plots import graph_figure
+
+        fig = graph_figure(m, graph)
+        try:
+            fig.savefig(plot)
+        except OSError as exc:
+            fail(f"{plot}: cannot write the figure ({exc.strerror or exc})")
+        if not as_json:
+            typer.echo(f"figure: {plot}")
+
 
 def register(app: typer.Typer) -> None:
-    pass
+    app.command("graph")(graph_cmd)
