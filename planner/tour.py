@@ -8,7 +8,7 @@ from collections.abc import Sequence
 
 import msgspec
 
-__all__ = ["Step", "Tour", "tour_from_steps", "tour_vertices"]
+__all__ = ["Step", "Tour", "tour_from_steps", "tour_vertices", "tour_problems"]
 
 
 class Step(msgspec.Struct, frozen=True):
@@ -38,3 +38,33 @@ def tour_from_steps(net, start: int, end: int, steps: Sequence[Step]) -> Tour:
 def tour_vertices(tour: Tour) -> list[int]:
     """The vertex sequence of the walk, ``[start, ..., end]``."""
     return [tour.start] + [s.end for s in tour.steps]
+
+
+def tour_problems(net, tour: Tour, *, tol: float = 1e-6) -> list[str]:
+    """What is wrong with ``tour`` as a walk in ``net`` (empty list: a valid walk).
+
+    Checks that every step drives an existing edge between its endpoints, that
+    consecutive steps chain, that the walk runs ``start`` -> ``end`` and that
+    ``length`` is the sum of the edge costs.
+    """
+    out = []
+    cur = tour.start
+    total = 0.0
+    for i, s in enumerate(tour.steps):
+        if not 0 <= s.edge < len(net.edges):
+            out.append(f"step {i}: edge {s.edge} does not exist")
+            continue
+        e = net.edges[s.edge]
+        if {s.start, s.end} != {e.u, e.v} or (e.u == e.v and s.start != e.u):
+            out.append(f"step {i}: edge {s.edge} joins {e.u}-{e.v}, not {s.start}->{s.end}")
+        if s.start != cur:
+            out.append(f"step {i}: starts at {s.start} but the walk is at {cur}")
+        cur = s.end
+        total += e.cost
+    if cur != tour.end:
+        out.append(f"walk ends at {cur}, not at end {tour.end}")
+    if not tour.steps and tour.start != tour.end:
+        out.append("empty tour with start != end")
+    if abs(total - tour.length) > tol * max(1.0, total):
+        out.append(f"length {tour.length} != sum of edge costs {total}")
+    return out

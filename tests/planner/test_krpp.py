@@ -1,0 +1,183 @@
+"""Section IV-A end to end: route(), solve() with both methods, the lower bound."""
+
+from __future__ import annotations
+
+import csv
+import itertools
+from pathlib import Path
+
+import networkx as nx
+import pytest
+
+from planner.bounds import lower_bound
+from planner.carp import load_carp
+from planner.errors import PlannerError
+from planner.krpp import route, route_paper, solve
+from planner.network import make_network, shortest_paths
+from planner.tour import tour_problems
+
+CARP = Path(__file__).resolve().parents[2] / ".." / "shared" / "benchmarks" / "carp"
+needs_carp = pytest.mark.skipif(not CARP.is_dir(), reason="shared CARP benchmarks not present")
+
+
+def _cpp_networkx(net) -> float:
+    """Chinese-postman optimum computed independently: edge sum + min matching of odd vertices."""
+    g = nx.MultiGraph()
+    for e in net.edges:
+        g.add_edge(e.u, e.v, weight=e.cost)
+    odd = [v for v, d in g.degree() if d % 2]
+    dist = dict(nx.all_pairs_dijkstra_path_length(g))
+    h = nx.Graph()
+    for a, b in itertools.combinations(odd, 2):
+        h.add_edge(a, b, weight=dist[a][b])
+    return sum(e.cost for e in net.edges) + sum(dist[a][b] for a, b in nx.min_weight_matching(h))
+
+
+def check_plan(net, plan, k, start=None):
+    s = net.depot if start is None else start
+    assert len(plan.groups) == len(plan.tours) == k
+    flat = [e for g in plan.groups for e in g]
+    assert sorted(flat) == sorted(net.required), "every required edge in exactly one group"
+    for g, t in zip(plan.groups, plan.tours):
+        assert tour_problems(net, t) == []
+        assert t.start == t.end == s
+        if t.steps:
+            assert t.steps[0].start == s and t.steps[-1].end == s
+        driven = {st.edge for st in t.steps}
+        assert set(g) <= driven, "every required edge of a group is driven by its robot"
+    assert plan.max_length == pytest.approx(max(t.length for t in plan.tours))
+    assert plan.total_length == pytest.approx(sum(t.length for t in plan.tours))
+    assert plan.max_length >= plan.lower_bound - 1e-9
+
+
+HAND = {
+    # name: (n, edges, depot, CPP optimum by hand)
+    "triangle": (3, [(0, 1, 1, True), (1, 2, 2, True), (2, 0, 3, True)], 0, 6),
+    "path": (3, [(0, 1, 1, True), (1, 2, 2, True)], 0, 6),
+    "star": (4, [(0, 1, 1, True), (0, 2, 2, True), (0, 3, 3, True)], 0, 12),
+    "parallel": (3, [(0, 1, 1, True), (0, 1, 3, True), (1, 2, 2, True)], 0, 8),
+    "self-loop": (2, [(0, 0, 5, True), (0, 1, 1, True)], 0, 7),
+    "path-from-middle": (3, [(0, 1, 1, True), (1, 2, 2, True)], 1, 6),
+}
+
+
+@pytest.mark.parametrize("name", sorted(HAND))
+def test_k1_hand_made_graphs_are_optimal(name):
+    n, edges, depot, opt = HAND[name]
+    net = make_network(n, edges, depot)
+    sp = shortest_paths(net)
+    for method in ("paper", "improved"):
+        plan = solve(net, sp, 1, method=method)
+        check_plan(net, plan, 1)
+        assert plan.max_length == pytest.approx(opt)
+        assert plan.max_length == pytest.approx(_cpp_networkx(net))
+        assert plan.lower_bound == pytest.approx(opt)  # CPP / 1 is tight
+
+
+def test_rural_postman_with_deadheading():
+    # square 0-1-2-3-0 of unit edges, only 2-3 required: 0 -> 3 -> 2 -> 3 -> 0 or around: 4
+    net = make_network(4, [(0, 1, 1, False), (1, 2, 1, False), (2, 3, 1, True), (3, 0, 1, False)], 0)
+    sp = shortest_paths(net)
+    plan = solve(net, sp, 1, method="paper")
+    check_plan(net, plan, 1)
+    assert plan.max_length == pytest.approx(4)
+    assert plan.lower_bound <= 4
+
+
+@needs_carp
+@pytest.mark.parametrize("name", ["gdb/gdb1", "gdb/gdb8", "gdb/gdb11", "gdb/gdb19", "val/val1A", "val/val5A", "val/val10A"])
+def test_k1_equals_chinese_postman_optimum(name):
+    net = load_carp(CARP / f"{name}.dat").network
+    sp = shortest_paths(net)
+    plan = solve(net, sp, 1, method="paper")
+    check_plan(net, plan, 1)
+    assert plan.max_length == pytest.approx(_cpp_networkx(net))
+
+
+@needs_carp
+@pytest.mark.parametrize("name,k", [("gdb/gdb1", 3), ("gdb/gdb8", 5), ("val/val6A", 4), ("gdb/gdb19", 2)])
+def test_improved_never_worse_than_paper_and_valid(name, k):
+    net = load_carp(CARP / f"{name}.dat").network
+    sp = shortest_paths(net)
+    paper = solve(net, sp, k, method="paper")
+    improved = solve(net, sp, k, method="improved", iterations=15, seed=1)
+    check_plan(net, paper, k)
+    check_plan(net, improved, k)
+    assert improved.max_length <= paper.max_length + 1e-9
+    # an agent re-routing its group (decentralized) gets the planned tour back
+    for g, t in zip(improved.groups, improved.tours):
+        assert route(net, sp, g, net.depot, net.depot).length == pytest.approx(t.length)
+    # same seed, same plan
+    again = solve(net, sp, k, method="improved", iterations=15, seed=1)
+    assert again.groups == improved.groups
+
+
+@needs_carp
+def test_rural_instance_with_non_required_edges():
+    net = load_carp(CARP / "egl" / "egl-e1-A.dat").network
+    assert len(net.required) < len(net.edges)
+    sp = shortest_paths(net)
+    for k in (1, 3):
+        check_plan(net, solve(net, sp, k, method="paper"), k)
+    check_plan(net, solve(net, sp, 3, method="improved", iterations=5), 3)
+
+
+@needs_carp
+def test_lower_bound_never_exceeds_best_known():
+    """A valid bound cannot exceed a published feasible max-tour length."""
+    with open(CARP / "published_bounds.csv", newline="") as f:
+        rows = list(csv.DictReader(f))
+    nets = {}
+    checked = 0
+    for r in rows:
+        name = r["instance"]
+        if name not in nets:
+            folder = "gdb" if name.startswith("gdb") else "val"
+            net = load_carp(CARP / folder / f"{name}.dat").network
+            nets[name] = (net, shortest_paths(net))
+        net, sp = nets[name]
+        lb = lower_bound(net, sp, int(r["k"]))
+        assert lb <= float(r["best_known_ub"]) + 1e-9, (name, r["k"])
+        assert lb >= float(r["lb_trivial_computed"]) - 1e-9, (name, r["k"])
+        checked += 1
+    assert checked > 100
+
+
+def test_more_robots_than_required_edges():
+    net = make_network(3, [(0, 1, 2, True), (1, 2, 1, False), (0, 2, 2, False)], 0)
+    sp = shortest_paths(net)
+    for method in ("paper", "improved"):
+        plan = solve(net, sp, 4, method=method)
+        check_plan(net, plan, 4)
+        assert sum(1 for t in plan.tours if not t.steps) == 3
+        assert plan.max_length == pytest.approx(4)
+
+
+def test_route_different_start_and_end():
+    net = make_network(4, [(0, 1, 1, True), (1, 2, 1, False), (2, 3, 1, True), (3, 0, 5, False)], 0)
+    sp = shortest_paths(net)
+    for tour in (route(net, sp, [0, 2], 0, 3), route_paper(net, sp, [0, 2], 0, 3)):
+        assert tour_problems(net, tour) == []
+        assert tour.start == 0 and tour.end == 3
+        assert {0, 2} <= {s.edge for s in tour.steps}
+        assert tour.length == pytest.approx(3)  # 0-1, 1-2, 2-3
+    idle = route(net, sp, [], 1, 3)
+    assert idle.start == 1 and idle.end == 3 and idle.length == pytest.approx(2)
+
+
+def test_bad_k_and_budget_rejected():
+    net = make_network(2, [(0, 1, 1, True)], 0)
+    sp = shortest_paths(net)
+    with pytest.raises(PlannerError, match="at least 1"):
+        solve(net, sp, 0)
+    with pytest.raises(PlannerError, match="clock"):
+        solve(net, sp, 2, time_budget=1.0)
+
+
+def test_clock_fills_timings():
+    net = make_network(3, [(0, 1, 1, True), (1, 2, 1, True), (2, 0, 1, True)], 0)
+    sp = shortest_paths(net)
+    ticks = iter(range(10_000))
+    plan = solve(net, sp, 2, clock=lambda: float(next(ticks)))
+    assert {"partition", "connect", "postman", "refine", "improve"} <= set(plan.timings_ms)
+    assert solve(net, sp, 2).timings_ms == {}

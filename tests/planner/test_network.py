@@ -1,0 +1,71 @@
+"""The routing network of Section IV and its all-pairs shortest paths."""
+
+from __future__ import annotations
+
+import random
+
+import networkx as nx
+import pytest
+
+from planner.errors import PlannerError
+from planner.network import make_network, shortest_paths
+
+
+def _random(seed, n=30, m=80):
+    rng = random.Random(seed)
+    edges = [(i, rng.randrange(i), rng.uniform(0.5, 10), rng.random() < 0.5) for i in range(1, n)]
+    edges += [(rng.randrange(n), rng.randrange(n), rng.uniform(0.0, 10), rng.random() < 0.5) for _ in range(m)]
+    return make_network(n, edges, 0)
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_distances_and_paths_match_networkx(seed):
+    net = _random(seed)
+    sp = shortest_paths(net)
+    g = nx.MultiGraph()
+    for e in net.edges:
+        g.add_edge(e.u, e.v, weight=e.cost)
+    ref = dict(nx.all_pairs_dijkstra_path_length(g))
+    rng = random.Random(seed)
+    for _ in range(60):
+        a, b = rng.randrange(net.n_vertices), rng.randrange(net.n_vertices)
+        assert sp.distance(a, b) == pytest.approx(ref[a][b])
+        path = sp.path_edges(a, b)
+        cur = a
+        for eid, x, y in path:
+            e = net.edges[eid]
+            assert x == cur and {x, y} == {e.u, e.v}
+            cur = y
+        assert cur == b
+        assert sum(net.edges[eid].cost for eid, _, _ in path) == pytest.approx(ref[a][b])
+
+
+def test_cheapest_parallel_edge_is_used_and_zero_costs_count():
+    net = make_network(3, [(0, 1, 5.0, True), (1, 0, 2.0, True), (1, 2, 0.0, False), (2, 2, 0.0, True)], 0)
+    sp = shortest_paths(net)
+    assert sp.path_edges(0, 2) == [(1, 0, 1), (2, 1, 2)]
+    assert sp.distance(0, 2) == 2.0
+    assert net.required == (0, 1, 3)
+
+
+def test_unreachable_is_inf_and_path_raises():
+    net = make_network(4, [(0, 1, 1.0, True), (2, 3, 1.0, True)], 0)
+    sp = shortest_paths(net)
+    assert sp.distance(0, 3) == float("inf")
+    with pytest.raises(PlannerError, match="unreachable"):
+        sp.path_edges(0, 3)
+
+
+def test_invalid_networks_rejected():
+    with pytest.raises(PlannerError, match="endpoint outside"):
+        make_network(2, [(0, 2, 1.0, True)], 0)
+    with pytest.raises(PlannerError, match="cost"):
+        make_network(2, [(0, 1, -1.0, True)], 0)
+    with pytest.raises(PlannerError, match="depot"):
+        make_network(2, [(0, 1, 1.0, True)], 5)
+
+
+def test_dist_is_read_only():
+    sp = shortest_paths(_random(0))
+    with pytest.raises(ValueError):
+        sp.dist[0, 1] = 0.0

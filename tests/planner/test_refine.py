@@ -1,0 +1,41 @@
+"""Section IV-A.4: shortcut deadheading runs and finish at the end vertex."""
+
+from __future__ import annotations
+
+import random
+
+import pytest
+
+from planner.network import make_network, shortest_paths
+from planner.refine import refine
+from planner.tour import Step, tour_from_steps, tour_problems
+
+
+def test_retraced_sequence_is_shortcut():
+    # triangle 0-1 (1), 1-2 (1), 0-2 (1.5); required: only 0-1.  Walk 0-1-2-0 wastes 2.5 - 1 = 1.5
+    net = make_network(3, [(0, 1, 1.0, True), (1, 2, 1.0, False), (2, 0, 1.5, False)], 0)
+    sp = shortest_paths(net)
+    walk = tour_from_steps(net, 0, 0, [Step(0, 0, 1), Step(1, 1, 2), Step(2, 2, 0)])
+    out = refine(net, sp, walk, [0], 0)
+    assert tour_problems(net, out) == []
+    assert out.length == pytest.approx(2.0)  # serve 0->1, back 1->0
+
+
+@pytest.mark.parametrize("seed", range(5))
+def test_refine_never_longer_serves_all_and_ends_at_end(seed):
+    rng = random.Random(seed)
+    n = 12
+    edges = [(i, rng.randrange(i), rng.randint(1, 9), rng.random() < 0.5) for i in range(1, n)]
+    edges += [(rng.randrange(n), rng.randrange(n), rng.randint(1, 9), rng.random() < 0.5) for _ in range(10)]
+    net = make_network(n, edges, 0)
+    sp = shortest_paths(net)
+    from planner.postman import postman_tour
+
+    walk = postman_tour(net, sp, list(range(len(net.edges))), 0)
+    req = list(net.required)
+    end = rng.randrange(n)
+    out = refine(net, sp, walk, req, end)
+    assert tour_problems(net, out) == []
+    assert out.start == 0 and out.end == end
+    assert set(req) <= {s.edge for s in out.steps}
+    assert out.length <= walk.length + sp.distance(0, end) + 1e-9
