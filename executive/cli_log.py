@@ -1,7 +1,127 @@
-"""CLI commands (placeholder module, filled in by its owner)."""
+"""``bcov-mission record`` and ``bcov-mission log info|paths|plot|replay|recover``."""
+
+from __future__ import annotations
+
+import json
+import sys
+from pathlib import Path
+from typing import Optional
 
 import typer
 
+from executive.cli_common import fail, handles_errors
+
+__all__ = ["register", "log_app"]
+
+log_app = typer.Typer(help="Inspect, plot, replay and recover recorder logs (MCAP).", no_args_is_help=True)
+
+
+@handles_errors
+def record(
+    output: Path = typer.Option(..., "-o", "--output", help="MCAP file to write."),
+    connect: list[str] = typer.Option(["tcp/127.0.0.1:7447"], "--connect", help="Zenoh router endpoint(s)."),
+    mission: Optional[Path] = typer.Option(None, "--mission", help="Mission file: recorded, and used for the site."),
+    zenoh_config: Optional[Path] = typer.Option(None, "--zenoh-config", help="Zenoh JSON5 config (replaces the built-in)."),
+    flush_interval: float = typer.Option(0.5, "--flush-interval", help="Seconds between chunk flushes (crash safety)."),
+) -> None:
+    """Record all mission traffic (bcov/**) to FILE.mcap until Ctrl-C / SIGTERM."""
+    from executive.recorder import RecorderConfig, main
+
+    if not flush_interval > 0:
+        fail("--flush-interval must be positive")
+    cfg = RecorderConfig(output=str(output), connect=list(connect), zenoh_config=str(zenoh_config) if zenoh_config else None,
+                         mission=str(mission) if mission else None, command_line=list(sys.argv),
+                         flush_interval=flush_interval)
+    raise typer.Exit(main(cfg))
+
+
+@log_app.command("info")
+@handles_errors
+def info(file: Path = typer.Argument(..., help="Recorder log (.mcap)."),
+         as_json: bool = typer.Option(False, "--json", help="Machine-readable output.")) -> None:
+    """Duration, robots, revisions, commands, messages per channel, drops, final coverage."""
+    from dataclasses import asdict
+
+    from executive.log_tools import format_info, log_info, read_log
+
+    inf = log_info(read_log(str(file)))
+    typer.echo(json.dumps(asdict(inf), indent=2) if as_json else format_info(inf))
+
+
+@log_app.command("paths")
+@handles_errors
+def paths(file: Path = typer.Argument(..., help="Recorder log (.mcap)."),
+          as_json: bool = typer.Option(False, "--json", help="The simulator's JSON shape {\"tours\": [...]}."),
+          raw: bool = typer.Option(False, "--raw", help="Poses only (do not use the progress edges).")) -> None:
+    """Each robot's driven path reconstructed from the recorded poses."""
+    from executive.log_tools import driven_paths, paths_json, read_log
+
+    ps = driven_paths(read_log(str(file)), use_progress=not raw)
+    if as_json:
+        typer.echo(json.dumps(paths_json(ps)))
+        return
+    for p in ps:
+        length = sum(((b[0] - a[0]) ** 2 + (b[1] - a[1]) ** 2) ** 0.5 for a, b in zip(p.waypoints, p.waypoints[1:]))
+        typer.echo(f"{p.robot}: {len(p.waypoints)} waypoints, length {length:.1f}{' (partial: lost)' if p.partial else ''}")
+
+
+@log_app.command("plot")
+@handles_errors
+def plot(file: Path = typer.Argument(..., help="Recorder log (.mcap)."),
+         out: Path = typer.Option(..., "-o", "--output", help="Image file to write (.png, .svg, .pdf).")) -> None:
+    """A figure of the site, the executed paths and the revision points."""
+    from executive.log_plot import log_figure
+    from executive.log_tools import read_log
+
+    fig = log_figure(read_log(str(file)))
+    try:
+        fig.savefig(str(out))
+    except (OSError, ValueError) as exc:
+        fail(f"{out}: cannot write the figure ({exc})")
+    typer.echo(f"wrote {out}")
+
+
+@log_app.command("replay")
+@handles_errors
+def replay_cmd(
+    file: Path = typer.Argument(..., help="Recorder log (.mcap)."),
+    speed: float = typer.Option(1.0, "--speed", help="Replay speed (2 = twice real time)."),
+    connect: list[str] = typer.Option(["tcp/127.0.0.1:7447"], "--connect", help="Zenoh router endpoint(s)."),
+    zenoh_config: Optional[Path] = typer.Option(None, "--zenoh-config", help="Zenoh JSON5 config (replaces the built-in)."),
+    wait: float = typer.Option(2.0, "--wait", help="Seconds to wait for a subscriber before starting."),
+) -> None:
+    """Re-publish the recorded traffic on Zenoh to the original key expressions."""
+    import zenoh
+
+    from executive import bus
+    from executive.log_tools import read_log, replay
+
+    if not speed > 0:
+        fail(f"--speed must be positive, got {speed}")
+    log = read_log(str(file))
+    conf = bus.make_config(mode="client", endpoints=list(connect), config_file=zenoh_config)
+    with zenoh.open(conf) as session:
+        try:
+            n = replay(log, session, speed=speed, wait=wait)
+        except KeyboardInterrupt:
+            fail("replay interrupted", 130)
+    typer.echo(f"replayed {n} samples from {file} at {speed:g}x")
+
+
+@log_app.command("recover")
+@handles_errors
+def recover_cmd(file: Path = typer.Argument(..., help="A crashed or unfinished recording."),
+                out: Optional[Path] = typer.Option(None, "-o", "--output",
+                                                   help="Recovered file (default FILE.recovered.mcap).")) -> None:
+    """Save every complete chunk of a crashed recording into a finished, indexed MCAP file."""
+    from executive.log_tools import recover
+
+    target = out or file.with_name(file.stem + ".recovered.mcap")
+    res = recover(str(file), str(target))
+    state = "the file was complete" if res.complete else f"{res.problem}; kept {res.bytes_kept} of {res.bytes_total} bytes"
+    typer.echo(f"recovered {res.messages} messages in {res.channels} channels to {res.output} ({state})")
+
 
 def register(app: typer.Typer) -> None:
-    pass
+    app.command("record")(record)
+    app.add_typer(log_app, name="log")

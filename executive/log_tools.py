@@ -1,0 +1,499 @@
+"""Post-mission analysis of recorder logs (issue 6): read, summarise, reconstruct
+the driven paths, replay on Zenoh, recover a crashed recording.
+
+The log is the record of truth of a mission of Williams & Burdick (ICRA 2006):
+assignments and revisions (Sections IV-V), progress and poses.  ``read_log``
+reads a file as a plain record stream (so a crashed file can be recovered up to
+its last complete chunk) and refuses a file that is not MCAP, corrupt, or cut
+off, with a :class:`LogFileError` (the CLI's exit 2) that points at
+``log recover``.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import time
+from collections import Counter, defaultdict
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any
+
+import msgspec
+from mcap.records import Attachment, Channel, Footer, Header, Message, Metadata, Schema
+from mcap.stream_reader import StreamReader
+from mcap.writer import CompressionType, Writer
+
+from executive import messages as m
+from planner.errors import PlannerError
+
+__all__ = [
+    "LogFileError",
+    "LogMessage",
+    "Log",
+    "read_log",
+    "LogInfo",
+    "log_info",
+    "format_info",
+    "RobotPath",
+    "driven_paths",
+    "paths_json",
+    "RecoverResult",
+    "recover",
+    "replay",
+    "log_mission",
+    "log_graph",
+]
+
+_MAGIC = b"\x89MCAP0\r\n"
+
+
+class LogFileError(PlannerError):
+    """The file is not a readable, complete MCAP log."""
+
+
+@dataclass(frozen=True)
+class LogMessage:
+    topic: str
+    schema: str
+    log_time: int
+    publish_time: int
+    data: bytes
+
+
+@dataclass
+class Log:
+    """Everything in a log, in file order."""
+
+    path: str
+    messages: list[LogMessage]
+    metadata: dict[str, dict[str, str]]
+    channels: dict[str, str]
+    """topic -> schema name ("" for schemaless)."""
+    complete: bool
+    """A footer was read (the recording was finished)."""
+    problem: str = ""
+    """Why reading stopped early ("" when it did not)."""
+    bytes_read: int = 0
+    schemas: list[Schema] = field(default_factory=list)
+    channel_records: list[Channel] = field(default_factory=list)
+    attachments: list[Attachment] = field(default_factory=list)
+    metadata_records: list[Metadata] = field(default_factory=list)
+    header: Header | None = None
+
+
+def _check_magic(path: str) -> int:
+    if not os.path.isfile(path):
+        raise LogFileError(f"{path}: no such file")
+    size = os.path.getsize(path)
+    with open(path, "rb") as f:
+        head = f.read(len(_MAGIC))
+    if head != _MAGIC:
+        raise LogFileError(f"{path}: not an MCAP file (bad magic bytes)")
+    return size
+
+
+def read_log(path: str, *, allow_incomplete: bool = False) -> Log:
+    """Read every record of ``path``.  Unless ``allow_incomplete``, a file that is cut off
+    (no footer: the recorder was killed) or corrupt raises :class:`LogFileError`."""
+    size = _check_magic(path)
+    log = Log(path=path, messages=[], metadata={}, channels={}, complete=False)
+    schemas: dict[int, Schema] = {}
+    chans: dict[int, tuple[str, str]] = {}
+    with open(path, "rb") as f:
+        reader = StreamReader(f, skip_magic=False, validate_crcs=True)
+        good = len(_MAGIC)
+        try:
+            for rec in reader.records:
+                if isinstance(rec, Header):
+                    log.header = rec
+                elif isinstance(rec, Schema):
+                    if rec.id not in schemas:
+                        log.schemas.append(rec)
+                    schemas[rec.id] = rec
+                elif isinstance(rec, Channel):
+                    if rec.id not in chans:
+                        log.channel_records.append(rec)
+                        name = schemas[rec.schema_id].name if rec.schema_id in schemas else ""
+                        chans[rec.id] = (rec.topic, name)
+                        log.channels[rec.topic] = name
+                elif isinstance(rec, Message):
+                    topic, name = chans.get(rec.channel_id, ("", ""))
+                    if not topic:
+                        raise ValueError(f"message for undefined channel {rec.channel_id}")
+                    log.messages.append(LogMessage(topic, name, rec.log_time, rec.publish_time, bytes(rec.data)))
+                elif isinstance(rec, Metadata):
+                    log.metadata[rec.name] = dict(rec.metadata)
+                    log.metadata_records.append(rec)
+                elif isinstance(rec, Attachment):
+                    log.attachments.append(rec)
+                elif isinstance(rec, Footer):
+                    log.complete = True
+                good = f.tell()
+        except Exception as exc:  # noqa: BLE001 - any reader failure is a damaged file
+            pos = f.tell()
+            why = f"{type(exc).__name__}: {exc}" if str(exc) else type(exc).__name__
+            if pos >= size:
+                log.problem = f"cut off in the middle of a record after byte {good} of {size}"
+            else:
+                log.problem = f"corrupt record near byte {pos} of {size} ({why})"
+        log.bytes_read = good
+    if not log.complete and not log.problem:
+        log.problem = "no footer (the recording was not finished)"
+    if not allow_incomplete and (log.problem or not log.complete):
+        hint = f"; run `bcov-mission log recover {path}` to save every complete chunk"
+        raise LogFileError(f"{path}: {log.problem}{hint}")
+    return log
+
+
+# --- decoding helpers ----------------------------------------------------------------
+
+_DECODERS: dict[Any, msgspec.json.Decoder] = {}
+
+
+def _decode(msg: LogMessage) -> Any | None:
+    tp = m.message_type(msg.topic)
+    if tp is None:
+        return None
+    d = _DECODERS.get(tp)
+    if d is None:
+        d = _DECODERS[tp] = msgspec.json.Decoder(tp)
+    try:
+        return d.decode(msg.data)
+    except (msgspec.DecodeError, UnicodeDecodeError, ValueError):
+        return None
+
+
+def _typed(log: Log, tp: type) -> list[tuple[LogMessage, Any]]:
+    out = []
+    for lm in log.messages:
+        if lm.schema == f"bcov.{tp.__name__}":
+            obj = _decode(lm)
+            if isinstance(obj, tp):
+                out.append((lm, obj))
+    return out
+
+
+def log_mission(log: Log) -> Any | None:
+    """The Mission recorded in the metadata (``--mission``), or None."""
+    text = log.metadata.get("mission", {}).get("text")
+    if not text:
+        return None
+    from planner.mission import loads
+
+    try:
+        return loads(text, source=log.metadata["mission"].get("path", "<log metadata>"))
+    except PlannerError:
+        return None
+
+
+def log_graph(log: Log) -> Any | None:
+    """The last GraphMessage recorded (the recorder queries the supervisor), or None."""
+    graphs = _typed(log, m.GraphMessage)
+    return graphs[-1][1] if graphs else None
+
+
+# --- paths ---------------------------------------------------------------------------
+
+
+@dataclass
+class RobotPath:
+    robot: str
+    partial: bool
+    waypoints: list[tuple[float, float]]
+    times: list[float]
+    """log_time (seconds since the epoch) of each waypoint that came from a pose."""
+
+
+def _lost_robots(log: Log) -> set[str]:
+    return {ev.robot for _lm, ev in _typed(log, m.MissionEvent) if ev.kind == "lost" and ev.robot}
+
+
+def driven_paths(log: Log, *, use_progress: bool = True) -> list[RobotPath]:
+    """Each robot's driven path, from its recorded poses in log_time order.
+
+    With ``use_progress`` and a recorded graph, the poses between an edge's
+    Progress ``start`` and ``finish`` are replaced by that edge's waypoints (in the
+    driven direction): poses are samples, the edge polyline is what was driven.
+    ``partial`` is True for a robot the supervisor declared lost."""
+    lost = _lost_robots(log)
+    gm = log_graph(log) if use_progress else None
+    edges = gm.graph.edges if gm is not None else ()
+    poses: dict[str, list[tuple[int, float, float]]] = defaultdict(list)
+    for lm, p in _typed(log, m.Pose):
+        poses[p.robot].append((lm.log_time, p.x, p.y))
+    windows: dict[str, list[tuple[int, int, list[tuple[float, float]]]]] = defaultdict(list)
+    if edges:
+        open_: dict[str, tuple[int, Any]] = {}
+        for lm, pr in _typed(log, m.Progress):
+            if pr.event == "start":
+                open_[pr.robot] = (lm.log_time, pr)
+            elif pr.event == "finish":
+                st = open_.pop(pr.robot, None)
+                if st is None or st[1].edge != pr.edge or st[1].tour_index != pr.tour_index:
+                    continue
+                if not 0 <= pr.edge < len(edges):
+                    continue
+                e = edges[pr.edge]
+                pts = [(float(x), float(y)) for x, y in e.waypoints]
+                frm = st[1].from_vertex if st[1].from_vertex >= 0 else pr.from_vertex
+                if frm == e.v and e.u != e.v:
+                    pts.reverse()
+                elif frm < 0 and st[1].x is not None and pts:
+                    d0 = math.dist((st[1].x, st[1].y), pts[0])
+                    d1 = math.dist((st[1].x, st[1].y), pts[-1])
+                    if d1 < d0:
+                        pts.reverse()
+                windows[pr.robot].append((st[0], lm.log_time, pts))
+    out = []
+    for robot in sorted(set(poses) | set(windows)):
+        seq: list[tuple[int, list[tuple[float, float]], bool]] = []
+        for t, x, y in poses.get(robot, []):
+            seq.append((t, [(x, y)], True))
+        wins = sorted(windows.get(robot, []))
+        # drop poses inside a finished edge's window, insert the edge polyline instead
+        kept = [s for s in seq if not any(a <= s[0] <= b for a, b, _ in wins)]
+        kept += [(a, pts, False) for a, _b, pts in wins]
+        kept.sort(key=lambda s: s[0])
+        wps: list[tuple[float, float]] = []
+        times: list[float] = []
+        for t, pts, from_pose in kept:
+            for p in pts:
+                if not wps or math.dist(wps[-1], p) > 1e-9:
+                    wps.append(p)
+                    if from_pose:
+                        times.append(t / 1e9)
+        out.append(RobotPath(robot, robot in lost, wps, times))
+    return out
+
+
+def paths_json(paths: list[RobotPath]) -> dict[str, Any]:
+    """The simulator's JSON shape: ``{"tours": [{"robot", "partial", "waypoints"}]}``."""
+    return {"tours": [{"robot": p.robot, "partial": p.partial, "waypoints": [[x, y] for x, y in p.waypoints]}
+                      for p in paths]}
+
+
+# --- info ----------------------------------------------------------------------------
+
+
+@dataclass
+class LogInfo:
+    path: str
+    mission: str
+    start: float
+    end: float
+    duration: float
+    robots: list[str]
+    lost: list[str]
+    plan_seqs: list[int]
+    revisions: int
+    events: dict[str, int]
+    commands: list[str]
+    channels: dict[str, int]
+    total_messages: int
+    malformed: int
+    dropped: dict[str, int]
+    phase: str
+    coverage_status: float | None
+    """Fraction of required edges inspected, from the last MissionStatus."""
+    coverage_recomputed: float | None
+    """Boundary coverage (percent) of the driven paths by planner.coverage, when the mission is known."""
+    complete: bool
+
+
+def _coverage_pct(mission: Any, paths: list[RobotPath]) -> float | None:
+    """planner.coverage of the driven paths (percent), or None if unavailable."""
+    try:
+        from planner import coverage as cov  # noqa: PLC0415 - optional: owned by the coverage work
+    except ImportError:
+        return None
+    fn = getattr(cov, "coverage_pct", None) or getattr(cov, "coverage", None)
+    if fn is None:
+        return None
+    try:
+        res = fn(mission, [p.waypoints for p in paths])
+    except Exception:  # noqa: BLE001 - API mismatch: report "not computed" rather than crash
+        return None
+    val = getattr(res, "percent", getattr(res, "coverage_pct", res))
+    try:
+        return float(val)
+    except (TypeError, ValueError):
+        return None
+
+
+def log_info(log: Log) -> LogInfo:
+    times = [lm.log_time for lm in log.messages]
+    start = min(times) / 1e9 if times else 0.0
+    end = max(times) / 1e9 if times else 0.0
+    robots: set[str] = set()
+    missions: set[str] = set()
+    for topic in log.channels:
+        parts = topic.split("/")
+        if parts[0] == "bcov" and len(parts) >= 3:
+            missions.add(parts[1])
+            if parts[2] == "robot" and len(parts) >= 4:
+                robots.add(parts[3])
+            elif parts[2] == "assign" and len(parts) >= 4:
+                robots.add(parts[3])
+    plan_seqs = sorted({a.plan_seq for _lm, a in _typed(log, m.Assignment)})
+    events = Counter(ev.kind for _lm, ev in _typed(log, m.MissionEvent))
+    commands = [type(c.command).__name__ for _lm, c in _typed(log, m.CommandRecord)]
+    counts = Counter(lm.topic for lm in log.messages)
+    statuses = _typed(log, m.MissionStatus)
+    last = statuses[-1][1] if statuses else None
+    mission = log_mission(log)
+    cov = _coverage_pct(mission, driven_paths(log)) if mission is not None else None
+    name = mission.name if mission is not None else (last.mission if last is not None else ", ".join(sorted(missions)))
+    revisions = max(len(plan_seqs) - 1, events.get("replanned", 0), 0)
+    return LogInfo(
+        path=log.path, mission=name, start=start, end=end, duration=end - start,
+        robots=sorted(robots), lost=sorted(_lost_robots(log)), plan_seqs=plan_seqs, revisions=revisions,
+        events=dict(sorted(events.items())), commands=commands, channels=dict(sorted(counts.items())),
+        total_messages=len(log.messages), malformed=counts.get("/recorder/malformed", 0),
+        dropped=dict(last.dropped) if last is not None else {}, phase=last.phase if last is not None else "",
+        coverage_status=last.coverage if last is not None else None, coverage_recomputed=cov,
+        complete=log.complete)
+
+
+def format_info(info: LogInfo) -> str:
+    lines = [
+        f"log:        {info.path}",
+        f"mission:    {info.mission or '-'}",
+        f"duration:   {info.duration:.1f} s ({time.strftime('%Y-%m-%d %H:%M:%S', time.gmtime(info.start))} UTC"
+        f" .. {time.strftime('%H:%M:%S', time.gmtime(info.end))})",
+        f"robots:     {len(info.robots)} ({', '.join(info.robots) or '-'}); lost: {', '.join(info.lost) or 'none'}",
+        f"revisions:  {info.revisions} (plan_seq {', '.join(map(str, info.plan_seqs)) or '-'})",
+        f"events:     {', '.join(f'{k} {v}' for k, v in info.events.items()) or 'none'}",
+        f"commands:   {len(info.commands)}" + (f" ({', '.join(info.commands)})" if info.commands else ""),
+        f"dropped:    {sum(info.dropped.values())} by the supervisor"
+        + (f" ({', '.join(f'{k} {v}' for k, v in sorted(info.dropped.items()))})" if info.dropped else "")
+        + f"; malformed samples seen by the recorder: {info.malformed}",
+    ]
+    cov = []
+    if info.coverage_status is not None:
+        cov.append(f"{100.0 * info.coverage_status:.1f}% of required edges inspected (last status, phase {info.phase})")
+    if info.coverage_recomputed is not None:
+        cov.append(f"{info.coverage_recomputed:.1f}% of the boundary by planner.coverage of the driven paths")
+    lines.append(f"coverage:   {'; '.join(cov) if cov else 'unknown (no status and no mission in the log)'}")
+    lines.append(f"messages:   {info.total_messages} in {len(info.channels)} channels")
+    width = max((len(t) for t in info.channels), default=0)
+    for topic, n in info.channels.items():
+        lines.append(f"  {topic:<{width}}  {n:>8}")
+    return "\n".join(lines)
+
+
+# --- recover -------------------------------------------------------------------------
+
+
+@dataclass
+class RecoverResult:
+    output: str
+    messages: int
+    channels: int
+    complete: bool
+    problem: str
+    bytes_kept: int
+    bytes_total: int
+
+
+def recover(path: str, output: str) -> RecoverResult:
+    """Copy every complete record of ``path`` (every complete chunk of a crashed
+    recording) into a finished, indexed MCAP file ``output``."""
+    if os.path.abspath(path) == os.path.abspath(output):
+        raise LogFileError(f"{output}: the output must differ from the input")
+    log = read_log(path, allow_incomplete=True)
+    if log.problem.startswith("corrupt") and not log.messages:
+        raise LogFileError(f"{path}: {log.problem}; nothing to recover")
+    with open(output, "wb") as f:
+        w = Writer(f, compression=CompressionType.NONE)
+        h = log.header
+        w.start(profile=h.profile if h else "", library=h.library if h else "bcov-mission recover")
+        sid: dict[str, int] = {}
+        for s in log.schemas:
+            if s.name not in sid:
+                sid[s.name] = w.register_schema(s.name, s.encoding, bytes(s.data))
+        cid: dict[str, int] = {}
+        for c in log.channel_records:
+            schema_name = next((s.name for s in log.schemas if s.id == c.schema_id), None)
+            cid[c.topic] = w.register_channel(c.topic, c.message_encoding,
+                                              sid[schema_name] if schema_name else 0, dict(c.metadata))
+        for md in log.metadata_records:
+            w.add_metadata(md.name, dict(md.metadata))
+        for a in log.attachments:
+            w.add_attachment(a.create_time, a.log_time, a.name, a.media_type, bytes(a.data))
+        for lm in log.messages:
+            w.add_message(cid[lm.topic], log_time=lm.log_time, data=lm.data, publish_time=lm.publish_time)
+        w.add_metadata("recovered", {"source": path, "problem": log.problem or "none",
+                                     "bytes_kept": str(log.bytes_read), "bytes_total": str(os.path.getsize(path))})
+        w.finish()
+    return RecoverResult(output, len(log.messages), len(log.channel_records), log.complete, log.problem,
+                         log.bytes_read, os.path.getsize(path))
+
+
+# --- replay --------------------------------------------------------------------------
+
+
+def replay(log: Log, session: Any, *, speed: float = 1.0, wait: float = 0.0,
+           clock: Callable[[], float] = time.monotonic, sleep: Callable[[float], None] = time.sleep,
+           on_message: Callable[[LogMessage], None] | None = None) -> int:
+    """Re-publish the recorded bus traffic (``bcov/...`` channels, and liveliness tokens
+    from ``/liveliness``) on ``session`` at ``speed`` times real time, to the original key
+    expressions, reliable with congestion control BLOCK.  ``wait``: seconds to wait for a
+    subscriber to match the first key before starting.  Returns the samples published."""
+    import json
+
+    import zenoh
+
+    if not speed > 0 or not math.isfinite(speed):
+        raise LogFileError(f"--speed must be a positive number, got {speed}")
+    traffic = [lm for lm in log.messages if lm.topic.startswith("bcov/") or lm.topic == "/liveliness"]
+    traffic.sort(key=lambda lm: lm.log_time)
+    pubs: dict[str, Any] = {}
+    tokens: dict[str, Any] = {}
+
+    def publisher(key: str) -> Any:
+        p = pubs.get(key)
+        if p is None:
+            p = pubs[key] = session.declare_publisher(
+                key, congestion_control=zenoh.CongestionControl.BLOCK, reliability=zenoh.Reliability.RELIABLE)
+        return p
+
+    sent = 0
+    if traffic and wait > 0:
+        first = next((lm.topic for lm in traffic if lm.topic.startswith("bcov/")), None)
+        if first is not None:
+            p = publisher(first)
+            deadline = clock() + wait
+            while not p.matching_status.matching and clock() < deadline:
+                sleep(0.01)
+    t0_log = traffic[0].log_time if traffic else 0
+    t0 = clock()
+    try:
+        for lm in traffic:
+            due = t0 + (lm.log_time - t0_log) / 1e9 / speed
+            delay = due - clock()
+            if delay > 0:
+                sleep(delay)
+            if lm.topic == "/liveliness":
+                try:
+                    ev = json.loads(lm.data)
+                except ValueError:
+                    continue
+                key, kind = ev.get("key"), ev.get("kind")
+                if not isinstance(key, str):
+                    continue
+                if kind == "put" and key not in tokens:
+                    tokens[key] = session.liveliness().declare_token(key)
+                elif kind == "delete" and key in tokens:
+                    tokens.pop(key).undeclare()
+            else:
+                publisher(lm.topic).put(lm.data)
+            sent += 1
+            if on_message is not None:
+                on_message(lm)
+    finally:
+        for tok in tokens.values():
+            tok.undeclare()
+        for p in pubs.values():
+            p.undeclare()
+    return sent
