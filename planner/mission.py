@@ -215,8 +215,9 @@ def check_new_objects(mission: Mission, objects: list[SiteObject], source: str =
     combined = list(mission.objects) + list(objects)
     n_old = len(mission.objects)
     r_min = mission.sensor.r_min
-    _check_spacing(combined, 2.0 * r_min, source, what=f"2*r_min = {2.0 * r_min:.2f}", skip_below=n_old)
-    _check_depot(mission.depot.position, objects, r_min, source)
+    geoms = _shapes(combined)
+    _check_spacing(combined, 2.0 * r_min, source, what=f"2*r_min = {2.0 * r_min:.2f}", skip_below=n_old, geoms=geoms)
+    _check_depot(mission.depot.position, objects, r_min, source, geoms=geoms[n_old:])
 
 
 def mission_schema() -> dict[str, Any]:
@@ -420,8 +421,9 @@ def _check_mission(mission: Mission, source: str) -> None:
     if not mission.objects:
         raise MissionError(f"{source}: no objects: give at least one [[objects]] entry")
     _check_objects_alone(mission.objects, source)
-    _check_spacing(mission.objects, 2.0 * r_min, source, what=f"2*r_min = {2.0 * r_min:.2f}")
-    _check_depot(mission.depot.position, mission.objects, r_min, source)
+    geoms = _shapes(mission.objects)
+    _check_spacing(mission.objects, 2.0 * r_min, source, what=f"2*r_min = {2.0 * r_min:.2f}", geoms=geoms)
+    _check_depot(mission.depot.position, mission.objects, r_min, source, geoms=geoms)
 
 
 def _check_objects_alone(objects: list[SiteObject], source: str) -> None:
@@ -525,8 +527,20 @@ def _check_polygon(obj: SiteObject, source: str) -> None:
                 )
 
 
+def _shapes(objects: list[SiteObject]) -> list[Any]:
+    from planner.shapes import shape_of  # planner.shapes imports this module
+
+    return [shape_of(o) for o in objects]
+
+
 def _check_spacing(
-    objects: list[SiteObject], min_gap: float, source: str, *, what: str, skip_below: int = 0
+    objects: list[SiteObject],
+    min_gap: float,
+    source: str,
+    *,
+    what: str,
+    skip_below: int = 0,
+    geoms: list[Any] | None = None,
 ) -> None:
     """Pairwise gap >= min_gap (0: no overlap), via an STRtree of shape_of polygons.
 
@@ -534,11 +548,11 @@ def _check_spacing(
     """
     import numpy as np
     import shapely
-    from planner.shapes import shape_of
 
     if len(objects) < 2:
         return
-    geoms = [shape_of(o) for o in objects]
+    if geoms is None:
+        geoms = _shapes(objects)
     tree = shapely.STRtree(geoms)
     q_idx = np.arange(skip_below, len(geoms))
     if min_gap > 0:
@@ -572,13 +586,20 @@ def _check_spacing(
             )
 
 
-def _check_depot(position: tuple[float, float], objects: list[SiteObject], r_min: float, source: str) -> None:
+def _check_depot(
+    position: tuple[float, float],
+    objects: list[SiteObject],
+    r_min: float,
+    source: str,
+    *,
+    geoms: list[Any] | None = None,
+) -> None:
     import shapely
     from shapely.geometry import Point as _P
-    from planner.shapes import shape_of
 
     depot = _P(position)
-    geoms = [shape_of(o) for o in objects]
+    if geoms is None:
+        geoms = _shapes(objects)
     tree = shapely.STRtree(geoms)
     hits = sorted(int(k) for k in tree.query(depot, predicate="dwithin", distance=r_min))
     limit = r_min * (1.0 - _REL_TOL)

@@ -12,7 +12,6 @@ import re
 import tomllib
 
 import msgspec
-import numpy as np
 import pytest
 import shapely
 from shapely.ops import unary_union
