@@ -1,7 +1,153 @@
-"""CLI commands (placeholder module, filled in by its owner)."""
+"""`bcov-mission simulate`: offline mission with events and plan revision (Section V)."""
+
+from __future__ import annotations
+
+import json
+import time
+from pathlib import Path
 
 import typer
 
+from executive.cli_common import fail, handles_errors
+from planner.errors import EventError, MissionError
+from planner.events import Event, parse_ids, parse_time, split_at
+
+__all__ = ["register", "parse_events", "result_json"]
+
+
+def parse_events(
+    planned_makespan: float,
+    *,
+    fails: list[str] = (),
+    retasks: list[str] = (),
+    add_robots: list[str] = (),
+    ignores: list[str] = (),
+    add_objects: list[str] = (),
+    load_objects=None,
+) -> list[Event]:
+    """Events from the flag values (T: fraction of the planned makespan, or seconds with 's')."""
+    out: list[Event] = []
+    for kind, flag, values in (("fail", "--fail", fails), ("retask", "--retask", retasks)):
+        for v in values:
+            robot, when = split_at(v, flag)
+            out.append(Event(parse_time(when, planned_makespan, f"{flag} {v}"), kind, robot=robot))
+    for v in add_robots:
+        out.append(Event(parse_time(v, planned_makespan, f"--add-robot {v}"), "add_robot"))
+    for v in ignores:
+        ids, when = split_at(v, "--ignore")
+        out.append(Event(parse_time(when, planned_makespan, f"--ignore {v}"), "ignore", ids=parse_ids(ids, f"--ignore {v}")))
+    for v in add_objects:
+        path, when = split_at(v, "--add-object")
+        t = parse_time(when, planned_makespan, f"--add-object {v}")
+        try:
+            objs = load_objects(path)
+        except MissionError as exc:
+            raise EventError(f"--add-object {v}: {exc}") from None
+        out.append(Event(t, "add_object", objects=tuple(objs), source=path))
+    return out
+
+
+def result_json(result) -> dict:
+    """The ``--json`` document of a SimResult."""
+    revs = result.revisions
+    return {
+        "tours": [
+            {"robot": r.robot, "partial": r.partial, "status": r.status, "length": r.length, "waypoints": [list(p) for p in r.waypoints]}
+            for r in result.robots
+        ],
+        "events": [
+            {
+                "t": e.t,
+                "kind": e.kind,
+                "detail": e.detail,
+                "applied": e.applied,
+                "revision_ms": revs[e.revision].revision_ms if e.revision is not None else None,
+                "result": revs[e.revision].result if e.revision is not None else None,
+                "tour_lengths": revs[e.revision].lengths if e.revision is not None else {},
+                "kept": list(revs[e.revision].kept) if e.revision is not None else [],
+            }
+            for e in result.events
+        ],
+        "planned_makespan": result.planned_makespan,
+        "makespan": result.makespan,
+        "coverage_pct": result.coverage_pct,
+        "required_objects": list(result.required_objects),
+        "uninspected_edges": list(result.uninspected),
+        "all_lost": result.all_lost,
+    }
+
+
+def _timeline(mission, k: int, method: str, result) -> str:
+    lines = [f"{mission.name}: {k} robot{'s' if k != 1 else ''}, method {method}, planned makespan {result.planned_makespan:.1f} s"]
+    shown: set[int] = set()
+    for e in result.events:
+        lines.append(f"  t = {e.t:8.1f} s  {e.kind:<10} {e.detail}")
+        if e.revision is None or e.revision in shown:
+            continue
+        shown.add(e.revision)
+        rv = result.revisions[e.revision]
+        ms = f"{rv.revision_ms:.1f} ms" if rv.revision_ms is not None else "-"
+        if rv.result == "all_lost":
+            lines.append(f"  {'':13}revision {ms}: every robot lost; {len(rv.uninspected)} required edges uninspected")
+            continue
+        tours = ", ".join(f"{n} {L:.1f}" + (" (kept)" if n in rv.kept else "") for n, L in rv.lengths.items())
+        extra = " (graph rebuilt)" if rv.rebuilt else ""
+        if rv.stranded:
+            extra += f" (stranded: {', '.join(rv.stranded)})"
+        lines.append(f"  {'':13}revision {ms}{extra}: new tour lengths {tours}")
+    delta = result.makespan - result.planned_makespan
+    pct = 100.0 * delta / result.planned_makespan if result.planned_makespan > 0 else 0.0
+    lines.append(f"makespan {result.makespan:.1f} s vs planned {result.planned_makespan:.1f} s ({pct:+.1f}%)")
+    for r in result.robots:
+        lines.append(f"  {r.robot}: {r.status}, drove {r.length:.1f}" + (" (partial)" if r.partial else ""))
+    lines.append(f"coverage {result.coverage_pct:.1f}% of the {len(result.required_objects)} objects still required")
+    if result.uninspected:
+        lines.append(f"every robot lost: {len(result.uninspected)} required edges uninspected: {list(result.uninspected)}")
+    return "\n".join(lines)
+
+
+@handles_errors
+def simulate_cmd(
+    mission: Path = typer.Argument(..., help="Mission file (TOML).", metavar="MISSION", show_default=False),
+    robots: int = typer.Option(None, "--robots", help="Number of robots (default: team.robots)."),
+    fail_: list[str] = typer.Option([], "--fail", help="Robot R fails at T: R@T (T in [0,1] of the planned makespan, or seconds: 40s)."),
+    retask: list[str] = typer.Option([], "--retask", help="Robot R leaves the mission at T and drives to the depot: R@T."),
+    add_robot: list[str] = typer.Option([], "--add-robot", help="A new robot joins at the depot at T."),
+    ignore: list[str] = typer.Option([], "--ignore", help="Objects no longer need inspection: ID[,ID...]@T."),
+    add_object: list[str] = typer.Option([], "--add-object", help="Objects of a TOML file ([[objects]]) appear at T: FILE@T."),
+    method: str = typer.Option("improved", "--method", help="improved | paper."),
+    as_json: bool = typer.Option(False, "--json", help="Print the result as JSON."),
+    plot: Path = typer.Option(None, "--plot", help="Save a figure like Fig. 3(b)-(d) to FILE."),
+) -> None:
+    """Simulate a mission with robot failures, retasking, new robots, ignored and new objects."""
+    from planner.graph import build_graph
+    from planner.krpp import solve
+    from planner.mission import load, load_objects
+    from planner.network import network_from_graph, shortest_paths
+    from planner.simulate import simulate
+
+    if method not in ("improved", "paper"):
+        fail(f"--method {method!r}: use 'improved' or 'paper'")
+    m = load(mission)
+    k = m.team.robots if robots is None else robots
+    if k < 1:
+        fail(f"--robots must be at least 1 (got {k})")
+    graph = build_graph(m)
+    net = network_from_graph(graph)
+    sp = shortest_paths(net)
+    plan = solve(net, sp, k, method=method)
+    planned = plan.max_length / m.team.speed
+    events = parse_events(planned, fails=fail_, retasks=retask, add_robots=add_robot, ignores=ignore, add_objects=add_object, load_objects=load_objects)
+    result = simulate(m, graph, net, sp, plan, events, method=method, clock=time.perf_counter)
+    if plot is not None:
+        from planner.sim_plot import simulation_figure
+
+        simulation_figure(result, tuple(m.depot.position)).savefig(plot, dpi=150)
+    if as_json:
+        typer.echo(json.dumps(result_json(result)))
+    else:
+        typer.echo(_timeline(m, k, method, result))
+
 
 def register(app: typer.Typer) -> None:
-    pass
+    app.command("simulate")(simulate_cmd)

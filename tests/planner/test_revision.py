@@ -1,0 +1,313 @@
+"""Plan revision, Section V: V-1..V-4 invariants, keep-or-revise, all-lost value,
+bad input, no recomputation of shortest paths, purity."""
+
+from __future__ import annotations
+
+import random
+
+import msgspec
+import pytest
+
+import planner.krpp
+import planner.network
+from planner.errors import EventError
+from planner.graph import build_graph
+from planner.krpp import solve
+from planner.mission import load
+from planner.network import make_network, network_from_graph, shortest_paths
+from planner.revision import (
+    AllLost,
+    Changes,
+    CurrentPlan,
+    MissionState,
+    Progress,
+    Revision,
+    initial_plan,
+    revise,
+    tour_remainder,
+)
+from tests.common import ROOT
+
+NAMES = ["r1", "r2", "r3"]
+
+
+@pytest.fixture(scope="module")
+def sparse():
+    mission = load(ROOT / "missions" / "sparse.toml")
+    graph = build_graph(mission)
+    net = network_from_graph(graph)
+    sp = shortest_paths(net)
+    plan = solve(net, sp, 3, method="paper")
+    return net, sp, plan
+
+
+def _grid(n: int = 5):
+    edges = []
+    for i in range(n):
+        for j in range(n):
+            if j + 1 < n:
+                edges.append((i * n + j, i * n + j + 1, 1.0 + 0.1 * i, True))
+            if i + 1 < n:
+                edges.append((i * n + j, (i + 1) * n + j, 1.5, (i + j) % 2 == 0))
+    net = make_network(n * n, edges, 0)
+    return net, shortest_paths(net)
+
+
+def _check_walk(net, tour, start, end):
+    assert tour.start == start and tour.end == end
+    at = start
+    for s in tour.steps:
+        e = net.edges[s.edge]
+        assert s.start == at and {s.start, s.end} == {e.u, e.v}
+        at = s.end
+    assert at == end
+    assert tour.length == pytest.approx(sum(net.edges[s.edge].cost for s in tour.steps))
+
+
+def _check_revision(net, plan, state, changes, res):
+    """Every V-1..V-4 invariant of a Revision."""
+    assert isinstance(res, Revision)
+    base = frozenset(net.required) if plan.required is None else plan.required
+    required = (base | changes.new_required) - changes.dropped
+    assert res.required == required
+    groups = [set(r.group) for r in res.robots]
+    flat = [e for r in res.robots for e in r.group]
+    assert len(flat) == len(set(flat)), "an edge is in two groups"
+    assert set(flat) == set(res.remaining), "an edge of E'_R is in no group"
+    assert set(res.remaining) == required - state.inspected - set(res.committed)
+    assert not set(res.committed) & state.inspected
+    by_name = {rp.robot: rp for rp in plan.robots}
+    live = [rp.robot for rp in plan.robots if rp.robot not in changes.lost]
+    assert [r.robot for r in res.robots] == live + list(changes.added)
+    for r, g in zip(res.robots, groups):
+        _check_walk(net, r.tour, r.start, net.depot)
+        assert g <= {s.edge for s in r.tour.steps}, f"{r.robot} does not drive its group"
+        if r.added:
+            assert r.start == net.depot and r.finishing is None
+            continue
+        rp = by_name[r.robot]
+        prog = state.progress.get(r.robot, Progress())
+        finishing, left, rest = tour_remainder(net, rp.tour, prog)
+        assert r.start == rest.start and r.finishing == finishing and r.finish_length == pytest.approx(left)
+        if prog.step < len(rp.tour.steps):
+            s = rp.tour.steps[prog.step]
+            assert r.start == (s.end if prog.fraction > 0 else s.start)
+        if r.kept:
+            assert r.tour.steps == rest.steps
+    # lost robots' current edges go back into E'_R
+    for name in changes.lost:
+        fin, _, _ = tour_remainder(net, by_name[name].tour, state.progress.get(name, Progress()))
+        if fin is not None and fin in required and fin not in state.inspected and fin not in res.committed:
+            assert fin in res.remaining and fin in res.returned
+
+
+def _midway_state(net, plan, rng, inspected_from_steps=True):
+    progress = {}
+    inspected = set()
+    for name, rp in zip(NAMES, plan.robots):
+        n = len(rp.tour.steps)
+        j = rng.randrange(n + 1) if n else 0
+        f = rng.choice([0.0, 0.3, 1.0]) if j < n else 0.0
+        progress[name] = Progress(j, f)
+        if inspected_from_steps:
+            inspected |= {s.edge for s in rp.tour.steps[:j] if net.edges[s.edge].required}
+    return MissionState(progress, frozenset(inspected))
+
+
+@pytest.mark.parametrize("method", ["paper", "improved"])
+def test_failure_mid_mission_repartitions_unvisited_edges(sparse, method):
+    net, sp, p = sparse
+    plan = initial_plan(NAMES, p.tours, p.groups)
+    rng = random.Random(1)
+    for _ in range(6):
+        state = _midway_state(net, plan, rng)
+        changes = Changes(lost=frozenset({"r2"}))
+        res = revise(net, sp, plan, state, changes, method=method)
+        _check_revision(net, plan, state, changes, res)
+
+
+def test_lost_robot_current_edge_returns_to_unvisited(sparse):
+    net, sp, p = sparse
+    plan = initial_plan(NAMES, p.tours, p.groups)
+    # r1 halfway through its first required step
+    j = next(i for i, s in enumerate(p.tours[0].steps) if net.edges[s.edge].required)
+    edge = p.tours[0].steps[j].edge
+    state = MissionState({"r1": Progress(j, 0.5)}, frozenset())
+    lost = revise(net, sp, plan, state, Changes(lost=frozenset({"r1"})), method="paper")
+    assert edge in lost.returned and edge in lost.remaining and edge not in lost.committed
+    kept = revise(net, sp, plan, state, Changes(), method="paper")
+    assert edge in kept.committed and edge not in kept.remaining
+    assert kept.robots[0].finishing == edge and kept.robots[0].start == p.tours[0].steps[j].end
+
+
+def test_representative_is_next_unvisited_group_edge(sparse):
+    net, sp, p = sparse
+    plan = initial_plan(NAMES, p.tours, p.groups)
+    state = MissionState({n: Progress(len(t.steps) // 3, 0.5) for n, t in zip(NAMES, p.tours)})
+    res = revise(net, sp, plan, state, Changes(lost=frozenset({"r3"})), method="paper", keep=False)
+    for r, rp in zip(res.robots, plan.robots):
+        _, _, rest = tour_remainder(net, rp.tour, state.progress[r.robot])
+        expected = next((s.edge for s in rest.steps if s.edge in rp.group and s.edge in res.remaining), None)
+        assert r.representative == expected
+        if expected is not None:
+            assert expected in r.group
+
+
+def test_added_robot_starts_at_depot_and_gets_work(sparse):
+    net, sp, p = sparse
+    plan = initial_plan(NAMES, p.tours, p.groups)
+    state = MissionState({n: Progress(2, 0.5) for n in NAMES})
+    changes = Changes(added=("r4",))
+    res = revise(net, sp, plan, state, changes, method="paper", keep=False)
+    _check_revision(net, plan, state, changes, res)
+    assert res.robots[-1].robot == "r4" and res.robots[-1].added and res.robots[-1].group
+
+
+def test_dropped_edges_leave_every_group_and_new_ones_join(sparse):
+    net, sp, p = sparse
+    plan = initial_plan(NAMES, p.tours, p.groups)
+    req = sorted(net.required)
+    state = MissionState({n: Progress(1, 0.0) for n in NAMES}, frozenset(req[:3]))
+    extra = next(e.id for e in net.edges if not e.required)
+    changes = Changes(dropped=frozenset(req[5:12]), new_required=frozenset({extra}))
+    res = revise(net, sp, plan, state, changes, method="paper")
+    _check_revision(net, plan, state, changes, res)
+    assert extra in res.remaining and not set(req[5:12]) & set(res.remaining)
+
+
+def test_only_drops_never_lengthen_the_longest_remaining_tour(sparse):
+    net, sp, p = sparse
+    plan = initial_plan(NAMES, p.tours, p.groups)
+    rng = random.Random(7)
+    req = sorted(net.required)
+    for _ in range(8):
+        state = _midway_state(net, plan, rng)
+        drop = frozenset(rng.sample(req, 6))
+        before = max(tour_remainder(net, rp.tour, state.progress[rp.robot])[1] + tour_remainder(net, rp.tour, state.progress[rp.robot])[2].length for rp in plan.robots)
+        res = revise(net, sp, plan, state, Changes(dropped=drop), method="paper")
+        _check_revision(net, plan, state, Changes(dropped=drop), res)
+        assert res.max_length <= before + 1e-6
+
+
+def test_keep_or_revise_keeps_an_unchanged_plan(sparse):
+    net, sp, p = sparse
+    plan = initial_plan(NAMES, p.tours, p.groups)
+    done = frozenset(s.edge for t in p.tours for s in t.steps[:3] if net.edges[s.edge].required)
+    state = MissionState({n: Progress(3, 0.5) for n in NAMES}, done)
+    res = revise(net, sp, plan, state, Changes(), method="paper")
+    _check_revision(net, plan, state, Changes(), res)
+    remainders = [tour_remainder(net, rp.tour, state.progress[rp.robot])[2] for rp in plan.robots]
+    # nothing changed: the revised plan is no longer than carrying on
+    assert res.max_length <= max(r.length + l for r, l in zip(remainders, [r.finish_length for r in res.robots])) + 1e-6
+    for r, rest in zip(res.robots, remainders):
+        if r.kept:
+            assert r.tour.steps == rest.steps
+    # carrying on is shorter here than re-partitioning, so the robots keep their tours
+    assert any(r.kept for r in res.robots)
+    # with keep-or-revise off, kept is never set
+    off = revise(net, sp, plan, state, Changes(), method="paper", keep=False)
+    assert not any(r.kept for r in off.robots)
+    assert res.max_length <= off.max_length + 1e-6
+
+
+def test_every_robot_lost_is_a_value(sparse):
+    net, sp, p = sparse
+    plan = initial_plan(NAMES, p.tours, p.groups)
+    j = 4
+    done = frozenset(s.edge for s in p.tours[0].steps[:j] if net.edges[s.edge].required)
+    state = MissionState({"r1": Progress(j, 0.5)}, done)
+    res = revise(net, sp, plan, state, Changes(lost=frozenset(NAMES)))
+    assert isinstance(res, AllLost)
+    assert res.uninspected == tuple(sorted(set(net.required) - done))
+    match res:
+        case AllLost(uninspected=u):
+            assert u
+        case _:  # pragma: no cover
+            pytest.fail("not AllLost")
+    # ... unless a robot joins in the same instant
+    rescue = revise(net, sp, plan, state, Changes(lost=frozenset(NAMES), added=("r4",)))
+    assert isinstance(rescue, Revision) and set(rescue.robots[0].group) == set(net.required) - done
+
+
+def test_revision_never_recomputes_shortest_paths(sparse, monkeypatch):
+    net, sp, p = sparse
+    plan = initial_plan(NAMES, p.tours, p.groups)
+    calls = []
+
+    def forbidden(*a, **k):
+        calls.append(a)
+        raise AssertionError("shortest paths recomputed")
+
+    monkeypatch.setattr(planner.network, "shortest_paths", forbidden)
+    seen = []
+    real_route = planner.krpp.route
+
+    def spy(net_, sp_, *a, **k):
+        seen.append(sp_)
+        return real_route(net_, sp_, *a, **k)
+
+    monkeypatch.setattr(planner.krpp, "route", spy)
+    state = MissionState({n: Progress(2, 0.5) for n in NAMES})
+    res = revise(net, sp, plan, state, Changes(lost=frozenset({"r1"}), added=("r4",)), method="improved")
+    assert isinstance(res, Revision)
+    assert not calls
+    assert seen and all(s is sp for s in seen)
+
+
+def test_revise_is_pure_and_deterministic(sparse):
+    net, sp, p = sparse
+    plan = initial_plan(NAMES, p.tours, p.groups)
+    state = MissionState({n: Progress(5, 0.25) for n in NAMES}, frozenset(sorted(net.required)[:4]))
+    changes = Changes(lost=frozenset({"r3"}), added=("r4",), dropped=frozenset(sorted(net.required)[-3:]))
+    snap = [msgspec.json.encode(x) for x in (plan, state, changes)]
+    a = revise(net, sp, plan, state, changes)
+    b = revise(net, sp, plan, state, changes)
+    assert msgspec.json.encode(a) == msgspec.json.encode(b)
+    assert [msgspec.json.encode(x) for x in (plan, state, changes)] == snap
+
+
+def test_duplicate_and_stale_changes_are_rejected(sparse):
+    net, sp, p = sparse
+    plan = initial_plan(NAMES, p.tours, p.groups)
+    state = MissionState({n: Progress(2, 0.5) for n in NAMES})
+    res = revise(net, sp, plan, state, Changes(lost=frozenset({"r2"})))
+    # a duplicated "r2 lost" against the revised plan: r2 is no longer in it
+    with pytest.raises(EventError, match="unknown robot 'r2'"):
+        revise(net, sp, res.plan, MissionState(), Changes(lost=frozenset({"r2"})))
+    with pytest.raises(EventError, match="robot 'r1' already exists"):
+        revise(net, sp, plan, state, Changes(added=("r1",)))
+    with pytest.raises(EventError, match="duplicate added robots"):
+        revise(net, sp, plan, state, Changes(added=("r9", "r9")))
+    with pytest.raises(EventError, match="progress step 999"):
+        revise(net, sp, plan, MissionState({"r1": Progress(999, 0.0)}), Changes())
+    with pytest.raises(EventError, match="fraction 1.5"):
+        revise(net, sp, plan, MissionState({"r1": Progress(0, 1.5)}), Changes())
+    with pytest.raises(EventError, match="dropped edge 100000"):
+        revise(net, sp, plan, state, Changes(dropped=frozenset({100000})))
+    with pytest.raises(EventError, match="unknown robot 'ghost'"):
+        revise(net, sp, plan, MissionState({"ghost": Progress()}), Changes())
+
+
+def test_revised_plan_feeds_the_next_revision():
+    net, sp = _grid(5)
+    p = solve(net, sp, 3, method="paper")
+    plan = initial_plan(NAMES, p.tours, p.groups)
+    rng = random.Random(3)
+    inspected: set[int] = set()
+    names = list(NAMES)
+    for round_ in range(4):
+        progress = {}
+        for rp in plan.robots:
+            n = len(rp.tour.steps)
+            j = rng.randrange(n + 1) if n else 0
+            progress[rp.robot] = Progress(j, 0.0)
+            inspected |= {s.edge for s in rp.tour.steps[:j] if s.edge in (plan.required or net.required)}
+        state = MissionState(progress, frozenset(inspected))
+        lost = frozenset({names[0]}) if round_ % 2 == 0 and len(names) > 1 else frozenset()
+        added = (f"r{10 + round_}",) if round_ % 2 else ()
+        changes = Changes(lost=lost, added=added)
+        res = revise(net, sp, plan, state, changes, method="paper")
+        _check_revision(net, plan, state, changes, res)
+        names = [r.robot for r in res.robots]
+        plan = res.plan
+    assert isinstance(plan, CurrentPlan)
