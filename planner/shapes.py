@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
 import shapely
 from shapely.geometry import Polygon
 
@@ -21,20 +22,18 @@ __all__ = ["CURVE_SEGMENTS", "shape_of", "shapes_of"]
 CURVE_SEGMENTS = 128
 """Vertices used for a circle or an ellipse; the relative sagitta is 1 - cos(pi/128) = 3e-4."""
 
+_ANGLES = np.linspace(0.0, 2.0 * math.pi, CURVE_SEGMENTS, endpoint=False)
+
 
 def _circumscribed_ellipse(cx: float, cy: float, a: float, b: float, angle_deg: float) -> Polygon:
-    n = CURVE_SEGMENTS
     # Tangent polygon of the unit circle scaled affinely: an affine map keeps
     # tangency, so the polygon circumscribes the ellipse too.
-    scale = 1.0 / math.cos(math.pi / n)
+    scale = 1.0 / math.cos(math.pi / CURVE_SEGMENTS)
     th = math.radians(angle_deg)
     c, s = math.cos(th), math.sin(th)
-    pts = []
-    for i in range(n):
-        t = 2.0 * math.pi * i / n
-        x, y = a * scale * math.cos(t), b * scale * math.sin(t)
-        pts.append((cx + c * x - s * y, cy + s * x + c * y))
-    return Polygon(pts)
+    t = _ANGLES
+    x, y = a * scale * np.cos(t), b * scale * np.sin(t)
+    return Polygon(np.column_stack((cx + c * x - s * y, cy + s * x + c * y)))
 
 
 def shape_of(obj: SiteObject) -> Polygon:
