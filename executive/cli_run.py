@@ -1,7 +1,189 @@
-"""CLI commands (placeholder module, filled in by its owner)."""
+"""CLI: ``supervisor``, ``agent``, ``start`` and the operator commands (status, robot, ignore, ...)."""
 
+from __future__ import annotations
+
+import signal
+import threading
+from pathlib import Path
+from typing import Optional
+
+import msgspec
 import typer
+
+from executive import bus as busmod
+from executive.cli_common import fail, handles_errors
+
+__all__ = ["register"]
+
+_CONNECT = typer.Option(busmod.DEFAULT_ENDPOINT, "--connect", help="Zenoh endpoint of the supervisor's router.")
+_MISSION = typer.Option(None, "--mission", help="Mission name or file (default: the one supervisor found on the bus).")
+_ZCONF = typer.Option(None, "--zenoh-config", help="Zenoh JSON5 config file (replaces the built-in loopback config).")
+
+
+def _stop_on_signals() -> threading.Event:
+    stop = threading.Event()
+
+    def handler(signum, frame):  # noqa: ARG001
+        stop.set()
+
+    signal.signal(signal.SIGTERM, handler)
+    signal.signal(signal.SIGINT, handler)
+    return stop
+
+
+def _print_reply(reply, as_json: bool = False) -> None:
+    from rich.console import Console
+
+    from executive.live import status_table
+
+    if as_json:
+        typer.echo(msgspec.json.encode(reply.status if reply.status is not None else reply).decode())
+        return
+    typer.echo(("ok: " if reply.ok else "refused: ") + reply.message)
+    if reply.status is not None and reply.command == "Status":
+        Console().print(status_table(reply.status))
+
+
+def _send(cmd, connect: str, mission: Optional[str], zenoh_config: Optional[Path], as_json: bool = False) -> None:
+    from executive.operator import OperatorError, send_command
+
+    try:
+        reply = send_command(cmd, connect=[connect], mission=mission, zenoh_config=str(zenoh_config) if zenoh_config else None)
+    except OperatorError as exc:
+        fail(str(exc), 1)
+    _print_reply(reply, as_json)
+    if not reply.ok:
+        raise typer.Exit(1)
 
 
 def register(app: typer.Typer) -> None:
-    pass
+    @app.command("supervisor")
+    @handles_errors
+    def supervisor_cmd(
+        mission: Path = typer.Argument(..., help="Mission file (TOML)."),
+        listen: list[str] = typer.Option([busmod.DEFAULT_ENDPOINT], "--listen", help="Endpoint(s) the embedded router listens on."),
+        zenoh_config: Optional[Path] = _ZCONF,
+        heartbeat_timeout: float = typer.Option(1.0, "--heartbeat-timeout", help="Seconds without a heartbeat before a robot is lost."),
+        robots: Optional[int] = typer.Option(None, "--robots", help="Team size (default: the mission's team.robots)."),
+        resume: bool = typer.Option(False, "--resume", help="Rebuild the state from the running agents and finish the mission."),
+        method: str = typer.Option("improved", "--method", help="Planner: improved or paper."),
+        proximity: Optional[float] = typer.Option(None, "--proximity", help="Proximity radius suggested to agents (default 0.5 r_min)."),
+    ) -> None:
+        """Run the mission supervisor (embedded Zenoh router)."""
+        from executive.supervisor import SupervisorConfig, main
+
+        stop = _stop_on_signals()
+        cfg = SupervisorConfig(
+            mission=str(mission), listen=list(listen), zenoh_config=str(zenoh_config) if zenoh_config else None,
+            heartbeat_timeout=heartbeat_timeout, robots=robots, resume=resume, method=method, proximity=proximity,
+        )
+        raise typer.Exit(main(cfg, stop))
+
+    @app.command("agent")
+    @handles_errors
+    def agent_cmd(
+        robot: str = typer.Argument(..., help="Robot id, e.g. r1."),
+        connect: list[str] = typer.Option([busmod.DEFAULT_ENDPOINT], "--connect", help="Router endpoint(s)."),
+        zenoh_config: Optional[Path] = _ZCONF,
+        mission: Optional[str] = typer.Option(None, "--mission", help="Mission name (default: discovered from the supervisor)."),
+        time_scale: float = typer.Option(1.0, "--time-scale", help="Simulated speed multiplier."),
+        proximity: Optional[float] = typer.Option(None, "--proximity", help="Proximity radius (0 disables; default from the supervisor)."),
+    ) -> None:
+        """Run one robot agent (simulated robot)."""
+        from agents.agent import AgentConfig, main
+
+        if time_scale <= 0:
+            fail("--time-scale must be positive")
+        stop = _stop_on_signals()
+        cfg = AgentConfig(
+            robot=robot, connect=list(connect), zenoh_config=str(zenoh_config) if zenoh_config else None,
+            mission=busmod.mission_slug(mission) if mission else None, time_scale=time_scale, proximity=proximity,
+        )
+        raise typer.Exit(main(cfg, stop))
+
+    @app.command("start")
+    @handles_errors
+    def start_cmd(
+        mission: Path = typer.Argument(..., help="Mission file (TOML)."),
+        robots: Optional[int] = typer.Option(None, "--robots", help="Number of agents (default: team.robots)."),
+        time_scale: float = typer.Option(1.0, "--time-scale", help="Simulated speed multiplier."),
+        listen: str = typer.Option(busmod.DEFAULT_ENDPOINT, "--listen", help="Endpoint of the embedded router."),
+        log: Optional[Path] = typer.Option(None, "--log", help="Record every message to this MCAP file."),
+        heartbeat_timeout: float = typer.Option(1.0, "--heartbeat-timeout"),
+        proximity: Optional[float] = typer.Option(None, "--proximity", help="Proximity radius (0 disables)."),
+        plain: bool = typer.Option(False, "--plain", help="Plain event lines instead of the live view."),
+    ) -> None:
+        """Run a whole mission on this machine: supervisor, agents (and recorder) as child processes."""
+        from executive.start import StartConfig, run_start
+
+        if time_scale <= 0:
+            fail("--time-scale must be positive")
+        cfg = StartConfig(
+            mission=str(mission), robots=robots, time_scale=time_scale, listen=listen, log=str(log) if log else None,
+            heartbeat_timeout=heartbeat_timeout, proximity=proximity, live=False if plain else None,
+        )
+        raise typer.Exit(run_start(cfg))
+
+    # ---- operator commands -------------------------------------------------
+    @app.command("status")
+    @handles_errors
+    def status_cmd(
+        json_out: bool = typer.Option(False, "--json", help="Print the MissionStatus as JSON."),
+        connect: str = _CONNECT, mission: Optional[str] = _MISSION, zenoh_config: Optional[Path] = _ZCONF,
+    ) -> None:
+        """Show the mission state table."""
+        from executive.messages import Status
+
+        _send(Status(), connect, mission, zenoh_config, json_out)
+
+    robot_app = typer.Typer(help="Add or remove robots of a running mission.", no_args_is_help=True)
+    app.add_typer(robot_app, name="robot")
+
+    @robot_app.command("remove")
+    @handles_errors
+    def robot_remove(robot: str, connect: str = _CONNECT, mission: Optional[str] = _MISSION, zenoh_config: Optional[Path] = _ZCONF) -> None:
+        """Retask robot R home and replan the others."""
+        from executive.messages import RobotRemove
+
+        _send(RobotRemove(robot=robot), connect, mission, zenoh_config)
+
+    @robot_app.command("add")
+    @handles_errors
+    def robot_add(count: int = typer.Argument(1), connect: str = _CONNECT, mission: Optional[str] = _MISSION, zenoh_config: Optional[Path] = _ZCONF) -> None:
+        """Add N robots (spawned by `start`; otherwise start their agents yourself)."""
+        from executive.messages import RobotAdd
+
+        _send(RobotAdd(count=count), connect, mission, zenoh_config)
+
+    @app.command("ignore")
+    @handles_errors
+    def ignore_cmd(ids: list[str], connect: str = _CONNECT, mission: Optional[str] = _MISSION, zenoh_config: Optional[Path] = _ZCONF) -> None:
+        """Stop requiring the inspection of these objects."""
+        from executive.messages import Ignore
+
+        _send(Ignore(ids=list(ids)), connect, mission, zenoh_config)
+
+    @app.command("add-object")
+    @handles_errors
+    def add_object_cmd(file: Path, connect: str = _CONNECT, mission: Optional[str] = _MISSION, zenoh_config: Optional[Path] = _ZCONF) -> None:
+        """Add the objects of an object file (TOML [[objects]]) to the running mission."""
+        from executive.messages import AddObject
+        from planner.mission import load_objects
+
+        _send(AddObject(objects=load_objects(file)), connect, mission, zenoh_config)
+
+    for name, doc in (("pause", "Every robot holds position."), ("resume", "Robots continue."), ("abort", "Every robot returns to the depot; the mission ends with a report."), ("replan", "Revise the plan now.")):
+        _register_simple(app, name, doc)
+
+
+def _register_simple(app: typer.Typer, name: str, doc: str) -> None:
+    from executive import messages
+
+    cls = {"pause": messages.Pause, "resume": messages.Resume, "abort": messages.Abort, "replan": messages.Replan}[name]
+
+    @handles_errors
+    def cmd(connect: str = _CONNECT, mission: Optional[str] = _MISSION, zenoh_config: Optional[Path] = _ZCONF) -> None:
+        _send(cls(), connect, mission, zenoh_config)
+
+    cmd.__doc__ = doc
+    app.command(name)(cmd)

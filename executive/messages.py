@@ -163,6 +163,11 @@ class AgentState(Message):
     graph_digest: str
     stamp: float = msgspec.field(default_factory=_now)
     active: bool = True
+    steps: list[tuple[int, int, int]] = []
+    """The rest of the walk being driven: (edge, from_vertex, to_vertex), the current edge first."""
+    on_edge: bool = False
+    """True when the robot is driving ``steps[0]`` (committed to it); False: at ``to_vertex``."""
+    end_vertex: int = -1
 
 
 # --- supervisor -> robots ----------------------------------------------------
@@ -278,7 +283,7 @@ class MissionStatus(Message):
     """``bcov/M/supervisor/status`` at 2 Hz."""
 
     mission: str
-    phase: Literal["running", "paused", "finished", "aborted", "failed"]
+    phase: Literal["running", "paused", "aborting", "finished", "aborted", "failed"]
     plan_seq: int
     required: int
     inspected: int

@@ -1,0 +1,620 @@
+"""One robot's agent process (Williams & Burdick ICRA 2006, Sections IV-A.2-4, IV-B, V).
+
+The supervisor only partitions; the agent computes its own tour from its
+assignment (connect -> postman -> refine, ``planner.krpp.route``) starting at
+the vertex where it is free again (the end of the edge it is driving, V-3), and
+drives it behind the robot seam of ``agents.robot``.  Proximity (IV-B) is
+decided among agents from each other's poses: within the radius the robot with
+the larger remaining distance goes first (ties: the smaller robot id), the
+others wait, still heartbeating.
+
+Lifecycle (py_trees ``Behaviour`` style): the constructor does no IO,
+``setup()`` connects and fails fast, ``step()`` advances one tick and returns
+an :class:`AgentStatus`, ``shutdown()`` releases everything.
+"""
+
+from __future__ import annotations
+
+import enum
+import math
+import queue
+import threading
+import time
+from dataclasses import dataclass, field
+from typing import Any
+
+import msgspec
+
+from agents.robot import SimRobot
+from executive import bus as busmod
+from executive.messages import (
+    AgentState,
+    Assignment,
+    Control,
+    DropCounter,
+    GraphMessage,
+    Heartbeat,
+    MissionStatus,
+    Pose,
+    Progress,
+    TourReport,
+    decode,
+    encode,
+    graph_digest,
+)
+
+__all__ = ["AgentConfig", "AgentStatus", "Agent", "AgentSetupError", "Leg", "main"]
+
+_MOVING = ("driving", "returning", "waiting")
+
+
+class AgentSetupError(Exception):
+    """The agent could not connect, find its mission or fetch a valid graph."""
+
+
+class AgentStatus(enum.Enum):
+    RUNNING = "running"
+    SUCCESS = "success"
+    FAILURE = "failure"
+
+
+@dataclass
+class AgentConfig:
+    robot: str
+    connect: list[str] = field(default_factory=lambda: [busmod.DEFAULT_ENDPOINT])
+    zenoh_config: str | None = None
+    mission: str | None = None
+    """Mission name; None: discovered from the supervisor's liveliness token."""
+    time_scale: float = 1.0
+    proximity: float | None = None
+    """Proximity radius (Section IV-B); None: the supervisor's suggestion; 0 disables."""
+    rate: float = 50.0
+    """Control ticks per second."""
+    publish_hz: float = 10.0
+    """Heartbeat and pose rate."""
+    setup_timeout: float = 10.0
+    max_wait: float = 15.0
+    """Longest proximity wait, in mission seconds (divided by the time scale)."""
+    resync_gap: float = 0.5
+    """A tick gap longer than this (s) means the process was frozen: re-fetch the assignment first."""
+
+
+class Leg(msgspec.Struct):
+    """One step of the driven walk: an edge (or a bridge, edge -1) with its polyline."""
+
+    edge: int
+    start: int
+    end: int
+    points: list[tuple[float, float]]
+    cost: float
+    required: bool
+    tour_index: int
+    """Index in the current tour (-1: the edge being finished from the previous plan)."""
+
+
+def _polyline_length(pts: list[tuple[float, float]]) -> float:
+    return sum(math.hypot(b[0] - a[0], b[1] - a[1]) for a, b in zip(pts, pts[1:]))
+
+
+class Agent:
+    """The agent of robot ``config.robot``; tests may inject ``graph`` to skip the bus."""
+
+    def __init__(self, config: AgentConfig) -> None:
+        self.config = config
+        self.robot_id = config.robot
+        self.drops = DropCounter()
+        self.plan_seq = -1
+        self.assignment: Assignment | None = None
+        self.active = True
+        self.state = "starting"
+        self.graph = None
+        self.net = None
+        self.sp = None
+        self.digest = ""
+        self.speed = 1.0
+        self.proximity = config.proximity if config.proximity is not None else 0.0
+        self.robot: SimRobot | None = None
+        self.vertex = -1
+        self.legs: list[Leg] = []
+        self.leg_i = 0
+        self.on_leg = False
+        self.wp_i = 0
+        self.edges_done: set[int] = set()
+        self.tour_vertices: list[int] = []
+        self.tour_edges: list[int] = []
+        self.paused = False
+        self.control_seq = -1
+        self.mission_over = False
+        self.mission_over_at = 0.0
+        self.yielding_to: str | None = None
+        self.yield_since = 0.0
+        self.ignored_peer: str | None = None
+        self.peers: dict[str, tuple[Pose, float]] = {}
+        self.outbox: list[tuple[str, Any]] = []
+        """(channel, message) published when no session is open (unit tests)."""
+        self._inbox: queue.SimpleQueue = queue.SimpleQueue()
+        self._session = None
+        self._ks: busmod.KeySpace | None = None
+        self._pubs: dict[str, Any] = {}
+        self._decls: list[Any] = []
+        self._token = None
+        self._last_tick: float | None = None
+        self._next_pub = 0.0
+        self._hb_seq = 0
+        self._suffix: list[float] = []
+        self._lock = threading.Lock()
+        self._pending: Assignment | None = None
+
+    # ------------------------------------------------------------------ setup
+    def setup(self) -> None:
+        """Connect, find the mission, declare the token, fetch the graph and the assignment."""
+        import zenoh
+
+        cfg = self.config
+        try:
+            zconf = busmod.make_config(mode="client", endpoints=cfg.connect, config_file=cfg.zenoh_config)
+            self._session = zenoh.open(zconf)
+        except Exception as exc:  # zenoh raises ZError
+            raise AgentSetupError(f"cannot connect to {', '.join(cfg.connect)}: {exc}") from None
+        deadline = time.monotonic() + cfg.setup_timeout
+        mission = cfg.mission or self._discover_mission(deadline)
+        self._ks = ks = busmod.KeySpace(mission)
+        s = self._session
+        for ch in ("heartbeat", "pose"):
+            self._pubs[ch] = busmod.lossy_publisher(s, ks.robot(self.robot_id, ch))
+        for ch in ("progress", "tour"):
+            self._pubs[ch] = busmod.reliable_publisher(s, ks.robot(self.robot_id, ch))
+        self._decls.append(s.declare_subscriber(ks.assign(self.robot_id), self._on_assign_sample))
+        self._decls.append(s.declare_subscriber(ks.control, self._on_control_sample))
+        self._decls.append(s.declare_subscriber(ks.status, self._on_status_sample))
+        self._decls.append(s.declare_subscriber(ks.robots("pose"), self._on_pose_sample))
+        self._decls.append(s.declare_queryable(ks.state(self.robot_id), self._on_state_query))
+        self._token = s.liveliness().declare_token(ks.alive(self.robot_id))
+        while not self._fetch_graph():
+            if time.monotonic() > deadline:
+                raise AgentSetupError(f"no valid graph from the supervisor on {ks.graph}")
+            time.sleep(0.1)
+        self._fetch_assignment()
+
+    def _discover_mission(self, deadline: float) -> str:
+        while time.monotonic() < deadline:
+            for reply in self._session.liveliness().get("bcov/*/supervisor/alive", timeout=1.0):
+                ok = reply.ok
+                if ok is not None:
+                    return str(ok.key_expr).split("/")[1]
+            time.sleep(0.1)
+        raise AgentSetupError("no supervisor found (no bcov/*/supervisor/alive token); give --mission or check --connect")
+
+    def _fetch_graph(self) -> bool:
+        for payload in busmod.query(self._session, self._ks.graph, timeout=2.0):
+            msg, reason = decode("graph", payload)
+            if msg is None:
+                self.drops.drop(reason)
+                continue
+            self.set_graph(msg)
+            if self.graph is not None and self.digest == msg.digest:
+                return True
+        return False
+
+    def _fetch_assignment(self) -> None:
+        for payload in busmod.query(self._session, self._ks.assign(self.robot_id), timeout=1.0):
+            self._inbox.put(("assign", payload))
+
+    def set_graph(self, msg: GraphMessage) -> bool:
+        """Adopt a graph after verifying its digest (False and a drop if it does not match)."""
+        from planner.network import network_from_graph, shortest_paths
+
+        if graph_digest(msg.graph) != msg.digest:
+            self.drops.drop("bad_graph")
+            return False
+        self.graph = msg.graph
+        self.net = network_from_graph(msg.graph)
+        self.sp = shortest_paths(self.net)
+        self.digest = msg.digest
+        self.speed = msg.speed * self.config.time_scale
+        if self.config.proximity is None:
+            self.proximity = msg.proximity
+        if self.robot is None:
+            d = msg.graph.vertices[msg.graph.depot]
+            self.robot = SimRobot((d.x, d.y), self.speed)
+            self.vertex = msg.graph.depot
+        else:
+            self.robot.speed = self.speed
+        return True
+
+    # ------------------------------------------------------------- callbacks
+    def _on_assign_sample(self, sample) -> None:
+        self._inbox.put(("assign", sample.payload.to_bytes()))
+
+    def _on_control_sample(self, sample) -> None:
+        self._inbox.put(("control", sample.payload.to_bytes()))
+
+    def _on_status_sample(self, sample) -> None:
+        self._inbox.put(("status", sample.payload.to_bytes()))
+
+    def _on_pose_sample(self, sample) -> None:
+        msg, reason = decode("pose", sample.payload.to_bytes())
+        if msg is None:
+            self.drops.drop(reason)
+            return
+        parsed = self._ks.parse(str(sample.key_expr)) if self._ks else None
+        if parsed is None or parsed[1] != msg.robot:
+            self.drops.drop("wrong_key")
+            return
+        if msg.robot != self.robot_id:
+            self.peers[msg.robot] = (msg, time.monotonic())
+
+    def _on_state_query(self, query) -> None:
+        with query:
+            query.reply(self._ks.state(self.robot_id), encode(self.agent_state()))
+
+    # ----------------------------------------------------------- message logic
+    def handle(self, channel: str, payload: bytes) -> None:
+        msg, reason = decode(channel, payload)
+        if msg is None:
+            self.drops.drop(reason)
+            return
+        if channel == "assign":
+            self.on_assignment(msg)
+        elif channel == "control":
+            self.on_control(msg)
+        elif channel == "status":
+            self.on_status(msg)
+
+    def on_control(self, msg: Control) -> None:
+        if msg.seq <= self.control_seq:
+            self.drops.drop("stale_plan_seq")
+            return
+        self.control_seq = msg.seq
+        self.paused = msg.paused
+
+    def on_status(self, msg: MissionStatus) -> None:
+        if msg.phase in ("finished", "aborted", "failed") and not self.mission_over:
+            self.mission_over = True
+            self.mission_over_at = time.monotonic()
+
+    def on_assignment(self, a: Assignment) -> bool:
+        """Adopt ``a`` if it is newer than the held plan; returns True when adopted."""
+        if a.robot != self.robot_id:
+            self.drops.drop("wrong_key")
+            return False
+        if a.plan_seq <= self.plan_seq:
+            self.drops.drop("stale_plan_seq")
+            return False
+        if a.graph_digest != self.digest:
+            if self._session is None or not self._fetch_graph() or a.graph_digest != self.digest:
+                self._pending = a  # retried next tick
+                return False
+        self._pending = None
+        graph_changed = self.assignment is not None and self.assignment.graph_digest != a.graph_digest
+        self.plan_seq = a.plan_seq
+        self.assignment = a
+        self.active = a.active
+        self._replan(a, graph_changed)
+        return True
+
+    def _replan(self, a: Assignment, graph_changed: bool) -> None:
+        from planner.krpp import route
+
+        keep: list[Leg] = []
+        if self.on_leg and self.leg_i < len(self.legs):
+            cur = self.legs[self.leg_i]
+            cur.tour_index = -1
+            keep.append(cur)
+            free = cur.end
+        else:
+            free = self.vertex
+        if graph_changed or free < 0 or free >= self.net.n_vertices:
+            # The old graph's vertices mean nothing now: bridge straight to the assigned start.
+            free = a.start_vertex
+            sv = self.graph.vertices[free]
+            here = keep[0].points[-1] if keep else self.robot.position()
+            pts = [tuple(here), (sv.x, sv.y)]
+            keep.append(Leg(-1, -1, free, pts, _polyline_length(pts), False, -1))
+        edges = [e for e in a.edges if 0 <= e < len(self.net.edges)] if a.active else []
+        tour = route(self.net, self.sp, edges, free, a.end_vertex)
+        legs = keep + [self._leg(s.edge, s.start, s.end, i) for i, s in enumerate(tour.steps)]
+        self.legs = legs
+        self.leg_i = 0
+        self._suffix = [0.0] * (len(legs) + 1)
+        for i in range(len(legs) - 1, -1, -1):
+            self._suffix[i] = self._suffix[i + 1] + legs[i].cost
+        self.tour_edges = [s.edge for s in tour.steps]
+        self.tour_vertices = [tour.start] + [s.end for s in tour.steps]
+        if not keep:
+            self.on_leg = False
+        self.state = ("driving" if a.active else "returning") if legs else "home"
+        wps: list[tuple[float, float]] = []
+        for leg in legs[len(keep) :]:
+            wps.extend(leg.points if not wps else leg.points[1:])
+        self._publish(
+            "tour",
+            TourReport(
+                robot=self.robot_id,
+                plan_seq=a.plan_seq,
+                start=tour.start,
+                end=tour.end,
+                edges=self.tour_edges,
+                waypoints=wps,
+                length=tour.length,
+                vertices=self.tour_vertices,
+            ),
+        )
+
+    def _leg(self, edge: int, start: int, end: int, index: int) -> Leg:
+        e = self.graph.edges[edge]
+        pts = [tuple(p) for p in e.waypoints]
+        if start != e.u or (e.u == e.v):
+            if start == e.v and e.u != e.v:
+                pts.reverse()
+        if not pts:
+            a, b = self.graph.vertices[start], self.graph.vertices[end]
+            pts = [(a.x, a.y), (b.x, b.y)]
+        return Leg(edge, start, end, pts, e.cost, e.required, index)
+
+    # ----------------------------------------------------------------- ticks
+    def step(self, now: float | None = None) -> AgentStatus:
+        """One control tick: messages, proximity, motion, heartbeat and pose."""
+        now = time.monotonic() if now is None else now
+        gap = 0.0 if self._last_tick is None else now - self._last_tick
+        self._last_tick = now
+        if gap > self.config.resync_gap and self._session is not None:
+            # Frozen (SIGSTOP) or starved: we may have been declared lost; learn the current plan first.
+            self.robot.stop() if self.robot else None
+            self._fetch_assignment()
+        while True:
+            try:
+                channel, payload = self._inbox.get_nowait()
+            except queue.Empty:
+                break
+            self.handle(channel, payload)
+        if self._pending is not None:
+            self.on_assignment(self._pending)
+        dt = min(gap, 0.1)
+        if self.robot is not None and self.assignment is not None:
+            self._drive(now, dt)
+        if now >= self._next_pub:
+            self._next_pub = now + 1.0 / self.config.publish_hz
+            self._publish_periodic()
+        if self.mission_over and (self.state == "home" or now - self.mission_over_at > 5.0):
+            return AgentStatus.SUCCESS
+        return AgentStatus.RUNNING
+
+    def _hold_reason(self, now: float) -> str | None:
+        if self.paused:
+            return "holding"
+        if self._must_yield(now):
+            return "waiting"
+        return None
+
+    def _drive(self, now: float, dt: float) -> None:
+        if self.leg_i >= len(self.legs):
+            self.state = "home"
+            return
+        hold = self._hold_reason(now)
+        if hold is not None:
+            if self.state in _MOVING or self.state == "holding":
+                self.robot.stop()
+                self.state = hold
+            return
+        if self.state in ("waiting", "holding") or self.robot.arrived() and self.on_leg:
+            # resume towards the current waypoint
+            self.state = "driving" if self.active else "returning"
+            if self.on_leg:
+                self.robot.navigate(self.legs[self.leg_i].points[self.wp_i])
+        self.robot.update(dt)
+        while self.leg_i < len(self.legs):
+            leg = self.legs[self.leg_i]
+            if not self.on_leg:
+                self.on_leg = True
+                self.wp_i = 0
+                self._progress(leg, "start", 0.0)
+                self.robot.navigate(leg.points[0])
+                continue
+            if not self.robot.arrived():
+                break
+            if self.wp_i + 1 < len(leg.points):
+                self.wp_i += 1
+                self.robot.navigate(leg.points[self.wp_i])
+                continue
+            # leg finished
+            if leg.required and leg.edge >= 0:
+                self.edges_done.add(leg.edge)
+            self.vertex = leg.end
+            self.on_leg = False
+            self.leg_i += 1
+            self._progress(leg, "finish", 1.0)
+        self.robot.end_tick()
+        if self.leg_i >= len(self.legs):
+            self.robot.stop()
+            self.state = "home"
+
+    def remaining(self) -> float:
+        if self.leg_i >= len(self.legs):
+            return 0.0
+        rest = self._suffix[self.leg_i + 1]
+        if not self.on_leg:
+            return rest + self.legs[self.leg_i].cost
+        leg = self.legs[self.leg_i]
+        x, y = self.robot.position()
+        tx, ty = leg.points[self.wp_i]
+        on = math.hypot(tx - x, ty - y) + _polyline_length(leg.points[self.wp_i :])
+        return rest + min(on, max(leg.cost, on))
+
+    def _fraction(self) -> float:
+        if not self.on_leg or self.leg_i >= len(self.legs):
+            return 0.0
+        leg = self.legs[self.leg_i]
+        total = _polyline_length(leg.points)
+        if total <= 0:
+            return 1.0
+        x, y = self.robot.position()
+        tx, ty = leg.points[self.wp_i]
+        left = math.hypot(tx - x, ty - y) + _polyline_length(leg.points[self.wp_i :])
+        return max(0.0, min(1.0, 1.0 - left / total))
+
+    # -------------------------------------------------------------- proximity
+    def _must_yield(self, now: float) -> bool:
+        """Section IV-B: wait for a nearby robot with a larger remaining distance (ties: smaller id)."""
+        r = self.proximity
+        if r <= 0 or self.robot is None or not self.peers:
+            self.yielding_to = None
+            return False
+        x, y = self.robot.position()
+        mine = self.remaining()
+        max_wait = self.config.max_wait / max(self.config.time_scale, 1e-9)
+        near: dict[str, Pose] = {}
+        for rid, (p, t) in list(self.peers.items()):
+            if now - t > 0.5 or p.state not in _MOVING:
+                continue
+            if math.hypot(p.x - x, p.y - y) < r * (1.2 if rid == self.yielding_to else 1.0):
+                near[rid] = p
+        if self.ignored_peer is not None and self.ignored_peer not in near:
+            self.ignored_peer = None
+        if self.yielding_to is not None:
+            p = near.get(self.yielding_to)
+            if p is None or now - self.yield_since > max_wait:
+                if p is not None:
+                    self.ignored_peer = self.yielding_to  # waited long enough: go (liveness)
+                self.yielding_to = None
+            elif p.state == "waiting" and not _goes_first(p.remaining, p.robot, mine, self.robot_id):
+                self.yielding_to = None  # both waiting: the one that goes first goes
+            else:
+                return True
+        for rid, p in sorted(near.items()):
+            if rid == self.ignored_peer or p.state == "waiting":
+                continue
+            if _goes_first(p.remaining, p.robot, mine, self.robot_id):
+                self.yielding_to = rid
+                self.yield_since = now
+                return True
+        return False
+
+    # -------------------------------------------------------------- publishing
+    def _publish(self, channel: str, msg: Any) -> None:
+        pub = self._pubs.get(channel)
+        if pub is None:
+            self.outbox.append((channel, msg))
+        else:
+            busmod.put(pub, msg)
+
+    def _progress(self, leg: Leg, event: str, fraction: float) -> None:
+        x, y = self.robot.position()
+        self._publish(
+            "progress",
+            Progress(
+                robot=self.robot_id,
+                plan_seq=self.plan_seq,
+                tour_index=leg.tour_index,
+                edge=leg.edge,
+                fraction=fraction,
+                x=x,
+                y=y,
+                event=event,  # type: ignore[arg-type]
+                edges_done=sorted(self.edges_done),
+                from_vertex=leg.start,
+                to_vertex=leg.end,
+            ),
+        )
+
+    def _publish_periodic(self) -> None:
+        self._hb_seq += 1
+        self._publish(
+            "heartbeat", Heartbeat(robot=self.robot_id, seq=self._hb_seq, state=self.state, plan_seq=self.plan_seq)  # type: ignore[arg-type]
+        )
+        if self.robot is not None:
+            x, y = self.robot.position()
+            self._publish(
+                "pose",
+                Pose(
+                    robot=self.robot_id,
+                    x=x,
+                    y=y,
+                    heading=self.robot.heading(),
+                    plan_seq=self.plan_seq,
+                    state=self.state,  # type: ignore[arg-type]
+                    remaining=self.remaining(),
+                ),
+            )
+
+    def agent_state(self) -> AgentState:
+        x, y = self.robot.position() if self.robot else (0.0, 0.0)
+        leg = self.legs[self.leg_i] if self.leg_i < len(self.legs) else None
+        return AgentState(
+            robot=self.robot_id,
+            plan_seq=self.plan_seq,
+            state=self.state,  # type: ignore[arg-type]
+            assigned=list(self.assignment.edges) if self.assignment else [],
+            edges_done=sorted(self.edges_done),
+            tour_index=leg.tour_index if leg else len(self.tour_edges),
+            edge=leg.edge if (leg and self.on_leg) else -1,
+            to_vertex=leg.end if (leg and self.on_leg) else self.vertex,
+            x=x,
+            y=y,
+            graph_digest=self.digest,
+            active=self.active,
+            steps=[(lg.edge, lg.start, lg.end) for lg in self.legs[self.leg_i :] if lg.edge >= 0],
+            on_edge=bool(leg and self.on_leg),
+            end_vertex=self.assignment.end_vertex if self.assignment else self.vertex,
+        )
+
+    # ---------------------------------------------------------------- shutdown
+    def shutdown(self) -> None:
+        if self.robot is not None:
+            self.robot.stop()
+        for d in self._decls:
+            try:
+                d.undeclare()
+            except Exception:
+                pass
+        self._decls.clear()
+        if self._token is not None:
+            try:
+                self._token.undeclare()
+            except Exception:
+                pass
+            self._token = None
+        if self._session is not None:
+            try:
+                self._session.close()
+            except Exception:
+                pass
+            self._session = None
+
+
+def _goes_first(rem_a: float, id_a: str, rem_b: float, id_b: str) -> bool:
+    """True when robot a (remaining rem_a) has priority over robot b."""
+    if abs(rem_a - rem_b) > 1e-6:
+        return rem_a > rem_b
+    return id_a < id_b
+
+
+def main(config: AgentConfig, stop: threading.Event | None = None) -> int:
+    """Run the agent until the mission ends (0) or ``stop`` is set; setup failure is 2."""
+    import sys
+
+    agent = Agent(config)
+    stop = stop or threading.Event()
+    try:
+        agent.setup()
+    except AgentSetupError as exc:
+        print(f"error: agent {config.robot}: {exc}", file=sys.stderr)
+        agent.shutdown()
+        return 2
+    period = 1.0 / config.rate
+    try:
+        status = AgentStatus.RUNNING
+        next_t = time.monotonic()
+        while not stop.is_set():
+            status = agent.step()
+            if status is not AgentStatus.RUNNING:
+                break
+            next_t += period
+            delay = next_t - time.monotonic()
+            if delay > 0:
+                stop.wait(delay)
+            else:
+                next_t = time.monotonic()
+        return 0 if status is not AgentStatus.FAILURE else 1
+    finally:
+        agent.shutdown()

@@ -1,0 +1,5 @@
+"""``python -m executive ...`` runs the bcov-mission CLI (how ``start`` spawns its children)."""
+
+from executive.cli import main
+
+main()

@@ -1,0 +1,57 @@
+"""Operator commands: one Zenoh query to the supervisor's command queryable, one Reply."""
+
+from __future__ import annotations
+
+import os
+import time
+from pathlib import Path
+
+from executive import bus as busmod
+from executive.messages import Reply, decode, encode
+
+__all__ = ["OperatorError", "resolve_mission", "send_command"]
+
+
+class OperatorError(Exception):
+    """No supervisor answered, or the bus could not be reached."""
+
+
+def resolve_mission(session, mission: str | None, timeout: float = 2.0) -> str:
+    """Mission slug from ``--mission`` (a name or a mission file) or the supervisor's liveliness token."""
+    if mission:
+        if mission.endswith(".toml") or os.path.exists(mission):
+            import tomllib
+
+            try:
+                data = tomllib.loads(Path(mission).read_text())
+                return busmod.mission_slug(str(data.get("name", Path(mission).stem)))
+            except (OSError, tomllib.TOMLDecodeError) as exc:
+                raise OperatorError(f"cannot read mission file {mission}: {exc}") from None
+        return busmod.mission_slug(mission)
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        for reply in session.liveliness().get("bcov/*/supervisor/alive", timeout=min(1.0, timeout)):
+            ok = reply.ok
+            if ok is not None:
+                return str(ok.key_expr).split("/")[1]
+    raise OperatorError("no supervisor found (no bcov/*/supervisor/alive token); check --connect or give --mission")
+
+
+def send_command(cmd, *, connect: list[str], mission: str | None = None, zenoh_config: str | None = None, timeout: float = 5.0) -> Reply:
+    """Send ``cmd`` (a messages.Command) and return the supervisor's Reply; OperatorError if none came."""
+    import zenoh
+
+    try:
+        session = zenoh.open(busmod.make_config(mode="client", endpoints=connect, config_file=zenoh_config))
+    except Exception as exc:
+        raise OperatorError(f"cannot connect to {', '.join(connect)}: {exc}") from None
+    try:
+        slug = resolve_mission(session, mission)
+        ks = busmod.KeySpace(slug)
+        for payload in busmod.query(session, ks.command, encode(cmd), timeout=timeout):
+            reply, _ = decode("reply", payload)
+            if reply is not None:
+                return reply
+        raise OperatorError(f"no reply from the supervisor of mission {slug!r} on {ks.command} within {timeout:.0f} s")
+    finally:
+        session.close()

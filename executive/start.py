@@ -1,0 +1,219 @@
+"""``bcov-mission start``: the supervisor, K agents and the recorder as real child processes on one machine."""
+
+from __future__ import annotations
+
+import os
+import queue
+import signal
+import subprocess
+import sys
+import tempfile
+import threading
+import time
+from dataclasses import dataclass, field
+
+from executive import bus as busmod
+from executive.live import event_line, render, summary_lines
+from executive.messages import decode
+
+__all__ = ["StartConfig", "run_start", "child_command"]
+
+
+@dataclass
+class StartConfig:
+    mission: str
+    robots: int | None = None
+    time_scale: float = 1.0
+    listen: str = busmod.DEFAULT_ENDPOINT
+    log: str | None = None
+    heartbeat_timeout: float = 1.0
+    proximity: float | None = None
+    live: bool | None = None
+    """None: the rich live view when stdout is a TTY, plain event lines otherwise."""
+    extra_supervisor_args: list[str] = field(default_factory=list)
+    startup_timeout: float = 30.0
+
+
+def child_command(*args: str) -> list[str]:
+    """argv running ``bcov-mission ARGS`` with this interpreter."""
+    return [sys.executable, "-m", "executive", *args]
+
+
+class _Children:
+    def __init__(self, logdir: str) -> None:
+        self.logdir = logdir
+        self.procs: dict[str, subprocess.Popen] = {}
+
+    def spawn(self, name: str, argv: list[str]) -> subprocess.Popen:
+        out = open(os.path.join(self.logdir, f"{name}.log"), "wb")
+        p = subprocess.Popen(argv, stdout=out, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL, start_new_session=True)
+        out.close()
+        self.procs[name] = p
+        return p
+
+    def stop(self, names: list[str], sig: int = signal.SIGTERM, timeout: float = 5.0) -> None:
+        live = [(n, self.procs[n]) for n in names if n in self.procs and self.procs[n].poll() is None]
+        for _, p in live:
+            try:
+                p.send_signal(sig)
+            except ProcessLookupError:
+                pass
+        deadline = time.monotonic() + timeout
+        for _, p in live:
+            try:
+                p.wait(max(0.05, deadline - time.monotonic()))
+            except subprocess.TimeoutExpired:
+                p.kill()
+                p.wait(5)
+
+    def wait_exit(self, names: list[str], timeout: float) -> None:
+        deadline = time.monotonic() + timeout
+        for n in names:
+            p = self.procs.get(n)
+            if p is None:
+                continue
+            try:
+                p.wait(max(0.01, deadline - time.monotonic()))
+            except subprocess.TimeoutExpired:
+                pass
+
+
+def run_start(cfg: StartConfig, stop: threading.Event | None = None) -> int:
+    """Run the mission; 0 when finished, 1 when it cannot finish (summary printed), 130 on interrupt."""
+    import zenoh
+    from rich.console import Console
+    from rich.live import Live
+
+    from planner.mission import load
+
+    mission = load(cfg.mission)
+    ks = busmod.KeySpace(mission.name)
+    k = cfg.robots or mission.team.robots
+    stop = stop or threading.Event()
+    live = sys.stdout.isatty() if cfg.live is None else cfg.live
+    logdir = tempfile.mkdtemp(prefix="bcov-start-")
+    kids = _Children(logdir)
+    interrupted = threading.Event()
+
+    def on_signal(signum, frame):  # noqa: ARG001
+        interrupted.set()
+        stop.set()
+
+    old = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)} if threading.current_thread() is threading.main_thread() else {}
+    console = Console()
+    inbox: queue.SimpleQueue = queue.SimpleQueue()
+    session = None
+    final = None
+    agents: list[str] = []
+    t0 = time.time()
+    events: list[str] = []
+
+    def spawn_agent(name: str) -> None:
+        argv = ["agent", name, "--connect", cfg.listen, "--mission", mission.name, "--time-scale", str(cfg.time_scale)]
+        if cfg.proximity is not None:
+            argv += ["--proximity", str(cfg.proximity)]
+        kids.spawn(name, child_command(*argv))
+        agents.append(name)
+
+    def emit(line: str) -> None:
+        events.append(line)
+        if not live:
+            print(line, flush=True)
+
+    try:
+        sup_args = ["supervisor", cfg.mission, "--listen", cfg.listen, "--robots", str(k), "--heartbeat-timeout", str(cfg.heartbeat_timeout)]
+        if cfg.proximity is not None:
+            sup_args += ["--proximity", str(cfg.proximity)]
+        sup = kids.spawn("supervisor", child_command(*sup_args, *cfg.extra_supervisor_args))
+        deadline = time.monotonic() + cfg.startup_timeout
+        while session is None:
+            if sup.poll() is not None or time.monotonic() > deadline or stop.is_set():
+                raise RuntimeError("the supervisor did not start")
+            try:
+                session = zenoh.open(busmod.client_config([cfg.listen]))
+            except Exception:
+                stop.wait(0.2)
+        up = threading.Event()
+        tok_sub = session.liveliness().declare_subscriber(ks.supervisor_alive, lambda s: up.set(), history=True)
+        session.declare_subscriber(ks.status, lambda s: inbox.put(("status", s.payload.to_bytes())))
+        session.declare_subscriber(ks.events, lambda s: inbox.put(("events", s.payload.to_bytes())))
+        while not up.wait(0.1):
+            if sup.poll() is not None or time.monotonic() > deadline or stop.is_set():
+                raise RuntimeError("the supervisor did not come up")
+        tok_sub.undeclare()
+        if cfg.log:
+            kids.spawn("recorder", child_command("record", "--connect", cfg.listen, "-o", cfg.log))
+        for i in range(k):
+            spawn_agent(f"r{i + 1}")
+        emit(f"[   0.00s] started supervisor and {k} agents (pids {', '.join(str(kids.procs[n].pid) for n in ['supervisor', *agents])}; logs in {logdir})")
+        with Live(render(None, events), console=console, refresh_per_second=4, transient=False) if live else _NoLive() as view:
+            while not stop.is_set():
+                try:
+                    kind, payload = inbox.get(timeout=0.1)
+                except queue.Empty:
+                    kind = None
+                if kind == "status":
+                    st, _ = decode("status", payload)
+                    if st is not None:
+                        final = st
+                elif kind == "events":
+                    ev, _ = decode("events", payload)
+                    if ev is not None:
+                        emit(event_line(ev, t0))
+                        if ev.kind == "spawn":
+                            for name in ev.robots:
+                                if name not in kids.procs:
+                                    spawn_agent(name)
+                view.update(render(final, events))
+                if final is not None and final.phase in ("finished", "aborted", "failed"):
+                    break
+                if sup.poll() is not None:
+                    # supervisor gone without a final status: give the last status a moment
+                    stop.wait(0.3)
+                    while True:
+                        try:
+                            kind, payload = inbox.get_nowait()
+                        except queue.Empty:
+                            break
+                        if kind == "status":
+                            st, _ = decode("status", payload)
+                            final = st or final
+                    break
+        # Let agents drive home and exit on the final status, then the supervisor.
+        if final is not None and final.phase in ("finished", "aborted", "failed") and not interrupted.is_set():
+            kids.wait_exit(agents, 10.0)
+            kids.wait_exit(["supervisor"], 5.0)
+    except RuntimeError as exc:
+        print(f"error: {exc} (logs in {logdir})", file=sys.stderr)
+        return 2
+    finally:
+        if session is not None:
+            try:
+                session.close()
+            except Exception:
+                pass
+        kids.stop(agents)
+        kids.stop(["supervisor"])
+        kids.stop(["recorder"], signal.SIGINT, timeout=10.0)
+        for s, h in old.items():
+            signal.signal(s, h)
+    for line in summary_lines(final):
+        print(line, flush=True)
+    if interrupted.is_set():
+        print("interrupted: every child process stopped", flush=True)
+        return 130
+    if final is not None and final.phase == "finished":
+        return 0
+    print(f"the mission did not finish (child logs in {logdir})", flush=True)
+    return 1
+
+
+class _NoLive:
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *a):
+        return False
+
+    def update(self, *_a) -> None:
+        pass
