@@ -1,7 +1,197 @@
-"""CLI commands (placeholder module, filled in by its owner)."""
+"""`bcov-mission plan` (k robot tours for a mission, Section IV) and `bcov-mission krpp` (CARPLIB benchmarks)."""
+
+from __future__ import annotations
+
+import json
+import time
+from pathlib import Path
+from typing import Any
 
 import typer
 
+from executive.cli_common import fail, handles_errors
+from planner.carp import load_carp
+from planner.krpp import Plan, solve
+from planner.network import network_from_graph, shortest_paths
+from planner.tour import tour_vertices, tour_waypoints
+
+__all__ = ["register", "krpp_json", "plan_json", "plan_mission"]
+
+_METHODS = ("improved", "paper")
+
+
+def _check(k: int, method: str) -> None:
+    if k < 1:
+        fail(f"--robots must be at least 1 (got {k})")
+    if method not in _METHODS:
+        fail(f"--method must be one of {', '.join(_METHODS)} (got {method!r})")
+
+
+def _gap(plan: Plan) -> float | None:
+    if plan.lower_bound > 0:
+        return 100.0 * (plan.max_length - plan.lower_bound) / plan.lower_bound
+    return None
+
+
+def krpp_json(plan: Plan, name: str, k: int, depot: int) -> dict[str, Any]:
+    """The ``krpp --json`` document; vertex numbers as in the file (1-based)."""
+    tours = []
+    for t in plan.tours:
+        walk = [v + 1 for v in tour_vertices(t)] if t.steps else [depot + 1]
+        tours.append({"walk": walk, "edges": [s.edge for s in t.steps], "length": t.length})
+    return {
+        "instance": name,
+        "robots": k,
+        "method": plan.method,
+        "tours": tours,
+        "max_tour_length": plan.max_length,
+        "total_length": plan.total_length,
+        "lower_bound": plan.lower_bound,
+        "gap_to_lower_bound_pct": _gap(plan),
+        "timings_ms": plan.timings_ms,
+    }
+
+
+def _table(rows: list[tuple[str, str, str, str]], head: tuple[str, str, str, str]) -> list[str]:
+    widths = [max(len(r[i]) for r in [head, *rows]) for i in range(4)]
+    fmt = lambda r: "  ".join(c.rjust(w) if i else c.ljust(w) for i, (c, w) in enumerate(zip(r, widths)))  # noqa: E731
+    return [fmt(head), fmt(tuple("-" * w for w in widths)), *map(fmt, rows)]
+
+
+def _summary(plan: Plan, title: str, extra_timings: dict[str, float] | None = None) -> list[str]:
+    rows = []
+    for i, (g, t) in enumerate(zip(plan.groups, plan.tours)):
+        rows.append((f"r{i + 1}", f"{t.length:.1f}", str(len(g)), str(len(t.steps))))
+    lines = [title, *_table(rows, ("robot", "length", "required", "steps"))]
+    gap = _gap(plan)
+    lines.append(
+        f"max tour {plan.max_length:.1f}, total {plan.total_length:.1f}, lower bound {plan.lower_bound:.1f}"
+        + (f", gap {gap:.1f}%" if gap is not None else "")
+    )
+    timings = dict(extra_timings or {})
+    timings.update(plan.timings_ms)
+    if timings:
+        lines.append("time (ms): " + ", ".join(f"{k} {v:.1f}" for k, v in timings.items()))
+    return lines
+
+
+def plan_mission(mission, k: int, method: str, *, seed: int = 0, iterations: int | None = None):
+    """Build the graph and plan: (graph, plan, timings_ms with graph/total)."""
+    from planner.graph import build_graph
+
+    t0 = time.perf_counter()
+    graph = build_graph(mission)
+    t1 = time.perf_counter()
+    net = network_from_graph(graph)
+    sp = shortest_paths(net)
+    t2 = time.perf_counter()
+    plan = solve(net, sp, k, method=method, seed=seed, iterations=iterations, clock=time.perf_counter)
+    t3 = time.perf_counter()
+    timings = {"graph": (t1 - t0) * 1e3, "shortest_paths": (t2 - t1) * 1e3}
+    for key in ("partition", "connect", "postman", "refine", "improve", "lower_bound"):
+        timings[key] = plan.timings_ms.get(key, 0.0)
+    timings["total"] = (t3 - t0) * 1e3
+    return graph, plan, timings
+
+
+def plan_json(mission, graph, plan: Plan, k: int, timings: dict[str, float]) -> dict[str, Any]:
+    """The ``plan --json`` document (issue 3 shape, plus a few extra keys)."""
+    tours = []
+    for i, (g, t) in enumerate(zip(plan.groups, plan.tours)):
+        tours.append({
+            "robot": f"r{i + 1}",
+            "length": t.length,
+            "edges": [s.edge for s in t.steps],
+            "required_edges": list(g),
+            "waypoints": [list(p) for p in tour_waypoints(graph, t)],
+        })
+    return {
+        "mission": mission.name,
+        "robots": k,
+        "method": plan.method,
+        "graph": {
+            "vertices": len(graph.vertices),
+            "edges": len(graph.edges),
+            "required_edges": sum(1 for e in graph.edges if e.required),
+        },
+        "tours": tours,
+        "idle_robots": [f"r{i + 1}" for i, t in enumerate(plan.tours) if not t.steps],
+        "max_tour_length": plan.max_length,
+        "total_length": plan.total_length,
+        "lower_bound": plan.lower_bound,
+        "gap_to_lower_bound_pct": _gap(plan),
+        "timings_ms": timings,
+    }
+
+
+@handles_errors
+def krpp_cmd(
+    instance: Path = typer.Argument(..., help="CARPLIB instance file (.dat).", metavar="INSTANCE.dat", show_default=False),
+    robots: int = typer.Option(..., "--robots", "-k", help="Number of robots k (>= 1)."),
+    method: str = typer.Option("improved", "--method", help="improved (default) or paper (Section IV-A exactly)."),
+    as_json: bool = typer.Option(False, "--json", help="Print the tours as JSON."),
+    seed: int = typer.Option(0, "--seed", help="Seed of the balance phase."),
+    iterations: int | None = typer.Option(None, "--iterations", help="Balance-phase rounds (default: by size)."),
+) -> None:
+    """Solve the min-max k-Rural-Postman problem on a CARPLIB instance (gdb, val, egl)."""
+    _check(robots, method)
+    inst = load_carp(instance)
+    net = inst.network
+    t0 = time.perf_counter()
+    sp = shortest_paths(net)
+    sp_ms = (time.perf_counter() - t0) * 1e3
+    plan = solve(net, sp, robots, method=method, seed=seed, iterations=iterations, clock=time.perf_counter)  # type: ignore[arg-type]
+    if as_json:
+        typer.echo(json.dumps(krpp_json(plan, inst.name, robots, net.depot)))
+        return
+    head = (f"{inst.name}: |V| = {net.n_vertices}, |E| = {len(net.edges)}, |E_R| = {len(net.required)}, "
+            f"k = {robots}, method {method}")
+    typer.echo("\n".join(_summary(plan, head, {"shortest_paths": sp_ms})))
+
+
+@handles_errors
+def plan_cmd(
+    mission_file: Path = typer.Argument(..., help="Mission file (TOML).", metavar="MISSION", show_default=False),
+    robots: int | None = typer.Option(None, "--robots", "-k", help="Number of robots (default: team.robots)."),
+    method: str = typer.Option("improved", "--method", help="improved (default) or paper (Section IV-A exactly)."),
+    as_json: bool = typer.Option(False, "--json", help="Print the plan as JSON."),
+    plot: Path | None = typer.Option(None, "--plot", help="Save a figure of the tours (.png or .svg).", metavar="FILE"),
+    seed: int = typer.Option(0, "--seed", help="Seed of the balance phase."),
+    iterations: int | None = typer.Option(None, "--iterations", help="Balance-phase rounds (default: by size)."),
+) -> None:
+    """Plan k robot tours that inspect every object boundary of MISSION (Sections III-IV)."""
+    from planner.mission import load
+
+    if plot is not None and plot.suffix.lower() not in (".png", ".svg"):
+        fail(f"{plot}: --plot needs a .png or .svg file name")
+    mission = load(mission_file)
+    k = mission.team.robots if robots is None else robots
+    _check(k, method)
+    graph, plan, timings = plan_mission(mission, k, method, seed=seed, iterations=iterations)
+    doc = plan_json(mission, graph, plan, k, timings)
+    if plot is not None:
+        from planner.plan_plot import plan_figure
+
+        fig = plan_figure(mission, [t["waypoints"] for t in doc["tours"]], [t["length"] for t in doc["tours"]],
+                          title=f"{mission.name}: {k} robots, {method}, max {plan.max_length:.0f}")
+        try:
+            fig.savefig(plot)
+        except OSError as exc:
+            fail(f"{plot}: cannot write figure: {exc.strerror or exc}")
+    if as_json:
+        typer.echo(json.dumps(doc))
+        return
+    head = (f"{mission.name}: |V| = {doc['graph']['vertices']}, |E| = {doc['graph']['edges']}, "
+            f"|E_R| = {doc['graph']['required_edges']}, k = {k}, method {method}")
+    lines = _summary(plan, head)
+    lines[-1] = "time (ms): " + ", ".join(f"{key} {v:.1f}" for key, v in timings.items())
+    if doc["idle_robots"]:
+        lines.append(f"idle robots (more robots than required edges to share): {', '.join(doc['idle_robots'])}")
+    if plot is not None:
+        lines.append(f"figure: {plot}")
+    typer.echo("\n".join(lines))
+
 
 def register(app: typer.Typer) -> None:
-    pass
+    app.command("plan")(plan_cmd)
+    app.command("krpp")(krpp_cmd)

@@ -121,46 +121,60 @@ def _removal_gains(ctx: _Ctx, seq: Sequence[int], s: int, t: int) -> np.ndarray:
     return D[P, a] + ctx.C[seq] + D[b, Q] - D[P, Q]
 
 
+def _gaps(ctx: _Ctx, seq: Sequence[int], s: int, t: int) -> tuple[np.ndarray, np.ndarray]:
+    """Ends before and starts after each of the len(seq)+1 gaps of seq."""
+    if len(seq):
+        return np.concatenate(([s], ctx.B[seq])), np.concatenate((ctx.A[seq], [t]))
+    return np.array([s]), np.array([t])
+
+
+def _ins_matrix(ctx: _Ctx, P: np.ndarray, Q: np.ndarray, edges: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Cost of inserting each edge between P[g] and Q[g], best direction: (cost (ne, ng), code (ne, ng))."""
+    D = ctx.D
+    f, b = 2 * edges, 2 * edges + 1
+    base = D[P, Q][None, :]
+    cf = D[P[None, :], ctx.A[f][:, None]] + ctx.C[f][:, None] + D[ctx.B[f][:, None], Q[None, :]] - base
+    cb = D[P[None, :], ctx.A[b][:, None]] + ctx.C[b][:, None] + D[ctx.B[b][:, None], Q[None, :]] - base
+    use_b = cb < cf
+    return np.where(use_b, cb, cf), np.where(use_b, b[:, None], f[:, None])
+
+
 def _insertion(ctx: _Ctx, seq: Sequence[int], s: int, t: int, edges: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Cheapest insertion of each edge (either direction) into seq: (cost, code*(n+1)+pos)."""
-    D = ctx.D
-    if len(seq):
-        P = np.concatenate(([s], ctx.B[seq]))
-        Q = np.concatenate((ctx.A[seq], [t]))
-    else:
-        P = np.array([s])
-        Q = np.array([t])
-    codes = np.concatenate((2 * edges, 2 * edges + 1))
-    base = D[P, Q]
-    m = D[P[None, :], ctx.A[codes][:, None]] + ctx.C[codes][:, None] + D[ctx.B[codes][:, None], Q[None, :]] - base[None, :]
-    npos = len(P)
-    best_pos = np.argmin(m, axis=1)
-    best = m[np.arange(len(codes)), best_pos]
-    ne = len(edges)
-    fw, bw = best[:ne], best[ne:]
-    use_bw = bw < fw
-    cost = np.where(use_bw, bw, fw)
-    code = np.where(use_bw, codes[ne:], codes[:ne])
-    pos = np.where(use_bw, best_pos[ne:], best_pos[:ne])
-    return cost, code * npos + pos
+    P, Q = _gaps(ctx, seq, s, t)
+    cost, code = _ins_matrix(ctx, P, Q, edges)
+    pos = np.argmin(cost, axis=1)
+    r = np.arange(len(edges))
+    return cost[r, pos], code[r, pos] * len(P) + pos
 
 
-def _or_opt(ctx: _Ctx, seq: list[int], s: int, t: int) -> bool:
-    """Relocate single elements to their best place (either direction); True if any moved."""
+def _or_opt(ctx: _Ctx, seq: list[int], s: int, t: int, max_moves: int | None = None) -> bool:
+    """Relocate single elements to their best place (either direction); True if any moved.
+
+    Removing element i only merges gaps i and i+1, so the insertion costs at
+    every other gap of the unchanged sequence are exact.
+    """
     moved = False
-    i = 0
-    while i < len(seq):
-        if len(seq) < 2:
+    n = len(seq)
+    for _ in range(max_moves if max_moves is not None else 2 * n + 5):
+        n = len(seq)
+        if n < 2:
             return moved
-        gain = _removal_gains(ctx, seq, s, t)[i]
-        rest = seq[:i] + seq[i + 1 :]
-        cost, enc = _insertion(ctx, rest, s, t, np.array([seq[i] >> 1]))
-        if cost[0] < gain - _EPS:
-            code, pos = divmod(int(enc[0]), len(rest) + 1)
-            rest.insert(pos, code)
-            seq[:] = rest
-            moved = True
-        i += 1
+        gain = _removal_gains(ctx, seq, s, t)
+        P, Q = _gaps(ctx, seq, s, t)
+        cost, code = _ins_matrix(ctx, P, Q, np.asarray(seq) >> 1)
+        idx = np.arange(n)
+        cost[idx, idx] = np.inf
+        cost[idx, idx + 1] = np.inf
+        delta = cost - gain[:, None]
+        flat = int(np.argmin(delta))
+        i, p = divmod(flat, n + 1)
+        if delta[i, p] >= -_EPS:
+            return moved
+        c = int(code[i, p])
+        del seq[i]
+        seq.insert(p if p < i else p - 1, c)
+        moved = True
     return moved
 
 
@@ -282,63 +296,106 @@ def _try_relocate(st: _State, m: int) -> bool:
         return False
     _, _, t, i, enc = best
     code, pos = divmod(enc, len(st.seqs[t]) + 1)
+    saved = (list(st.seqs[m]), list(st.seqs[t]), st.L[m], st.L[t])
     st.seqs[t].insert(pos, code)
     del st.seqs[m][i]
     st.repolish(m)
     st.repolish(t)
-    return True
+    return _keep_or_revert(st, m, t, Lm, saved)
 
 
-def _try_swap(st: _State, m: int, max_pairs: int = 4000) -> bool:
+def _swap_side(ctx: _Ctx, seq: list[int], s: int, t: int, L: float, incoming: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """New length of seq when element i leaves and edge j enters (best place): (len (n, ne), enc (n, ne)).
+
+    enc = code * (n + 1) + gap in the original sequence; gap == n + 1 + i
+    would be ambiguous, so the merged gap of i is encoded as gap i.
+    """
+    n = len(seq)
+    gain = _removal_gains(ctx, seq, s, t)
+    P, Q = _gaps(ctx, seq, s, t)
+    cost, code = _ins_matrix(ctx, P, Q, incoming)  # (ne, n+1)
+    ng = n + 1
+    # min over gaps excluding i and i+1: prefix min over [0, i-1], suffix min over [i+2, n]
+    pre = np.minimum.accumulate(cost, axis=1)
+    gidx = np.arange(ng)[None, :]
+    pre_arg = np.maximum.accumulate(np.where(cost <= pre, gidx, 0), axis=1)
+    suf = np.minimum.accumulate(cost[:, ::-1], axis=1)[:, ::-1]
+    rev = np.where(cost <= suf, gidx, ng - 1)[:, ::-1]
+    suf_arg = np.minimum.accumulate(rev, axis=1)[:, ::-1]
+    inf = np.full((len(incoming), 1), np.inf)
+    pre_s = np.concatenate((inf, pre[:, : ng - 1]), axis=1)[:, :n]  # min over gaps < i, for i in 0..n-1
+    pre_a = np.concatenate((np.zeros((len(incoming), 1), dtype=np.int64), pre_arg[:, : ng - 1]), axis=1)[:, :n]
+    suf_s = np.concatenate((suf[:, 2:], inf, inf), axis=1)[:, :n]  # min over gaps > i+1
+    suf_a = np.concatenate((suf_arg[:, 2:], np.zeros((len(incoming), 2), dtype=np.int64)), axis=1)[:, :n]
+    # merged gap: between the end before i and the start after i
+    a = ctx.A[seq]
+    b = ctx.B[seq]
+    Pi = np.concatenate(([s], b[:-1]))
+    Qi = np.concatenate((a[1:], [t]))
+    mc, mcode = _ins_matrix(ctx, Pi, Qi, incoming)  # (ne, n)
+    stack = np.stack((pre_s, suf_s, mc))  # (3, ne, n)
+    which = np.argmin(stack, axis=0)
+    best = np.take_along_axis(stack, which[None], axis=0)[0]
+    gap = np.where(which == 0, pre_a, np.where(which == 1, suf_a, np.arange(n)[None, :]))
+    ins_code = np.where(which == 2, mcode, np.take_along_axis(code, gap, axis=1))
+    new_len = (L - gain)[:, None] + best.T  # (n, ne)
+    enc = (ins_code * ng + gap).T
+    return new_len, enc
+
+
+def _apply_swap_side(seq: list[int], i: int, enc: int) -> list[int]:
+    n = len(seq)
+    code, gap = divmod(enc, n + 1)
+    out = list(seq)
+    if gap == i:  # merged gap (or the gap before i): insert where i was
+        out[i] = code
+        return out
+    del out[i]
+    out.insert(gap if gap < i else gap - 1, code)
+    return out
+
+
+def _try_swap(st: _State, m: int) -> bool:
     ctx = st.ctx
     seq_m = st.seqs[m]
     if not seq_m:
         return False
-    s_m, end = st.starts[m], st.end
+    end = st.end
     Lm = st.L[m]
+    edges_m = np.asarray(seq_m) >> 1
     best = None
-    nm = len(seq_m)
     for t in range(len(st.seqs)):
         seq_t = st.seqs[t]
-        if t == m or not seq_t or nm * len(seq_t) > max_pairs:
+        if t == m or not seq_t:
             continue
-        s_t = st.starts[t]
-        Lt = st.L[t]
-        # new length of m when x leaves and y enters: removal exact, insertion into m minus x
-        edges_t = np.array([y >> 1 for y in seq_t], dtype=np.int64)
-        edges_m = np.array([x >> 1 for x in seq_m], dtype=np.int64)
-        new_m = np.empty((nm, len(seq_t)))
-        for i in range(nm):
-            rest = seq_m[:i] + seq_m[i + 1 :]
-            base = seq_cost(ctx, rest, s_m, end)
-            cost, _ = _insertion(ctx, rest, s_m, end, edges_t)
-            new_m[i, :] = base + cost
-        new_t = np.empty((nm, len(seq_t)))
-        for j in range(len(seq_t)):
-            rest = seq_t[:j] + seq_t[j + 1 :]
-            base = seq_cost(ctx, rest, s_t, end)
-            cost, _ = _insertion(ctx, rest, s_t, end, edges_m)
-            new_t[:, j] = base + cost
+        edges_t = np.asarray(seq_t) >> 1
+        new_m, enc_m = _swap_side(ctx, seq_m, st.starts[m], end, Lm, edges_t)  # (nm, nt)
+        new_t, enc_t = _swap_side(ctx, seq_t, st.starts[t], end, st.L[t], edges_m)  # (nt, nm)
+        new_t = new_t.T
         pair = np.maximum(new_m, new_t)
-        tot = new_m + new_t - Lm - Lt
-        flat = np.lexsort((tot.ravel(), pair.ravel()))[0]
-        i, j = divmod(int(flat), len(seq_t))
-        cand = (float(pair[i, j]), float(tot[i, j]), t, i, j)
+        tot = new_m + new_t
+        flat = int(np.lexsort((tot.ravel(), pair.ravel()))[0])
+        i, j = divmod(flat, len(seq_t))
+        cand = (float(pair[i, j]), float(tot[i, j] - Lm - st.L[t]), t, i, j, int(enc_m[i, j]), int(enc_t[j, i]))
         if best is None or cand[:2] < best[:2]:
             best = cand
     if best is None or best[0] >= Lm - _EPS:
         return False
-    _, _, t, i, j = best
-    x, y = st.seqs[m][i], st.seqs[t][j]
-    for idx, (src, drop, add) in enumerate(((m, i, y), (t, j, x))):
-        rest = st.seqs[src][:drop] + st.seqs[src][drop + 1 :]
-        _, enc = _insertion(ctx, rest, st.starts[src], end, np.array([add >> 1]))
-        code, pos = divmod(int(enc[0]), len(rest) + 1)
-        rest.insert(pos, code)
-        st.seqs[src] = rest
+    _, _, t, i, j, em, et = best
+    saved = (st.seqs[m], st.seqs[t], st.L[m], st.L[t])
+    st.seqs[m] = _apply_swap_side(st.seqs[m], i, em)
+    st.seqs[t] = _apply_swap_side(st.seqs[t], j, et)
     st.repolish(m)
     st.repolish(t)
-    return True
+    return _keep_or_revert(st, m, t, Lm, saved)
+
+
+def _keep_or_revert(st: _State, m: int, t: int, Lm: float, saved) -> bool:
+    """Keep a move only if both changed tours are now shorter than the old maximum."""
+    if max(st.L[m], st.L[t]) < Lm - _EPS:
+        return True
+    st.seqs[m], st.seqs[t], st.L[m], st.L[t] = saved
+    return False
 
 
 def _descent(st: _State, max_moves: int = 10_000) -> None:
@@ -364,8 +421,10 @@ def _ruin_recreate(st: _State, rng: random.Random, edist: np.ndarray, epos: dict
         seed_edge = int(eids[rng.randrange(len(eids))])
     order = np.argsort(edist[epos[seed_edge]], kind="stable")
     removed = {int(eids[i]) for i in order[:r]}
+    changed = set()
     for i, q in enumerate(st.seqs):
         if any((x >> 1) in removed for x in q):
+            changed.add(i)
             st.seqs[i] = [x for x in q if (x >> 1) not in removed]
             st.L[i] = seq_cost(ctx, st.seqs[i], st.starts[i], st.end)
     todo = list(removed)
@@ -384,7 +443,8 @@ def _ruin_recreate(st: _State, rng: random.Random, edist: np.ndarray, epos: dict
         code, pos = divmod(enc, len(st.seqs[t]) + 1)
         st.seqs[t].insert(pos, code)
         st.L[t] = seq_cost(ctx, st.seqs[t], st.starts[t], st.end)
-    for i in range(len(st.seqs)):
+        changed.add(t)
+    for i in sorted(changed):
         st.repolish(i)
 
 

@@ -8,7 +8,7 @@ from collections.abc import Sequence
 
 import msgspec
 
-__all__ = ["Step", "Tour", "tour_from_steps", "tour_vertices", "tour_problems"]
+__all__ = ["Step", "Tour", "tour_from_steps", "tour_vertices", "tour_problems", "tour_waypoints"]
 
 
 class Step(msgspec.Struct, frozen=True):
@@ -67,4 +67,36 @@ def tour_problems(net, tour: Tour, *, tol: float = 1e-6) -> list[str]:
         out.append("empty tour with start != end")
     if abs(total - tour.length) > tol * max(1.0, total):
         out.append(f"length {tour.length} != sum of edge costs {total}")
+    return out
+
+
+def tour_waypoints(graph, tour: Tour) -> list[tuple[float, float]]:
+    """The polyline a robot drives for ``tour`` on an InspectionGraph.
+
+    Each edge's waypoints are taken in the direction it is driven (they run
+    u -> v in the graph) and joined without repeating the shared vertex.  The
+    polyline starts exactly at the start vertex and ends exactly at the end
+    vertex; an idle tour is the single point of its vertex.
+    """
+    vs = graph.vertices
+    first = (float(vs[tour.start].x), float(vs[tour.start].y))
+    out: list[tuple[float, float]] = [first]
+    for s in tour.steps:
+        e = graph.edges[s.edge]
+        wp = list(e.waypoints)
+        if not wp:
+            wp = [(vs[e.u].x, vs[e.u].y), (vs[e.v].x, vs[e.v].y)]
+        if s.start != e.u:  # driven v -> u (a self-loop is driven as stored)
+            wp.reverse()
+        for p in wp[1:]:
+            q = (float(p[0]), float(p[1]))
+            if q != out[-1]:
+                out.append(q)
+        end = (float(vs[s.end].x), float(vs[s.end].y))
+        if out[-1] != end:  # snap onto the vertex so consecutive edges join exactly
+            near = abs(out[-1][0] - end[0]) + abs(out[-1][1] - end[1]) < 1e-6 and len(out) > 1
+            if near:
+                out[-1] = end
+            else:
+                out.append(end)
     return out
