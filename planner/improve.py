@@ -33,7 +33,7 @@ import numpy as np
 from planner.refine import path_steps
 from planner.tour import Step, Tour, tour_from_steps
 
-__all__ = ["polish_tour", "polish_seq", "seq_cost", "seq_tour", "improve_plan", "improve", "split_giant"]
+__all__ = ["polish_tour", "polish_seq", "seq_cost", "seq_tour", "improve_plan", "improve", "split_giant", "default_iterations"]
 
 _EPS = 1e-9
 
@@ -431,18 +431,23 @@ def _ruin_recreate(st: _State, rng: random.Random, edist: np.ndarray, epos: dict
     rng.shuffle(todo)
     if rng.random() < 0.5:  # far edges first: they are the hardest to place
         todo.sort(key=lambda e: -float(min(ctx.D[st.starts[0], ctx.A[2 * e]], ctx.D[st.starts[0], ctx.B[2 * e]])))
+    gaps = [_gaps(ctx, q, s0, st.end) for q, s0 in zip(st.seqs, st.starts)]
     for e in todo:
         cur_max = max(st.L)
-        best = None
-        for t in range(len(st.seqs)):
-            cost, enc = _insertion(ctx, st.seqs[t], st.starts[t], st.end, np.array([e]))
-            cand = (max(cur_max, st.L[t] + float(cost[0])), float(cost[0]) + rng.random() * 1e-6, t, int(enc[0]))
-            if best is None or cand[:2] < best[:2]:
-                best = cand
-        _, _, t, enc = best
-        code, pos = divmod(enc, len(st.seqs[t]) + 1)
-        st.seqs[t].insert(pos, code)
+        P = np.concatenate([g[0] for g in gaps])
+        Q = np.concatenate([g[1] for g in gaps])
+        owner = np.concatenate([np.full(len(g[0]), i) for i, g in enumerate(gaps)])
+        start_of = np.concatenate(([0], np.cumsum([len(g[0]) for g in gaps])[:-1]))
+        cost, code = _ins_matrix(ctx, P, Q, np.array([e]))
+        cost, code = cost[0], code[0]
+        L = np.asarray(st.L)[owner]
+        noise = np.array([rng.random() for _ in range(len(cost))]) * 1e-6
+        key_max = np.maximum(cur_max, L + cost)
+        g = int(np.lexsort((cost + noise, key_max))[0])
+        t = int(owner[g])
+        st.seqs[t].insert(g - int(start_of[t]), int(code[g]))
         st.L[t] = seq_cost(ctx, st.seqs[t], st.starts[t], st.end)
+        gaps[t] = _gaps(ctx, st.seqs[t], st.starts[t], st.end)
         changed.add(t)
     for i in sorted(changed):
         st.repolish(i)
@@ -489,6 +494,69 @@ def split_giant(ctx: _Ctx, giant: Sequence[int], k: int, s: int, t: int) -> list
     return pieces
 
 
+def default_iterations(n_required: int) -> int:
+    """Ruin-and-recreate rounds when the caller gives no budget: grows with the instance, capped."""
+    return max(60, min(400, 4 * n_required))
+
+
+def _search(
+    ctx: _Ctx,
+    starts_states: Sequence[_State],
+    *,
+    seed: int,
+    iterations: int | None,
+    time_budget: float | None,
+    clock: Callable[[], float] | None,
+    target: float | None,
+    patience: int | None = None,
+) -> _State:
+    """Descent from every start state, then seeded ruin-and-recreate; the best state seen."""
+    best = None
+    for st in starts_states:
+        for i in range(len(st.seqs)):
+            st.repolish(i)
+        _descent(st)
+        if best is None or _better(st.key(), best.key()):
+            best = st.copy()
+    assert best is not None
+    all_req = [x >> 1 for q in best.seqs for x in q]
+    k = len(best.seqs)
+    done = lambda: target is not None and best.key()[0] <= target + _EPS  # noqa: E731
+    if k < 2 or len(all_req) < 2 or done():
+        return best
+    from planner.partition import edge_distances
+
+    eids = np.array(sorted(all_req), dtype=np.int64)
+    edist = edge_distances(ctx.net, ctx.sp, eids, eids)
+    epos = {int(e): i for i, e in enumerate(eids)}
+    rng = random.Random(seed)
+    n_iter = iterations if iterations is not None else default_iterations(len(all_req))
+    patience = patience if patience is not None else max(40, n_iter // 2)
+    t_end = (clock() + time_budget) if (clock is not None and time_budget is not None) else None
+    cur = best.copy()
+    since_best = 0
+    for it in range(n_iter):
+        if t_end is not None and clock() > t_end:
+            break
+        cand = cur.copy()
+        _ruin_recreate(cand, rng, edist, epos, eids)
+        _descent(cand)
+        ck, bk = cand.key(), best.key()
+        since_best += 1
+        if _better(ck, bk):
+            best = cand.copy()
+            since_best = 0
+            if done():
+                break
+        if _better(ck, cur.key()) or ck[0] <= bk[0] * 1.02 + _EPS:
+            cur = cand
+        if it % 50 == 49:
+            cur = best.copy()
+        if since_best >= patience:
+            break
+    return best
+
+
 def improve_plan(
     net,
     sp,
@@ -500,52 +568,32 @@ def improve_plan(
     iterations: int | None = None,
     time_budget: float | None = None,
     clock: Callable[[], float] | None = None,
+    target: float | None = None,
 ) -> tuple[list[list[int]], list[Tour]]:
     """Balance a plan whose robots all start and end at ``depot``; never worse than the input.
 
-    Returns the groups in service order and their tours.
+    Parameters
+    ----------
+    groups, tours : the input plan (e.g. the paper heuristic's).
+    seed : seed of the perturbations (deterministic given it, unless a time budget cuts the search).
+    iterations : ruin-and-recreate rounds (default :func:`default_iterations`).
+    time_budget, clock : stop after ``time_budget`` seconds of ``clock``.
+    target : stop as soon as the longest tour reaches it (a lower bound).
+
+    Returns
+    -------
+    The groups in service order and their tours (``route`` of each group).
     """
     ctx = _Ctx(net, sp)
     k = len(groups)
     starts = [depot] * k
-    init = _State(ctx, [_codes_of_tour(tr, g, net) for tr, g in zip(tours, groups)], starts, depot)
+    states = [_State(ctx, [_codes_of_tour(tr, g, net) for tr, g in zip(tours, groups)], starts, depot)]
     input_key = (max(t.length for t in tours), sum(t.length for t in tours))
-    for i in range(k):
-        init.repolish(i)
-    _descent(init)
-    best = init.copy()
     all_req = [e for g in groups for e in g]
     if k > 1 and len(all_req) > 1:
         giant = polish_seq(ctx, _orient(ctx, all_req, depot, depot), depot, depot)
-        other = _State(ctx, split_giant(ctx, giant, k, depot, depot), starts, depot)
-        for i in range(k):
-            other.repolish(i)
-        _descent(other)
-        if _better(other.key(), best.key()):
-            best = other.copy()
-    if k > 1 and len(all_req) > 1:
-        from planner.partition import edge_distances
-
-        eids = np.array(sorted(all_req), dtype=np.int64)
-        edist = edge_distances(net, sp, eids, eids)
-        epos = {int(e): i for i, e in enumerate(eids)}
-        rng = random.Random(seed)
-        n_iter = iterations if iterations is not None else max(100, min(1000, 20 * len(all_req)))
-        t_end = (clock() + time_budget) if (clock and time_budget is not None) else None
-        cur = best.copy()
-        for it in range(n_iter):
-            if t_end is not None and clock() > t_end:
-                break
-            cand = cur.copy()
-            _ruin_recreate(cand, rng, edist, epos, eids)
-            _descent(cand)
-            ck, bk = cand.key(), best.key()
-            if _better(ck, bk):
-                best = cand.copy()
-            if _better(ck, cur.key()) or ck[0] <= bk[0] * 1.02 + _EPS:
-                cur = cand
-            if it % 50 == 49:
-                cur = best.copy()
+        states.append(_State(ctx, split_giant(ctx, giant, k, depot, depot), starts, depot))
+    best = _search(ctx, states, seed=seed, iterations=iterations, time_budget=time_budget, clock=clock, target=target)
     out_groups = [[x >> 1 for x in q] for q in best.seqs]
     from planner.krpp import route
 
@@ -556,20 +604,35 @@ def improve_plan(
     return out_groups, out_tours
 
 
-def improve(net, sp, groups: Sequence[Sequence[int]], starts: Sequence[int], end: int, **kwargs) -> list[list[int]]:
-    """Balance phase on groups alone (robots may start at different vertices).
+def improve(
+    net,
+    sp,
+    groups: Sequence[Sequence[int]],
+    starts: Sequence[int],
+    end: int,
+    *,
+    seed: int = 0,
+    iterations: int | None = None,
+    time_budget: float | None = None,
+    clock: Callable[[], float] | None = None,
+    target: float | None = None,
+) -> list[list[int]]:
+    """Balance phase on groups alone; robot i starts at ``starts[i]``, all end at ``end``.
 
-    Returns new groups, in service order, whose routed tours have a maximum no
-    longer than the input groups' (route() of each returned group reproduces it).
+    Returns new groups, in service order, whose routed tours (``route(net, sp,
+    group, starts[i], end)``) have a maximum no longer than the input groups'.
+    Same search as :func:`improve_plan` (without the giant-tour start).
     """
     from planner.krpp import route
 
     ctx = _Ctx(net, sp)
+    if not groups:
+        return []
     tours = [route(net, sp, g, s, end) for g, s in zip(groups, starts)]
-    st = _State(ctx, [_codes_of_tour(tr, g, net) for tr, g in zip(tours, groups)], list(starts), end)
     input_key = (max(t.length for t in tours), sum(t.length for t in tours))
-    _descent(st)
-    out = [[x >> 1 for x in q] for q in st.seqs]
+    st = _State(ctx, [_codes_of_tour(tr, g, net) for tr, g in zip(tours, groups)], list(starts), end)
+    best = _search(ctx, [st], seed=seed, iterations=iterations, time_budget=time_budget, clock=clock, target=target)
+    out = [[x >> 1 for x in q] for q in best.seqs]
     new_tours = [route(net, sp, g, s, end) for g, s in zip(out, starts)]
     if _better(input_key, (max(t.length for t in new_tours), sum(t.length for t in new_tours))):
         return [_order(tr, g) for tr, g in zip(tours, groups)]

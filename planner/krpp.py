@@ -152,18 +152,19 @@ def solve(
     tours = [route_paper(net, sp, g, depot, depot, clock=clock, timings=timings) for g in groups]
     # groups in service order
     groups = [_service_order(t, g) for t, g in zip(tours, groups)]
+    t4 = clock() if clock else 0.0
+    lb = lower_bound(net, sp, k, req, depot)
+    if clock:
+        timings["lower_bound"] = (clock() - t4) * 1000.0
     if method == "improved":
         t2 = clock() if clock else 0.0
-        groups, tours = _improve_from(net, sp, groups, tours, depot, seed=seed, iterations=iterations, time_budget=time_budget, clock=clock)
+        groups, tours = _improve_from(net, sp, groups, tours, depot, seed=seed, iterations=iterations,
+                                      time_budget=time_budget, clock=clock, target=lb)
         t3 = clock() if clock else 0.0
         if clock:
             timings["improve"] = (t3 - t2) * 1000.0
     elif clock:
         timings["improve"] = 0.0
-    t4 = clock() if clock else 0.0
-    lb = lower_bound(net, sp, k, req, depot)
-    if clock:
-        timings["lower_bound"] = (clock() - t4) * 1000.0
     lengths = [t.length for t in tours]
     return Plan(
         tuple(tuple(g) for g in groups),
