@@ -495,3 +495,28 @@ def test_degenerate_inputs_are_values():
     rep = coverage([SQ], SENSOR, [])
     assert rep.overall_pct == 0.0 and rep.intrusions == []
     assert coverage([SQ], SENSOR, [[], [(0.0, 30.0)], [(1.0, 30.0), (1.0, 30.0)]]).overall_pct == 0.0
+
+
+@pytest.mark.parametrize("spacing", [None, 100.0])
+def test_a_straight_piece_that_dips_inside_r_min_between_two_good_ends(spacing):
+    # a chord past the corner (200, 200) of a big square: its ends are 10 from
+    # the sides, its middle 3 from the corner.  Only the parts of it at >= r_min
+    # inspect: 5 of each side, and not the corner.  With a coarse spacing the
+    # whole chord is one piece with both ends in the band.
+    big = square("big", (0.0, 0.0), 400.0)
+    c = 400.0 + 3.0 * math.sqrt(2)
+    path = [(210.0, c - 210.0), (c - 210.0, 210.0)]
+    rep = coverage([big], SENSOR, [path], spacing=spacing)
+    assert rep.per_object["big"] == pytest.approx(100.0 * 10.0 / 1600.0, abs=0.005)
+    mask = inspected_at([big], SENSOR, [path], {"big": [(200.0, 200.0), (200.0, 196.0), (196.0, 200.0)]}, spacing=spacing)
+    assert mask["big"].tolist() == [False, True, True]
+
+
+@pytest.mark.parametrize("spacing", [None, 100.0])
+def test_a_piece_with_both_ends_beyond_r_max_that_passes_through_the_band(spacing):
+    # a rod's short end (x = 500, y in [-1, 1]) seen from a segment 20 beyond it
+    # whose ends are 35 away: with a coarse spacing it is one piece
+    rod = SiteObject(id="rod", polygon=[(-500.0, -1.0), (500.0, -1.0), (500.0, 1.0), (-500.0, 1.0)])
+    path = [(520.0, -30.0), (520.0, 30.5)]
+    rep = coverage([rod], SENSOR, [path], spacing=spacing)
+    assert rep.per_object["rod"] == pytest.approx(100.0 * 2.0 / 2004.0, abs=1e-6)
