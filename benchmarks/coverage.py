@@ -1,8 +1,10 @@
 """Time the coverage oracle (planner.coverage, Section II) on the shipped missions.
 
-Paths are every object's S_min loop (shapely ``buffer(r_min)`` of its polygon):
-the worst realistic input, since every object is inspected by its own loop and
-by its neighbours' loops.  Prints the median of a few runs per mission.
+Two inputs per mission: every object's S_min loop (shapely ``buffer(r_min)`` of
+its polygon), where each object is inspected by its own loop and by its
+neighbours' loops; and the required edges' waypoints of the inspection graph
+(``planner.graph.build_graph``), what the tests check.  Prints the median of a
+few runs.
 
     python benchmarks/coverage.py [--repeat N]
 """
@@ -28,26 +30,34 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeat", type=int, default=5)
     args = ap.parse_args()
-    print(f"{'mission':<12} {'objects':>7} {'segments':>8} {'coverage %':>10} {'median s':>9} {'intrusions s':>12}")
+    try:
+        from planner.graph import build_graph
+    except ImportError:  # the graph is another module; the loops alone still measure the oracle
+        build_graph = None
+    print(f"{'mission':<12} {'paths':<8} {'objects':>7} {'segments':>8} {'coverage %':>10} {'median s':>9} {'intrusions s':>12}")
     for path in sorted((ROOT / "missions").glob("*.toml")):
         mission = load(path)
         r_min = mission.sensor.r_min
-        loops = [list(shapely.get_coordinates(shape_of(o).buffer(r_min).exterior)) for o in mission.objects]
-        nseg = sum(len(p) - 1 for p in loops)
-        times, itimes = [], []
-        report = None
-        for _ in range(args.repeat):
-            t0 = time.perf_counter()
-            report = coverage(mission.objects, mission.sensor, loops)
-            times.append(time.perf_counter() - t0)
-            t0 = time.perf_counter()
-            path_intrusions(mission.objects, loops)
-            itimes.append(time.perf_counter() - t0)
-        assert report is not None
-        print(
-            f"{mission.name:<12} {len(mission.objects):>7} {nseg:>8} {report.overall_pct:>10.4f} "
-            f"{statistics.median(times):>9.3f} {statistics.median(itimes):>12.3f}"
-        )
+        inputs = {"S_min": [list(shapely.get_coordinates(shape_of(o).buffer(r_min).exterior)) for o in mission.objects]}
+        if build_graph is not None:
+            graph = build_graph(mission)
+            inputs["E_R"] = [list(e.waypoints) for e in graph.edges if e.required]
+        for label, paths in inputs.items():
+            nseg = sum(len(p) - 1 for p in paths)
+            times, itimes = [], []
+            report = None
+            for _ in range(args.repeat):
+                t0 = time.perf_counter()
+                report = coverage(mission.objects, mission.sensor, paths)
+                times.append(time.perf_counter() - t0)
+                t0 = time.perf_counter()
+                path_intrusions(mission.objects, paths)
+                itimes.append(time.perf_counter() - t0)
+            assert report is not None
+            print(
+                f"{mission.name:<12} {label:<8} {len(mission.objects):>7} {nseg:>8} {report.overall_pct:>10.4f} "
+                f"{statistics.median(times):>9.3f} {statistics.median(itimes):>12.3f}"
+            )
     sys.stdout.flush()
 
 
