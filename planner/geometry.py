@@ -130,27 +130,31 @@ def _origin_distance(a: np.ndarray, b: np.ndarray) -> np.ndarray:
 
 
 def _polygon_hits(a: np.ndarray, b: np.ndarray, verts: np.ndarray) -> np.ndarray:
-    """Separating-axis test of segments a_i b_i against one convex CCW polygon (strict overlap)."""
+    """Separating-axis test of segments a_i b_i against one closed convex CCW polygon.
+
+    Touching counts as a hit (a robot must not graze an object); the tolerance
+    only absorbs rounding."""
     nxt = np.roll(verts, -1, axis=0)
     normal = np.column_stack([nxt[:, 1] - verts[:, 1], verts[:, 0] - nxt[:, 0]])  # outward for CCW
     c = (normal * verts).sum(axis=1)
     pa = a @ normal.T - c  # (n_seg, m) > 0: outside edge line
     pb = b @ normal.T - c
-    tol = 1e-12 * np.abs(c).max(initial=1.0)
-    separated = ((pa >= -tol) & (pb >= -tol)).any(axis=1)
+    tol = 1e-9 * np.abs(c).max(initial=1.0)
+    separated = ((pa > tol) & (pb > tol)).any(axis=1)
     d = b - a
     side = d[:, :1] * (verts[None, :, 1] - a[:, 1:2]) - d[:, 1:2] * (verts[None, :, 0] - a[:, :1])
-    separated |= (side >= 0).all(axis=1) | (side <= 0).all(axis=1)
+    stol = 1e-9 * np.hypot(d[:, 0], d[:, 1])[:, None] * (1.0 + np.abs(verts).max())
+    separated |= (side > stol).all(axis=1) | (side < -stol).all(axis=1)
     return ~separated
 
 
 def segments_cross_objects(
     starts: np.ndarray, ends: np.ndarray, objects: Sequence[SiteObject], shapes: Sequence[Polygon]
 ) -> np.ndarray:
-    """Boolean mask: segment i (starts[i] -> ends[i]) overlaps the interior of some object.
+    """Boolean mask: segment i (starts[i] -> ends[i]) meets some (closed) object.
 
-    Same answer as ``shapely.intersects`` against ``shapes`` (up to segments that
-    only touch a boundary), but vectorised per object: a bounding-box filter,
+    Same answer as ``shapely.intersects`` against ``shapes`` (up to rounding),
+    but vectorised per object: a bounding-box filter,
     then an exact test in numpy (circles and ellipses through their inscribed
     and circumscribed curves, polygons by separating axes); only the rare
     segments that pass between the true curve and its circumscribed polygon

@@ -7,17 +7,17 @@ of magnitude reduction in |V| over the subdivision graph of Easton & Burdick.
 
 from __future__ import annotations
 
-from typing import Callable, Literal
+from typing import Callable, Literal, Sequence
 
 import msgspec
 import numpy as np
 import shapely
 from shapely import STRtree
+from shapely.geometry import Polygon
 
 from planner.geometry import (
     offset_ring,
     polyline_length,
-    ring_feet,
     ring_slice,
     segments_cross_objects,
     segments_near,
@@ -92,26 +92,169 @@ class _Builder:
 
 
 def _cardinal(ring: np.ndarray) -> list[int]:
-    idx = {int(np.argmax(ring[:, 0])), int(np.argmax(ring[:, 1])), int(np.argmin(ring[:, 0])), int(np.argmin(ring[:, 1]))}
+    """The extreme points of a loop in +x, +y, -x, -y (middle of a flat extreme side)."""
+    idx = set()
+    span = float(np.ptp(ring, axis=0).max()) or 1.0
+    for values in (ring[:, 0], ring[:, 1], -ring[:, 0], -ring[:, 1]):
+        top = np.flatnonzero(values >= values.max() - 1e-9 * span)
+        if len(top) > 1 and top[-1] - top[0] > len(ring) // 2:  # the run wraps around index 0
+            top = np.where(top < len(ring) // 2, top + len(ring), top)
+            top.sort()
+        idx.add(int(top[len(top) // 2]) % len(ring))
     return sorted(idx)
 
 
-def _rays(shape, j: int, ring: np.ndarray, tree, r_min: float, r_max: float) -> np.ndarray:
-    """Sensor rays of object j's boundary samples (feet of the ring points): the
-    part of each outward normal within the band and before the first other object."""
-    feet, normal = ring_feet(shape, ring)
+def _rays(
+    shapes: Sequence[Polygon], owners: Sequence[int], rings: Sequence[np.ndarray], tree: STRtree,
+    r_min: float, r_max: float,
+) -> np.ndarray:
+    """Sensor rays of the boundary samples of the objects ``owners`` (the feet
+    of their S_min ring points): the part of each outward normal inside the
+    band [r_min, r_max], cut before the first other object it meets.  The far
+    end is pulled in by ``_RING_TOL`` so that a crossing counted here is robust
+    against the tolerance of the coverage check."""
+    ring = np.concatenate([rings[j] for j in owners])
+    owner = np.concatenate([np.full(len(rings[j]), j) for j in owners])
+    bounds = np.array([shapes[j].exterior for j in owners], dtype=object)
+    per = np.repeat(bounds, [len(rings[j]) for j in owners])
+    pts = shapely.points(ring)
+    feet = shapely.get_coordinates(shapely.line_interpolate_point(per, shapely.line_locate_point(per, pts)))
+    d = ring - feet
+    norm = np.hypot(d[:, 0], d[:, 1])
+    norm[norm == 0.0] = 1.0
+    normal = d / norm[:, None]
     full = shapely.linestrings(np.stack([feet, feet + r_max * normal], axis=1))
     reach = np.full(len(ring), r_max)
     ri, oi = tree.query(full, predicate="intersects")
-    other = oi != j
+    other = oi != owner[ri]
     ri, oi = ri[other], oi[other]
     if len(ri):
         hit = shapely.intersection(full[ri], np.asarray(tree.geometries)[oi])
         t = shapely.distance(shapely.points(feet[ri]), hit)
         np.minimum.at(reach, ri, t)
     start = feet + r_min * (1.0 - _RING_TOL) * normal
-    end = feet + np.maximum(reach, r_min)[:, None] * normal
+    end = feet + np.maximum(reach * (1.0 - _RING_TOL), r_min)[:, None] * normal
     return np.stack([start, end], axis=1)
+
+
+def _plan_boundaries(shapes, tree, rings, gvg, cand, by_object, r_min, r_max):
+    """Decide which pieces of each S_min curve stay required.
+
+    An object's S_min curve is cut at the tangent points of ``cand``.  A piece
+    is dropped when, for every two consecutive boundary samples in it, one
+    and the same GVG chain or tangent candidate crosses both samples' sensor
+    rays (one polyline crossing neighbouring rays covers the boundary between
+    them).  Tangent candidates are then chosen greedily to cover what the GVG
+    leaves.  Returns the chosen candidate indices and, per object, its
+    boundary runs ``(a, b)`` (ring indices), or ``None`` for the whole loop.
+    """
+    plans: dict[int, list[tuple[int, int]] | None] = {j: None for j in range(len(shapes))}
+    selected: list[int] = []
+    owners = [j for j in range(len(shapes)) if len({cand[k][2] for k in by_object.get(j, [])}) >= 2]
+    if not owners or not gvg.chains:
+        return selected, plans
+    rays = shapely.linestrings(_rays(shapes, owners, rings, tree, r_min, r_max))
+    sizes = np.array([len(rings[j]) for j in owners])
+    offset = np.concatenate([[0], np.cumsum(sizes)[:-1]])
+    owner = np.repeat(np.array(owners), sizes)
+    local = np.arange(len(owner)) - np.repeat(offset, sizes)
+    nxt = np.repeat(offset, sizes) + (local + 1) % np.repeat(sizes, sizes)
+    n_chain = len(gvg.chains)
+    lines = [shapely.LineString(c.points) for c in gvg.chains]
+    lines += [shapely.LineString([gvg.nodes[n], rings[j][i]]) for n, j, i in cand]
+    line_obj = np.array([-1] * n_chain + [j for _, j, _ in cand])
+    ri, li = STRtree(lines).query(rays, predicate="intersects")
+    ok = (line_obj[li] < 0) | (line_obj[li] == owner[ri])
+    ri, li = ri[ok], li[ok]
+    # A tangent candidate touches its S_min sample's ray at its very end, which
+    # the intersection test may miss by rounding: add those crossings.
+    ray_of = {j: o for j, o in zip(owners, offset.tolist())}
+    own_r = [ray_of[j] + i for _, j, i in cand if j in ray_of]
+    own_l = [n_chain + k for k, (_, j, _) in enumerate(cand) if j in ray_of]
+    ri = np.concatenate([ri, np.asarray(own_r, dtype=ri.dtype)])
+    li = np.concatenate([li, np.asarray(own_l, dtype=li.dtype)])
+    # Per ray: node -> (a chain at that node crosses the ray, tangents from that node crossing it).
+    at: dict[int, dict[int, list]] = {}
+    for r, ln in zip(ri.tolist(), li.tolist()):
+        d = at.setdefault(r, {})
+        if ln < n_chain:
+            for node in (gvg.chains[ln].u, gvg.chains[ln].v):
+                d.setdefault(node, [False, set()])[0] = True
+        else:
+            d.setdefault(cand[ln - n_chain][0], [False, set()])[1].add(ln - n_chain)
+    # A step from a sample to the next is covered when the polylines crossing
+    # the two rays are one and the same or meet at a GVG node.
+    step_gvg = np.zeros(len(owner), dtype=bool)
+    step_any = np.zeros(len(owner), dtype=bool)
+    tan_steps: dict[int, list[int]] = {}
+    nxt_list = nxt.tolist()
+    for r, d1 in at.items():
+        d2 = at.get(nxt_list[r])
+        if not d2:
+            continue
+        opts: set[int] = set()
+        free = False
+        for node, (c1, t1) in d1.items():
+            hit = d2.get(node)
+            if hit is None:
+                continue
+            c2, t2 = hit
+            if c1 and c2:
+                free = True
+                break
+            if c2:
+                opts |= t1
+            if c1:
+                opts |= t2
+            opts |= t1 & t2
+        if free:
+            step_gvg[r] = step_any[r] = True
+        elif opts:
+            step_any[r] = True
+            for t in opts:
+                tan_steps.setdefault(t, []).append(r)
+    chosen: set[int] = set()
+    need_all: set[int] = set()
+    dropped_of: dict[int, tuple[list[tuple[int, int]], list[bool]]] = {}
+    for j, off, n in zip(owners, offset.tolist(), sizes.tolist()):
+        splits = sorted({cand[k][2] for k in by_object[j]})
+        pieces = [(splits[k], splits[(k + 1) % len(splits)]) for k in range(len(splits))]
+        dropped = []
+        for a, c in pieces:
+            steps = off + np.arange(a, c if c > a else c + n) % n
+            dropped.append(bool(step_any[steps].all()))
+            if dropped[-1]:
+                need_all.update((steps[~step_gvg[steps]]).tolist())
+        dropped_of[j] = (pieces, dropped)
+    sets = {t: set(v) & need_all for t, v in tan_steps.items()}
+    todo = set(need_all)
+    while todo and sets:
+        t = max(sets, key=lambda k: (len(sets[k] & todo), -k))
+        gain = sets.pop(t) & todo
+        if not gain:
+            break
+        todo -= gain
+        selected.append(t)
+        chosen.add(t)
+    for j, (pieces, dropped) in dropped_of.items():
+        if not any(dropped):
+            continue
+        ends = {cand[t][2] for t in chosen if cand[t][1] == j}
+        runs: list[tuple[int, int]] = []
+        k0 = dropped.index(True)
+        cur: list[tuple[int, int]] = []
+        for s in range(len(pieces)):
+            k = (k0 + 1 + s) % len(pieces)
+            if dropped[k] or (cur and pieces[k][0] in ends):
+                if cur:
+                    runs.append((cur[0][0], cur[-1][1]))
+                    cur = []
+            if not dropped[k]:
+                cur.append(pieces[k])
+        if cur:
+            runs.append((cur[0][0], cur[-1][1]))
+        plans[j] = runs
+    return selected, plans
 
 
 def _construct(mission: Mission, clock: Callable[[], float] | None) -> tuple[InspectionGraph, dict[str, float]]:
@@ -178,80 +321,7 @@ def _construct(mission: Mission, clock: Callable[[], float] | None) -> tuple[Ins
         by_object.setdefault(j, []).append(k)
     lap("tangents")
 
-    # Coverage of each S_min sample by the GVG and by the tangent candidates.
-    gvg_lines = shapely.MultiLineString([c.points for c in gvg.chains]) if gvg.chains else None
-    if gvg_lines is not None:
-        shapely.prepare(gvg_lines)
-    tan_lines = (
-        shapely.linestrings(np.stack([np.array([gvg.nodes[n] for n, _, _ in cand]),
-                                      np.array([rings[j][i] for _, j, i in cand])], axis=1))
-        if cand else None
-    )
-    tan_tree = STRtree(tan_lines) if cand else None
-    selected: list[int] = []
-    plans: dict[int, list[tuple[int, int]] | None] = {}  # object -> boundary runs a -> b; None: whole loop
-    for j in range(len(shapes)):
-        ring = rings[j]
-        splits = sorted({cand[k][2] for k in by_object.get(j, [])})
-        if len(splits) < 2 or gvg_lines is None:
-            plans[j] = None
-            continue
-        rays = shapely.linestrings(_rays(shapes[j], j, ring, tree, r_min, r_max))
-        cov_g = shapely.intersects(rays, gvg_lines)
-        ri, ti = tan_tree.query(rays, predicate="intersects")
-        own = np.array([cand[t][1] == j for t in ti], dtype=bool) if len(ti) else np.zeros(0, dtype=bool)
-        ri, ti = ri[own], ti[own]
-        cov_t = np.zeros(len(ring), dtype=bool)
-        cov_t[ri] = True
-        covered = cov_g | cov_t
-        n = len(ring)
-        pieces = [(splits[k], splits[(k + 1) % len(splits)]) for k in range(len(splits))]
-        dropped = []
-        for a, c in pieces:
-            idx = np.arange(a, (c if c > a else c + n) + 1) % n
-            dropped.append(bool(covered[idx].all()))
-        # Greedy cover of the dropped samples the GVG alone misses, by tangent edges.
-        need = np.zeros(n, dtype=bool)
-        for (a, c), dr in zip(pieces, dropped):
-            if dr:
-                idx = np.arange(a, (c if c > a else c + n) + 1) % n
-                need[idx] = True
-        need &= ~cov_g
-        sets: dict[int, set[int]] = {}
-        for r, t in zip(ri, ti):
-            if need[r]:
-                sets.setdefault(int(t), set()).add(int(r))
-        todo = set(np.flatnonzero(need).tolist())
-        chosen_ends: set[int] = set()
-        while todo and sets:
-            t = max(sets, key=lambda k: (len(sets[k] & todo), -k))
-            gain = sets.pop(t) & todo
-            if not gain:
-                break
-            todo -= gain
-            selected.append(t)
-            chosen_ends.add(cand[t][2])
-        # Boundary runs: maximal chains of kept pieces, split at chosen tangent points.
-        if not any(dropped):
-            plans[j] = None
-            continue
-        runs: list[tuple[int, int]] = []
-        k0 = dropped.index(True)
-        order = [(k0 + 1 + s) % len(pieces) for s in range(len(pieces))]
-        cur: list[tuple[int, int]] = []
-        for k in order:
-            if dropped[k]:
-                if cur:
-                    runs.append((cur[0][0], cur[-1][1]))
-                    cur = []
-                continue
-            if cur and pieces[k][0] in chosen_ends:
-                runs.append((cur[0][0], cur[-1][1]))
-                cur = []
-            cur.append(pieces[k])
-        if cur:
-            runs.append((cur[0][0], cur[-1][1]))
-        plans[j] = runs
+    selected, plans = _plan_boundaries(shapes, tree, rings, gvg, cand, by_object, r_min, r_max)
     lap("coverage_split")
 
     for t in selected:

@@ -192,6 +192,20 @@ def _chains(vx: np.ndarray, rv: np.ndarray, pair: np.ndarray, min_spur: float) -
             kept.append((path, eids))
         raw = kept
 
+    # Split where the pair of separated objects changes (a GVG junction whose
+    # third branch left the region), ignoring flicker shorter than 3 ridges.
+    by_pair: list[tuple[list[int], list[int]]] = []
+    for path, eids in raw:
+        code = pair[eids, 0] * (int(pair.max()) + 1) + pair[eids, 1]
+        cuts = [0]
+        for k in range(1, len(code)):
+            if code[k] != code[cuts[-1]] and k + 3 <= len(code) and (code[k : k + 3] == code[k]).all():
+                cuts.append(k)
+        cuts.append(len(code))
+        for a, b in zip(cuts[:-1], cuts[1:]):
+            by_pair.append((path[a : b + 1], eids[a:b]))
+    raw = by_pair
+
     # Split closed loops so no chain is a self-loop.
     split: list[tuple[list[int], list[int]]] = []
     for path, eids in raw:

@@ -1,0 +1,257 @@
+"""The inspection graph of Section III: invariants on canonical shapes, shipped missions and random fields."""
+
+from __future__ import annotations
+
+import random
+
+import numpy as np
+import pytest
+import shapely
+
+from planner.coverage import coverage
+from planner.graph import Edge, InspectionGraph, build_graph, build_graph_timed
+from planner.mission import Mission, load
+from planner.shapes import shapes_of
+from tests.common import (
+    CANONICAL,
+    SHIPPED_MISSIONS,
+    circle,
+    ellipse,
+    mission_from,
+    random_mission,
+    square,
+    translated,
+)
+
+REQUIRED_KINDS = {"gvg", "direct", "tangent", "boundary"}
+
+
+def _required(g: InspectionGraph) -> list[Edge]:
+    return [e for e in g.edges if e.required]
+
+
+def _components(g: InspectionGraph) -> list[int]:
+    parent = list(range(len(g.vertices)))
+
+    def find(a: int) -> int:
+        while parent[a] != a:
+            parent[a] = parent[parent[a]]
+            a = parent[a]
+        return a
+
+    for e in g.edges:
+        parent[find(e.u)] = find(e.v)
+    return [find(i) for i in range(len(g.vertices))]
+
+
+def check_structure(m: Mission, g: InspectionGraph) -> None:
+    """Ids, ends, costs, kinds; connectivity edges straight, free and Euclidean; graph connected."""
+    assert all(v.id == i for i, v in enumerate(g.vertices))
+    assert all(e.id == i for i, e in enumerate(g.edges))
+    assert 0 <= g.depot < len(g.vertices)
+    d = g.vertices[g.depot]
+    assert (d.x, d.y) == pytest.approx(tuple(m.depot.position))
+    ids = {o.id for o in m.objects}
+    for e in g.edges:
+        assert 0 <= e.u < len(g.vertices) and 0 <= e.v < len(g.vertices)
+        wp = np.asarray(e.waypoints)
+        assert len(wp) >= 2
+        u, v = g.vertices[e.u], g.vertices[e.v]
+        assert wp[0] == pytest.approx((u.x, u.y), abs=1e-9)
+        assert wp[-1] == pytest.approx((v.x, v.y), abs=1e-9)
+        assert e.cost == pytest.approx(float(np.hypot(*np.diff(wp, axis=0).T).sum()), rel=1e-9, abs=1e-9)
+        if e.required:
+            assert e.kind in REQUIRED_KINDS
+            assert e.objects and set(e.objects) <= ids
+        else:
+            assert e.kind == "connect" and e.objects == () and len(wp) == 2
+    # Every vertex is reachable from the depot through E_R ∪ E_C.
+    comp = _components(g)
+    assert set(comp) == {comp[g.depot]}
+
+
+def check_connectivity_edges(m: Mission, g: InspectionGraph, *, complete: bool) -> None:
+    """No connectivity edge crosses an object; with ``complete``, every free pair is an edge."""
+    shapes = shapes_of(list(m.objects))
+    tree = shapely.STRtree(shapes)
+    conn = [e for e in g.edges if not e.required]
+    if conn:
+        lines = shapely.linestrings(np.array([e.waypoints for e in conn]))
+        hit = tree.query(lines, predicate="intersects")[0]
+        assert len(hit) == 0, f"connect edges {[conn[k].id for k in hit[:5]]} meet an object"
+    if complete:
+        have = {(min(e.u, e.v), max(e.u, e.v)) for e in conn}
+        xy = np.array([(v.x, v.y) for v in g.vertices])
+        iu, iv = np.triu_indices(len(xy), 1)
+        lines = shapely.linestrings(np.stack([xy[iu], xy[iv]], axis=1))
+        blocked = np.zeros(len(iu), dtype=bool)
+        blocked[tree.query(lines, predicate="intersects")[0]] = True
+        for a, b, bl in zip(iu.tolist(), iv.tolist(), blocked.tolist()):
+            if not bl:
+                assert (a, b) in have, f"free pair {a}-{b} has no connectivity edge"
+
+
+def check_required_geometry(m: Mission, g: InspectionGraph) -> None:
+    """Required polylines: >= r_min (1 - 1e-3) from every object, within r_max of what they inspect."""
+    r_min, r_max = m.sensor.r_min, m.sensor.r_max
+    shapes = shapes_of(list(m.objects))
+    by_id = dict(zip((o.id for o in m.objects), shapes))
+    union = shapely.union_all(shapes)
+    for e in _required(g):
+        line = shapely.LineString(e.waypoints)
+        assert line.distance(union) >= r_min * (1 - 1e-3), f"edge {e.id} ({e.kind}) too close to an object"
+        pts = shapely.points(np.asarray(e.waypoints))
+        for oid in e.objects:
+            # Distance to a convex set is convex along a segment: the vertices bound it.
+            far = float(shapely.distance(pts, by_id[oid]).max())
+            assert far <= r_max * (1 + 1e-9), f"edge {e.id} ({e.kind}) is {far} from {oid}"
+
+
+def check_coverage(m: Mission, g: InspectionGraph) -> None:
+    rep = coverage(m.objects, m.sensor, [e.waypoints for e in _required(g)])
+    assert not rep.intrusions
+    assert rep.overall_pct == pytest.approx(100.0), {k: v for k, v in rep.uncovered.items() if v}
+    assert min(rep.per_object.values()) == pytest.approx(100.0)
+
+
+def check_all(m: Mission, g: InspectionGraph, *, complete: bool = True) -> None:
+    check_structure(m, g)
+    check_required_geometry(m, g)
+    check_connectivity_edges(m, g, complete=complete)
+    check_coverage(m, g)
+
+
+# ---- canonical shapes --------------------------------------------------------
+
+
+@pytest.mark.parametrize(
+    "obj",
+    [circle("c", (40.0, 40.0), 8.0), square("s", (40.0, 40.0), 16.0), ellipse("e", (40.0, 40.0), (12.0, 5.0), 25.0)],
+    ids=["circle", "square", "ellipse"],
+)
+def test_lone_object_is_one_loop_split_at_four_cardinal_points(obj):
+    m = mission_from([obj])
+    g = build_graph(m)
+    check_all(m, g)
+    req = _required(g)
+    assert len(req) == 4 and {e.kind for e in req} == {"boundary"}
+    assert len(g.vertices) == 5  # four tangent vertices and the depot
+    assert (g.inspection_regions, g.multiview_regions) == (1, 0)
+    # The four vertices are the extreme points of the loop in x and y.
+    loop = np.concatenate([np.asarray(e.waypoints) for e in req])
+    ends = np.array([(g.vertices[e.u].x, g.vertices[e.u].y) for e in req])
+    for axis in (0, 1):
+        assert ends[:, axis].max() == pytest.approx(loop[:, axis].max())
+        assert ends[:, axis].min() == pytest.approx(loop[:, axis].min())
+    # The loop closes: each vertex starts one edge and ends another.
+    assert sorted(e.u for e in req) == sorted(e.v for e in req)
+
+
+def test_pair_in_a_multiview_region_uses_the_gvg_and_drops_part_of_each_loop():
+    a = circle("a", (40.0, 40.0), 8.0)
+    b = square("b", (75.0, 40.0), 14.0)  # 20 apart: visibility regions (r_max 25) overlap
+    m = mission_from([a, b])
+    g = build_graph(m)
+    check_all(m, g)
+    assert (g.inspection_regions, g.multiview_regions) == (1, 1)
+    kinds = {e.kind for e in _required(g)}
+    assert "gvg" in kinds and "tangent" in kinds
+    gvg = [e for e in _required(g) if e.kind == "gvg"]
+    assert all(set(e.objects) == {"a", "b"} for e in gvg)
+    # The GVG replaces the facing parts of the S_min loops: less boundary-following.
+    shapes = shapes_of(list(m.objects))
+    loops = sum(s.buffer(m.sensor.r_min).exterior.length for s in shapes)
+    boundary = sum(e.cost for e in _required(g) if e.kind == "boundary")
+    assert boundary < 0.9 * loops
+
+
+def test_removing_the_gvg_edges_leaves_a_hole():
+    """The GVG edges are load-bearing: without them coverage is not complete."""
+    m = mission_from([circle("a", (40.0, 40.0), 8.0), square("b", (75.0, 40.0), 14.0)])
+    g = build_graph(m)
+    rest = [e.waypoints for e in _required(g) if e.kind != "gvg"]
+    assert coverage(m.objects, m.sensor, rest).overall_pct < 99.0
+
+
+def test_three_objects_meet_at_a_gvg_junction():
+    objs = [circle("a", (40.0, 40.0), 8.0), circle("b", (70.0, 40.0), 8.0), circle("c", (55.0, 66.0), 8.0)]
+    m = mission_from(objs)
+    g = build_graph(m)
+    check_all(m, g)
+    gvg = [e for e in _required(g) if e.kind == "gvg"]
+    degree: dict[int, int] = {}
+    for e in gvg:
+        degree[e.u] = degree.get(e.u, 0) + 1
+        degree[e.v] = degree.get(e.v, 0) + 1
+    assert max(degree.values()) >= 3
+    pairs = {frozenset(e.objects) for e in gvg}
+    assert {frozenset("ab"), frozenset("bc"), frozenset("ac")} <= pairs
+
+
+def test_far_apart_objects_are_separate_inspection_regions():
+    m = mission_from([circle("a", (40.0, 40.0), 8.0), circle("b", (140.0, 40.0), 8.0)])
+    g = build_graph(m)
+    check_all(m, g)
+    assert (g.inspection_regions, g.multiview_regions) == (2, 0)
+    assert {e.kind for e in _required(g)} == {"boundary"}
+
+
+def test_objects_exactly_two_r_min_apart():
+    a = square("a", (40.0, 40.0), 20.0)
+    b = translated(a, 30.0, 0.0, "b")  # gap 10 = 2 r_min
+    c = circle("c", (55.0, 70.0), 10.0)  # gap to a and b: sqrt(15^2+20^2) - ... > 10
+    m = mission_from([a, b, c])
+    g = build_graph(m)
+    check_all(m, g)
+
+
+def test_canonical_set_and_depot_vertex():
+    m = mission_from(CANONICAL)
+    g = build_graph(m)
+    check_all(m, g)
+
+
+def test_build_is_deterministic_and_timings_name_the_steps():
+    m = mission_from(CANONICAL)
+    g1 = build_graph(m)
+    ticks = iter(range(1000))
+    g2, timings = build_graph_timed(m, lambda: float(next(ticks)))
+    assert g1 == g2
+    assert {"gvg", "connectivity", "multiview_regions", "inspection_regions"} <= set(timings)
+    assert all(t == 1.0 for t in timings.values())
+
+
+# ---- shipped missions -----------------------------------------------------------
+
+
+@pytest.mark.parametrize("path", SHIPPED_MISSIONS, ids=[p.stem for p in SHIPPED_MISSIONS])
+def test_shipped_missions_are_fully_inspected(path):
+    m = load(path)
+    g = build_graph(m)
+    check_all(m, g, complete=len(g.vertices) < 200)
+
+
+# ---- seeded random fields ---------------------------------------------------------
+
+
+def _random_missions(count: int, seed: int):
+    rng = random.Random(seed)
+    for k in range(count):
+        n = rng.randint(1, 30)
+        tight = k % 2 == 0
+        yield k, random_mission(random.Random(rng.getrandbits(32)), n, tight=tight)
+
+
+def test_random_fields():
+    """200 seeded random missions (1-30 circles, ellipses and convex polygons; half of them
+    with gaps near 2 r_min): the graph builds, E_R inspects 100%, E_R ∪ E_C is connected."""
+    failures = []
+    for k, m in _random_missions(200, seed=20061):
+        g = build_graph(m)
+        try:
+            check_structure(m, g)
+            check_required_geometry(m, g)
+            check_coverage(m, g)
+        except AssertionError as exc:  # collect, so one run names every failing field
+            failures.append((k, len(m.objects), str(exc)[:300]))
+    assert not failures, failures
