@@ -48,6 +48,7 @@ def krpp_json(plan: Plan, name: str, k: int, depot: int) -> dict[str, Any]:
         "total_length": plan.total_length,
         "lower_bound": plan.lower_bound,
         "gap_to_lower_bound_pct": _gap(plan),
+        "unreachable_edges": list(plan.unreachable),
         "timings_ms": plan.timings_ms,
     }
 
@@ -116,6 +117,7 @@ def plan_json(mission, graph, plan: Plan, k: int, timings: dict[str, float]) -> 
         },
         "tours": tours,
         "idle_robots": [f"r{i + 1}" for i, t in enumerate(plan.tours) if not t.steps],
+        "unreachable_edges": list(plan.unreachable),
         "max_tour_length": plan.max_length,
         "total_length": plan.total_length,
         "lower_bound": plan.lower_bound,
@@ -185,6 +187,8 @@ def plan_cmd(
             f"|E_R| = {doc['graph']['required_edges']}, k = {k}, method {method}")
     lines = _summary(plan, head)
     lines[-1] = "time (ms): " + ", ".join(f"{key} {v:.1f}" for key, v in timings.items())
+    if plan.unreachable:
+        lines.append(f"WARNING: {len(plan.unreachable)} required edges cannot be reached from the depot: {list(plan.unreachable)[:20]}")
     if doc["idle_robots"]:
         lines.append(f"idle robots (more robots than required edges to share): {', '.join(doc['idle_robots'])}")
     if plot is not None:

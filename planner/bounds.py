@@ -24,7 +24,7 @@ from collections.abc import Sequence
 import numpy as np
 
 from planner.connect import components
-from planner.postman import EXACT_MATCHING_LIMIT, min_weight_perfect_matching, odd_vertices
+from planner.postman import EXACT_MATCHING_LIMIT, matching_lower_bound, min_weight_perfect_matching, odd_vertices
 
 __all__ = ["lower_bound", "round_trip_bound", "total_bound"]
 
@@ -47,10 +47,7 @@ def _matching_lb(sp, odd: list[int]) -> float:
         return 0.0
     if len(odd) <= EXACT_MATCHING_LIMIT:
         return float(sum(sp.dist[a, b] for a, b in min_weight_perfect_matching(sp, odd)))
-    # every vertex is matched at least as far as its nearest other odd vertex
-    sub = sp.dist[np.ix_(odd, odd)].copy()
-    np.fill_diagonal(sub, np.inf)
-    return float(sub.min(axis=1).sum() / 2.0)
+    return matching_lower_bound(sp, odd)  # half the optimal cycle cover
 
 
 def _mst_weight(w: np.ndarray) -> float:

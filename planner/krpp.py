@@ -38,6 +38,8 @@ class Plan(msgspec.Struct, frozen=True):
     lower_bound: float
     timings_ms: dict[str, float] = {}
     method: str = "improved"
+    unreachable: tuple[int, ...] = ()
+    """Required edges no robot can reach from the depot (disconnected network): left out, reported."""
 
 
 def _idle(net, sp, start: int, end: int) -> Tour:
@@ -132,6 +134,14 @@ def solve(
         Edges to serve (default: every required edge of ``net``).
     representatives : sequence, optional
         Fixed representatives for the partition (Section IV-A.1).
+
+    Returns
+    -------
+    Plan
+        Groups in service order (``route`` of a group reproduces its tour).
+        Required edges that cannot be reached from the depot are an expected
+        outcome on a disconnected network: they are left out and listed in
+        ``Plan.unreachable``.
     """
     if k < 1:
         raise PlannerError(f"--robots must be at least 1 (got {k})")
@@ -139,8 +149,11 @@ def solve(
         raise PlannerError(f"unknown method {method!r}; use 'improved' or 'paper'")
     if time_budget is not None and clock is None:
         raise PlannerError("a time budget needs a clock (planner code reads no clock itself)")
-    req = list(net.required if required is None else required)
+    req_all = list(net.required if required is None else required)
     depot = net.depot
+    dd = sp.dist[depot]
+    req = [e for e in req_all if dd[net.edges[e].u] < float("inf")]
+    unreachable = tuple(e for e in req_all if dd[net.edges[e].u] == float("inf"))
     timings: dict[str, float] = {}
     t0 = clock() if clock else 0.0
     groups = partition(net, sp, req, k, depot=depot, representatives=representatives)
@@ -174,6 +187,7 @@ def solve(
         lb,
         timings,
         method,
+        unreachable,
     )
 
 

@@ -13,15 +13,21 @@ from collections.abc import Sequence
 
 import networkx as nx
 import numpy as np
+from scipy.optimize import linear_sum_assignment
 
 from planner.errors import PlannerError
 from planner.tour import Step, Tour, tour_from_steps
 
-__all__ = ["postman_tour", "odd_vertices", "min_weight_perfect_matching", "euler_circuit", "EXACT_MATCHING_LIMIT"]
+__all__ = ["postman_tour", "odd_vertices", "min_weight_perfect_matching", "matching_lower_bound", "euler_circuit", "EXACT_MATCHING_LIMIT"]
 
-EXACT_MATCHING_LIMIT = 400
-"""Above this many odd vertices the exact blossom matching (pure Python,
-O(n^3)) is replaced by greedy matching improved with 2-opt pair exchanges."""
+EXACT_MATCHING_LIMIT = 100
+"""Above this many odd vertices the exact blossom matching (networkx, pure
+Python, O(n^3): about 1 s at 100 vertices on the project machine) is replaced
+by a heuristic: the better of (a) the optimal cycle cover (assignment problem,
+scipy, C) split into pairs and (b) greedy pairing, both improved by 2-opt
+pair exchanges.  Half the cycle cover's cost is a lower bound on the optimum
+(:func:`matching_lower_bound`), and when the cover consists of 2-cycles only
+the heuristic is exact."""
 
 
 def odd_vertices(net, edges: Sequence[int]) -> list[int]:
@@ -63,10 +69,33 @@ def min_weight_perfect_matching(sp, vertices: Sequence[int], *, exact_limit: int
         if len(pairs) * 2 != n:  # pragma: no cover - blossom on a complete graph is perfect
             raise PlannerError("matching is not perfect")
         return [(vs[a], vs[b]) for a, b in pairs]
-    return [(vs[a], vs[b]) for a, b in _greedy_2opt(sub)]
+    cands = [_two_opt_pairs(sub, _greedy(sub)), _two_opt_pairs(sub, _cover_pairs(sub))]
+    best = min(cands, key=lambda m: sum(sub[a, b] for a, b in m))
+    return [(vs[a], vs[b]) for a, b in best]
 
 
-def _greedy_2opt(sub: np.ndarray) -> list[tuple[int, int]]:
+def _cycle_cover(sub: np.ndarray) -> tuple[np.ndarray, float]:
+    """Optimal fixed-point-free assignment (a cycle cover) and its cost."""
+    w = sub.astype(float, copy=True)
+    big = float(w.max()) * (len(w) + 1) + 1.0
+    np.fill_diagonal(w, big)
+    rows, cols = linear_sum_assignment(w)
+    return cols, float(w[rows, cols].sum())
+
+
+def matching_lower_bound(sp, vertices: Sequence[int]) -> float:
+    """A lower bound on the minimum perfect matching: half the optimal cycle cover.
+
+    A perfect matching M is a cycle cover of 2-cycles of cost 2 w(M).
+    """
+    vs = [int(x) for x in vertices]
+    if len(vs) < 2:
+        return 0.0
+    _, cost = _cycle_cover(sp.dist[np.ix_(vs, vs)])
+    return cost / 2.0
+
+
+def _greedy(sub: np.ndarray) -> np.ndarray:
     n = len(sub)
     iu, ju = np.triu_indices(n, 1)
     order = np.argsort(sub[iu, ju], kind="stable")
@@ -75,6 +104,52 @@ def _greedy_2opt(sub: np.ndarray) -> list[tuple[int, int]]:
         a, b = int(iu[t]), int(ju[t])
         if mate[a] < 0 and mate[b] < 0:
             mate[a], mate[b] = b, a
+    return mate
+
+
+def _cover_pairs(sub: np.ndarray) -> np.ndarray:
+    """Pairs from the optimal cycle cover: alternate edges of each cycle; odd cycles leave one vertex to greedy."""
+    n = len(sub)
+    succ, _ = _cycle_cover(sub)
+    seen = np.zeros(n, dtype=bool)
+    mate = np.full(n, -1, dtype=np.int64)
+    left: list[int] = []
+    for v0 in range(n):
+        if seen[v0]:
+            continue
+        cyc = []
+        v = v0
+        while not seen[v]:
+            seen[v] = True
+            cyc.append(v)
+            v = int(succ[v])
+        L = len(cyc)
+        best = None
+        # leave out position `skip` (odd cycles) or nothing, pair the path alternately
+        for skip in (range(L) if L % 2 else (None, 0)):
+            if skip is None:
+                order = cyc
+            else:
+                order = cyc[skip + 1 :] + cyc[:skip] if L % 2 else cyc[1:] + cyc[:1]
+            pairs = [(order[i], order[i + 1]) for i in range(0, len(order) - 1, 2)]
+            cost = sum(sub[a, b] for a, b in pairs)
+            if best is None or cost < best[0]:
+                best = (cost, pairs, cyc[skip] if (skip is not None and L % 2) else None)
+        for a, b in best[1]:
+            mate[a], mate[b] = b, a
+        if best[2] is not None:
+            left.append(best[2])
+    if left:
+        sub_left = sub[np.ix_(left, left)]
+        m = _greedy(sub_left)
+        for i, j in enumerate(m):
+            mate[left[i]] = left[int(j)]
+    return mate
+
+
+def _two_opt_pairs(sub_arr: np.ndarray, mate: np.ndarray) -> list[tuple[int, int]]:
+    n = len(sub_arr)
+    sub = sub_arr.tolist()
     improved = True
     rounds = 0
     while improved and rounds < 50:
@@ -85,9 +160,9 @@ def _greedy_2opt(sub: np.ndarray) -> list[tuple[int, int]]:
             a, b = pairs[x]
             for y in range(x + 1, len(pairs)):
                 c, d = pairs[y]
-                cur = sub[a, b] + sub[c, d]
-                alt1 = sub[a, c] + sub[b, d]
-                alt2 = sub[a, d] + sub[b, c]
+                cur = sub[a][b] + sub[c][d]
+                alt1 = sub[a][c] + sub[b][d]
+                alt2 = sub[a][d] + sub[b][c]
                 if alt1 < cur - 1e-12 and alt1 <= alt2:
                     pairs[x], pairs[y] = (a, c), (b, d)
                 elif alt2 < cur - 1e-12:

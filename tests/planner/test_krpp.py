@@ -181,3 +181,14 @@ def test_clock_fills_timings():
     plan = solve(net, sp, 2, clock=lambda: float(next(ticks)))
     assert {"partition", "connect", "postman", "refine", "improve"} <= set(plan.timings_ms)
     assert solve(net, sp, 2).timings_ms == {}
+
+
+def test_unreachable_required_edges_are_reported_not_raised():
+    net = make_network(5, [(0, 1, 1, True), (1, 2, 1, True), (3, 4, 1, True)], 0)
+    sp = shortest_paths(net)
+    for method in ("paper", "improved"):
+        plan = solve(net, sp, 2, method=method)
+        assert plan.unreachable == (2,)
+        assert sorted(e for g in plan.groups for e in g) == [0, 1]
+        for t in plan.tours:
+            assert tour_problems(net, t) == []
