@@ -34,7 +34,7 @@ def main() -> None:
         from planner.graph import build_graph
     except ImportError:  # the graph is another module; the loops alone still measure the oracle
         build_graph = None
-    print(f"{'mission':<12} {'paths':<8} {'objects':>7} {'segments':>8} {'coverage %':>10} {'median s':>9} {'intrusions s':>12}")
+    print(f"{'mission':<12} {'paths':<8} {'objects':>7} {'segments':>8} {'coverage %':>10} {'best s':>7} {'median s':>9} {'intrusions s':>12}")
     for path in sorted((ROOT / "missions").glob("*.toml")):
         mission = load(path)
         r_min = mission.sensor.r_min
@@ -56,7 +56,7 @@ def main() -> None:
             assert report is not None
             print(
                 f"{mission.name:<12} {label:<8} {len(mission.objects):>7} {nseg:>8} {report.overall_pct:>10.4f} "
-                f"{statistics.median(times):>9.3f} {statistics.median(itimes):>12.3f}"
+                f"{min(times):>7.3f} {statistics.median(times):>9.3f} {statistics.median(itimes):>12.3f}"
             )
     sys.stdout.flush()
 

@@ -201,25 +201,18 @@ class _Obj:
     def _feet(self, X: np.ndarray, jstar: np.ndarray):
         """Nearest point on edges jstar-1, jstar, jstar+1: distance, arc position, foot, t, edge."""
         m = len(self.V)
-        best_d2 = np.full(len(X), np.inf)
-        best_s = np.zeros(len(X))
-        best_p = np.zeros_like(X)
-        best_t = np.zeros(len(X))
-        best_j = np.zeros(len(X), dtype=int)
-        for off in (-1, 0, 1):
-            j = (jstar + off) % m
-            v0 = self.V[j]
-            e = self.E[j]
-            t = np.clip(np.einsum("ij,ij->i", X - v0, e) / self.L2[j], 0.0, 1.0)
-            p = v0 + t[:, None] * e
-            d2 = np.einsum("ij,ij->i", X - p, X - p)
-            better = d2 < best_d2
-            best_d2 = np.where(better, d2, best_d2)
-            best_s = np.where(better, self.cum[j] + t * self.L[j], best_s)
-            best_p = np.where(better[:, None], p, best_p)
-            best_t = np.where(better, t, best_t)
-            best_j = np.where(better, j, best_j)
-        return np.sqrt(best_d2), best_s, best_p, best_t, best_j
+        j = (jstar[:, None] + np.array([-1, 0, 1])[None, :]) % m  # n x 3 candidate edges
+        v0 = self.V[j]
+        e = self.E[j]
+        w = X[:, None, :] - v0
+        t = np.clip((w[..., 0] * e[..., 0] + w[..., 1] * e[..., 1]) / self.L2[j], 0.0, 1.0)
+        r = w - t[..., None] * e  # X minus the foot
+        d2 = r[..., 0] ** 2 + r[..., 1] ** 2
+        k = np.argmin(d2, axis=1)
+        rows = np.arange(len(X))
+        jb, tb = j[rows, k], t[rows, k]
+        p = X - r[rows, k]
+        return np.sqrt(d2[rows, k]), self.cum[jb] + tb * self.L[jb], p, tb, jb
 
     def _in_normal_cone(self, X: np.ndarray, p: np.ndarray, t: np.ndarray, j: np.ndarray) -> np.ndarray:
         """Whether X - p lies (strictly outward) in the normal cone at p: then p is X's projection."""
@@ -323,6 +316,33 @@ def _point_segment_distance(c: np.ndarray, A: np.ndarray, B: np.ndarray) -> np.n
     t = np.clip(np.einsum("ij,ij->i", c - A, D) / np.where(L2 > 0.0, L2, 1.0), 0.0, 1.0)
     F = A + t[:, None] * D - c
     return np.hypot(F[:, 0], F[:, 1])
+
+
+def _clip_to_disc(A: np.ndarray, B: np.ndarray, c: np.ndarray, rho: float) -> tuple[np.ndarray, np.ndarray]:
+    """The parts of segments A-B inside the disc (c, rho); segments missing it are dropped.
+
+    No point outside the disc around an object's vertices of radius
+    (circumradius + r_max) can be in its band, so long segments (two-waypoint
+    edges across a field) are only subdivided where it matters.
+    """
+    if not len(A):
+        return A, B
+    D = B - A
+    F = A - c
+    qa = np.einsum("ij,ij->i", D, D)
+    qb = 2.0 * np.einsum("ij,ij->i", F, D)
+    qc = np.einsum("ij,ij->i", F, F) - rho * rho
+    disc = qb * qb - 4.0 * qa * qc
+    hit = disc >= 0.0
+    root = np.sqrt(np.where(hit, disc, 0.0))
+    t0 = np.clip((-qb - root) / (2.0 * qa), 0.0, 1.0)
+    t1 = np.clip((-qb + root) / (2.0 * qa), 0.0, 1.0)
+    keep = hit & (t1 > t0)
+    # a hair of margin so that rounding never cuts a point that is in the band
+    t0 = np.maximum(0.0, t0[keep] - 1e-9)
+    t1 = np.minimum(1.0, t1[keep] + 1e-9)
+    Ak, Dk = A[keep], D[keep]
+    return Ak + t0[:, None] * Dk, Ak + t1[:, None] * Dk
 
 
 def _neighbours(objs: list[_Obj], reach: float) -> list[list[int]]:
@@ -514,11 +534,10 @@ def _arcs(
     ends = np.searchsorted(oi, np.arange(len(objs)), side="right")
     for i, obj in enumerate(objs):
         segs = np.sort(si[starts[i] : ends[i]])
-        if len(segs):
-            segs = segs[_point_segment_distance(obj.center, A[segs], B[segs]) <= obj.radius + r_hi]
-        if not len(segs):
+        a, b = _clip_to_disc(A[segs], B[segs], obj.center, obj.radius + r_hi)
+        if not len(a):
             continue
-        iv = _object_arcs(obj, [objs[j] for j in nb[i]], A[segs], B[segs], r_lo, r_hi, spacing, resolution)
+        iv = _object_arcs(obj, [objs[j] for j in nb[i]], a, b, r_lo, r_hi, spacing, resolution)
         result[i] = _merge(iv, obj.perimeter, 2.0 * tol)
     return result
 
