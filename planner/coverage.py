@@ -76,6 +76,7 @@ __all__ = [
     "covered_mask",
     "inspected_mask",
     "covered_fraction",
+    "already_inspected",
 ]
 
 DEFAULT_TOLERANCE = 0.02
@@ -295,18 +296,19 @@ def _check_options(r_min: float, spacing: float | None, tolerance: float) -> tup
 # ---------------------------------------------------------------------------
 
 
-def _segments(paths: list[np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
-    """Non-degenerate segments of all paths: endpoints A, B (S x 2 each)."""
-    As, Bs = [], []
-    for arr in paths:
+def _segments(paths: list[np.ndarray], labels: Sequence[int]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Non-degenerate segments of all paths: endpoints A, B (S x 2 each) and the label of their path."""
+    As, Bs, Ls = [], [], []
+    for arr, label in zip(paths, labels):
         if len(arr) >= 2:
             a, b = arr[:-1], arr[1:]
             ok = np.any(a != b, axis=1)
             As.append(a[ok])
             Bs.append(b[ok])
+            Ls.append(np.full(int(ok.sum()), label))
     if not As:
-        return np.zeros((0, 2)), np.zeros((0, 2))
-    return np.concatenate(As), np.concatenate(Bs)
+        return np.zeros((0, 2)), np.zeros((0, 2)), np.zeros(0, dtype=int)
+    return np.concatenate(As), np.concatenate(Bs), np.concatenate(Ls)
 
 
 def _point_segment_distance(c: np.ndarray, A: np.ndarray, B: np.ndarray) -> np.ndarray:
@@ -318,7 +320,9 @@ def _point_segment_distance(c: np.ndarray, A: np.ndarray, B: np.ndarray) -> np.n
     return np.hypot(F[:, 0], F[:, 1])
 
 
-def _clip_to_disc(A: np.ndarray, B: np.ndarray, c: np.ndarray, rho: float) -> tuple[np.ndarray, np.ndarray]:
+def _clip_to_disc(
+    A: np.ndarray, B: np.ndarray, lab: np.ndarray, c: np.ndarray, rho: float
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """The parts of segments A-B inside the disc (c, rho); segments missing it are dropped.
 
     No point outside the disc around an object's vertices of radius
@@ -326,7 +330,7 @@ def _clip_to_disc(A: np.ndarray, B: np.ndarray, c: np.ndarray, rho: float) -> tu
     edges across a field) are only subdivided where it matters.
     """
     if not len(A):
-        return A, B
+        return A, B, lab
     D = B - A
     F = A - c
     qa = np.einsum("ij,ij->i", D, D)
@@ -342,7 +346,7 @@ def _clip_to_disc(A: np.ndarray, B: np.ndarray, c: np.ndarray, rho: float) -> tu
     t0 = np.maximum(0.0, t0[keep] - 1e-9)
     t1 = np.minimum(1.0, t1[keep] + 1e-9)
     Ak, Dk = A[keep], D[keep]
-    return Ak + t0[:, None] * Dk, Ak + t1[:, None] * Dk
+    return Ak + t0[:, None] * Dk, Ak + t1[:, None] * Dk, lab[keep]
 
 
 def _neighbours(objs: list[_Obj], reach: float) -> list[list[int]]:
@@ -413,14 +417,16 @@ def _object_arcs(
     others: list[_Obj],
     A: np.ndarray,
     B: np.ndarray,
+    lab: np.ndarray,
     r_lo: float,
     r_hi: float,
     spacing: float,
     resolution: float,
-) -> np.ndarray:
-    """Arc-length intervals (K x 2, start <= end, unmerged) of obj inspected by segments A-B."""
+) -> tuple[np.ndarray, np.ndarray]:
+    """Arc-length intervals (K x 2, start <= end, unmerged) of obj inspected by segments A-B,
+    with the label of the segment each comes from."""
     if not len(A):
-        return np.zeros((0, 2))
+        return np.zeros((0, 2)), np.zeros(0, dtype=int)
     h = min(spacing, obj.perimeter * _MAX_PIECE_FRACTION)
     D = B - A
     seg_len = np.hypot(D[:, 0], D[:, 1])
@@ -434,9 +440,11 @@ def _object_arcs(
     ia = np.nonzero(k < n[seg_of_pt])[0]
     ib = ia + 1
     Xa, Xb = X[ia], X[ib]
+    la = lab[seg_of_pt[ia]]
     ea, eb = _take(ev, ia), _take(ev, ib)
 
     accepted: list[np.ndarray] = []
+    accepted_lab: list[np.ndarray] = []
     depth_limit = max(1, int(math.ceil(math.log2(max(h / resolution, 2.0)))))
     for depth in range(depth_limit + 1):
         if not len(Xa):
@@ -460,10 +468,12 @@ def _object_arcs(
         reject = out | (in_band & ~ea.vis & ~eb.vis)
         if np.any(accept):
             accepted.append(np.column_stack([ea.s[accept], eb.s[accept]]))
+            accepted_lab.append(la[accept])
         undecided = np.nonzero(~accept & ~reject)[0]
         if depth == depth_limit or not len(undecided):
             break
         Xa, Xb = Xa[undecided], Xb[undecided]
+        la = np.concatenate([la[undecided], la[undecided]])
         ea, eb = _take(ea, undecided), _take(eb, undecided)
         Xm = 0.5 * (Xa + Xb)
         em = _evaluate(obj, others, Xm, r_lo, r_hi)
@@ -471,8 +481,9 @@ def _object_arcs(
         ea, eb = _cat(ea, em), _cat(em, eb)
 
     if not accepted:
-        return np.zeros((0, 2))
+        return np.zeros((0, 2)), np.zeros(0, dtype=int)
     S = np.concatenate(accepted)
+    labs = np.concatenate(accepted_lab)
     lo = np.minimum(S[:, 0], S[:, 1])
     hi = np.maximum(S[:, 0], S[:, 1])
     L = obj.perimeter
@@ -480,7 +491,7 @@ def _object_arcs(
     plain = np.column_stack([lo[~wrap], hi[~wrap]])
     w_hi = np.column_stack([hi[wrap], np.full(int(wrap.sum()), L)])
     w_lo = np.column_stack([np.zeros(int(wrap.sum())), lo[wrap]])
-    return np.concatenate([plain, w_hi, w_lo])
+    return np.concatenate([plain, w_hi, w_lo]), np.concatenate([labs[~wrap], labs[wrap], labs[wrap]])
 
 
 def _merge(iv: np.ndarray, L: float, gap: float) -> list[tuple[float, float]]:
@@ -503,6 +514,64 @@ def _merge(iv: np.ndarray, L: float, gap: float) -> list[tuple[float, float]]:
     return [(a, b) for a, b in merged]
 
 
+class _Scene:
+    """Objects, band and options, prepared once for several path sets."""
+
+    def __init__(self, objs: list[_Obj], sensor: Sensor, spacing: float | None, tolerance: float) -> None:
+        r_min, r_max = _check_sensor(sensor)
+        self.spacing, self.tol = _check_options(r_min, spacing, tolerance)
+        self.objs = objs
+        self.r_lo = r_min * (1.0 - RADIAL_SLACK)
+        self.r_hi = r_max * (1.0 + RADIAL_SLACK)
+        self.resolution = max(self.tol, 1e-6 * r_min) / 8.0
+        self._nb: list[list[int]] | None = None
+        self._reach = None
+
+    def arcs(self, paths: Sequence[Sequence[Point]]) -> list[list[tuple[float, float]]]:
+        """Merged inspected arc-length intervals of each object."""
+        return self.arcs_of_groups([paths])[0]
+
+    def arcs_of_groups(self, groups: Sequence[Sequence[Sequence[Point]]]) -> list[list[list[tuple[float, float]]]]:
+        """``arcs`` of several path sets at once: result[group][object] -> intervals."""
+        objs = self.objs
+        arrs: list[np.ndarray] = []
+        labels: list[int] = []
+        for g, paths in enumerate(groups):
+            got = _prepare_paths(paths)
+            arrs.extend(got)
+            labels.extend([g] * len(got))
+        A, B, lab = _segments(arrs, labels)
+        result: list[list[list[tuple[float, float]]]] = [[[] for _ in objs] for _ in groups]
+        if not objs or not len(A):
+            return result
+        if self._nb is None:
+            self._nb = _neighbours(objs, self.r_hi)
+            boxes = shapely.box(*np.asarray([o.bounds for o in objs]).T)
+            self._reach = shapely.buffer(boxes, self.r_hi, join_style="mitre")
+        seg_tree = shapely.STRtree(shapely.linestrings(np.stack([A, B], axis=1)))
+        oi, si = seg_tree.query(self._reach)  # (object, segment) pairs whose boxes meet
+        order = np.lexsort((si, oi))
+        oi, si = oi[order], si[order]
+        cuts = np.nonzero(np.diff(oi))[0] + 1
+        for start, stop in zip(np.concatenate([[0], cuts]), np.concatenate([cuts, [len(oi)]])):
+            if stop <= start:
+                continue
+            i = int(oi[start])
+            obj = objs[i]
+            segs = si[start:stop]
+            a, b, la = _clip_to_disc(A[segs], B[segs], lab[segs], obj.center, obj.radius + self.r_hi)
+            if not len(a):
+                continue
+            others = [objs[j] for j in self._nb[i]]
+            iv, ivlab = _object_arcs(obj, others, a, b, la, self.r_lo, self.r_hi, self.spacing, self.resolution)
+            if len(groups) == 1:
+                result[0][i] = _merge(iv, obj.perimeter, 2.0 * self.tol)
+                continue
+            for g in np.unique(ivlab).tolist():
+                result[g][i] = _merge(iv[ivlab == g], obj.perimeter, 2.0 * self.tol)
+        return result
+
+
 def _arcs(
     objs: list[_Obj],
     sensor: Sensor,
@@ -511,35 +580,7 @@ def _arcs(
     tolerance: float,
 ) -> list[list[tuple[float, float]]]:
     """Merged inspected arc-length intervals of each object."""
-    r_min, r_max = _check_sensor(sensor)
-    spacing, tol = _check_options(r_min, spacing, tolerance)
-    arrs = _prepare_paths(paths)
-    if not objs:
-        return []
-    r_lo = r_min * (1.0 - RADIAL_SLACK)
-    r_hi = r_max * (1.0 + RADIAL_SLACK)
-    resolution = max(tol, 1e-6 * r_min) / 8.0
-    A, B = _segments(arrs)
-    result: list[list[tuple[float, float]]] = [[] for _ in objs]
-    if not len(A):
-        return result
-    nb = _neighbours(objs, r_hi)
-    seg_tree = shapely.STRtree(shapely.linestrings(np.stack([A, B], axis=1)))
-    boxes = shapely.box(*np.asarray([o.bounds for o in objs]).T)
-    reach = shapely.buffer(boxes, r_hi, join_style="mitre")
-    oi, si = seg_tree.query(reach)  # (object, segment) pairs whose boxes meet
-    order = np.argsort(oi, kind="stable")
-    oi, si = oi[order], si[order]
-    starts = np.searchsorted(oi, np.arange(len(objs)))
-    ends = np.searchsorted(oi, np.arange(len(objs)), side="right")
-    for i, obj in enumerate(objs):
-        segs = np.sort(si[starts[i] : ends[i]])
-        a, b = _clip_to_disc(A[segs], B[segs], obj.center, obj.radius + r_hi)
-        if not len(a):
-            continue
-        iv = _object_arcs(obj, [objs[j] for j in nb[i]], a, b, r_lo, r_hi, spacing, resolution)
-        result[i] = _merge(iv, obj.perimeter, 2.0 * tol)
-    return result
+    return _Scene(objs, sensor, spacing, tolerance).arcs(paths)
 
 
 def _covered_length(intervals: list[tuple[float, float]], L: float) -> float:
@@ -789,6 +830,23 @@ inspected_mask = covered_mask
 """Alias of :func:`covered_mask`."""
 
 
+def _missing(objs: list[_Obj], mine, have, gap: float) -> tuple[float, float]:
+    """Length inspected by ``mine``, and the part of it not inspected by ``have`` (pieces > gap)."""
+    need = 0.0
+    missing = 0.0
+    for obj, m, h in zip(objs, mine, have):
+        if not m:
+            continue
+        need += sum(b - a for a, b in m)
+        holes = _complement(h, obj.perimeter)
+        for a, b in m:
+            for c, d in holes:
+                lo, hi = max(a, c), min(b, d)
+                if hi - lo > gap:
+                    missing += hi - lo
+    return need, missing
+
+
 def covered_fraction(
     objects: Sequence[SiteObject],
     sensor: Sensor,
@@ -802,27 +860,38 @@ def covered_fraction(
 
     Uninspected pieces no longer than ``2 * tolerance * r_min`` are ignored (the
     two path sets may end their stretches a hair apart).  100.0 when ``target``
-    inspects nothing.  Useful for revision with new objects (Section V): a new
-    required edge is done when this is 100 for its waypoints.
+    inspects nothing.
     """
-    r_min, _ = _check_sensor(sensor)
-    objs = _prepare_objects(objects)
-    mine = _arcs(objs, sensor, target, spacing, tolerance)
-    have = _arcs(objs, sensor, paths, spacing, tolerance)
-    gap = 2.0 * float(tolerance) * r_min
-    need = 0.0
-    missing = 0.0
-    for obj, m, h in zip(objs, mine, have):
-        need += sum(b - a for a, b in m)
-        holes = _complement(h, obj.perimeter)
-        for a, b in m:
-            for c, d in holes:
-                lo, hi = max(a, c), min(b, d)
-                if hi - lo > gap:
-                    missing += hi - lo
+    scene = _Scene(_prepare_objects(objects), sensor, spacing, tolerance)
+    need, missing = _missing(scene.objs, scene.arcs(target), scene.arcs(paths), 2.0 * scene.tol)
     if need <= 0.0:
         return 100.0
     return max(0.0, 100.0 * (1.0 - missing / need))
+
+
+def already_inspected(
+    objects: Sequence[SiteObject],
+    sensor: Sensor,
+    paths: Sequence[Sequence[Point]],
+    targets: Sequence[Sequence[Point]],
+    *,
+    spacing: float | None = None,
+    tolerance: float = DEFAULT_TOLERANCE,
+) -> list[bool]:
+    """For each target polyline, whether ``paths`` already inspect all it would inspect.
+
+    Plan revision with new objects (Section V, beyond the paper): a required
+    edge of the rebuilt graph counts as done when the executed paths already
+    inspect its boundary stretch.  Pass every edge's waypoints as ``targets`` in
+    one call: the objects and the executed paths are prepared once.  A target
+    that inspects nothing counts as done.  Uninspected pieces no longer than
+    ``2 * tolerance * r_min`` are ignored, as in :func:`covered_fraction`.
+    """
+    scene = _Scene(_prepare_objects(objects), sensor, spacing, tolerance)
+    have = scene.arcs(paths)
+    gap = 2.0 * scene.tol
+    mine = scene.arcs_of_groups([[t] for t in targets])
+    return [_missing(scene.objs, m, have, gap)[1] <= 0.0 for m in mine]
 
 
 # ---------------------------------------------------------------------------

@@ -18,6 +18,7 @@ from shapely.geometry import LineString
 from shapely.ops import substring
 
 from planner.coverage import (
+    already_inspected,
     DEFAULT_TOLERANCE,
     RADIAL_SLACK,
     CoverageReport,
@@ -520,3 +521,19 @@ def test_a_piece_with_both_ends_beyond_r_max_that_passes_through_the_band(spacin
     path = [(520.0, -30.0), (520.0, 30.5)]
     rep = coverage([rod], SENSOR, [path], spacing=spacing)
     assert rep.per_object["rod"] == pytest.approx(100.0 * 2.0 / 2004.0, abs=1e-6)
+
+
+def test_already_inspected_per_target():
+    objs = [CIRC, SQ_FAR]
+    executed = [arc((0, 0), 15.0, 0, math.pi)]  # the upper half of the circle
+    targets = [
+        arc((0, 0), 18.0, 0.2, 1.0),  # within the executed stretch, from further out
+        arc((0, 0), 18.0, 2.0, 4.0),  # leaves it
+        loop(SQ_FAR)[:20],  # another object entirely
+        [(500.0, 500.0), (510.0, 500.0)],  # inspects nothing
+        arc((0, 0), 15.0, 0, math.pi),  # the executed path itself
+    ]
+    assert already_inspected(objs, SENSOR, executed, targets) == [True, False, False, True, True]
+    assert already_inspected(objs, SENSOR, [], targets[:1]) == [False]
+    for t, done in zip(targets, [True, False, False, True, True]):
+        assert (covered_fraction(objs, SENSOR, executed, [t]) == 100.0) == done
