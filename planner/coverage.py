@@ -48,6 +48,16 @@ Tolerances (documented, deliberate)
 Intrusions: a path segment (or a single-waypoint path) meeting the interior of an
 object shrunk by ``1e-6`` of its size is reported, one ``Intrusion`` per run of
 consecutive segments of one path inside one object, at its entry point.
+
+Which function
+--------------
+- :func:`coverage`: percentages overall and per object, uncovered pieces, intrusions.
+- :func:`path_intrusions`: intrusions only (no sensor needed).
+- :func:`inspected_intervals`: the inspected boundary as arc-length intervals.
+- :func:`inspected_at`: is this boundary point inspected?
+- :func:`boundary_samples` / :func:`covered_mask`: booleans on fixed boundary samples.
+- :func:`covered_fraction`, :func:`already_inspected`: does one path set already
+  inspect what another one would (plan revision with new objects, Section V)?
 """
 
 from __future__ import annotations
@@ -136,7 +146,7 @@ class _Obj:
             raise PlannerError(f"object {obj.id!r}: {exc}") from None
         if poly.is_empty or not poly.is_valid or poly.area <= 0.0:
             raise PlannerError(f"object {obj.id!r}: its shape is not a valid polygon with positive area")
-        if poly.area < poly.convex_hull.area * (1.0 - 1e-9):
+        if poly.area < poly.convex_hull.area * (1.0 - 1e-7):
             raise PlannerError(f"object {obj.id!r} is not convex; the coverage check assumes convex objects")
         coords = np.asarray(poly.exterior.coords, dtype=float)[:-1]
         # drop repeated vertices: they would give zero-length edges
