@@ -52,14 +52,19 @@ __all__ = [
     "Revision",
     "AllLost",
     "RevisionResult",
+    "IMPROVE_ITERATIONS",
     "initial_plan",
     "revise",
     "tour_remainder",
+    "edge_views",
     "remap_state",
     "nearest_free_vertex",
 ]
 
 _EPS = 1e-9
+IMPROVE_ITERATIONS = 10
+"""Perturbation rounds of the balance phase in a revision (default): revision
+must be fast (benchmarks/revision.py: about 20 ms on the sparse mission)."""
 Method = Literal["improved", "paper"]
 
 
@@ -241,6 +246,9 @@ def revise(
         Where every tour ends (default: the network's depot).
     keep : bool
         Apply keep-or-revise (default True).
+    improve_options : dict, optional
+        Keyword arguments of ``planner.krpp.improve`` (default
+        ``{"iterations": IMPROVE_ITERATIONS}``).
 
     Returns
     -------
@@ -323,7 +331,8 @@ def revise(
     if method == "improved" and remaining:
         from planner.krpp import improve
 
-        groups = _improved_groups(improve(net, sp, groups, starts, depot, **(improve_options or {})), k)
+        opts = {"iterations": IMPROVE_ITERATIONS} if improve_options is None else dict(improve_options)
+        groups = _improved_groups(improve(net, sp, groups, starts, depot, **opts), k)
 
     # V-4 and keep-or-revise
     polish = method == "improved"
@@ -393,42 +402,108 @@ def _improved_groups(result, k: int) -> list[list[int]]:
 # ---------------------------------------------------------------------------
 
 
-def remap_state(graph, objects, sensor, paths, *, done_fraction: float = 1.0) -> frozenset[int]:
+def edge_views(graph, objects, sensor, *, tolerance: float | None = None) -> dict[int, dict[str, list[tuple[float, float]]]]:
+    """For each required edge, the boundary its own waypoints inspect (``planner.coverage``).
+
+    Returns ``{edge id: {object id: arc-length intervals}}`` for the objects
+    the edge names.  ``objects`` are all objects of the site (every one may
+    block a sight line).  Depends only on the graph: compute it once per graph.
+    """
+    from shapely.geometry import LineString
+
+    from planner.coverage import DEFAULT_TOLERANCE, inspected_intervals
+    from planner.shapes import shape_of
+
+    tol = DEFAULT_TOLERANCE if tolerance is None else tolerance
+    shapes = {o.id: shape_of(o) for o in objects}
+    reach = float(sensor.r_max) * 1.01
+    out: dict[int, dict[str, list[tuple[float, float]]]] = {}
+    for e in graph.edges:
+        if not e.required or len(e.waypoints) < 2:
+            continue
+        mine_ids = [o for o in e.objects if o in shapes]
+        if not mine_ids:
+            continue
+        line = LineString(e.waypoints)
+        # the edge's objects and every object that could block one of its sight lines
+        near = [o for o in objects if o.id in mine_ids or shapes[o.id].distance(line) <= reach]
+        arcs = inspected_intervals(near, sensor, [list(e.waypoints)], tolerance=tol)
+        out[e.id] = {oid: arcs[oid] for oid in mine_ids}
+    return out
+
+
+def remap_state(
+    graph,
+    objects,
+    sensor,
+    paths,
+    *,
+    ignored: frozenset[str] = frozenset(),
+    views: dict | None = None,
+    tolerance: float | None = None,
+) -> frozenset[int]:
     """Required edges of a (rebuilt) graph already inspected by the executed paths.
 
-    A required edge counts as done when every boundary sample of its objects
-    that the edge itself inspects is already inspected by ``paths``
-    (``planner.coverage`` decides what inspects what).
+    A required edge counts as done when every stretch of boundary its own
+    waypoints inspect (on objects not ``ignored``) is already inspected by
+    ``paths``, by the sensor model of ``planner.coverage`` (gaps up to
+    ``2 * tolerance * r_min`` ignored, as in ``planner.coverage.covered_fraction``).
+    An edge that inspects nothing is not counted as done.
 
     Parameters
     ----------
     graph : InspectionGraph
     objects : list of SiteObject
-        The mission's objects (the edges' ``objects`` name them).
+        Every object of the site (ignored ones still block sight lines).
     sensor : Sensor
     paths : sequence of polylines
-        What the robots drove (and, for live robots, the rest of the edge they
-        are committed to).
+        What the robots drove (and, for live robots, what they are committed to drive).
+    ignored : frozenset of str
+        Objects that no longer need inspection.
+    views : dict, optional
+        ``edge_views(graph, objects, sensor)``, if already computed.
     """
-    from planner.coverage import covered_mask
+    from planner.coverage import DEFAULT_TOLERANCE, inspected_intervals
+    from planner.shapes import shape_of
 
-    by_id = {o.id: o for o in objects}
+    tol = DEFAULT_TOLERANCE if tolerance is None else tolerance
+    gap = 2.0 * tol * float(sensor.r_min)
     paths = [list(p) for p in paths if len(p) >= 2]
+    if not paths or not objects:
+        return frozenset()
+    if views is None:
+        views = edge_views(graph, objects, sensor, tolerance=tol)
+    have = inspected_intervals(objects, sensor, paths, tolerance=tol)
+    perim = {o.id: shape_of(o).exterior.length for o in objects}
     done = set()
-    for e in graph.edges:
-        if not e.required:
-            continue
-        objs = [by_id[o] for o in e.objects if o in by_id]
-        if not objs:
-            continue
-        if not paths:
-            continue
-        mine = covered_mask(objs, sensor, [list(e.waypoints)])
-        have = covered_mask(objs, sensor, paths)
-        need = [m for m in mine]
-        if all(all(h or not n for h, n in zip(hv, nv)) for hv, nv in zip(have, need)):
-            done.add(e.id)
+    for eid, mine in views.items():
+        need = 0.0
+        missing = 0.0
+        for oid, arcs in mine.items():
+            if oid in ignored:
+                continue
+            holes = _complement(have.get(oid, []), perim[oid])
+            for a, b in arcs:
+                need += b - a
+                for c, d in holes:
+                    lo, hi = max(a, c), min(b, d)
+                    if hi - lo > gap:
+                        missing += hi - lo
+        if need > 0.0 and missing <= 0.0:
+            done.add(eid)
     return frozenset(done)
+
+
+def _complement(intervals, length: float) -> list[tuple[float, float]]:
+    out = []
+    prev = 0.0
+    for a, b in sorted(intervals):
+        if a > prev:
+            out.append((prev, a))
+        prev = max(prev, b)
+    if prev < length:
+        out.append((prev, length))
+    return out
 
 
 def nearest_free_vertex(graph, point: tuple[float, float], shapes) -> int | None:

@@ -42,6 +42,7 @@ from planner.revision import (
     Progress,
     Revision,
     RobotPlan,
+    edge_views,
     nearest_free_vertex,
     remap_state,
     revise,
@@ -427,18 +428,26 @@ def simulate(
         s = steps[leg.step]
         return s.end if r.pos > _EPS else s.start
 
+    memo: dict = {}
+
     def mapped_inspected() -> frozenset[int]:
         if gen == 0:
             return frozenset(credited)
-        paths = [bots[n].path for n in order]
-        for n in order:
-            r = bots[n]
-            if r.status == "active":
-                for leg in committed_legs(r):
-                    if leg.gen != gen:
-                        paths.append([r.point] + leg.pts)
-        live_objs = [o for o in cur_mission.objects if o.id not in ignored]
-        return frozenset(credited) | remap_state(graph, live_objs, cur_mission.sensor, paths)
+        key = (gen, t_now, len(ignored), tuple((n, len(bots[n].path), bots[n].status) for n in order))
+        if memo.get("key") != key:
+            if memo.get("views_gen") != gen:
+                memo["views"] = edge_views(graph, list(cur_mission.objects), cur_mission.sensor)
+                memo["views_gen"] = gen
+            paths = [bots[n].path for n in order]
+            for n in order:
+                r = bots[n]
+                if r.status == "active":
+                    for leg in committed_legs(r):
+                        if leg.gen != gen:
+                            paths.append([r.point] + leg.pts)
+            memo["value"] = remap_state(graph, list(cur_mission.objects), cur_mission.sensor, paths, ignored=frozenset(ignored), views=memo["views"])
+            memo["key"] = key
+        return frozenset(credited) | memo["value"]
 
     def mission_over(i: int) -> bool:
         if any(bots[n].legs for n in order):

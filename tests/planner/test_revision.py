@@ -192,22 +192,25 @@ def test_only_drops_never_lengthen_the_longest_remaining_tour(sparse):
 def test_keep_or_revise_keeps_an_unchanged_plan(sparse):
     net, sp, p = sparse
     plan = initial_plan(NAMES, p.tours, p.groups)
-    done = frozenset(s.edge for t in p.tours for s in t.steps[:3] if net.edges[s.edge].required)
-    state = MissionState({n: Progress(3, 0.5) for n in NAMES}, done)
-    res = revise(net, sp, plan, state, Changes(), method="paper")
-    _check_revision(net, plan, state, Changes(), res)
-    remainders = [tour_remainder(net, rp.tour, state.progress[rp.robot])[2] for rp in plan.robots]
-    # nothing changed: the revised plan is no longer than carrying on
-    assert res.max_length <= max(r.length + l for r, l in zip(remainders, [r.finish_length for r in res.robots])) + 1e-6
-    for r, rest in zip(res.robots, remainders):
-        if r.kept:
-            assert r.tour.steps == rest.steps
-    # carrying on is shorter here than re-partitioning, so the robots keep their tours
-    assert any(r.kept for r in res.robots)
-    # with keep-or-revise off, kept is never set
-    off = revise(net, sp, plan, state, Changes(), method="paper", keep=False)
-    assert not any(r.kept for r in off.robots)
-    assert res.max_length <= off.max_length + 1e-6
+    kept_somewhere = False
+    for j in range(0, max(len(t.steps) for t in p.tours), 3):
+        prog = {n: Progress(min(j, len(t.steps)), 0.5 if j < len(t.steps) else 0.0) for n, t in zip(NAMES, p.tours)}
+        done = frozenset(s.edge for n, t in zip(NAMES, p.tours) for s in t.steps[: prog[n].step] if net.edges[s.edge].required)
+        state = MissionState(prog, done)
+        res = revise(net, sp, plan, state, Changes(), method="paper")
+        _check_revision(net, plan, state, Changes(), res)
+        carry_on = max(tour_remainder(net, rp.tour, prog[rp.robot])[1] + tour_remainder(net, rp.tour, prog[rp.robot])[2].length for rp in plan.robots)
+        # nothing changed: the revised plan is never longer than carrying on
+        assert res.max_length <= carry_on + 1e-6
+        off = revise(net, sp, plan, state, Changes(), method="paper", keep=False)
+        assert not any(r.kept for r in off.robots)
+        assert res.max_length <= off.max_length + 1e-6
+        for r, rp in zip(res.robots, plan.robots):
+            rest = tour_remainder(net, rp.tour, prog[rp.robot])[2]
+            if r.kept:
+                assert r.tour.steps == rest.steps
+                kept_somewhere = True
+    assert kept_somewhere, "keep-or-revise never kept a tour"
 
 
 def test_every_robot_lost_is_a_value(sparse):

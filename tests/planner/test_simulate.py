@@ -1,0 +1,360 @@
+"""The mission simulator with plan revision: the paper's examples (VI-B failure,
+VI-C ignored regions) on the sparse mission, and a seeded property test of 300+
+random scenarios with every kind of event."""
+
+from __future__ import annotations
+
+import math
+import random
+
+import msgspec
+import numpy as np
+import pytest
+
+from planner.coverage import coverage, path_intrusions
+from planner.errors import EventError, MissionError
+from planner.events import Event
+from planner.graph import build_graph
+from planner.krpp import solve
+from planner.mission import check_new_objects, load
+from planner.network import network_from_graph, shortest_paths
+from planner.simulate import simulate
+from tests.common import ROOT, circle, random_mission, square
+
+CENTRE = ("centre-tank", "centre-block", "centre-silo")
+
+
+def _east(mission, n=3):
+    """The ids of the n rightmost objects (by their rightmost point)."""
+    from planner.shapes import shape_of
+
+    return tuple(sorted(mission.objects, key=lambda o: -shape_of(o).bounds[2])[i].id for i in range(n))
+
+
+@pytest.fixture(scope="module")
+def sparse():
+    mission = load(ROOT / "missions" / "sparse.toml")
+    graph = build_graph(mission)
+    net = network_from_graph(graph)
+    sp = shortest_paths(net)
+    plan = solve(net, sp, 3, method="paper")
+    return mission, graph, net, sp, plan
+
+
+# ---------------------------------------------------------------------------
+# invariants of a finished simulation
+# ---------------------------------------------------------------------------
+
+
+def check_result(mission, res, events):
+    depot = tuple(mission.depot.position)
+    objects = {o.id: o for o in res.objects}
+    # no path enters an object (an added object only from the time it exists)
+    for r in res.robots:
+        wp = [tuple(p) for p in r.waypoints]
+        assert r.times == tuple(sorted(r.times)), f"{r.robot}: time runs backwards"
+        base = [o for oid, o in objects.items() if oid not in res.added_at]
+        assert not path_intrusions(base, [wp]) if len(wp) >= 2 else True, f"{r.robot} enters an object"
+        for oid, t in res.added_at.items():
+            after = [p for p, ti in zip(wp, r.times) if ti >= t - 1e-9]
+            if len(after) >= 2:
+                assert not path_intrusions([objects[oid]], [after]), f"{r.robot} enters added {oid}"
+    # survivors end at the depot; failed ones are partial
+    for r in res.robots:
+        if r.status in ("done", "retasked"):
+            assert math.dist(r.waypoints[-1], depot) < 1e-6, f"{r.robot} ({r.status}) ends at {r.waypoints[-1]}"
+            assert not r.partial
+        else:
+            assert r.partial
+    # every revision partitions what remained: no required edge lost or counted twice
+    for rv in res.revisions:
+        req = set(rv.required)
+        ins = set(rv.inspected)
+        com = set(rv.committed)
+        assert ins <= req and com <= req and not ins & com
+        if rv.result == "revised":
+            flat = [e for g in rv.groups.values() for e in g]
+            assert len(flat) == len(set(flat)), "an edge in two groups"
+            assert set(flat) | ins | com == req, "a required edge lost"
+            assert not set(flat) & (ins | com), "a done edge assigned again"
+        else:
+            assert set(rv.uninspected) == req - ins
+    # 100% of what remains required is inspected, unless every robot was lost
+    if not res.all_lost:
+        assert res.uninspected == ()
+        live = [objects[oid] for oid in res.required_objects]
+        paths = [list(r.waypoints) for r in res.robots if len(r.waypoints) >= 2]
+        rep = coverage(live, mission.sensor, paths)
+        assert rep.overall_pct == pytest.approx(100.0, abs=1e-9), rep.per_object
+        assert res.coverage_pct == pytest.approx(rep.overall_pct)
+    else:
+        assert res.uninspected
+        assert any(rv.result == "all_lost" for rv in res.revisions)
+    # applied events are in the log in time order
+    ts = [e.t for e in res.events]
+    assert ts == sorted(ts) and len(res.events) == len(events)
+
+
+# ---------------------------------------------------------------------------
+# the paper's examples (Section VI-B, VI-C)
+# ---------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("method", ["paper", "improved"])
+def test_robot_failure_vi_b(sparse, method):
+    mission, graph, net, sp, plan = sparse
+    T = plan.max_length / mission.team.speed
+    events = [Event(0.4 * T, "fail", robot="r1")]
+    res = simulate(mission, graph, net, sp, plan, events, method=method)
+    check_result(mission, res, events)
+    r1 = res.robots[0]
+    assert r1.status == "failed" and r1.times[-1] == pytest.approx(0.4 * T)
+    assert r1.length == pytest.approx(0.4 * T * mission.team.speed)
+    assert [r.status for r in res.robots[1:]] == ["done", "done"]
+    assert res.revisions[0].result == "revised" and set(res.revisions[0].groups) == {"r2", "r3"}
+
+
+@pytest.mark.parametrize("which", ["centre", "east"])
+@pytest.mark.parametrize("at", [0.2, 0.5])
+def test_ignoring_objects_mid_task_vi_c(sparse, which, at):
+    mission, graph, net, sp, plan = sparse
+    ids = CENTRE if which == "centre" else _east(mission)
+    assert all(i in {o.id for o in mission.objects} for i in ids)
+    T = plan.max_length / mission.team.speed
+    base = simulate(mission, graph, net, sp, plan, [])
+    events = [Event(at * T, "ignore", ids=ids)]
+    res = simulate(mission, graph, net, sp, plan, events)
+    check_result(mission, res, events)
+    assert set(res.ignored) == set(ids) and not set(ids) & set(res.required_objects)
+    assert res.makespan <= base.makespan + 1e-6
+    assert base.makespan == pytest.approx(base.planned_makespan)
+
+
+def test_no_events_drives_the_plan(sparse):
+    mission, graph, net, sp, plan = sparse
+    res = simulate(mission, graph, net, sp, plan, [])
+    check_result(mission, res, [])
+    for r, t in zip(res.robots, plan.tours):
+        assert r.length == pytest.approx(t.length)
+
+
+# ---------------------------------------------------------------------------
+# stale and duplicate events, same instant, all lost, bad events
+# ---------------------------------------------------------------------------
+
+
+def test_stale_and_duplicate_events(sparse):
+    mission, graph, net, sp, plan = sparse
+    T = plan.max_length / mission.team.speed
+    events = [
+        Event(0.3 * T, "fail", robot="r1"),
+        Event(0.3 * T, "fail", robot="r1"),  # duplicate, same instant
+        Event(0.4 * T, "retask", robot="r1"),  # already failed
+        Event(0.4 * T, "ignore", ids=("west-tank",)),
+        Event(0.5 * T, "ignore", ids=("west-tank",)),  # already ignored
+        Event(5 * T, "add_robot"),  # after the end
+    ]
+    res = simulate(mission, graph, net, sp, plan, events)
+    check_result(mission, res, events)
+    applied = [e.applied for e in res.events]
+    assert applied == [True, False, False, True, False, False]
+    assert "stale" in res.events[1].detail and "stale" in res.events[-1].detail
+    assert len(res.revisions) == 2
+    assert [r.robot for r in res.robots] == ["r1", "r2", "r3"]  # the late robot never joined
+
+
+def test_several_events_at_one_instant_make_one_revision(sparse):
+    mission, graph, net, sp, plan = sparse
+    T = plan.max_length / mission.team.speed
+    t = 0.35 * T
+    events = [Event(t, "fail", robot="r2"), Event(t, "retask", robot="r3"), Event(t, "add_robot"), Event(t, "add_robot"), Event(t, "ignore", ids=CENTRE)]
+    res = simulate(mission, graph, net, sp, plan, events)
+    check_result(mission, res, events)
+    assert len(res.revisions) == 1 and {e.revision for e in res.events} == {0}
+    assert set(res.revisions[0].groups) == {"r1", "r4", "r5"}
+    assert {r.robot: r.status for r in res.robots} == {"r1": "done", "r2": "failed", "r3": "retasked", "r4": "done", "r5": "done"}
+    # the added robot can then be failed by name
+    events2 = events + [Event(0.5 * T, "fail", robot="r4")]
+    res2 = simulate(mission, graph, net, sp, plan, events2)
+    check_result(mission, res2, events2)
+    assert {r.robot: r.status for r in res2.robots}["r4"] == "failed"
+
+
+def test_every_robot_lost_reports_uninspected_edges(sparse):
+    mission, graph, net, sp, plan = sparse
+    T = plan.max_length / mission.team.speed
+    events = [Event(0.2 * T, "fail", robot="r1"), Event(0.2 * T, "retask", robot="r2"), Event(0.3 * T, "fail", robot="r3")]
+    res = simulate(mission, graph, net, sp, plan, events)
+    check_result(mission, res, events)
+    assert res.all_lost and res.uninspected
+    assert set(res.uninspected) <= set(net.required)
+    assert res.revisions[-1].result == "all_lost" and res.revisions[-1].uninspected == res.uninspected
+    assert res.coverage_pct < 100.0
+    # a robot joining later takes over everything left
+    events2 = events + [Event(0.6 * T, "add_robot")]
+    res2 = simulate(mission, graph, net, sp, plan, events2)
+    check_result(mission, res2, events2)
+    assert not res2.all_lost and res2.robots[-1].robot == "r4"
+
+
+def test_retasked_robot_drives_home_without_inspecting(sparse):
+    mission, graph, net, sp, plan = sparse
+    T = plan.max_length / mission.team.speed
+    events = [Event(0.3 * T, "retask", robot="r1")]
+    res = simulate(mission, graph, net, sp, plan, events)
+    check_result(mission, res, events)
+    r1 = res.robots[0]
+    assert r1.status == "retasked" and r1.length < plan.tours[0].length
+
+
+def test_bad_events_raise(sparse):
+    mission, graph, net, sp, plan = sparse
+    with pytest.raises(EventError, match="unknown robot 'r9'"):
+        simulate(mission, graph, net, sp, plan, [Event(1.0, "fail", robot="r9")])
+    with pytest.raises(EventError, match="unknown robot 'r4'"):
+        # r4 joins only later
+        simulate(mission, graph, net, sp, plan, [Event(1.0, "fail", robot="r4"), Event(2.0, "add_robot")])
+    with pytest.raises(EventError, match="unknown object id 'nope'"):
+        simulate(mission, graph, net, sp, plan, [Event(1.0, "ignore", ids=("nope",))])
+    with pytest.raises(EventError, match="time -1"):
+        simulate(mission, graph, net, sp, plan, [Event(-1.0, "add_robot")])
+    overlap = circle("blob", (25.0, 30.0), 5.0)  # on top of west-tank
+    with pytest.raises(EventError, match="blob"):
+        simulate(mission, graph, net, sp, plan, [Event(1.0, "add_object", objects=(overlap,))])
+
+
+def test_added_object_is_inspected(sparse):
+    mission, graph, net, sp, plan = sparse
+    T = plan.max_length / mission.team.speed
+    new = circle("new-tank", (100.0, 20.0), 6.0)
+    check_new_objects(mission, [new])
+    events = [Event(0.3 * T, "add_object", objects=(new,))]
+    res = simulate(mission, graph, net, sp, plan, events)
+    check_result(mission, res, events)
+    assert "new-tank" in res.required_objects and res.revisions[0].rebuilt
+    assert res.added_at == {"new-tank": pytest.approx(0.3 * T)}
+    # state carried over: edges already inspected by coverage count as done
+    assert res.revisions[0].inspected
+
+
+def test_simulate_is_deterministic_and_pure(sparse):
+    mission, graph, net, sp, plan = sparse
+    T = plan.max_length / mission.team.speed
+    events = [Event(0.3 * T, "fail", robot="r2"), Event(0.5 * T, "add_robot")]
+    snap = msgspec.json.encode(plan), msgspec.json.encode(mission)
+    a = simulate(mission, graph, net, sp, plan, events)
+    b = simulate(mission, graph, net, sp, plan, events)
+    assert msgspec.json.encode(a.robots) == msgspec.json.encode(b.robots)
+    assert (msgspec.json.encode(plan), msgspec.json.encode(mission)) == snap
+
+
+# ---------------------------------------------------------------------------
+# seeded property test: >= 300 random scenarios
+# ---------------------------------------------------------------------------
+
+N_MISSIONS = 30
+SCENARIOS_PER_MISSION = 10
+
+
+def _new_object_pool(rng, mission, n=2):
+    """A few objects that can be added to ``mission`` (checked like an object file)."""
+    from planner.shapes import shape_of
+
+    shapes = [shape_of(o) for o in mission.objects]
+    minx = min(s.bounds[0] for s in shapes) - 20
+    maxx = max(s.bounds[2] for s in shapes) + 20
+    miny = min(s.bounds[1] for s in shapes) - 20
+    maxy = max(s.bounds[3] for s in shapes) + 20
+    out = []
+    for i in range(400):
+        if len(out) == n:
+            break
+        c = (rng.uniform(minx, maxx), rng.uniform(miny, maxy))
+        obj = circle(f"new-{len(out)}", c, rng.uniform(3.0, 7.0)) if rng.random() < 0.5 else square(f"new-{len(out)}", c, rng.uniform(5.0, 10.0))
+        try:
+            check_new_objects(mission, out + [obj])
+        except MissionError:
+            continue
+        out.append(obj)
+    return out
+
+
+def _scenario(rng, k, T, ids, pool):
+    """Up to three events of every kind, some at the same instant."""
+    times: list[float] = []
+
+    def when():
+        if times and rng.random() < 0.3:
+            return rng.choice(times)  # same instant as an earlier event
+        t = rng.uniform(0.0, 1.05) * T
+        times.append(t)
+        return t
+
+    raw = []
+    for kind in ("fail", "retask", "add_robot", "ignore", "add_object"):
+        n = rng.choice([0, 0, 1, 1, 2, 3]) if kind != "add_object" else rng.choice([0, 0, 0, 0, 1, 2])
+        for _ in range(n):
+            raw.append((when(), kind))
+    raw.sort(key=lambda x: x[0])
+    events = []
+    names = [f"r{i + 1}" for i in range(k)]
+    used_pool = 0
+    for t, kind in raw:
+        if kind in ("fail", "retask"):
+            events.append(Event(t, kind, robot=rng.choice(names)))
+        elif kind == "add_robot":
+            events.append(Event(t, kind))
+            names.append(f"r{len(names) + 1}")
+        elif kind == "ignore":
+            events.append(Event(t, kind, ids=tuple(rng.sample(ids, rng.randint(1, min(3, len(ids)))))))
+        elif used_pool < len(pool):
+            events.append(Event(t, kind, objects=(pool[used_pool],)))
+            used_pool += 1
+    return events
+
+
+def test_random_scenarios_property():
+    rng = random.Random(20061)
+    built: dict = {}
+
+    def build(m):
+        key = msgspec.json.encode(m)
+        if key not in built:
+            built[key] = build_graph(m)
+        return built[key]
+
+    count = 0
+    all_lost_seen = 0
+    kinds_seen: set[str] = set()
+    same_instant = 0
+    for mi in range(N_MISSIONS):
+        mission = random_mission(rng, rng.randint(1, 8), tight=mi % 3 == 0)
+        graph = build(mission)
+        net = network_from_graph(graph)
+        sp = shortest_paths(net)
+        pool = _new_object_pool(rng, mission)
+        ids = [o.id for o in mission.objects]
+        plans = {}
+        for si in range(SCENARIOS_PER_MISSION):
+            k = rng.randint(1, 6)
+            if k not in plans:
+                plans[k] = solve(net, sp, k, method="paper")
+            plan = plans[k]
+            T = plan.max_length / mission.team.speed
+            if si == SCENARIOS_PER_MISSION - 1 and mi % 5 == 0:
+                # lose every robot at one instant
+                events = [Event(0.3 * T, "fail" if i % 2 == 0 else "retask", robot=f"r{i + 1}") for i in range(k)]
+            else:
+                events = _scenario(rng, k, T, ids, pool)
+            method = "improved" if si % 3 == 0 else "paper"
+            res = simulate(mission, graph, net, sp, plan, events, method=method, build=build)
+            check_result(mission, res, events)
+            count += 1
+            all_lost_seen += res.all_lost
+            kinds_seen |= {e.kind for e in res.events if e.applied}
+            ts = [e.t for e in events]
+            same_instant += len(ts) != len(set(ts))
+    assert count >= 300
+    assert all_lost_seen >= 1
+    assert kinds_seen == {"fail", "retask", "add_robot", "ignore", "add_object"}
+    assert same_instant >= 30
