@@ -170,17 +170,27 @@ def access_control(prefix: str, robots: Iterable[str], *, tls: bool = False) -> 
     """The router's ``access_control`` block for one mission (default deny).
 
     Flows are seen from the router: ``ingress`` is what a client sends in,
-    ``egress`` what the router forwards to it.  Robot ``rN`` may put, delete and
-    declare liveliness tokens only under ``PREFIX/robot/rN/**``; may subscribe
-    to its own assignment and to every robot's pose (proximity, Section IV-B);
-    may query the graph and its own assignment; may watch the supervisor's
-    liveliness.  Only the supervisor may publish assignments or supervisor
-    keys, declare queryables and reply.  Only the operator may query
-    ``PREFIX/supervisor/command``.  The recorder reads everything and writes
-    nothing.
+    ``egress`` what the router forwards to it (samples, replies, tokens, and
+    queries to a client's queryables).  Verified on Zenoh 1.10 (see
+    tests/executive/test_security.py):
+
+    * robot ``rN`` may put, delete, declare liveliness tokens and queryables,
+      and reply, only under ``PREFIX/robot/rN/**``; it receives its own
+      assignment, every robot's pose (proximity, Section IV-B), the
+      supervisor's control and status; it may query the graph and its own
+      assignment, and watch the supervisor's liveliness (also by the
+      cross-mission discovery key ``bcov/*/supervisor/alive``); it answers
+      the supervisor's ``PREFIX/robot/*/state`` queries;
+    * only the supervisor may publish assignments or supervisor keys, declare
+      queryables there and reply (when it is a client of a separate router;
+      the embedded router's own session is not filtered);
+    * only the operator may query ``PREFIX/supervisor/command``;
+    * the recorder reads everything (and may fetch the graph) and writes nothing.
     """
     p = prefix
     everything = [f"{p}/**"]
+    discover_alive = "bcov/*/supervisor/alive"
+    discover_graph = "bcov/*/supervisor/graph"
     sup_keys = [f"{p}/assign/**", f"{p}/supervisor/**"]
     rules: list[dict] = []
     subjects: list[dict] = []
@@ -191,70 +201,54 @@ def access_control(prefix: str, robots: Iterable[str], *, tls: bool = False) -> 
         subjects.append(_subject(role, tls))
         policies.append({"id": f"{role}-policy", "rules": [r["id"] for r in role_rules], "subjects": [role]})
 
+    watch = ["declare_subscriber", "declare_liveliness_subscriber", "liveliness_query"]
+    receive = ["put", "delete", "liveliness_token", "reply"]
     for robot in robots:
         own = f"{p}/robot/{robot}/**"
-        reads = [f"{p}/assign/{robot}", f"{p}/robot/*/pose"]
+        reads = [f"{p}/assign/{robot}", f"{p}/robot/*/pose", f"{p}/supervisor/control", f"{p}/supervisor/status"]
         queries = [f"{p}/supervisor/graph", f"{p}/assign/{robot}"]
+        alive = [f"{p}/supervisor/alive", discover_alive]
         grant(
             robot,
             [
-                _rule(f"{robot}-write", ["ingress"], ["put", "delete", "liveliness_token"], [own]),
+                _rule(f"{robot}-write", ["ingress"],
+                      ["put", "delete", "liveliness_token", "declare_queryable", "reply"], [own]),
+                _rule(f"{robot}-asked", ["egress"], ["query"], [own, f"{p}/robot/*/state"]),
                 _rule(f"{robot}-subscribe", ["ingress"], ["declare_subscriber"], reads),
                 _rule(f"{robot}-receive", ["egress"], ["put", "delete"], reads),
                 _rule(f"{robot}-query", ["ingress"], ["query"], queries),
                 _rule(f"{robot}-replies", ["egress"], ["reply"], queries),
-                _rule(
-                    f"{robot}-watch-supervisor",
-                    ["ingress"],
-                    ["declare_liveliness_subscriber", "liveliness_query"],
-                    [f"{p}/supervisor/alive"],
-                ),
-                _rule(f"{robot}-supervisor-token", ["egress"], ["liveliness_token", "reply"], [f"{p}/supervisor/alive"]),
+                _rule(f"{robot}-watch-supervisor", ["ingress"],
+                      ["declare_liveliness_subscriber", "liveliness_query"], alive),
+                _rule(f"{robot}-supervisor-token", ["egress"], ["liveliness_token", "reply"], alive),
             ],
         )
     grant(
         ROLE_SUPERVISOR,
         [
-            # Used only when the supervisor is a client of a separate router;
-            # the embedded router's own session is not filtered.
             _rule("supervisor-write", ["ingress"], ["put", "delete", "declare_queryable", "reply"], sup_keys),
             _rule("supervisor-token", ["ingress"], ["liveliness_token"], [f"{p}/supervisor/**"]),
-            _rule(
-                "supervisor-read",
-                ["ingress"],
-                ["declare_subscriber", "declare_liveliness_subscriber", "liveliness_query"],
-                everything,
-            ),
-            _rule("supervisor-receive", ["egress"], ["put", "delete", "liveliness_token", "reply"], everything),
-            _rule("supervisor-queries", ["egress"], ["query"], sup_keys),
+            _rule("supervisor-read", ["ingress"], watch, [*everything, discover_alive]),
+            _rule("supervisor-ask", ["ingress"], ["query"], [f"{p}/robot/*/state"]),
+            _rule("supervisor-receive", ["egress"], receive, everything),
+            _rule("supervisor-asked", ["egress"], ["query"], [*sup_keys, discover_graph]),
         ],
     )
-    operator_queries = [f"{p}/supervisor/command", f"{p}/supervisor/graph"]
+    operator_queries = [f"{p}/supervisor/command", f"{p}/supervisor/graph", discover_graph]
     grant(
         ROLE_OPERATOR,
         [
             _rule("operator-query", ["ingress"], ["query"], operator_queries),
-            _rule("operator-replies", ["egress"], ["reply"], operator_queries),
-            _rule(
-                "operator-read",
-                ["ingress"],
-                ["declare_subscriber", "declare_liveliness_subscriber", "liveliness_query"],
-                everything,
-            ),
-            _rule("operator-receive", ["egress"], ["put", "delete", "liveliness_token", "reply"], everything),
+            _rule("operator-read", ["ingress"], watch, [*everything, discover_alive]),
+            _rule("operator-receive", ["egress"], receive, [*everything, discover_graph]),
         ],
     )
     grant(
         ROLE_RECORDER,
         [
-            _rule(
-                "recorder-read",
-                ["ingress"],
-                ["declare_subscriber", "declare_liveliness_subscriber", "liveliness_query"],
-                everything,
-            ),
-            _rule("recorder-receive", ["egress"], ["put", "delete", "liveliness_token", "reply"], everything),
-            _rule("recorder-query", ["ingress"], ["query"], [f"{p}/supervisor/graph"]),
+            _rule("recorder-read", ["ingress"], watch, [*everything, discover_alive]),
+            _rule("recorder-query", ["ingress"], ["query"], [f"{p}/supervisor/graph", discover_graph]),
+            _rule("recorder-receive", ["egress"], receive, [*everything, discover_graph]),
         ],
     )
     return {

@@ -166,14 +166,19 @@ def test_acl_is_default_deny_and_confines_each_robot(creds):
     acl = sec.config_dict_for("supervisor", creds)["access_control"]
     assert acl["enabled"] is True and acl["default_permission"] == "deny"
     rules = {r["id"]: r for r in acl["rules"]}
+    writes = {"put", "delete", "liveliness_token", "declare_queryable", "reply"}
     for robot in ("r1", "r2"):
         policy = next(p for p in acl["policies"] if p["subjects"] == [robot])
         for rid in policy["rules"]:
             rule = rules[rid]
-            if "put" in rule["messages"] and "ingress" in rule["flows"]:
-                assert rule["key_exprs"] == [f"{P}/robot/{robot}/**"]
-            if "declare_queryable" in rule["messages"] or "reply" in rule["messages"]:
-                assert rule["flows"] == ["egress"]  # receive replies, never answer
+            if "ingress" in rule["flows"] and writes & set(rule["messages"]):
+                assert rule["key_exprs"] == [f"{P}/robot/{robot}/**"], rule
+            if "ingress" in rule["flows"] and "query" in rule["messages"]:
+                assert f"{P}/supervisor/command" not in rule["key_exprs"]
+    # Only the supervisor's subject may write assignments.
+    for rule in acl["rules"]:
+        if "ingress" in rule["flows"] and writes & set(rule["messages"]):
+            assert rule["id"].startswith(("r1-", "r2-", "supervisor-")), rule
 
 
 # --------------------------------------------------------------------------
@@ -297,6 +302,45 @@ def test_robot_cannot_answer_operator_commands(bus):
     bus.seen.wait_for(f"{P}/robot/r2/heartbeat")
     assert _replies(operator, f"{P}/supervisor/command") == [b"command-ok"]
     hijack.undeclare()
+
+
+def test_robots_answer_state_queries_only_for_themselves(bus):
+    r1, r2 = bus.client("r1"), bus.client("r2")
+    decls = [
+        r2.declare_queryable(f"{P}/robot/r2/state", lambda q: q.reply(f"{P}/robot/r2/state", b"r2-state")),
+        r1.declare_queryable(f"{P}/robot/r1/state", lambda q: q.reply(f"{P}/robot/r1/state", b"r1-state")),
+        # r1 pretending to be r2: a queryable on r2's key, and a reply under r2's key.
+        r1.declare_queryable(f"{P}/robot/r2/state", lambda q: q.reply(f"{P}/robot/r2/state", b"r1-fake")),
+        r1.declare_queryable(f"{P}/robot/r1/status", lambda q: q.reply(f"{P}/robot/r2/state", b"r1-spoof")),
+    ]
+    deadline = time.monotonic() + ARRIVE
+    while True:
+        got = _replies(bus.router, f"{P}/robot/*/state", timeout=1.0)
+        if {b"r1-state", b"r2-state"} <= set(got) or time.monotonic() > deadline:
+            break
+    assert {b"r1-state", b"r2-state"} <= set(got), got
+    got += _replies(bus.router, f"{P}/robot/**", timeout=1.0)
+    assert b"r1-fake" not in got and b"r1-spoof" not in got, got
+    for d in decls:
+        d.undeclare()
+
+
+def test_robot_discovers_the_mission_and_hears_the_supervisor(bus):
+    r1, recorder = bus.client("r1"), bus.client("recorder")
+    alive = [str(r.ok.key_expr) for r in r1.liveliness().get("bcov/*/supervisor/alive", timeout=2) if r.ok]
+    assert alive == [f"{P}/supervisor/alive"]
+    heard = Collector()
+    subs = [r1.declare_subscriber(f"{P}/supervisor/{ch}", heard) for ch in ("control", "status", "events")]
+    heard.until(lambda: bus.router.put(f"{P}/supervisor/control", b"pause"), f"{P}/supervisor/control")
+    heard.until(lambda: bus.router.put(f"{P}/supervisor/status", b"status"), f"{P}/supervisor/status")
+    # Not every supervisor channel is a robot's business: events are for operators and the recorder.
+    bus.router.put(f"{P}/supervisor/events", b"event")
+    bus.router.put(f"{P}/supervisor/status", b"status-2")
+    later = heard.wait_for(f"{P}/supervisor/status") + heard.drain()
+    assert f"{P}/supervisor/events" not in [s[0] for s in later]
+    assert _replies(recorder, "bcov/*/supervisor/graph") == [b"graph"]
+    for s in subs:
+        s.undeclare()
 
 
 def test_recorder_reads_everything_and_publishes_nothing(bus):
