@@ -79,12 +79,12 @@ def result_json(result) -> dict:
 
 def _timeline(mission, k: int, method: str, result) -> str:
     lines = [f"{mission.name}: {k} robot{'s' if k != 1 else ''}, method {method}, planned makespan {result.planned_makespan:.1f} s"]
-    shown: set[int] = set()
-    for e in result.events:
+    evs = result.events
+    for i, e in enumerate(evs):
         lines.append(f"  t = {e.t:8.1f} s  {e.kind:<10} {e.detail}")
-        if e.revision is None or e.revision in shown:
+        # the revision of an instant is printed after its last event
+        if e.revision is None or any(x.revision == e.revision for x in evs[i + 1 :]):
             continue
-        shown.add(e.revision)
         rv = result.revisions[e.revision]
         ms = f"{rv.revision_ms:.1f} ms" if rv.revision_ms is not None else "-"
         if rv.result == "all_lost":

@@ -62,9 +62,10 @@ __all__ = [
 ]
 
 _EPS = 1e-9
-IMPROVE_ITERATIONS = 10
+IMPROVE_ITERATIONS = 2
 """Perturbation rounds of the balance phase in a revision (default): revision
-must be fast (benchmarks/revision.py: about 20 ms on the sparse mission)."""
+must be fast (benchmarks/revision.py); on the sparse mission 2 rounds reach
+within a few percent of what 10 reach in about half the time."""
 Method = Literal["improved", "paper"]
 
 
