@@ -1,0 +1,193 @@
+"""The recorder on a real Zenoh router (tcp/127.0.0.1, free port): verbatim logging,
+one channel per key, stamps, metadata, scene channels, strict Foxglove validation."""
+
+from __future__ import annotations
+
+import json
+from collections import defaultdict
+
+import msgspec
+import pytest
+import zenoh
+
+from executive import bus
+from executive import messages as m
+from executive.log_tools import read_log
+from executive.recorder import EVENTS_TOPIC, LIVELINESS_TOPIC, MALFORMED_TOPIC, SCENE_PLAN, SCENE_SITE
+from tests.executive.recorder_support import (
+    MISSION_TOML,
+    graph_queryable,
+    mission_traffic,
+    publish,
+    record_fixture,
+    router,
+    running_recorder,
+    validate_strict,
+    wait_until,
+)
+
+
+@pytest.fixture(scope="module")
+def recorded(tmp_path_factory):
+    path = tmp_path_factory.mktemp("rec") / "fixture.mcap"
+    traffic = record_fixture(path)
+    return path, traffic, read_log(str(path))
+
+
+def test_log_passes_strict_foxglove_validation(recorded):
+    path, _traffic, _log = recorded
+    res = validate_strict(path)
+    assert res.returncode == 0, res.stdout[-3000:]
+    assert "OK: 0 error(s), 0 warning(s)" in res.stdout
+
+
+def _valid(key: str, val) -> bool:
+    tp = m.message_type(key)
+    data = val if isinstance(val, bytes) else m.encode(val)
+    try:
+        msgspec.json.decode(data, type=tp)
+    except (msgspec.DecodeError, ValueError):
+        return False
+    return True
+
+
+def test_every_valid_sample_is_logged_verbatim_on_its_key_channel(recorded):
+    _path, traffic, log = recorded
+    sent: dict[str, list[bytes]] = defaultdict(list)
+    bad = 0
+    for key, val in traffic.puts():
+        data = val if isinstance(val, bytes) else m.encode(val)
+        if _valid(key, val):
+            sent[key].append(data)
+        else:
+            bad += 1
+    got: dict[str, list[bytes]] = defaultdict(list)
+    for lm in log.messages:
+        if lm.topic.startswith("bcov/") and not lm.topic.endswith("/graph"):
+            got[lm.topic].append(lm.data)
+    assert dict(got) == dict(sent)  # same keys, same bytes, same order
+    assert bad == 2
+    malformed = [json.loads(lm.data) for lm in log.messages if lm.topic == MALFORMED_TOPIC]
+    assert sorted(x["key"] for x in malformed) == sorted(
+        [k for k, v in traffic.puts() if not _valid(k, v)])
+    for lm in log.messages:
+        if lm.topic.startswith("bcov/"):
+            assert log.channels[lm.topic] == "bcov." + (
+                getattr(m.message_type(lm.topic), "__name__", "Command"))
+
+
+def test_publish_time_is_the_sender_stamp_and_log_time_never_goes_back(recorded):
+    _path, _traffic, log = recorded
+    last: dict[str, int] = {}
+    n = 0
+    for lm in log.messages:
+        if lm.topic.startswith("bcov/"):
+            stamp = json.loads(lm.data)["stamp"]
+            assert lm.publish_time == int(stamp * 1e9)
+            n += 1
+        assert lm.log_time >= last.get(lm.topic, 0)
+        last[lm.topic] = lm.log_time
+    assert n > 100
+
+
+def test_metadata_records_mission_command_line_version_and_config(recorded):
+    _path, _traffic, log = recorded
+    md = log.metadata
+    assert md["mission"]["text"] == MISSION_TOML and md["mission"]["name"] == "fixture"
+    assert md["recorder"]["version"] and json.loads(md["recorder"]["command_line"])
+    conf = json.loads(md["zenoh_config"]["config"])
+    assert conf["mode"] == "client" and conf["scouting"]["multicast"]["enabled"] is False
+    summary = md["recorder_summary"]
+    assert int(summary["malformed"]) == 2
+
+
+def test_scene_site_plan_and_events(recorded):
+    _path, traffic, log = recorded
+    sites = [json.loads(lm.data) for lm in log.messages if lm.topic == SCENE_SITE]
+    assert sites, "no /scene/site"
+    last = {e["id"]: e for e in sites[-1]["entities"]}
+    assert len(last["edges/required"]["lines"]) == sum(e.required for e in traffic.graph.edges)
+    assert {f"object/{o.id}" for o in traffic.mission.objects} <= set(last)
+    # the plan: both tours under plan 1, r2's deleted when it was lost, r1 replaced by plan 2
+    plan_msgs = [json.loads(lm.data) for lm in log.messages if lm.topic == SCENE_PLAN]
+    state: dict[str, str] = {}
+    history = []
+    for upd in plan_msgs:
+        for d in upd["deletions"]:
+            state.pop(d["id"], None)
+        for e in upd["entities"]:
+            state[e["id"]] = next(kv["value"] for kv in e["metadata"] if kv["key"] == "plan_seq")
+        history.append(dict(state))
+    assert {"tour/r1": "1", "tour/r2": "1"} in history
+    assert history[-1] == {"tour/r1": "2"}
+    texts = [json.loads(lm.data)["message"] for lm in log.messages if lm.topic == EVENTS_TOPIC]
+    assert any(t.startswith("lost r2") for t in texts)
+    assert any(t.startswith("replanned") for t in texts)
+    assert sum(t.startswith("command ") for t in texts) == 2
+    live = [json.loads(lm.data) for lm in log.messages if lm.topic == LIVELINESS_TOPIC]
+    assert {"key": "bcov/fixture/robot/r2/alive", "kind": "delete", "robot": "r2"} in live
+    assert {"key": "bcov/fixture/robot/r2/alive", "kind": "put", "robot": "r2"} in live
+
+
+def test_zenoh_config_file_replaces_builtin_and_secrets_are_redacted(tmp_path):
+    """A router with user/password auth; the recorder connects only through its config file."""
+    dict_file = tmp_path / "users.txt"
+    dict_file.write_text("operator:s3cret-pw\n")
+    port = bus.free_port()
+    ep = f"tcp/127.0.0.1:{port}"
+    rconf = bus.router_config([ep])
+    rconf.insert_json5("transport/auth/usrpwd/dictionary_file", json.dumps(str(dict_file)))
+    conf_file = tmp_path / "recorder.json5"
+    conf_file.write_text("{ mode: 'client', connect: { endpoints: ['%s'] },\n"
+                         "  scouting: { multicast: { enabled: false } },\n"
+                         "  transport: { auth: { usrpwd: { user: 'operator', password: 's3cret-pw' } } } }\n" % ep)
+    out = tmp_path / "auth.mcap"
+    traffic = mission_traffic(spacing=40.0)
+    router_s = zenoh.open(rconf)
+    try:
+        cconf = bus.client_config([ep])
+        cconf.insert_json5("transport/auth/usrpwd/user", json.dumps("operator"))
+        cconf.insert_json5("transport/auth/usrpwd/password", json.dumps("s3cret-pw"))
+        pub = zenoh.open(cconf)
+        try:
+            with running_recorder(out, "tcp/127.0.0.1:1", zenoh_config=str(conf_file)) as rec:
+                publish(pub, traffic)
+                wait_until(lambda: rec.received >= len(traffic.puts()), what="samples recorded")
+        finally:
+            pub.close()
+    finally:
+        router_s.close()
+    log = read_log(str(out))
+    assert sum(lm.topic.startswith("bcov/") for lm in log.messages) == sum(
+        _valid(k, v) for k, v in traffic.puts())
+    md = log.metadata["zenoh_config"]
+    assert md["source"] == str(conf_file)
+    assert "s3cret-pw" not in json.dumps(log.metadata)
+    conf = json.loads(md["config"])
+    assert conf["transport"]["auth"]["usrpwd"]["password"] == "<redacted>"
+    assert conf["transport"]["auth"]["usrpwd"]["user"] == "operator"
+    assert validate_strict(out).returncode == 0
+
+
+def test_site_from_the_graph_query_alone(tmp_path):
+    """Without --mission the site still gets the graph (required and connectivity edges)."""
+    traffic = mission_traffic(spacing=40.0)
+    out = tmp_path / "nomission.mcap"
+    with router() as ep:
+        sup = zenoh.open(bus.client_config([ep]))
+        try:
+            q = graph_queryable(sup, traffic.mission, traffic.graph)
+            with running_recorder(out, ep) as rec:
+                wait_until(lambda: rec._digest != "", what="graph fetched")  # noqa: SLF001
+            q.undeclare()
+        finally:
+            sup.close()
+    log = read_log(str(out))
+    assert "mission" not in log.metadata
+    graphs = [lm for lm in log.messages if lm.topic == "bcov/fixture/supervisor/graph"]
+    assert len(graphs) == 1 and msgspec.json.decode(graphs[0].data, type=m.GraphMessage).graph == traffic.graph
+    (site,) = [json.loads(lm.data) for lm in log.messages if lm.topic == SCENE_SITE]
+    ids = {e["id"] for e in site["entities"]}
+    assert {"edges/required", "edges/connectivity", "depot"} <= ids
+    assert not any(i.startswith("object/") for i in ids)
+    assert validate_strict(out).returncode == 0
