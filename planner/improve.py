@@ -91,6 +91,11 @@ def _orient(ctx: _Ctx, edges: Sequence[int], s: int, t: int) -> list[int]:
     return out
 
 
+_WINDOW = 80
+"""Sequences longer than this use windowed moves (segments / relocations of at
+most this many positions), which keeps a move O(n * window) instead of O(n^2)."""
+
+
 def _two_opt(ctx: _Ctx, seq: list[int], s: int, t: int) -> bool:
     """Apply the best segment reversal (which also flips orientations); True if one helped."""
     n = len(seq)
@@ -101,11 +106,24 @@ def _two_opt(ctx: _Ctx, seq: list[int], s: int, t: int) -> bool:
     b = B[seq]
     P = np.concatenate(([s], b[:-1]))  # end before position i
     Q = np.concatenate((a[1:], [t]))  # start after position j
-    delta = D[P[:, None], b[None, :]] + D[a[:, None], Q[None, :]] - D[P, a][:, None] - D[b, Q][None, :]
-    delta = np.where(np.triu(np.ones((n, n), dtype=bool)), delta, np.inf)
-    flat = int(np.argmin(delta))
-    i, j = divmod(flat, n)
-    if delta[i, j] < -_EPS:
+    if n <= _WINDOW:
+        delta = D[P[:, None], b[None, :]] + D[a[:, None], Q[None, :]] - D[P, a][:, None] - D[b, Q][None, :]
+        delta = np.where(np.triu(np.ones((n, n), dtype=bool)), delta, np.inf)
+        flat = int(np.argmin(delta))
+        i, j = divmod(flat, n)
+        best = delta[i, j]
+    else:
+        ii = np.arange(n)[:, None]
+        jj = ii + np.arange(_WINDOW)[None, :]
+        ok = jj < n
+        jj = np.where(ok, jj, n - 1)
+        delta = D[P[ii], b[jj]] + D[a[ii], Q[jj]] - D[P, a][ii] - D[b, Q][jj]
+        delta = np.where(ok, delta, np.inf)
+        flat = int(np.argmin(delta))
+        i, w = divmod(flat, _WINDOW)
+        j = i + w
+        best = delta[i, w]
+    if best < -_EPS:
         seg = [x ^ 1 for x in reversed(seq[i : j + 1])]
         seq[i : j + 1] = seg
         return True
@@ -178,21 +196,23 @@ def _or_opt(ctx: _Ctx, seq: list[int], s: int, t: int, max_moves: int | None = N
     return moved
 
 
-def polish_seq(ctx: _Ctx, seq: Sequence[int], s: int, t: int, *, max_rounds: int = 50) -> list[int]:
+def polish_seq(ctx: _Ctx, seq: Sequence[int], s: int, t: int, *, max_rounds: int = 50, orient: bool = True) -> list[int]:
     """Local optimum of one tour under orientation DP, 2-opt and or-opt (never longer)."""
     seq = list(seq)
     if not seq:
         return seq
-    cur = _orient(ctx, [x >> 1 for x in seq], s, t)
-    if seq_cost(ctx, cur, s, t) <= seq_cost(ctx, seq, s, t) + _EPS:
-        seq = cur
-    for _ in range(max_rounds):
+    if orient:
+        cur = _orient(ctx, [x >> 1 for x in seq], s, t)
+        if seq_cost(ctx, cur, s, t) <= seq_cost(ctx, seq, s, t) + _EPS:
+            seq = cur
+    big = len(seq) > _WINDOW
+    for _ in range(max_rounds if not big else 8):
         changed = False
-        guard = 4 * len(seq) + 10
+        guard = 4 * len(seq) + 10 if not big else 2 * _WINDOW
         while guard > 0 and _two_opt(ctx, seq, s, t):
             changed = True
             guard -= 1
-        if _or_opt(ctx, seq, s, t):
+        if _or_opt(ctx, seq, s, t, max_moves=None if not big else _WINDOW):
             changed = True
         if not changed:
             break
@@ -262,8 +282,8 @@ class _State:
         st.L = list(self.L)
         return st
 
-    def repolish(self, i: int) -> None:
-        self.seqs[i] = polish_seq(self.ctx, self.seqs[i], self.starts[i], self.end)
+    def repolish(self, i: int, orient: bool = False) -> None:
+        self.seqs[i] = polish_seq(self.ctx, self.seqs[i], self.starts[i], self.end, orient=orient)
         self.L[i] = seq_cost(self.ctx, self.seqs[i], self.starts[i], self.end)
 
 
@@ -278,26 +298,27 @@ def _try_relocate(st: _State, m: int) -> bool:
         return False
     s_m = st.starts[m]
     gains = _removal_gains(ctx, seq, s_m, st.end)
-    edges = np.array([x >> 1 for x in seq], dtype=np.int64)
+    edges = np.asarray(seq) >> 1
     Lm = st.L[m]
-    best = None  # (pair max, total delta, t, i, enc)
-    for t in range(len(st.seqs)):
-        if t == m:
-            continue
-        cost, enc = _insertion(ctx, st.seqs[t], st.starts[t], st.end, edges)
-        pair = np.maximum(Lm - gains, st.L[t] + cost)
-        delta = cost - gains
-        order = np.lexsort((delta, pair))
-        i = int(order[0])
-        cand = (float(pair[i]), float(delta[i]), t, i, int(enc[i]))
-        if best is None or cand[:2] < best[:2]:
-            best = cand
-    if best is None or best[0] >= Lm - _EPS:
+    others = [t for t in range(len(st.seqs)) if t != m]
+    if not others:
         return False
-    _, _, t, i, enc = best
-    code, pos = divmod(enc, len(st.seqs[t]) + 1)
+    gaps = [_gaps(ctx, st.seqs[t], st.starts[t], st.end) for t in others]
+    P = np.concatenate([g[0] for g in gaps])
+    Q = np.concatenate([g[1] for g in gaps])
+    owner = np.concatenate([np.full(len(g[0]), t) for t, g in zip(others, gaps)])
+    first = {t: int(o) for t, o in zip(others, np.cumsum([0] + [len(g[0]) for g in gaps])[:-1])}
+    cost, code = _ins_matrix(ctx, P, Q, edges)  # (n_m, all gaps of the other tours)
+    Lt = np.asarray(st.L)[owner]
+    pair = np.maximum((Lm - gains)[:, None], Lt[None, :] + cost)
+    delta = cost - gains[:, None]
+    flat = int(np.lexsort((delta.ravel(), pair.ravel()))[0])
+    i, g = divmod(flat, len(P))
+    if pair[i, g] >= Lm - _EPS:
+        return False
+    t = int(owner[g])
     saved = (list(st.seqs[m]), list(st.seqs[t]), st.L[m], st.L[t])
-    st.seqs[t].insert(pos, code)
+    st.seqs[t].insert(g - first[t], int(code[i, g]))
     del st.seqs[m][i]
     st.repolish(m)
     st.repolish(t)
@@ -413,7 +434,7 @@ def _ruin_recreate(st: _State, rng: random.Random, edist: np.ndarray, epos: dict
     n_req = sum(len(q) for q in st.seqs)
     if n_req < 2:
         return
-    r = rng.randint(2, max(2, min(n_req // 2, 4 + n_req // 8)))
+    r = rng.randint(2, max(2, min(n_req // 2, 4 + n_req // 8, 30)))
     m = int(np.argmax(st.L))
     if st.seqs[m] and rng.random() < 0.7:
         seed_edge = st.seqs[m][rng.randrange(len(st.seqs[m]))] >> 1
@@ -495,8 +516,13 @@ def split_giant(ctx: _Ctx, giant: Sequence[int], k: int, s: int, t: int) -> list
 
 
 def default_iterations(n_required: int) -> int:
-    """Ruin-and-recreate rounds when the caller gives no budget: grows with the instance, capped."""
-    return max(60, min(400, 4 * n_required))
+    """Ruin-and-recreate rounds when the caller gives no budget.
+
+    A round costs roughly in proportion to the number of required edges, so the
+    default keeps the total work about constant (200 rounds for small instances,
+    fewer for large ones, at least 10).
+    """
+    return max(10, min(200, 12000 // max(1, n_required)))
 
 
 def _search(
@@ -512,13 +538,14 @@ def _search(
 ) -> _State:
     """Descent from every start state, then seeded ruin-and-recreate; the best state seen."""
     best = None
-    for st in starts_states:
+    for st in starts_states:  # polish every start, descend from the best one only
         for i in range(len(st.seqs)):
-            st.repolish(i)
-        _descent(st)
+            st.repolish(i, orient=True)
         if best is None or _better(st.key(), best.key()):
-            best = st.copy()
+            best = st
     assert best is not None
+    _descent(best)
+    best = best.copy()
     all_req = [x >> 1 for q in best.seqs for x in q]
     k = len(best.seqs)
     done = lambda: target is not None and best.key()[0] <= target + _EPS  # noqa: E731
@@ -531,7 +558,7 @@ def _search(
     epos = {int(e): i for i, e in enumerate(eids)}
     rng = random.Random(seed)
     n_iter = iterations if iterations is not None else default_iterations(len(all_req))
-    patience = patience if patience is not None else max(40, n_iter // 2)
+    patience = patience if patience is not None else max(30, n_iter // 3)
     t_end = (clock() + time_budget) if (clock is not None and time_budget is not None) else None
     cur = best.copy()
     since_best = 0

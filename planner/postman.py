@@ -20,9 +20,9 @@ from planner.tour import Step, Tour, tour_from_steps
 
 __all__ = ["postman_tour", "odd_vertices", "min_weight_perfect_matching", "matching_lower_bound", "euler_circuit", "EXACT_MATCHING_LIMIT"]
 
-EXACT_MATCHING_LIMIT = 100
+EXACT_MATCHING_LIMIT = 60
 """Above this many odd vertices the exact blossom matching (networkx, pure
-Python, O(n^3): about 1 s at 100 vertices on the project machine) is replaced
+Python, O(n^3): about 0.2 s at 60 and 1 s at 100 vertices on the project machine) is replaced
 by a heuristic: the better of (a) the optimal cycle cover (assignment problem,
 scipy, C) split into pairs and (b) greedy pairing, both improved by 2-opt
 pair exchanges.  Half the cycle cover's cost is a lower bound on the optimum
