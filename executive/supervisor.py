@@ -520,6 +520,8 @@ class Supervisor:
                 self.event("lost", robot=name, detail="liveliness token dropped")
 
     def _check_losses(self, now: float) -> None:
+        if self.phase in _TERMINAL:
+            return
         to = self.config.heartbeat_timeout
         for r in self.robots.values():
             if r.status == "active" and r.name not in self._pending_lost and now - r.last_hb > to:

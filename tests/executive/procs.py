@@ -1,0 +1,213 @@
+"""Real-process harness for the executive tests: a supervisor and agents on a free
+loopback port, an observer session recording the bus, waits on conditions with
+timeouts, and cleanup by PID."""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+from typing import Any, Callable
+
+import zenoh
+
+from executive import bus
+from executive.messages import decode
+
+ROOT = Path(__file__).resolve().parents[2]
+MISSIONS = ROOT / "missions"
+
+
+def cli(*args: str) -> list[str]:
+    return [sys.executable, "-m", "executive", *args]
+
+
+def popen(argv: list[str], log: Path) -> subprocess.Popen:
+    out = open(log, "wb")
+    try:
+        return subprocess.Popen(argv, stdout=out, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL, cwd=ROOT, start_new_session=True)
+    finally:
+        out.close()
+
+
+def kill_all(procs: list[subprocess.Popen]) -> None:
+    """SIGCONT (in case stopped), SIGKILL and reap every process still running."""
+    for p in procs:
+        if p.poll() is None:
+            for sig in (signal.SIGCONT, signal.SIGKILL):
+                try:
+                    os.kill(p.pid, sig)
+                except ProcessLookupError:
+                    pass
+    for p in procs:
+        try:
+            p.wait(10)
+        except subprocess.TimeoutExpired:
+            pass
+
+
+class Observer:
+    """A client session recording status, events, progress, tours and poses."""
+
+    def __init__(self, endpoint: str, mission: str) -> None:
+        self.ks = bus.KeySpace(mission)
+        self.cond = threading.Condition()
+        self.events: list[Any] = []
+        self.status = None
+        self.progress: list[Any] = []
+        self.tours: list[Any] = []
+        self.assignments: list[Any] = []
+        self.poses: dict[str, Any] = {}
+        self.session = None
+        deadline = time.monotonic() + 20
+        while self.session is None:
+            try:
+                self.session = zenoh.open(bus.client_config([endpoint]))
+            except Exception:
+                if time.monotonic() > deadline:
+                    raise
+                time.sleep(0.1)
+        s = self.session
+        self._subs = [
+            s.declare_subscriber(self.ks.events, self._cb("events")),
+            s.declare_subscriber(self.ks.status, self._cb("status")),
+            s.declare_subscriber(self.ks.robots("progress"), self._cb("progress")),
+            s.declare_subscriber(self.ks.robots("tour"), self._cb("tour")),
+            s.declare_subscriber(self.ks.robots("pose"), self._cb("pose")),
+            s.declare_subscriber(f"{self.ks.root}/assign/*", self._cb("assign")),
+        ]
+
+    def _cb(self, channel: str):
+        def cb(sample) -> None:
+            msg, _ = decode(channel, sample.payload.to_bytes())
+            if msg is None:
+                return
+            with self.cond:
+                if channel == "events":
+                    self.events.append(msg)
+                elif channel == "status":
+                    self.status = msg
+                elif channel == "progress":
+                    self.progress.append(msg)
+                elif channel == "tour":
+                    self.tours.append(msg)
+                elif channel == "assign":
+                    self.assignments.append(msg)
+                else:
+                    self.poses[msg.robot] = msg
+                self.cond.notify_all()
+
+        return cb
+
+    def wait_for(self, pred: Callable[[], Any], timeout: float, what: str = "condition") -> Any:
+        deadline = time.monotonic() + timeout
+        with self.cond:
+            while True:
+                value = pred()
+                if value:
+                    return value
+                left = deadline - time.monotonic()
+                if left <= 0:
+                    raise AssertionError(f"timed out after {timeout:.0f} s waiting for {what}; last status: {self.status}")
+                self.cond.wait(min(left, 0.2))
+
+    def event(self, kind: str, robot: str | None = None) -> Any:
+        for ev in self.events:
+            if ev.kind == kind and (robot is None or ev.robot == robot):
+                return ev
+        return None
+
+    def phase(self, *phases: str) -> bool:
+        return self.status is not None and self.status.phase in phases
+
+    def driven_paths(self, graph) -> list[list[tuple[float, float]]]:
+        """Each driven edge's polyline, from the progress reports: the edges finished, and the
+        required edges each robot reports done (cumulative, so it also covers time the
+        observer could not hear, e.g. while the router was down)."""
+        edges: set[int] = set()
+        with self.cond:
+            for p in self.progress:
+                if p.event == "finish":
+                    edges.add(p.edge)
+                edges.update(p.edges_done)
+        return [[tuple(w) for w in graph.edges[e].waypoints] for e in sorted(edges) if 0 <= e < len(graph.edges)]
+
+    def close(self) -> None:
+        if self.session is not None:
+            self.session.close()
+            self.session = None
+
+
+class MissionRun:
+    """A supervisor and agents as real processes (context manager; everything killed by PID on exit)."""
+
+    def __init__(self, tmp: Path, mission: str = "sparse", robots: int = 3, time_scale: float = 50.0,
+                 heartbeat_timeout: float = 1.0, supervisor_args: tuple[str, ...] = (), proximity: float | None = None) -> None:
+        self.tmp = Path(tmp)
+        self.mission_path = MISSIONS / f"{mission}.toml"
+        from planner.mission import load
+
+        self.mission = load(self.mission_path)
+        self.port = bus.free_port()
+        self.endpoint = f"tcp/127.0.0.1:{self.port}"
+        self.robots = robots
+        self.time_scale = time_scale
+        self.heartbeat_timeout = heartbeat_timeout
+        self.supervisor_args = supervisor_args
+        self.proximity = proximity
+        self.procs: list[subprocess.Popen] = []
+        self.agents: dict[str, subprocess.Popen] = {}
+        self.supervisor: subprocess.Popen | None = None
+        self.obs: Observer | None = None
+
+    def start_supervisor(self, *extra: str) -> subprocess.Popen:
+        argv = cli("supervisor", str(self.mission_path), "--listen", self.endpoint, "--robots", str(self.robots),
+                   "--heartbeat-timeout", str(self.heartbeat_timeout), *self.supervisor_args, *extra)
+        n = sum(1 for p in self.procs if "supervisor" in p.args)
+        self.supervisor = popen(argv, self.tmp / f"supervisor{n}.log")
+        self.procs.append(self.supervisor)
+        return self.supervisor
+
+    def start_agent(self, name: str) -> subprocess.Popen:
+        argv = cli("agent", name, "--connect", self.endpoint, "--mission", self.mission.name, "--time-scale", str(self.time_scale))
+        if self.proximity is not None:
+            argv += ["--proximity", str(self.proximity)]
+        p = popen(argv, self.tmp / f"{name}.log")
+        self.procs.append(p)
+        self.agents[name] = p
+        return p
+
+    def __enter__(self) -> "MissionRun":
+        self.start_supervisor()
+        self.obs = Observer(self.endpoint, self.mission.name)
+        self.obs.wait_for(lambda: self.obs.event("planned"), 60, "the initial plan")
+        for i in range(self.robots):
+            self.start_agent(f"r{i + 1}")
+        return self
+
+    def __exit__(self, *exc) -> None:
+        if self.obs is not None:
+            self.obs.close()
+        kill_all(self.procs)
+
+    def wait_end(self, timeout: float = 60.0) -> Any:
+        self.obs.wait_for(lambda: self.obs.phase("finished", "aborted", "failed"), timeout, "the end of the mission")
+        return self.obs.status
+
+    def graph(self):
+        from planner.graph import build_graph
+
+        return build_graph(self.mission)
+
+    def coverage_pct(self) -> float:
+        from planner.coverage import coverage
+
+        paths = self.obs.driven_paths(self.graph())
+        return coverage(self.mission.objects, self.mission.sensor, paths).overall_pct
+
+    def logs(self) -> str:
+        return "\n".join(f"--- {p.name}\n{p.read_text()[-3000:]}" for p in sorted(self.tmp.glob("*.log")))
