@@ -1,0 +1,136 @@
+"""Planning time per phase (Sections III-IV) for every shipped mission at k = 1, 3, 5, 10,
+side by side with the Easton & Burdick subdivision graph (``planner.subdivision``).
+
+For each mission, k and method: graph build, shortest paths, partition,
+connect, postman, refine, improve and lower bound (ms), the max tour and its
+gap to the lower bound; then the subdivision graph's ratios: total time, |V|
+and max tour (subdivision / ours).  The paper-like sparse mission at k = 5 is
+repeated and its median reported against the targets (graph + paper <= 200 ms,
+graph + improved <= 1 s); the largest mission at k = 10 is also run in a fresh
+child process to measure its peak memory (target <= 30 s and <= 2 GB).
+
+    python benchmarks/planning.py [--missions sparse,dense] [--ks 1,3,5,10] [--repeats 5]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import resource
+import statistics
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+from planner.graph import build_graph
+from planner.krpp import solve
+from planner.mission import load
+from planner.network import network_from_graph, shortest_paths
+from planner.subdivision import subdivision_graph
+
+MISSIONS = Path(__file__).resolve().parents[1] / "missions"
+PHASES = ("partition", "connect", "postman", "refine", "improve", "lower_bound")
+
+
+def _prepare(builder, mission):
+    t0 = time.perf_counter()
+    graph = builder(mission)
+    t1 = time.perf_counter()
+    net = network_from_graph(graph)
+    sp = shortest_paths(net)
+    t2 = time.perf_counter()
+    return graph, net, sp, (t1 - t0) * 1e3, (t2 - t1) * 1e3
+
+
+def _run(builder, mission, k: int, method: str) -> dict:
+    graph, net, sp, g_ms, sp_ms = _prepare(builder, mission)
+    t0 = time.perf_counter()
+    plan = solve(net, sp, k, method=method, clock=time.perf_counter)
+    total = g_ms + sp_ms + (time.perf_counter() - t0) * 1e3
+    return {
+        "V": len(graph.vertices), "E": len(graph.edges), "ER": len(net.required),
+        "graph": g_ms, "sp": sp_ms, **{p: plan.timings_ms.get(p, 0.0) for p in PHASES},
+        "total": total, "max": plan.max_length, "lb": plan.lower_bound, "unreachable": len(plan.unreachable),
+    }
+
+
+def _memory_probe(path: str, k: int) -> None:
+    mission = load(path)
+    t0 = time.perf_counter()
+    r = _run(build_graph, mission, k, "improved")
+    wall = time.perf_counter() - t0
+    peak_mb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+    print(json.dumps({"wall_s": wall, "peak_rss_mb": peak_mb, "max": r["max"], "lb": r["lb"]}))
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--missions", default="", help="comma-separated mission names (default: all shipped)")
+    ap.add_argument("--ks", default="1,3,5,10")
+    ap.add_argument("--repeats", type=int, default=5, help="repeats of sparse k=5 for the medians")
+    ap.add_argument("--no-subdivision", action="store_true")
+    ap.add_argument("--memory-probe", nargs=2, metavar=("MISSION", "K"), help=argparse.SUPPRESS)
+    args = ap.parse_args(argv)
+    if args.memory_probe:
+        _memory_probe(args.memory_probe[0], int(args.memory_probe[1]))
+        return 0
+    ks = [int(x) for x in args.ks.split(",")]
+    paths = sorted(MISSIONS.glob("*.toml"))
+    if args.missions:
+        paths = [MISSIONS / f"{m}.toml" for m in args.missions.split(",")]
+    missions = sorted(((load(p), p) for p in paths), key=lambda mp: len(mp[0].objects))
+    cols = ["graph", "sp", *PHASES, "total"]
+    hdr = (f"{'mission':10} {'k':>2} {'method':8} {'|V|':>5} {'|E_R|':>5} " + " ".join(f"{c[:8]:>8}" for c in cols)
+           + f" {'max':>8} {'gap%':>6} | {'sub t×':>6} {'sub V×':>6} {'sub max×':>8}")
+    print("times in ms; 'sub' columns: Easton & Burdick subdivision graph / ours (same k, method)")
+    print(hdr)
+    print("-" * len(hdr))
+    for mission, path in missions:
+        for k in ks:
+            for method in ("paper", "improved"):
+                r = _run(build_graph, mission, k, method)
+                sub = "" if args.no_subdivision else _sub_cols(mission, k, method, r)
+                gap = 100.0 * (r["max"] - r["lb"]) / r["lb"] if r["lb"] else float("nan")
+                print(f"{mission.name:10} {k:2d} {method:8} {r['V']:5d} {r['ER']:5d} "
+                      + " ".join(f"{r[c]:8.1f}" for c in cols) + f" {r['max']:8.1f} {gap:6.1f} | {sub}", flush=True)
+    print()
+    names = {m.name: (m, p) for m, p in missions}
+    if "sparse" in names:
+        m, _ = names["sparse"]
+        for method, target in (("paper", 200.0), ("improved", 1000.0)):
+            totals = [_run(build_graph, m, 5, method)["total"] for _ in range(args.repeats)]
+            med = statistics.median(totals)
+            print(f"sparse k=5 graph+{method}: median {med:.0f} ms over {len(totals)} runs "
+                  f"(min {min(totals):.0f}, max {max(totals):.0f}); target <= {target:.0f} ms: "
+                  f"{'met' if med <= target else 'NOT met'}")
+    largest, lpath = missions[-1]
+    out = subprocess.run([sys.executable, __file__, "--memory-probe", str(lpath), "10"], capture_output=True, text=True, check=True)
+    probe = json.loads(out.stdout.strip().splitlines()[-1])
+    ok = probe["wall_s"] <= 30 and probe["peak_rss_mb"] <= 2048
+    print(f"largest mission {largest.name} ({len(largest.objects)} objects) k=10 improved, fresh process: "
+          f"{probe['wall_s']:.1f} s wall (load+graph+plan), peak RSS {probe['peak_rss_mb']:.0f} MB, "
+          f"max {probe['max']:.0f} (lb {probe['lb']:.0f}); target <= 30 s and <= 2 GB: {'met' if ok else 'NOT met'}")
+    return 0
+
+
+def _sub_cols(mission, k: int, method: str, ours: dict) -> str:
+    """Ratios against the subdivision graph; its weeding distance (default 50) is doubled
+    until the depot reaches every required edge (a disconnected baseline plans nothing)."""
+    weed = 50.0
+    while True:
+        try:
+            s = _run(lambda m: subdivision_graph(m, weed=weed), mission, k, method)
+        except Exception as exc:  # the baseline graph may be unusable (report, don't crash)
+            return f"subdivision failed: {type(exc).__name__}: {exc}"[:80]
+        if not s["unreachable"] or weed >= 1600:
+            break
+        weed *= 2
+    if s["unreachable"]:
+        return f"n/a: {s['unreachable']} of {s['ER']} required edges unreachable from the depot (|V| {s['V']})"
+    note = "" if weed == 50.0 else f"  (weed {weed:.0f})"
+    return f"{s['total'] / ours['total']:6.2f} {s['V'] / ours['V']:6.2f} {s['max'] / ours['max']:8.3f}{note}"
+
+
+if __name__ == "__main__":
+    sys.exit(main())
