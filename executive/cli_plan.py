@@ -76,7 +76,8 @@ def _summary(plan: Plan, title: str, extra_timings: dict[str, float] | None = No
     return lines
 
 
-def plan_mission(mission, k: int, method: str, *, seed: int = 0, iterations: int | None = None):
+def plan_mission(mission, k: int, method: str, *, seed: int = 0, iterations: int | None = None,
+                 budget: float | None = None):
     """Build the graph and plan: (graph, plan, timings_ms with graph/total)."""
     from planner.graph import build_graph
 
@@ -86,7 +87,8 @@ def plan_mission(mission, k: int, method: str, *, seed: int = 0, iterations: int
     net = network_from_graph(graph)
     sp = shortest_paths(net)
     t2 = time.perf_counter()
-    plan = solve(net, sp, k, method=method, seed=seed, iterations=iterations, clock=time.perf_counter)
+    plan = solve(net, sp, k, method=method, seed=seed, iterations=iterations, time_budget=budget,  # type: ignore[arg-type]
+                 clock=time.perf_counter)
     t3 = time.perf_counter()
     timings = {"graph": (t1 - t0) * 1e3, "shortest_paths": (t2 - t1) * 1e3}
     for key in ("partition", "connect", "postman", "refine", "improve", "lower_bound"):
@@ -134,6 +136,7 @@ def krpp_cmd(
     as_json: bool = typer.Option(False, "--json", help="Print the tours as JSON."),
     seed: int = typer.Option(0, "--seed", help="Seed of the balance phase."),
     iterations: int | None = typer.Option(None, "--iterations", help="Balance-phase rounds (default: by size)."),
+    budget: float | None = typer.Option(None, "--budget", help="Stop the balance phase after this many seconds."),
 ) -> None:
     """Solve the min-max k-Rural-Postman problem on a CARPLIB instance (gdb, val, egl)."""
     _check(robots, method)
@@ -142,7 +145,10 @@ def krpp_cmd(
     t0 = time.perf_counter()
     sp = shortest_paths(net)
     sp_ms = (time.perf_counter() - t0) * 1e3
-    plan = solve(net, sp, robots, method=method, seed=seed, iterations=iterations, clock=time.perf_counter)  # type: ignore[arg-type]
+    if budget is not None and not budget > 0:
+        fail(f"--budget must be positive (got {budget})")
+    plan = solve(net, sp, robots, method=method, seed=seed, iterations=iterations,  # type: ignore[arg-type]
+                 time_budget=budget, clock=time.perf_counter)
     if as_json:
         typer.echo(json.dumps(krpp_json(plan, inst.name, robots, net.depot)))
         return
@@ -160,6 +166,7 @@ def plan_cmd(
     plot: Path | None = typer.Option(None, "--plot", help="Save a figure of the tours (.png or .svg).", metavar="FILE"),
     seed: int = typer.Option(0, "--seed", help="Seed of the balance phase."),
     iterations: int | None = typer.Option(None, "--iterations", help="Balance-phase rounds (default: by size)."),
+    budget: float | None = typer.Option(None, "--budget", help="Stop the balance phase after this many seconds."),
 ) -> None:
     """Plan k robot tours that inspect every object boundary of MISSION (Sections III-IV)."""
     from planner.mission import load
@@ -169,7 +176,9 @@ def plan_cmd(
     mission = load(mission_file)
     k = mission.team.robots if robots is None else robots
     _check(k, method)
-    graph, plan, timings = plan_mission(mission, k, method, seed=seed, iterations=iterations)
+    if budget is not None and not budget > 0:
+        fail(f"--budget must be positive (got {budget})")
+    graph, plan, timings = plan_mission(mission, k, method, seed=seed, iterations=iterations, budget=budget)
     doc = plan_json(mission, graph, plan, k, timings)
     if plot is not None:
         from planner.plan_plot import plan_figure

@@ -557,9 +557,12 @@ def _search(
     edist = edge_distances(ctx.net, ctx.sp, eids, eids)
     epos = {int(e): i for i, e in enumerate(eids)}
     rng = random.Random(seed)
-    n_iter = iterations if iterations is not None else default_iterations(len(all_req))
-    patience = patience if patience is not None else max(30, n_iter // 3)
     t_end = (clock() + time_budget) if (clock is not None and time_budget is not None) else None
+    if iterations is None and t_end is not None:  # a time budget alone: search until it is spent
+        n_iter, patience = 10**9, (patience if patience is not None else 10**9)
+    else:
+        n_iter = iterations if iterations is not None else default_iterations(len(all_req))
+        patience = patience if patience is not None else max(30, n_iter // 3)
     cur = best.copy()
     since_best = 0
     for it in range(n_iter):

@@ -125,9 +125,13 @@ def solve(
     seed : int
         Seed of the balance phase's perturbations (deterministic given it).
     iterations : int, optional
-        Budget of perturbation rounds of the balance phase (default: by size).
+        Budget of perturbation rounds of the balance phase (default: by size,
+        :func:`planner.improve.default_iterations`, with early stops when the
+        lower bound is reached or nothing improved for a third of the rounds).
     time_budget : float, optional
-        Seconds for the balance phase; needs ``clock``.
+        Seconds for the balance phase; needs ``clock``.  Alone (no
+        ``iterations``) the search runs until the budget is spent or the
+        lower bound is reached.
     clock : callable, optional
         ``time.perf_counter``-like clock; when given ``timings_ms`` is filled.
     required : sequence of int, optional

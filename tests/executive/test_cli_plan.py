@@ -69,6 +69,10 @@ def test_krpp_rejects_bad_input(tmp_path):
     assert res.exit_code == 2 and "at least 1" in res.stderr
     res = _invoke("krpp", good, "--robots", "2", "--method", "magic")
     assert res.exit_code == 2 and "--method" in res.stderr
+    res = _invoke("krpp", good, "--robots", "2", "--budget", "0")
+    assert res.exit_code == 2 and "--budget" in res.stderr
+    res = _invoke("krpp", good, "--robots", "2", "--budget", "0.05", "--json")
+    assert res.exit_code == 0 and json.loads(res.stdout)["max_tour_length"] == 6
 
 
 def test_plan_json_shape_and_waypoints(tmp_path):
