@@ -153,8 +153,20 @@ def _plan_boundaries(shapes, tree, rings, gvg, cand, by_object, r_min, r_max):
     owners = [j for j in range(len(shapes)) if len({cand[k][2] for k in by_object.get(j, [])}) >= 2]
     if not owners or not gvg.chains:
         return selected, plans
-    rays = shapely.linestrings(_rays(shapes, owners, rings, tree, r_min, r_max))
-    sizes = np.array([len(rings[j]) for j in owners])
+    # Sensor rays at S_min samples about ``step`` apart, tangent points included.
+    step = min(r_min, r_max - r_min) / 4.0
+    sample: dict[int, np.ndarray] = {}
+    for j in owners:
+        ring = rings[j]
+        seg = np.hypot(*np.diff(np.vstack([ring, ring[:1]]), axis=0).T)
+        s_at = np.concatenate([[0.0], np.cumsum(seg)[:-1]])
+        bucket = np.floor(s_at / step).astype(int)
+        keep = np.flatnonzero(np.diff(bucket, prepend=-1) != 0)
+        sample[j] = np.union1d(keep, [cand[k][2] for k in by_object[j]])
+    pos = {j: {int(i): p for p, i in enumerate(sample[j].tolist())} for j in owners}
+    sub = {j: rings[j][sample[j]] for j in owners}
+    rays = shapely.linestrings(_rays(shapes, owners, sub, tree, r_min, r_max))
+    sizes = np.array([len(sample[j]) for j in owners])
     offset = np.concatenate([[0], np.cumsum(sizes)[:-1]])
     owner = np.repeat(np.array(owners), sizes)
     local = np.arange(len(owner)) - np.repeat(offset, sizes)
@@ -169,7 +181,7 @@ def _plan_boundaries(shapes, tree, rings, gvg, cand, by_object, r_min, r_max):
     # A tangent candidate touches its S_min sample's ray at its very end, which
     # the intersection test may miss by rounding: add those crossings.
     ray_of = {j: o for j, o in zip(owners, offset.tolist())}
-    own_r = [ray_of[j] + i for _, j, i in cand if j in ray_of]
+    own_r = [ray_of[j] + pos[j][i] for _, j, i in cand if j in ray_of]
     own_l = [n_chain + k for k, (_, j, _) in enumerate(cand) if j in ray_of]
     ri = np.concatenate([ri, np.asarray(own_r, dtype=ri.dtype)])
     li = np.concatenate([li, np.asarray(own_l, dtype=li.dtype)])
@@ -221,7 +233,8 @@ def _plan_boundaries(shapes, tree, rings, gvg, cand, by_object, r_min, r_max):
         pieces = [(splits[k], splits[(k + 1) % len(splits)]) for k in range(len(splits))]
         dropped = []
         for a, c in pieces:
-            steps = off + np.arange(a, c if c > a else c + n) % n
+            pa, pc = pos[j][a], pos[j][c]
+            steps = off + np.arange(pa, pc if pc > pa else pc + n) % n
             dropped.append(bool(step_any[steps].all()))
             if dropped[-1]:
                 need_all.update((steps[~step_gvg[steps]]).tolist())

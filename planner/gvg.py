@@ -52,11 +52,29 @@ class Gvg:
         return np.flatnonzero(self.degree == 1)
 
 
-def _samples(shapes: Sequence[Polygon], objects: Sequence[int], spacing: float) -> tuple[np.ndarray, np.ndarray]:
+def _samples(
+    shapes: Sequence[Polygon], tree: STRtree, objects: Sequence[int], spacing: float, reach: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """Boundary samples about ``spacing`` apart (polygon corners kept), only
+    where another object is within ``reach``: farther samples cannot be the
+    nearest site of a GVG point within r_max of two objects."""
     pts, labels = [], []
     for j in objects:
-        ring = shapely.segmentize(shapes[j].exterior, spacing)
-        c = np.asarray(ring.coords)[:-1]
+        ring = np.asarray(shapes[j].exterior.coords)
+        seg = np.hypot(*np.diff(ring, axis=0).T)
+        s = np.concatenate([[0.0], np.cumsum(seg)])
+        n = max(8, int(np.ceil(s[-1] / spacing)))
+        t = np.linspace(0.0, s[-1], n, endpoint=False)
+        c = np.column_stack([np.interp(t, s, ring[:, 0]), np.interp(t, s, ring[:, 1])])
+        if len(ring) <= 33:  # a true polygon: its corners shape the GVG
+            c = np.vstack([c, ring[:-1]])
+        others = [k for k in tree.query(shapes[j], predicate="dwithin", distance=reach).tolist() if k != j]
+        if others:
+            near = np.zeros(len(c), dtype=bool)
+            cp = shapely.points(c)
+            for k in others:
+                near |= shapely.dwithin(cp, shapes[k], reach)
+            c = c[near]
         pts.append(c)
         labels.append(np.full(len(c), j, dtype=int))
     return np.concatenate(pts), np.concatenate(labels)
@@ -92,19 +110,27 @@ def gvg_edges(
     empty = Gvg(np.zeros((0, 2)), np.zeros(0, dtype=int), ())
     if len(objects) < 2:
         return empty
-    pts, labels = _samples(shapes, objects, spacing)
+    pts, labels = _samples(shapes, tree, objects, spacing, 2.0 * r_max + 3.0 * spacing)
+    if len(np.unique(labels)) < 2 or len(pts) < 4:
+        return empty
     vor = Voronoi(pts)
     rp = vor.ridge_points
     rv = np.asarray(vor.ridge_vertices, dtype=int)
     la, lb = labels[rp[:, 0]], labels[rp[:, 1]]
     keep = (la != lb) & (rv[:, 0] >= 0) & (rv[:, 1] >= 0)
     rp, rv, la, lb = rp[keep], rv[keep], la[keep], lb[keep]
+    # Cheap prefilter: a Voronoi vertex is as far from its ridge's sites as from
+    # its nearest samples, which bounds its distance to the objects from above
+    # (samples lie on the boundary) and from below up to the sampling sag.
+    vx = vor.vertices
+    site_d = np.hypot(*(vx[rv[:, 0]] - pts[rp[:, 0]]).T), np.hypot(*(vx[rv[:, 1]] - pts[rp[:, 0]]).T)
+    near_ok = (np.maximum(*site_d) <= r_max + spacing) & (np.minimum(*site_d) >= min_clearance - spacing)
+    rp, rv, la, lb = rp[near_ok], rv[near_ok], la[near_ok], lb[near_ok]
     if len(rv) == 0:
         return empty
     # Exact clearance of every ridge end from every object, and exact
     # distance (<= r_max) from the two objects the ridge separates.
     shapes_arr = np.array(list(shapes), dtype=object)
-    vx = vor.vertices
     used_v, inv = np.unique(rv.ravel(), return_inverse=True)
     vp = shapely.points(vx[used_v])
     near = tree.query(vp, predicate="dwithin", distance=min_clearance)[0]

@@ -52,19 +52,24 @@ def check_structure(m: Mission, g: InspectionGraph) -> None:
     d = g.vertices[g.depot]
     assert (d.x, d.y) == pytest.approx(tuple(m.depot.position))
     ids = {o.id for o in m.objects}
-    for e in g.edges:
-        assert 0 <= e.u < len(g.vertices) and 0 <= e.v < len(g.vertices)
+    xy = np.array([(v.x, v.y) for v in g.vertices])
+    assert all(0 <= e.u < len(xy) and 0 <= e.v < len(xy) for e in g.edges)
+    for e in _required(g):
         wp = np.asarray(e.waypoints)
         assert len(wp) >= 2
-        u, v = g.vertices[e.u], g.vertices[e.v]
-        assert wp[0] == pytest.approx((u.x, u.y), abs=1e-9)
-        assert wp[-1] == pytest.approx((v.x, v.y), abs=1e-9)
-        assert e.cost == pytest.approx(float(np.hypot(*np.diff(wp, axis=0).T).sum()), rel=1e-9, abs=1e-9)
-        if e.required:
-            assert e.kind in REQUIRED_KINDS
-            assert e.objects and set(e.objects) <= ids
-        else:
-            assert e.kind == "connect" and e.objects == () and len(wp) == 2
+        assert np.abs(wp[0] - xy[e.u]).max() <= 1e-9 and np.abs(wp[-1] - xy[e.v]).max() <= 1e-9
+        length = float(np.hypot(*np.diff(wp, axis=0).T).sum())
+        assert abs(e.cost - length) <= 1e-9 * max(1.0, length)
+        assert e.kind in REQUIRED_KINDS
+        assert e.objects and set(e.objects) <= ids
+    conn = [e for e in g.edges if not e.required]
+    assert all(e.kind == "connect" and e.objects == () and len(e.waypoints) == 2 for e in conn)
+    if conn:
+        uv = np.array([(e.u, e.v) for e in conn])
+        wp = np.array([e.waypoints for e in conn])
+        assert np.abs(wp[:, 0] - xy[uv[:, 0]]).max() <= 1e-9 and np.abs(wp[:, 1] - xy[uv[:, 1]]).max() <= 1e-9
+        cost = np.array([e.cost for e in conn])
+        assert np.allclose(cost, np.hypot(*(xy[uv[:, 1]] - xy[uv[:, 0]]).T), rtol=1e-9, atol=1e-9)
     # Every vertex is reachable from the depot through E_R ∪ E_C.
     comp = _components(g)
     assert set(comp) == {comp[g.depot]}
