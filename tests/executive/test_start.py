@@ -1,0 +1,87 @@
+"""`bcov-mission start`: done-when 1 of issue 5, and Ctrl-C leaves no process behind."""
+
+from __future__ import annotations
+
+import os
+import re
+import signal
+import subprocess
+
+from executive import bus
+from tests.executive.procs import MISSIONS, ROOT, Observer, cli, kill_all
+
+
+def _pids(line: str) -> list[int]:
+    m = re.search(r"pids ([\d, ]+);", line)
+    assert m, line
+    return [int(x) for x in m.group(1).split(",")]
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    # a zombie is not running: reaped or not, it is gone
+    try:
+        with open(f"/proc/{pid}/stat") as f:
+            return f.read().split()[2] != "Z"
+    except OSError:
+        return False
+
+
+def test_start_sparse_three_robots_full_coverage(tmp_path):
+    from planner.coverage import coverage
+    from planner.graph import build_graph
+    from planner.mission import load
+
+    port = bus.free_port()
+    ep = f"tcp/127.0.0.1:{port}"
+    mission = load(MISSIONS / "sparse.toml")
+    p = subprocess.Popen(cli("start", str(MISSIONS / "sparse.toml"), "--robots", "3", "--time-scale", "50", "--listen", ep),
+                         stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, cwd=ROOT, start_new_session=True)
+    obs = None
+    try:
+        obs = Observer(ep, mission.name)
+        out, _ = p.communicate(timeout=120)
+        assert p.returncode == 0, out
+        lines = out.splitlines()
+        # not a TTY: plain event lines, then the summary
+        assert any("finished" in ln for ln in lines), out
+        assert "coverage 100.0%" in out
+        pids = _pids(lines[0])
+        assert len(pids) == 4  # supervisor + 3 agents, each its own process
+        assert len(set(pids)) == 4 and os.getpid() not in pids
+        assert not any(_alive(x) for x in pids)
+        graph = build_graph(mission)
+        robots = {pr.robot for pr in obs.progress}
+        assert robots == {"r1", "r2", "r3"}
+        rep = coverage(mission.objects, mission.sensor, obs.driven_paths(graph))
+        assert rep.overall_pct >= 99.9, rep.per_object
+        assert not rep.intrusions
+        # every robot ended at the depot
+        depot = graph.vertices[graph.depot]
+        for pose in obs.poses.values():
+            assert abs(pose.x - depot.x) < 1e-6 and abs(pose.y - depot.y) < 1e-6, pose
+    finally:
+        if obs is not None:
+            obs.close()
+        kill_all([p])
+
+
+def test_start_ctrl_c_stops_every_child(tmp_path):
+    port = bus.free_port()
+    ep = f"tcp/127.0.0.1:{port}"
+    p = subprocess.Popen(cli("start", str(MISSIONS / "sparse.toml"), "--robots", "2", "--time-scale", "1", "--listen", ep),
+                         stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, cwd=ROOT, start_new_session=True)
+    try:
+        first = p.stdout.readline()
+        pids = _pids(first)
+        assert all(_alive(x) for x in pids)
+        p.send_signal(signal.SIGINT)
+        out, _ = p.communicate(timeout=60)
+        assert p.returncode == 130, first + out
+        assert "interrupted" in out
+        assert not any(_alive(x) for x in pids), [x for x in pids if _alive(x)]
+    finally:
+        kill_all([p])
