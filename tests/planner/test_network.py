@@ -18,9 +18,10 @@ def _random(seed, n=30, m=80):
     return make_network(n, edges, 0)
 
 
-@pytest.mark.parametrize("seed", range(4))
-def test_distances_and_paths_match_networkx(seed):
-    net = _random(seed)
+@pytest.mark.parametrize("seed,m", [(0, 80), (1, 80), (2, 80), (3, 400), (4, 900)])
+def test_distances_and_paths_match_networkx(seed, m):
+    # m = 80: sparse (Dijkstra); 400, 900 on 30 vertices: dense (Floyd-Warshall)
+    net = _random(seed, m=m)
     sp = shortest_paths(net)
     g = nx.MultiGraph()
     for e in net.edges:
