@@ -229,6 +229,7 @@ def simulate(
     build: Callable | None = None,
     robots: Sequence[str] | None = None,
     coverage_fn: Callable | None = None,
+    views_fn: Callable | None = None,
 ) -> SimResult:
     """Simulate a mission with events and plan revision (Sections V, VI-B, VI-C).
 
@@ -252,6 +253,10 @@ def simulate(
         Robot names (default ``r1..rK``); added robots are ``r{K+1}``...
     coverage_fn : callable, optional
         ``coverage(objects, sensor, paths)`` (default ``planner.coverage.coverage``).
+    views_fn : callable, optional
+        ``views_fn(graph, objects, sensor)``, what each required edge of a
+        rebuilt graph inspects (default ``planner.revision.edge_views``);
+        inject a memoising one to share work between runs.
 
     Returns
     -------
@@ -436,7 +441,7 @@ def simulate(
         key = (gen, t_now, len(ignored), tuple((n, len(bots[n].path), bots[n].status) for n in order))
         if memo.get("key") != key:
             if memo.get("views_gen") != gen:
-                memo["views"] = edge_views(graph, list(cur_mission.objects), cur_mission.sensor)
+                memo["views"] = (views_fn or edge_views)(graph, list(cur_mission.objects), cur_mission.sensor)
                 memo["views_gen"] = gen
             paths = [bots[n].path for n in order]
             for n in order:
@@ -591,7 +596,10 @@ def simulate(
                         r.tour = Tour(graph.depot, graph.depot, (), 0.0)
                 for n in active_before:
                     if n in starts or n in lost:
-                        plan_robots.append(RobotPlan(n, bots[n].tour or Tour(graph.depot, graph.depot, (), 0.0), None))
+                        # old tours mean nothing in the new graph: live robots sit at their
+                        # new start vertex, lost ones are only named so revision drops them
+                        tour = bots[n].tour if n in starts else Tour(graph.depot, graph.depot, (), 0.0)
+                        plan_robots.append(RobotPlan(n, tour, None))
                         prog_in[n] = Progress(0, 0.0)
             else:
                 for n in active_before:
