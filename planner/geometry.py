@@ -5,9 +5,10 @@ point to a convex curve, vectorised segment-versus-object tests and polyline
 helpers.  Everything works on shapely 2 geometry arrays and numpy so that the
 graph of a 100-object site builds in well under a second.
 
-Offset curves are *outer* polylines: the buffer polygon's chords are pushed out
-by ``1 / cos(pi / (4 * QUAD_SEGS))`` so that every point of the polyline, not
-only its vertices, is at least the nominal distance from the object.
+Offset curves are *outer* polylines: the buffer distance is raised by the
+chord sag of the round joins (at most 7e-4 with ``QUAD_SEGS`` = 32) so that
+every point of the polyline, not only its vertices, is at least the nominal
+distance from the object.
 """
 
 from __future__ import annotations
@@ -38,14 +39,20 @@ __all__ = [
 ]
 
 QUAD_SEGS = 32
-"""Buffer segments per quarter circle: chord sag 1 - cos(pi/128) = 3e-4."""
+"""Buffer segments per quarter circle."""
 
-_CHORD = 1.0 / math.cos(math.pi / (4 * QUAD_SEGS))
+def _chord(quad_segs: int) -> float:
+    # GEOS splits a round join into round(angle / q) chords, q = pi / (2 quad_segs),
+    # so a chord spans at most 1.5 q: its sag is 1 - cos(0.75 q).
+    return 1.0 / math.cos(0.75 * math.pi / (2 * quad_segs))
+
+
+_CHORD = _chord(QUAD_SEGS)
 
 
 def offset_region(shape: Polygon, distance: float, *, quad_segs: int = QUAD_SEGS) -> Polygon:
     """The closed region within ``distance`` of ``shape`` (a slightly outer polygon)."""
-    return shapely.buffer(shape, distance * (1.0 / math.cos(math.pi / (4 * quad_segs))), quad_segs=quad_segs)
+    return shapely.buffer(shape, distance * _chord(quad_segs), quad_segs=quad_segs)
 
 
 def offset_ring(shape: Polygon, distance: float, *, spacing: float | None = None) -> np.ndarray:
@@ -170,7 +177,7 @@ def segments_cross_objects(
     outer = 1.0 / math.cos(math.pi / CURVE_SEGMENTS)
     for obj, shape in zip(objects, shapes):
         x0, y0, x1, y1 = shape.bounds
-        cand = np.flatnonzero(~hit & (lo[:, 0] < x1) & (hi[:, 0] > x0) & (lo[:, 1] < y1) & (hi[:, 1] > y0))
+        cand = np.flatnonzero(~hit & (lo[:, 0] <= x1) & (hi[:, 0] >= x0) & (lo[:, 1] <= y1) & (hi[:, 1] >= y0))
         if len(cand) == 0:
             continue
         a, b = starts[cand], ends[cand]

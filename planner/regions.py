@@ -115,7 +115,9 @@ def multiview_regions(
     for gi, g in enumerate(groups):
         group_of[list(g)] = gi
     used = np.unique(pairs)
-    vis = {int(j): offset_region(shapes[j], r_max, quad_segs=_MV_QUAD_SEGS) for j in used}
+    # Plain buffers: vertices on the true offset, chords inside it, so M_i never
+    # claims a point farther than r_max from its objects.
+    vis = {int(j): shapely.buffer(shapes[j], r_max, quad_segs=_MV_QUAD_SEGS) for j in used}
     lenses = shapely.intersection(
         np.array([vis[int(a)] for a, _ in pairs]), np.array([vis[int(b)] for _, b in pairs])
     )

@@ -16,6 +16,7 @@ import math
 import numpy as np
 from scipy.spatial import cKDTree
 
+from planner.errors import PlannerError
 from planner.geometry import offset_ring, polyline_length, segments_cross_objects
 from planner.graph import Edge, InspectionGraph, Vertex
 from planner.mission import Mission
@@ -43,7 +44,7 @@ def subdivision_graph(mission: Mission, *, step: float = 5.0, weed: float = 50.0
         regions meet (this graph has no region structure of its own).
     """
     if not (step > 0 and math.isfinite(step)) or not (weed > 0 and math.isfinite(weed)):
-        raise ValueError("step and weed must be positive and finite")
+        raise PlannerError(f"subdivision graph: step ({step}) and weed ({weed}) must be positive and finite")
     r_min, r_max = mission.sensor.r_min, mission.sensor.r_max
     shapes = shapes_of(list(mission.objects))
     xy: list[np.ndarray] = []
