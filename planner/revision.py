@@ -40,7 +40,7 @@ from typing import Literal
 import msgspec
 
 from planner.errors import EventError
-from planner.tour import Step, Tour
+from planner.tour import Tour
 
 __all__ = [
     "RobotPlan",

@@ -171,7 +171,7 @@ class _Leg:
 
 
 class _Robot:
-    __slots__ = ("name", "status", "legs", "pos", "path", "times", "tour", "free", "driven")
+    __slots__ = ("name", "status", "legs", "pos", "path", "times", "tour", "driven")
 
     def __init__(self, name: str, start: Point, t: float):
         self.name = name

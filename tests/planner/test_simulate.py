@@ -8,7 +8,6 @@ import math
 import random
 
 import msgspec
-import numpy as np
 import pytest
 
 from planner.coverage import coverage, path_intrusions
