@@ -520,7 +520,7 @@ class Agent:
     def _publish_periodic(self) -> None:
         self._hb_seq += 1
         self._publish(
-            "heartbeat", Heartbeat(robot=self.robot_id, seq=self._hb_seq, state=self.state, plan_seq=self.plan_seq)  # type: ignore[arg-type]
+            "heartbeat", Heartbeat(robot=self.robot_id, seq=self._hb_seq, state=self.state, plan_seq=self.plan_seq, dropped=self.drops.total())  # type: ignore[arg-type]
         )
         if self.robot is not None:
             x, y = self.robot.position()

@@ -94,6 +94,8 @@ class Heartbeat(Message):
     state: RobotState
     plan_seq: int
     stamp: float = msgspec.field(default_factory=_now)
+    dropped: int = 0
+    """Bad messages this agent has dropped so far (garbage, wrong type, stale plan_seq, ...)."""
 
 
 class Pose(Message):
@@ -277,6 +279,8 @@ class RobotStatus(msgspec.Struct, kw_only=True):
     """Required edges this robot has inspected."""
     x: float
     y: float
+    dropped: int = 0
+    """Bad messages the robot's agent reports having dropped."""
 
 
 class MissionStatus(Message):

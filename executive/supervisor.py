@@ -100,6 +100,7 @@ class _Robot:
         self.remaining = 0.0
         self.edges_done: set[int] = set()
         self.last_republish = 0.0
+        self.dropped = 0
 
 
 class Supervisor:
@@ -441,7 +442,11 @@ class Supervisor:
             r.seen = True
             r.state = msg.state
             r.hb_plan_seq = msg.plan_seq
-            if r.status == "pending" and r.token:
+            r.dropped = msg.dropped
+            if r.status == "joining" and r.token and self.phase in ("running", "paused"):
+                r.status = "pending"
+                self._pending_join.append(name)
+            elif r.status == "pending" and r.token:
                 r.status = "active"
             if r.status in ("lost", "removed", "stood_down") and msg.plan_seq < r.assigned_seq and t - r.last_republish > 1.0:
                 # a frozen robot came back: tell it again to stand down
@@ -501,9 +506,9 @@ class Supervisor:
                 if self.phase in _TERMINAL or self.phase == "aborting":
                     self.drops.drop("unknown_robot")
                     return
+                # a new robot becomes a member once it also heartbeats (a bare token is not an agent)
                 r = self.robots[name] = _Robot(name, t)
-                r.token, r.seen, r.last_hb = True, True, t
-                self._pending_join.append(name)
+                r.token, r.status = True, "joining"
                 return
             r.token = True
             r.seen = True
@@ -755,7 +760,7 @@ class Supervisor:
             robots.append(
                 RobotStatus(robot=r.name, state=state, alive=self._fresh(r), plan_seq=r.hb_plan_seq, edge=edge,
                             remaining=r.remaining, assigned=len(set(r.group) - self.inspected) if r.status == "active" else 0,
-                            done=len(r.edges_done), x=r.x, y=r.y)
+                            done=len(r.edges_done), x=r.x, y=r.y, dropped=r.dropped)
             )
         return MissionStatus(
             mission=self.mission.name, phase=self.phase, plan_seq=self.plan_seq, required=len(req), inspected=len(done),

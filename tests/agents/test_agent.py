@@ -1,0 +1,216 @@
+"""Agent logic without processes: plan_seq ordering, driving a tour, re-planning mid-edge,
+standing down, pause, proximity yielding (Section IV-B)."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+
+from agents.agent import Agent, AgentConfig, _goes_first
+from agents.robot import SimRobot
+from executive.messages import Assignment, Control, GraphMessage, Pose, graph_digest
+from planner.graph import build_graph
+from tests.common import CANONICAL, mission_from
+
+
+@pytest.fixture(scope="module")
+def graph():
+    return build_graph(mission_from(CANONICAL[:2], robots=2))
+
+
+def _agent(graph, robot="r1", **kw) -> Agent:
+    a = Agent(AgentConfig(robot=robot, time_scale=50.0, **kw))
+    assert a.set_graph(GraphMessage(mission="test", digest=graph_digest(graph), speed=2.0, graph=graph, proximity=0.0))
+    return a
+
+
+def _assign(graph, seq, edges, robot="r1", active=True, start=None):
+    return Assignment(plan_seq=seq, robot=robot, edges=list(edges), start_vertex=graph.depot if start is None else start,
+                      end_vertex=graph.depot, graph_digest=graph_digest(graph), active=active)
+
+
+def _drive(agent, t=0.0, until=lambda a: a.state == "home", dt=0.02, limit=20000):
+    for _ in range(limit):
+        t += dt
+        agent.step(t)
+        if until(agent):
+            return t
+    raise AssertionError("agent did not reach the condition")
+
+
+def _required(graph):
+    return [e.id for e in graph.edges if e.required]
+
+
+def test_stale_and_duplicate_assignments_are_ignored(graph):
+    a = _agent(graph)
+    req = _required(graph)
+    assert a.on_assignment(_assign(graph, 2, req[:2]))
+    tour = list(a.tour_edges)
+    assert not a.on_assignment(_assign(graph, 1, req))  # older plan
+    assert not a.on_assignment(_assign(graph, 2, req))  # duplicate of the held plan
+    assert a.plan_seq == 2 and a.tour_edges == tour and a.assignment.edges == req[:2]
+    assert a.drops.as_dict() == {"stale_plan_seq": 2}
+    assert not a.on_assignment(_assign(graph, 3, req, robot="r2"))  # not ours
+    assert a.drops.as_dict()["wrong_key"] == 1
+    assert a.on_assignment(_assign(graph, 5, req))  # newer wins, gaps allowed
+    assert a.plan_seq == 5
+
+
+def test_agent_drives_its_whole_tour_and_reports_progress(graph):
+    a = _agent(graph)
+    req = _required(graph)
+    a.on_assignment(_assign(graph, 1, req))
+    (_, report), = [x for x in a.outbox if x[0] == "tour"]
+    assert set(req) <= set(report.edges) and report.vertices[0] == report.vertices[-1] == graph.depot
+    _drive(a)
+    assert a.edges_done == set(req)
+    depot = graph.vertices[graph.depot]
+    assert a.robot.position() == pytest.approx((depot.x, depot.y))
+    prog = [m for ch, m in a.outbox if ch == "progress"]
+    starts = [p for p in prog if p.event == "start"]
+    finishes = [p for p in prog if p.event == "finish"]
+    assert [p.edge for p in starts] == [p.edge for p in finishes] == report.edges
+    assert [p.tour_index for p in finishes] == list(range(len(report.edges)))
+    assert set(finishes[-1].edges_done) == set(req)
+    # the distance driven is the tour's length (nothing skipped, nothing added)
+    assert a.robot.odometer == pytest.approx(report.length, rel=1e-6)
+
+
+def test_new_plan_mid_edge_finishes_the_current_edge_first(graph):
+    a = _agent(graph)
+    req = _required(graph)
+    a.on_assignment(_assign(graph, 1, req))
+    t = _drive(a, until=lambda ag: ag.on_leg and ag.leg_i >= 1 and ag._fraction() > 0.1)
+    cur = a.legs[a.leg_i]
+    a.on_assignment(_assign(graph, 2, req[:1], start=cur.end))
+    assert a.legs[0] is cur and cur.tour_index == -1
+    report = [m for ch, m in a.outbox if ch == "tour"][-1]
+    assert report.plan_seq == 2 and report.start == cur.end
+    _drive(a, t)
+    assert req[0] in a.edges_done
+
+
+def test_stand_down_drives_home_without_work(graph):
+    a = _agent(graph)
+    req = _required(graph)
+    a.on_assignment(_assign(graph, 1, req))
+    t = _drive(a, until=lambda ag: len(ag.edges_done) >= 2)
+    a.on_assignment(_assign(graph, 2, [], active=False))
+    assert a.state == "returning" and not a.active
+    _drive(a, t)
+    depot = graph.vertices[graph.depot]
+    assert a.robot.position() == pytest.approx((depot.x, depot.y))
+
+
+def test_pause_holds_position_and_resume_continues(graph):
+    a = _agent(graph)
+    a.on_assignment(_assign(graph, 1, _required(graph)))
+    t = _drive(a, until=lambda ag: ag.robot.odometer > 5)
+    a.on_control(Control(seq=1, paused=True))
+    t = _drive(a, t, until=lambda ag: ag.state == "holding")
+    here = a.robot.position()
+    for _ in range(50):
+        t += 0.02
+        a.step(t)
+    assert a.robot.position() == here and a.state == "holding"
+    a.on_control(Control(seq=0, paused=False))  # stale control: ignored
+    assert a.paused
+    a.on_control(Control(seq=2, paused=False))
+    _drive(a, t)
+    assert a.edges_done == set(_required(graph))
+
+
+def test_bad_graph_digest_is_refused(graph):
+    a = Agent(AgentConfig(robot="r1"))
+    assert not a.set_graph(GraphMessage(mission="t", digest="0" * 64, speed=1.0, graph=graph))
+    assert a.graph is None and a.drops.as_dict() == {"bad_graph": 1}
+
+
+def test_priority_rule_larger_remaining_first_ties_by_id():
+    assert _goes_first(10.0, "r2", 5.0, "r1")
+    assert not _goes_first(5.0, "r1", 10.0, "r2")
+    assert _goes_first(5.0, "r1", 5.0, "r2") and not _goes_first(5.0, "r2", 5.0, "r1")
+
+
+def _pose(robot, x, y, remaining, state="driving"):
+    return Pose(robot=robot, x=x, y=y, heading=0.0, plan_seq=1, state=state, remaining=remaining)
+
+
+def test_proximity_the_robot_with_less_to_do_waits(graph):
+    a = _agent(graph, proximity=5.0, max_wait=100.0)
+    a.on_assignment(_assign(graph, 1, _required(graph)))
+    t = _drive(a, until=lambda ag: ag.robot.odometer > 5)
+    x, y = a.robot.position()
+    mine = a.remaining()
+    # a nearby robot with more to do goes first: we wait and hold still, still heartbeating
+    a.peers["r2"] = (_pose("r2", x + 1, y, mine + 100), t)
+    n_hb = len([1 for ch, _ in a.outbox if ch == "heartbeat"])
+    a.step(t + 0.02)
+    assert a.state == "waiting"
+    here = a.robot.position()
+    for i in range(20):
+        a.peers["r2"] = (_pose("r2", x + 1, y, mine + 100), t + 0.02 * (i + 2))
+        a.step(t + 0.02 * (i + 2))
+    assert a.robot.position() == here
+    assert len([1 for ch, _ in a.outbox if ch == "heartbeat"]) > n_hb
+    # once it has moved out of range, we go
+    t2 = t + 0.5
+    a.peers["r2"] = (_pose("r2", x + 50, y, mine + 90), t2)
+    a.step(t2)
+    assert a.state == "driving"
+    # a nearby robot with less to do does not stop us
+    a.peers["r2"] = (_pose("r2", x + 1, y, 0.5), t2 + 0.02)
+    a.step(t2 + 0.02)
+    assert a.state == "driving"
+
+
+def test_proximity_wait_is_bounded(graph):
+    """A robot that never leaves (stuck) is waited for at most max_wait mission seconds."""
+    a = _agent(graph, proximity=5.0, max_wait=10.0)  # 0.2 s at time scale 50
+    a.on_assignment(_assign(graph, 1, _required(graph)))
+    t = _drive(a, until=lambda ag: ag.robot.odometer > 5)
+    x, y = a.robot.position()
+    a.peers["r2"] = (_pose("r2", x + 1, y, 1e6), t)
+    a.step(t + 0.02)
+    assert a.state == "waiting"
+    waited = t + 0.02
+    while a.state == "waiting":
+        waited += 0.02
+        a.peers["r2"] = (_pose("r2", x + 1, y, 1e6), waited)
+        a.step(waited)
+        assert waited - t < 1.0
+    assert waited - t >= 0.2 - 1e-9
+
+
+def test_proximity_never_deadlocks(graph):
+    """Two robots waiting for each other: exactly the one with priority drives on."""
+    a, b = _agent(graph, "r1", proximity=5.0), _agent(graph, "r2", proximity=5.0)
+    for ag in (a, b):
+        ag.on_assignment(_assign(graph, 1, _required(graph), robot=ag.robot_id))
+    t = 0.0
+    for _ in range(200):
+        t += 0.02
+        for me, other in ((a, b), (b, a)):
+            x, y = other.robot.position()
+            me.peers[other.robot_id] = (_pose(other.robot_id, x, y, other.remaining(), other.state), t)
+            me.step(t)
+        assert not (a.state == "waiting" and b.state == "waiting" and t > 1.0)
+    # both start at the depot: they must not both be stuck there
+    assert a.robot.odometer > 0 and b.robot.odometer > 0
+
+
+def test_sim_robot_carries_distance_over_waypoints():
+    r = SimRobot((0.0, 0.0), speed=10.0)
+    r.navigate((1.0, 0.0))
+    r.update(0.5)  # 5 units of budget, 1 used
+    assert r.arrived()
+    r.navigate((1.0, 3.0))  # 4 left over: reaches it at once
+    assert r.arrived() and r.position() == (1.0, 3.0)
+    r.end_tick()
+    r.navigate((1.0, 10.0))
+    assert not r.arrived()
+    r.update(0.2)
+    assert r.position() == pytest.approx((1.0, 5.0))
+    assert math.isclose(r.odometer, 6.0)

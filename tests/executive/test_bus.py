@@ -1,0 +1,65 @@
+"""Zenoh bus helpers: configs (loopback, no multicast), key space, a real router/client exchange."""
+
+from __future__ import annotations
+
+import json
+import threading
+
+import zenoh
+
+from executive import bus
+from executive.messages import Heartbeat, decode, encode
+
+
+def test_configs_are_loopback_without_multicast(tmp_path):
+    r = bus.router_config(["tcp/127.0.0.1:7000"])
+    c = bus.client_config(["tcp/127.0.0.1:7000"])
+    assert json.loads(r.get_json("mode")) == "router"
+    assert json.loads(c.get_json("mode")) == "client"
+    for conf in (r, c):
+        assert json.loads(conf.get_json("scouting/multicast/enabled")) is False
+    assert json.loads(r.get_json("listen/endpoints")) == ["tcp/127.0.0.1:7000"]
+    assert json.loads(c.get_json("connect/endpoints")) == ["tcp/127.0.0.1:7000"]
+    f = tmp_path / "z.json5"
+    f.write_text('{ mode: "client", connect: { endpoints: ["tcp/127.0.0.1:7001"] }, scouting: { multicast: { enabled: false } } }')
+    loaded = bus.make_config(mode="router", endpoints=["tcp/127.0.0.1:7000"], config_file=f)
+    assert json.loads(loaded.get_json("mode")) == "client"  # the file replaces the built-in config
+
+
+def test_keyspace_parse_round_trip():
+    ks = bus.KeySpace("Sparse!")
+    assert ks.parse(ks.pose("r2")) == ("robot", "r2", "pose")
+    assert ks.parse(ks.assign("r9")) == ("assign", "r9", "assign")
+    assert ks.parse(ks.status) == ("supervisor", "", "status")
+    assert ks.parse("bcov/other/robot/r1/pose") is None
+    assert ks.parse(ks.root + "/robot/r1") is None
+    assert bus.mission_slug("  ") == "mission"
+
+
+def test_router_client_publish_and_query():
+    port = bus.free_port()
+    ep = f"tcp/127.0.0.1:{port}"
+    ks = bus.KeySpace("t")
+    got = []
+    ev = threading.Event()
+    with zenoh.open(bus.router_config([ep])) as router:
+
+        def on(sample):
+            got.append(decode("heartbeat", sample.payload.to_bytes())[0])
+            ev.set()
+
+        sub = router.declare_subscriber(ks.robots("heartbeat"), on)
+        q = router.declare_queryable(ks.graph, lambda query: query.reply(ks.graph, b"graph!"))
+        with zenoh.open(bus.client_config([ep])) as client:
+            assert bus.query(client, ks.graph, timeout=5) == [b"graph!"]
+            pub = bus.reliable_publisher(client, ks.heartbeat("r1"))
+            msg = Heartbeat(robot="r1", seq=1, state="driving", plan_seq=3)
+            # the subscription may take a moment to propagate: publish until it is heard
+            for _ in range(100):
+                bus.put(pub, msg)
+                if ev.wait(0.05):
+                    break
+            assert got and got[0] == msg
+            assert bus.query(client, ks.command, encode(msg), timeout=0.5) == []  # no queryable: no reply
+        sub.undeclare()
+        q.undeclare()
