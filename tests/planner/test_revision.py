@@ -314,3 +314,45 @@ def test_revised_plan_feeds_the_next_revision():
         names = [r.robot for r in res.robots]
         plan = res.plan
     assert isinstance(plan, CurrentPlan)
+
+
+# ---------------------------------------------------------------------------
+# new objects: mapping the inspection state and positions onto a rebuilt graph
+# ---------------------------------------------------------------------------
+
+
+def test_remap_state_by_coverage():
+    from planner.revision import edge_views, nearest_free_vertex, remap_state
+    from planner.shapes import shape_of
+
+    mission = load(ROOT / "missions" / "sparse.toml")
+    graph = build_graph(mission)
+    objs = list(mission.objects)
+    views = edge_views(graph, objs, mission.sensor)
+    required = [e for e in graph.edges if e.required]
+    assert set(views) <= {e.id for e in required} and views
+    # nothing driven: nothing done; everything driven: every edge that inspects something is done
+    assert remap_state(graph, objs, mission.sensor, [], views=views) == frozenset()
+    everything = [list(e.waypoints) for e in required]
+    done_all = remap_state(graph, objs, mission.sensor, everything, views=views)
+    sees = {eid for eid, v in views.items() if any(b > a for arcs in v.values() for a, b in arcs)}
+    assert done_all == sees
+    # the west group's edges only: exactly edges whose inspected boundary is on the west group can be done
+    west = [e for e in required if e.objects and all(o.startswith("west") for o in e.objects)]
+    done = remap_state(graph, objs, mission.sensor, [list(e.waypoints) for e in west], views=views)
+    assert {e.id for e in west} & sees <= done
+    for eid in done:
+        assert all(o.startswith("west") for o in graph.edges[eid].objects)
+    # ignoring the objects an edge inspects does not make it "done" by itself
+    assert remap_state(graph, objs, mission.sensor, [list(e.waypoints) for e in west], views=views, ignored=frozenset({"east-1"})) == done
+    # positions: the depot maps onto the depot vertex; a point whose nearest vertices are behind an object does not
+    d = graph.vertices[graph.depot]
+    shapes = [shape_of(o) for o in objs]
+    assert nearest_free_vertex(graph, (d.x, d.y), shapes) == graph.depot
+    for v in graph.vertices[:10]:
+        got = nearest_free_vertex(graph, (v.x + 0.5, v.y + 0.5), shapes)
+        gv = graph.vertices[got]
+        from shapely.geometry import LineString
+
+        seg = LineString([(v.x + 0.5, v.y + 0.5), (gv.x, gv.y)])
+        assert not any(s.intersects(seg) and not s.touches(seg) for s in shapes)
