@@ -19,7 +19,7 @@ from matplotlib.collections import LineCollection  # noqa: E402
 from matplotlib.figure import Figure  # noqa: E402
 
 from executive import messages as m  # noqa: E402
-from executive.log_tools import Log, _typed, driven_paths, log_graph, log_mission  # noqa: E402
+from executive.log_tools import Log, _typed, driven_paths, log_graph, log_mission, site_objects  # noqa: E402
 from executive.scene import robot_colour  # noqa: E402
 from planner.geometry import offset_ring  # noqa: E402
 from planner.shapes import shape_of  # noqa: E402
@@ -58,10 +58,11 @@ def log_figure(log: Log) -> Figure:
     mission = log_mission(log)
     gm = log_graph(log)
     if mission is not None:
-        for obj in mission.objects:
+        objects, ignored = site_objects(log, mission)
+        for obj in objects:
             s = shape_of(obj)
             x, y = s.exterior.xy
-            ax.fill(x, y, color="0.4", lw=0, zorder=1)
+            ax.fill(x, y, color="0.75" if obj.id in ignored else "0.4", lw=0, zorder=1)
             for r, style in ((mission.sensor.r_min, "-"), (mission.sensor.r_max, ":")):
                 ring = offset_ring(s, r)
                 ring = np.vstack([ring, ring[:1]])

@@ -43,6 +43,7 @@ __all__ = [
     "replay",
     "log_mission",
     "log_graph",
+    "site_objects",
 ]
 
 _MAGIC = b"\x89MCAP0\r\n"
@@ -301,23 +302,31 @@ class LogInfo:
     complete: bool
 
 
-def _coverage_pct(mission: Any, paths: list[RobotPath]) -> float | None:
-    """planner.coverage of the driven paths (percent), or None if unavailable."""
+def site_objects(log: Log, mission: Any) -> tuple[list[Any], set[str]]:
+    """The mission's objects plus those added by successful AddObject commands, and the
+    ids ignored by successful Ignore commands."""
+    objects = list(mission.objects) if mission is not None else []
+    ignored: set[str] = set()
+    for _lm, rec in _typed(log, m.CommandRecord):
+        if not rec.reply.ok:
+            continue
+        if isinstance(rec.command, m.AddObject):
+            known = {o.id for o in objects}
+            objects += [o for o in rec.command.objects if o.id not in known]
+        elif isinstance(rec.command, m.Ignore):
+            ignored |= set(rec.command.ids)
+    return objects, ignored
+
+
+def _coverage_pct(log: Log, mission: Any, paths: list[RobotPath]) -> float | None:
+    """planner.coverage of the driven paths over the objects still required (percent)."""
+    from planner.coverage import coverage
+
+    objects, ignored = site_objects(log, mission)
     try:
-        from planner import coverage as cov  # noqa: PLC0415 - optional: owned by the coverage work
-    except ImportError:
-        return None
-    fn = getattr(cov, "coverage_pct", None) or getattr(cov, "coverage", None)
-    if fn is None:
-        return None
-    try:
-        res = fn(mission, [p.waypoints for p in paths])
-    except Exception:  # noqa: BLE001 - API mismatch: report "not computed" rather than crash
-        return None
-    val = getattr(res, "percent", getattr(res, "coverage_pct", res))
-    try:
-        return float(val)
-    except (TypeError, ValueError):
+        return float(coverage([o for o in objects if o.id not in ignored], mission.sensor,
+                              [p.waypoints for p in paths if p.waypoints]).overall_pct)
+    except PlannerError:
         return None
 
 
@@ -342,7 +351,7 @@ def log_info(log: Log) -> LogInfo:
     statuses = _typed(log, m.MissionStatus)
     last = statuses[-1][1] if statuses else None
     mission = log_mission(log)
-    cov = _coverage_pct(mission, driven_paths(log)) if mission is not None else None
+    cov = _coverage_pct(log, mission, driven_paths(log)) if mission is not None else None
     name = mission.name if mission is not None else (last.mission if last is not None else ", ".join(sorted(missions)))
     revisions = max(len(plan_seqs) - 1, events.get("replanned", 0), 0)
     return LogInfo(
@@ -374,7 +383,7 @@ def format_info(info: LogInfo) -> str:
         cov.append(f"{100.0 * info.coverage_status:.1f}% of required edges inspected (last status, phase {info.phase})")
     if info.coverage_recomputed is not None:
         cov.append(f"{info.coverage_recomputed:.1f}% of the boundary by planner.coverage of the driven paths")
-    lines.append(f"coverage:   {'; '.join(cov) if cov else 'unknown (no status and no mission in the log)'}")
+    lines.append(f"coverage:   {'; '.join(cov) if cov else 'unknown (no MissionStatus and no mission file in the log)'}")
     lines.append(f"messages:   {info.total_messages} in {len(info.channels)} channels")
     width = max((len(t) for t in info.channels), default=0)
     for topic, n in info.channels.items():
@@ -435,11 +444,12 @@ def recover(path: str, output: str) -> RecoverResult:
 
 def replay(log: Log, session: Any, *, speed: float = 1.0, wait: float = 0.0,
            clock: Callable[[], float] = time.monotonic, sleep: Callable[[float], None] = time.sleep,
-           on_message: Callable[[LogMessage], None] | None = None) -> int:
+           on_message: Callable[[LogMessage], None] | None = None, linger: float = 1.0) -> int:
     """Re-publish the recorded bus traffic (``bcov/...`` channels, and liveliness tokens
     from ``/liveliness``) on ``session`` at ``speed`` times real time, to the original key
     expressions, reliable with congestion control BLOCK.  ``wait``: seconds to wait for a
-    subscriber to match the first key before starting.  Returns the samples published."""
+    subscriber to match the first key before starting; ``linger``: seconds to keep going
+    after the last sample so the transmit queue empties.  Returns the samples published."""
     import json
 
     import zenoh
@@ -496,4 +506,8 @@ def replay(log: Log, session: Any, *, speed: float = 1.0, wait: float = 0.0,
             tok.undeclare()
         for p in pubs.values():
             p.undeclare()
+        # Zenoh has no flush: samples still in the transmit queue are lost if the session
+        # closes at once, so give them time to leave (BLOCK keeps that queue short).
+        if linger > 0:
+            sleep(linger)
     return sent

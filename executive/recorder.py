@@ -230,6 +230,8 @@ class Recorder:
         self._decoders: dict[Any, msgspec.json.Decoder] = {}
         self._stop_graph = threading.Event()
         self._want_graph = threading.Event()
+        self._query_keys: queue.SimpleQueue = queue.SimpleQueue()
+        self._asked: set[str] = set()
         self._graph_thread: threading.Thread | None = None
         self._finished = False
         # scene state
@@ -307,7 +309,6 @@ class Recorder:
         self._subs.append(self._session.declare_subscriber(cfg.key, on_sample))
         self._subs.append(self._session.liveliness().declare_subscriber(cfg.key, on_liveliness, history=True))
         self._graph_thread = threading.Thread(target=self._graph_loop, name="recorder-graph", daemon=True)
-        self._want_graph.set()
         self._graph_thread.start()
         self.ready.set()
 
@@ -345,7 +346,7 @@ class Recorder:
             return
         self._finished = True
         self._stop_graph.set()
-        self._want_graph.set()
+        self._query_keys.put(None)
         for sub in self._subs:
             try:
                 sub.undeclare()
@@ -466,6 +467,11 @@ class Recorder:
         robot = _robot_of(key) if key.endswith("/alive") else ""
         self._write_json(LIVELINESS_TOPIC, "bcov.Liveliness", LIVELINESS_SCHEMA,
                          {"key": key, "kind": kind, "robot": robot}, t)
+        if kind == "put" and robot:
+            assign_key = key[: -len(f"robot/{robot}/alive")] + f"assign/{robot}"
+            if assign_key not in self._channels and assign_key not in self._asked:
+                self._asked.add(assign_key)
+                self._query_keys.put(assign_key)
         who = f"robot {robot}" if robot else key
         text = f"{who} is alive (token declared)" if kind == "put" else f"{who} token dropped"
         self._write_json(EVENTS_TOPIC, "foxglove.Log", None,
@@ -564,26 +570,35 @@ class Recorder:
     # --- graph ---------------------------------------------------------------------
 
     def _graph_loop(self) -> None:
-        """Fetch the graph from the supervisor's queryable; retry until one answers,
-        and again whenever an assignment names a graph digest we do not have."""
-        key = "bcov/*/supervisor/graph"
+        """Fetch the graph from the supervisor's queryable (retried until one answers, and
+        again whenever an assignment names a graph digest we do not have), and fetch the
+        current assignment of each robot whose token appears before any assignment of it
+        was recorded (a recorder started late still logs the plan in force)."""
+        graph_pending = True
         while not self._stop_graph.is_set():
-            self._want_graph.wait()
-            if self._stop_graph.is_set():
-                return
-            got = False
-            try:
-                for reply in self._session.get(key, timeout=2.0):
-                    ok = reply.ok
-                    if ok is not None:
-                        self._queue.put(("sample", str(ok.key_expr), ok.payload.to_bytes(), time.time_ns()))
-                        got = True
-            except Exception:  # noqa: BLE001 - session closing, router away: retry later
-                pass
-            if got:
+            if self._want_graph.is_set():
                 self._want_graph.clear()
-            else:
-                self._stop_graph.wait(self.config.graph_retry)
+                graph_pending = True
+            if graph_pending and self._fetch("bcov/*/supervisor/graph"):
+                graph_pending = False
+            try:
+                key = self._query_keys.get(timeout=self.config.graph_retry if graph_pending else 0.2)
+            except queue.Empty:
+                continue
+            if key is not None:
+                self._fetch(key)
+
+    def _fetch(self, key: str) -> bool:
+        got = False
+        try:
+            for reply in self._session.get(key, timeout=2.0):
+                ok = reply.ok
+                if ok is not None:
+                    self._queue.put(("sample", str(ok.key_expr), ok.payload.to_bytes(), time.time_ns()))
+                    got = True
+        except Exception:  # noqa: BLE001 - session closing, router away: retry later
+            pass
+        return got
 
 
 def _reject(name: str) -> Any:

@@ -1,0 +1,231 @@
+"""`bcov-mission log info|paths|plot|replay|recover` on a recorded fixture mission, and
+the error cases (missing, non-MCAP, truncated, corrupt: exit 2)."""
+
+from __future__ import annotations
+
+import json
+import math
+import threading
+from collections import defaultdict
+
+import pytest
+import shapely
+import zenoh
+from typer.testing import CliRunner
+
+from executive import bus
+from executive import messages as m
+from executive.cli import app
+from executive.log_plot import revision_points
+from executive.log_tools import read_log
+from planner.coverage import coverage
+from tests.executive.recorder_support import record_fixture, router, validate_strict, wait_until
+
+runner = CliRunner()
+
+
+@pytest.fixture(scope="module")
+def fixture_log(tmp_path_factory):
+    path = tmp_path_factory.mktemp("cli_log") / "mission.mcap"
+    traffic = record_fixture(path)
+    return path, traffic
+
+
+def _run(*args: str):
+    return runner.invoke(app, list(args))
+
+
+def test_info_reports_the_mission(fixture_log):
+    path, traffic = fixture_log
+    log = read_log(str(path))
+    res = _run("log", "info", str(path), "--json")
+    assert res.exit_code == 0, res.output
+    info = json.loads(res.output)
+    counts = defaultdict(int)
+    for lm in log.messages:
+        counts[lm.topic] += 1
+    assert info["channels"] == dict(counts)
+    assert info["total_messages"] == len(log.messages)
+    assert info["robots"] == ["r1", "r2"] and info["lost"] == ["r2"]
+    assert info["plan_seqs"] == [1, 2] and info["revisions"] == 1
+    assert info["commands"] == ["Pause", "Resume"]
+    assert info["malformed"] == 2 and info["dropped"] == {"garbage": 1, "wrong_type": 1}
+    assert info["coverage_status"] == 1.0 and info["phase"] == "finished"
+    assert info["coverage_recomputed"] == pytest.approx(100.0)
+    assert info["duration"] == pytest.approx((max(lm.log_time for lm in log.messages)
+                                              - min(lm.log_time for lm in log.messages)) / 1e9)
+    text = _run("log", "info", str(path))
+    assert text.exit_code == 0
+    for needle in ("robots:     2 (r1, r2); lost: r2", "revisions:  1", "commands:   2", "malformed samples seen by the recorder: 2",
+                   "100.0% of the boundary by planner.coverage"):
+        assert needle in text.output
+
+
+def _runs_in(path: list[tuple[float, float]], edge_pts: list[tuple[float, float]], tol: float = 1e-6) -> bool:
+    """Is ``edge_pts`` (either direction) a contiguous run of ``path``?"""
+    n = len(edge_pts)
+    for pts in (edge_pts, edge_pts[::-1]):
+        for i in range(len(path) - n + 1):
+            if all(math.dist(path[i + j], pts[j]) <= tol for j in range(n)):
+                return True
+    return False
+
+
+def test_paths_json_reconstructs_the_driven_paths(fixture_log):
+    path, traffic = fixture_log
+    res = _run("log", "paths", str(path), "--json")
+    assert res.exit_code == 0, res.output
+    data = json.loads(res.output)
+    tours = {t["robot"]: t for t in data["tours"]}
+    assert set(tours) == {"r1", "r2"}
+    assert tours["r2"]["partial"] is True and tours["r1"]["partial"] is False
+    assert all(set(t) == {"robot", "partial", "waypoints"} for t in data["tours"])
+    paths = {r: [tuple(p) for p in t["waypoints"]] for r, t in tours.items()}
+    # every required edge's polyline was driven by some robot, as a contiguous run
+    for e in traffic.graph.edges:
+        if e.required:
+            assert any(_runs_in(p, [tuple(w) for w in e.waypoints]) for p in paths.values()), e.id
+    # r1 ends at the depot; r2 stops where its last pose was
+    depot = traffic.graph.vertices[traffic.graph.depot]
+    assert math.dist(paths["r1"][-1], (depot.x, depot.y)) < 1e-9
+    last_r2 = [v for op, k, v in traffic.ops if op == "put" and isinstance(v, m.Pose) and v.robot == "r2"][-1]
+    assert math.dist(paths["r2"][-1], (last_r2.x, last_r2.y)) < 1e-9
+    # every recorded pose lies on the reconstructed path
+    for op, _k, v in traffic.ops:
+        if op == "put" and isinstance(v, m.Pose):
+            assert shapely.LineString(paths[v.robot]).distance(shapely.Point(v.x, v.y)) < 1e-6
+    # and the paths inspect the whole boundary (the sensor model of Section II)
+    rep = coverage(traffic.mission.objects, traffic.mission.sensor, list(paths.values()))
+    assert rep.overall_pct == pytest.approx(100.0) and not rep.intrusions
+
+
+def test_paths_raw_are_the_poses(fixture_log):
+    path, traffic = fixture_log
+    res = _run("log", "paths", str(path), "--json", "--raw")
+    assert res.exit_code == 0
+    tours = {t["robot"]: t["waypoints"] for t in json.loads(res.output)["tours"]}
+    poses = defaultdict(list)
+    for op, _k, v in traffic.ops:
+        if op == "put" and isinstance(v, m.Pose):
+            if not poses[v.robot] or poses[v.robot][-1] != [v.x, v.y]:
+                poses[v.robot].append([v.x, v.y])
+    assert tours == dict(poses)
+    text = _run("log", "paths", str(path))
+    assert text.exit_code == 0 and "r2:" in text.output and "partial" in text.output
+
+
+def test_plot_writes_a_png_with_revision_points(fixture_log, tmp_path):
+    path, traffic = fixture_log
+    out = tmp_path / "mission.png"
+    res = _run("log", "plot", str(path), "-o", str(out))
+    assert res.exit_code == 0, res.output
+    assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and out.stat().st_size > 10_000
+    revs = revision_points(read_log(str(path)))
+    assert [r[0] for r in revs] == [2]
+    where = {robot: (x, y) for robot, x, y in revs[0][2]}
+    last_r2 = [v for op, k, v in traffic.ops if op == "put" and isinstance(v, m.Pose) and v.robot == "r2"][-1]
+    assert where["r2"] == (last_r2.x, last_r2.y)
+    res = _run("log", "plot", str(path), "-o", str(tmp_path / "no-such-dir" / "x.png"))
+    assert res.exit_code == 2
+
+
+def test_replay_republishes_the_recorded_traffic(fixture_log):
+    path, _traffic = fixture_log
+    log = read_log(str(path))
+    expected: dict[str, list[bytes]] = defaultdict(list)
+    for lm in log.messages:
+        if lm.topic.startswith("bcov/"):
+            expected[lm.topic].append(lm.data)
+    total = sum(len(v) for v in expected.values())
+    got: dict[str, list[bytes]] = defaultdict(list)
+    tokens: list[tuple[str, str]] = []
+    lock = threading.Lock()
+
+    def on_sample(s):
+        with lock:
+            got[str(s.key_expr)].append(s.payload.to_bytes())
+
+    def on_token(s):
+        with lock:
+            tokens.append((str(s.key_expr), "put" if s.kind == zenoh.SampleKind.PUT else "delete"))
+
+    with router() as ep:
+        sub_s = zenoh.open(bus.client_config([ep]))
+        try:
+            sub = sub_s.declare_subscriber("bcov/**", on_sample)
+            lsub = sub_s.liveliness().declare_subscriber("bcov/**", on_token)
+            res = _run("log", "replay", str(path), "--connect", ep, "--speed", "4", "--wait", "10")
+            assert res.exit_code == 0, res.output
+            assert f"replayed {total + sum(lm.topic == '/liveliness' for lm in log.messages)} samples" in res.output
+            wait_until(lambda: sum(len(v) for v in got.values()) >= total, what=f"replayed samples {total} {[(k, len(v), len(got[k])) for k, v in expected.items()]}")
+            sub.undeclare()
+            lsub.undeclare()
+        finally:
+            sub_s.close()
+    assert dict(got) == dict(expected)  # same keys, same bytes, same order per key
+    assert ("bcov/fixture/robot/r2/alive", "put") in tokens and ("bcov/fixture/robot/r2/alive", "delete") in tokens
+
+
+def test_replay_rejects_a_bad_speed(fixture_log):
+    path, _ = fixture_log
+    res = _run("log", "replay", str(path), "--speed", "0")
+    assert res.exit_code == 2 and "speed" in res.output
+
+
+def test_recover_of_a_complete_file_is_a_faithful_copy(fixture_log, tmp_path):
+    path, _ = fixture_log
+    out = tmp_path / "copy.mcap"
+    res = _run("log", "recover", str(path), "-o", str(out))
+    assert res.exit_code == 0 and "the file was complete" in res.output
+    a, b = read_log(str(path)), read_log(str(out))
+    assert [(x.topic, x.log_time, x.publish_time, x.data) for x in a.messages] == \
+           [(x.topic, x.log_time, x.publish_time, x.data) for x in b.messages]
+    assert {k: v for k, v in b.metadata.items() if k != "recovered"} == a.metadata
+    assert validate_strict(out).returncode == 0
+
+
+def _damaged(fixture_log, tmp_path):
+    path, _ = fixture_log
+    data = path.read_bytes()
+    missing = tmp_path / "missing.mcap"
+    not_mcap = tmp_path / "text.mcap"
+    not_mcap.write_text("this is not an MCAP file\n")
+    empty = tmp_path / "empty.mcap"
+    empty.write_bytes(b"")
+    truncated = tmp_path / "truncated.mcap"
+    truncated.write_bytes(data[: len(data) // 2])
+    corrupt = tmp_path / "corrupt.mcap"
+    mid = bytearray(data)
+    at = len(data) // 3
+    mid[at:at + 64] = bytes(b ^ 0x5A for b in mid[at:at + 64])
+    corrupt.write_bytes(bytes(mid))
+    return {"missing": missing, "not MCAP": not_mcap, "empty": empty, "truncated": truncated, "corrupt": corrupt}
+
+
+@pytest.mark.parametrize("command", [["info"], ["paths", "--json"], ["plot", "-o", "OUT"], ["replay", "--wait", "0"]],
+                         ids=["info", "paths", "plot", "replay"])
+def test_damaged_files_exit_2_with_a_clear_error(fixture_log, tmp_path, command):
+    for what, bad in _damaged(fixture_log, tmp_path).items():
+        args = [str(tmp_path / "out.png") if a == "OUT" else a for a in command]
+        res = _run("log", args[0], str(bad), *args[1:])
+        assert res.exit_code == 2, (what, res.output)
+        assert res.output.startswith("error: ") and str(bad) in res.output, (what, res.output)
+        assert "Traceback" not in res.output
+        expect = {"missing": "no such file", "not MCAP": "not an MCAP file", "empty": "not an MCAP file",
+                  "truncated": "log recover", "corrupt": "corrupt"}[what]
+        assert expect in res.output, (what, res.output)
+
+
+def test_recover_refuses_non_mcap_and_saves_a_truncated_prefix(fixture_log, tmp_path):
+    bad = _damaged(fixture_log, tmp_path)
+    for what in ("missing", "not MCAP", "empty"):
+        res = _run("log", "recover", str(bad[what]))
+        assert res.exit_code == 2 and res.output.startswith("error: "), what
+    out = tmp_path / "prefix.mcap"
+    res = _run("log", "recover", str(bad["truncated"]), "-o", str(out))
+    assert res.exit_code == 0, res.output
+    full = read_log(str(fixture_log[0])).messages
+    got = read_log(str(out)).messages
+    assert 0 < len(got) < len(full)
+    assert [x.data for x in got] == [x.data for x in full[: len(got)]]
+    assert validate_strict(out).returncode == 0
