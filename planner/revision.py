@@ -78,6 +78,9 @@ class RobotPlan(msgspec.Struct, frozen=True):
     robot: str
     tour: Tour
     group: tuple[int, ...] | None = None
+    next_edge: int | None = None
+    """Representative hint used when the tour itself names none (e.g. after a
+    graph rebuild the tour is empty; this is its old next edge in the new graph)."""
 
 
 class CurrentPlan(msgspec.Struct, frozen=True):
@@ -321,6 +324,8 @@ def revise(
             if s.edge in group and s.edge in remaining_set and s.edge not in used:
                 rep = s.edge
                 break
+        if rep is None and rp.next_edge is not None and rp.next_edge in remaining_set and rp.next_edge not in used:
+            rep = int(rp.next_edge)
         if rep is not None:
             used.add(rep)
         reps.append(rep)

@@ -544,6 +544,8 @@ def simulate(
                     added_at[o.id] = te
                 new_shapes = [shape_of(o) for o in new_objects]
                 shapes = shapes + new_shapes
+                old_next = {n: _next_group_edge(bots[n], groups_now.get(n), credited) for n in active_before}
+                old_graph = graph
                 new_graph = build(cur_mission)
                 new_net = network_from_graph(new_graph)
                 new_sp = shortest_paths(new_net)
@@ -599,7 +601,8 @@ def simulate(
                         # old tours mean nothing in the new graph: live robots sit at their
                         # new start vertex, lost ones are only named so revision drops them
                         tour = bots[n].tour if n in starts else Tour(graph.depot, graph.depot, (), 0.0)
-                        plan_robots.append(RobotPlan(n, tour, None))
+                        hint = _match_edge(old_graph, graph, old_next.get(n), cur_mission.sensor.r_min) if n in starts else None
+                        plan_robots.append(RobotPlan(n, tour, None, hint))
                         prog_in[n] = Progress(0, 0.0)
             else:
                 for n in active_before:
@@ -701,6 +704,41 @@ def simulate(
         tuple(cur_mission.objects),
         added_at,
     )
+
+
+def _next_group_edge(r: _Robot, group, credited) -> int | None:
+    """The next edge of the robot's group it would serve (V-2), in the current graph."""
+    if r.tour is None:
+        return None
+    mine = set(group) if group is not None else None
+    for leg in r.legs:
+        if leg.step is None or leg.edge is None:
+            continue
+        if leg is r.legs[0] and r.pos > _EPS:
+            continue  # being finished
+        if (mine is None or leg.edge in mine) and leg.edge not in credited:
+            return leg.edge
+    return None
+
+
+def _match_edge(old_graph, new_graph, eid: int | None, tol: float) -> int | None:
+    """The required edge of the rebuilt graph that is the old edge ``eid`` (same
+    objects, end points within ``tol``), if any."""
+    if eid is None:
+        return None
+    old = old_graph.edges[eid]
+    if not old.waypoints:
+        return None
+    a, b = old.waypoints[0], old.waypoints[-1]
+    best, best_d = None, tol
+    for e in new_graph.edges:
+        if not e.required or e.objects != old.objects or not e.waypoints:
+            continue
+        p, q = e.waypoints[0], e.waypoints[-1]
+        d = min(max(math.dist(a, p), math.dist(b, q)), max(math.dist(a, q), math.dist(b, p)))
+        if d < best_d:
+            best, best_d = e.id, d
+    return best
 
 
 def _robot_key(name: str):
