@@ -137,16 +137,17 @@ def _rays(
     return np.stack([start, end], axis=1)
 
 
-def _plan_boundaries(shapes, tree, rings, gvg, cand, by_object, r_min, r_max):
+def _plan_boundaries(shapes, tree, rings, gvg, cand, direct, by_object, r_min, r_max):
     """Decide which pieces of each S_min curve stay required.
 
     An object's S_min curve is cut at the tangent points of ``cand``.  A piece
     is dropped when, for every two consecutive boundary samples in it, one
     and the same GVG chain or tangent candidate crosses both samples' sensor
     rays (one polyline crossing neighbouring rays covers the boundary between
-    them).  Tangent candidates are then chosen greedily to cover what the GVG
-    leaves.  Returns the chosen candidate indices and, per object, its
-    boundary runs ``(a, b)`` (ring indices), or ``None`` for the whole loop.
+    them).  Tangent candidates (index k) and direct candidates (index
+    len(cand) + k) are then chosen greedily to cover what the GVG leaves.
+    Returns the chosen indices and, per object, its boundary runs ``(a, b)``
+    (ring indices), or ``None`` for the whole loop.
     """
     plans: dict[int, list[tuple[int, int]] | None] = {j: None for j in range(len(shapes))}
     selected: list[int] = []
@@ -174,7 +175,9 @@ def _plan_boundaries(shapes, tree, rings, gvg, cand, by_object, r_min, r_max):
     n_chain = len(gvg.chains)
     lines = [shapely.LineString(c.points) for c in gvg.chains]
     lines += [shapely.LineString([gvg.nodes[n], rings[j][i]]) for n, j, i in cand]
-    line_obj = np.array([-1] * n_chain + [j for _, j, _ in cand])
+    lines += [shapely.LineString([gvg.nodes[a], gvg.nodes[b]]) for a, b, _ in direct]
+    line_obj = np.array([-1] * n_chain + [j for _, j, _ in cand] + [j for _, _, j in direct])
+    aux_nodes = [(n,) for n, _, _ in cand] + [(a, b) for a, b, _ in direct]
     ri, li = STRtree(lines).query(rays, predicate="intersects")
     ok = (line_obj[li] < 0) | (line_obj[li] == owner[ri])
     ri, li = ri[ok], li[ok]
@@ -193,7 +196,8 @@ def _plan_boundaries(shapes, tree, rings, gvg, cand, by_object, r_min, r_max):
             for node in (gvg.chains[ln].u, gvg.chains[ln].v):
                 d.setdefault(node, [False, set()])[0] = True
         else:
-            d.setdefault(cand[ln - n_chain][0], [False, set()])[1].add(ln - n_chain)
+            for node in aux_nodes[ln - n_chain]:
+                d.setdefault(node, [False, set()])[1].add(ln - n_chain)
     # A step from a sample to the next is covered when the polylines crossing
     # the two rays are one and the same or meet at a GVG node.
     step_gvg = np.zeros(len(owner), dtype=bool)
@@ -240,9 +244,11 @@ def _plan_boundaries(shapes, tree, rings, gvg, cand, by_object, r_min, r_max):
                 need_all.update((steps[~step_gvg[steps]]).tolist())
         dropped_of[j] = (pieces, dropped)
     sets = {t: set(v) & need_all for t, v in tan_steps.items()}
+    # Weighted greedy set cover: most newly covered steps per unit length.
+    aux_len = {t: max(float(lines[n_chain + t].length), 1e-9) for t in sets}
     todo = set(need_all)
     while todo and sets:
-        t = max(sets, key=lambda k: (len(sets[k] & todo), -k))
+        t = max(sets, key=lambda k: (len(sets[k] & todo) / aux_len[k], -k))
         gain = sets.pop(t) & todo
         if not gain:
             break
@@ -252,7 +258,7 @@ def _plan_boundaries(shapes, tree, rings, gvg, cand, by_object, r_min, r_max):
     for j, (pieces, dropped) in dropped_of.items():
         if not any(dropped):
             continue
-        ends = {cand[t][2] for t in chosen if cand[t][1] == j}
+        ends = {cand[t][2] for t in chosen if t < len(cand) and cand[t][1] == j}
         runs: list[tuple[int, int]] = []
         k0 = dropped.index(True)
         cur: list[tuple[int, int]] = []
@@ -334,10 +340,34 @@ def _construct(mission: Mission, clock: Callable[[], float] | None) -> tuple[Ins
         by_object.setdefault(j, []).append(k)
     lap("tangents")
 
-    selected, plans = _plan_boundaries(shapes, tree, rings, gvg, cand, by_object, r_min, r_max)
+    # Direct candidates: straight free segments between two GVG cut points of one object.
+    direct: list[tuple[int, int, int]] = []  # (node, node, object)
+    ends_of: dict[int, list[int]] = {}
+    for node, objs in end_objects.items():
+        for j in objs:
+            ends_of.setdefault(j, []).append(node)
+    chain_pairs = {frozenset((c.u, c.v)) for c in gvg.chains}
+    for j, nodes in ends_of.items():
+        nodes = sorted(nodes)
+        for x in range(len(nodes)):
+            for y in range(x + 1, len(nodes)):
+                if frozenset((nodes[x], nodes[y])) not in chain_pairs:
+                    direct.append((nodes[x], nodes[y], j))
+    if direct:
+        ds = np.array([gvg.nodes[a] for a, _, _ in direct])
+        de = np.array([gvg.nodes[b] for _, b, _ in direct])
+        bad = segments_near(ds, de, tree, r_min * (1.0 - 5e-4))
+        direct = [d for d, bd in zip(direct, bad) if not bd]
+    selected, plans = _plan_boundaries(shapes, tree, rings, gvg, cand, direct, by_object, r_min, r_max)
     lap("coverage_split")
 
     for t in selected:
+        if t >= len(cand):
+            na, nb, j = direct[t - len(cand)]
+            u = b.vertex(("gvg", na), gvg.nodes[na])
+            v = b.vertex(("gvg", nb), gvg.nodes[nb])
+            b.edge(u, v, "direct", (ids[j],), np.array([gvg.nodes[na], gvg.nodes[nb]]))
+            continue
         node, j, i = cand[t]
         u = b.vertex(("gvg", node), gvg.nodes[node])
         v = b.vertex(("ring", j, i), rings[j][i])
