@@ -612,7 +612,9 @@ def improve_plan(
 
     Returns
     -------
-    The groups in service order and their tours (``route`` of each group).
+    The groups and their tours: ``route(net, sp, group, depot, depot)`` of each.
+    ``groups`` should be in the service order of ``tours`` (``tours[i]`` then
+    bounds ``route`` of ``groups[i]``, so the result is never worse).
     """
     ctx = _Ctx(net, sp)
     k = len(groups)
@@ -629,8 +631,12 @@ def improve_plan(
 
     out_tours = [route(net, sp, g, depot, depot) for g in out_groups]
     out_key = (max(t.length for t in out_tours), sum(t.length for t in out_tours))
-    if _better(input_key, out_key):  # never worse than the paper plan
-        return [list(g) for g in groups], list(tours)
+    if _better(input_key, out_key):  # never worse than the input plan
+        # route() of a group in its service order is never longer than the input tour
+        # (the polished service sequence is one of its candidates)
+        fb_groups = [list(g) for g in groups]
+        fb_tours = [route(net, sp, g, depot, depot) for g in fb_groups]
+        return fb_groups, fb_tours
     return out_groups, out_tours
 
 

@@ -71,8 +71,8 @@ def route(net, sp, group: Sequence[int], start: int, end: int, *, polish: bool =
     net, sp : Network, ShortestPaths
     group : sequence of int
         The robot's required edge ids.  With ``polish`` the order of ``group`` is
-        also tried as a service order (``solve`` returns groups in the order
-        their tours serve them, so re-routing a planned group reproduces its tour).
+        also tried as a service order (``solve`` returns its groups so that
+        re-routing a planned group reproduces its tour exactly).
     start, end : int
     polish : bool
         False: the paper's steps exactly.  True (default): also improve the
@@ -142,7 +142,9 @@ def solve(
     Returns
     -------
     Plan
-        Groups in service order (``route`` of a group reproduces its tour).
+        ``groups[i]`` is in the order ``tours[i]`` was routed from, so
+        ``route(net, sp, groups[i], depot, depot)`` (what an agent calls)
+        reproduces ``tours[i]`` exactly ("paper": ``route_paper``).
         Required edges that cannot be reached from the depot are an expected
         outcome on a disconnected network: they are left out and listed in
         ``Plan.unreachable``.
@@ -167,15 +169,14 @@ def solve(
         for key in ("connect", "postman", "refine"):
             timings[key] = 0.0
     tours = [route_paper(net, sp, g, depot, depot, clock=clock, timings=timings) for g in groups]
-    # groups in service order
-    groups = [_service_order(t, g) for t, g in zip(tours, groups)]
     t4 = clock() if clock else 0.0
     lb = lower_bound(net, sp, k, req, depot)
     if clock:
         timings["lower_bound"] = (clock() - t4) * 1000.0
     if method == "improved":
         t2 = clock() if clock else 0.0
-        groups, tours = _improve_from(net, sp, groups, tours, depot, seed=seed, iterations=iterations,
+        ordered = [_service_order(t, g) for t, g in zip(tours, groups)]
+        groups, tours = _improve_from(net, sp, ordered, tours, depot, seed=seed, iterations=iterations,
                                       time_budget=time_budget, clock=clock, target=lb)
         t3 = clock() if clock else 0.0
         if clock:

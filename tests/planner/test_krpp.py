@@ -106,7 +106,9 @@ def test_improved_never_worse_than_paper_and_valid(name, k):
     assert improved.max_length <= paper.max_length + 1e-9
     # an agent re-routing its group (decentralized) gets the planned tour back
     for g, t in zip(improved.groups, improved.tours):
-        assert route(net, sp, g, net.depot, net.depot).length == pytest.approx(t.length)
+        assert route(net, sp, g, net.depot, net.depot) == t
+    for g, t in zip(paper.groups, paper.tours):
+        assert route_paper(net, sp, g, net.depot, net.depot) == t
     # same seed, same plan
     again = solve(net, sp, k, method="improved", iterations=15, seed=1)
     assert again.groups == improved.groups
