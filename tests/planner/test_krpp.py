@@ -194,3 +194,42 @@ def test_unreachable_required_edges_are_reported_not_raised():
         assert sorted(e for g in plan.groups for e in g) == [0, 1]
         for t in plan.tours:
             assert tour_problems(net, t) == []
+
+
+def _random_net(seed: int, n: int = 14, extra: int = 14, p_req: float = 0.7):
+    import random
+
+    rng = random.Random(seed)
+    edges = [(i, rng.randrange(i), rng.randint(1, 30), rng.random() < p_req) for i in range(1, n)]
+    edges += [(rng.randrange(n), rng.randrange(n), rng.randint(1, 30), rng.random() < p_req) for _ in range(extra)]
+    return make_network(n, edges, rng.randrange(n))
+
+
+@pytest.mark.parametrize("seed", range(8))
+def test_random_networks_improved_valid_and_never_worse(seed):
+    net = _random_net(seed)
+    sp = shortest_paths(net)
+    k = 2 + seed % 3
+    paper = solve(net, sp, k, method="paper")
+    improved = solve(net, sp, k, method="improved", iterations=3, seed=seed)
+    check_plan(net, paper, k)
+    check_plan(net, improved, k)
+    assert improved.max_length <= paper.max_length + 1e-9
+
+
+def test_improve_groups_with_different_starts():
+    from planner.improve import improve
+
+    net = _random_net(3, n=16, extra=20)
+    sp = shortest_paths(net)
+    req = list(net.required)
+    groups = [req[0::3], req[1::3], req[2::3]]
+    starts = [0, 5, 9]
+    end = net.depot
+    before = max(route(net, sp, g, s, end).length for g, s in zip(groups, starts))
+    out = improve(net, sp, groups, starts, end, iterations=5)
+    assert sorted(e for g in out for e in g) == sorted(req)
+    tours = [route(net, sp, g, s, end) for g, s in zip(out, starts)]
+    for t, s in zip(tours, starts):
+        assert tour_problems(net, t) == [] and t.start == s and t.end == end
+    assert max(t.length for t in tours) <= before + 1e-9
