@@ -333,6 +333,8 @@ def revise(
     reps.extend([None] * len(changes.added))
     k = len(starts)
     groups = partition(net, sp, remaining, k, depot=depot, representatives=reps)
+    lefts = [left for _, _, left, _ in live] + [0.0] * len(changes.added)
+    groups = _match_free_groups(net, sp, groups, reps, starts, lefts)
 
     if method == "improved" and remaining:
         from planner.krpp import improve
@@ -363,6 +365,32 @@ def revise(
             out = held
     new_plan = CurrentPlan(tuple(RobotPlan(r.robot, r.tour, r.group) for r in out), required)
     return Revision(tuple(out), tuple(remaining), tuple(sorted(committed)), returned, required, new_plan)
+
+
+def _match_free_groups(net, sp, groups, reps, starts, lefts):
+    """Hand the groups whose representative partition chose (robots without a
+    next edge, new robots) to those robots so that the summed approach
+    distance (rest of the current edge + start -> nearest edge of the group)
+    is least; the paper leaves this pairing open."""
+    free = [i for i in range(len(groups)) if reps[i] is None]
+    if len(free) < 2:
+        return groups
+    import numpy as np
+    from scipy.optimize import linear_sum_assignment
+
+    cost = np.zeros((len(free), len(free)))
+    for a, i in enumerate(free):
+        for b, g in enumerate(free):
+            if groups[g]:
+                ends = [x for e in groups[g] for x in (net.edges[e].u, net.edges[e].v)]
+                cost[a, b] = lefts[i] + float(np.min(sp.dist[starts[i], ends]))
+    big = float(np.nanmax(np.where(np.isfinite(cost), cost, np.nan))) if np.isfinite(cost).any() else 0.0
+    cost = np.where(np.isfinite(cost), cost, 2.0 * big + 1.0)
+    rows, cols = linear_sum_assignment(cost)
+    out = list(groups)
+    for a, b in zip(rows, cols):
+        out[free[a]] = groups[free[b]]
+    return out
 
 
 def _keep_all(net, sp, live, remaining_set, required, depot, reps) -> list[RobotRevision] | None:
