@@ -206,8 +206,25 @@ class RobotPath:
     """log_time (seconds since the epoch) of each waypoint that came from a pose."""
 
 
+_END_KINDS = ("finished", "aborted", "failed")
+
+
 def _lost_robots(log: Log) -> set[str]:
-    return {ev.robot for _lm, ev in _typed(log, m.MissionEvent) if ev.kind == "lost" and ev.robot}
+    """Robots the supervisor declared lost while the mission was running and before they
+    were home (agents leaving after the end, or after driving home, are not lost)."""
+    end = next((lm.log_time for lm, ev in _typed(log, m.MissionEvent) if ev.kind in _END_KINDS), None)
+    states: dict[str, list[tuple[int, str]]] = defaultdict(list)
+    for lm, p in _typed(log, m.Pose):
+        states[p.robot].append((lm.log_time, p.state))
+    lost = set()
+    for lm, ev in _typed(log, m.MissionEvent):
+        if ev.kind != "lost" or not ev.robot or (end is not None and lm.log_time >= end):
+            continue
+        before = [st for t, st in states.get(ev.robot, []) if t <= lm.log_time]
+        if before and before[-1] == "home":
+            continue
+        lost.add(ev.robot)
+    return lost
 
 
 def driven_paths(log: Log, *, use_progress: bool = True) -> list[RobotPath]:
