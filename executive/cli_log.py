@@ -32,7 +32,15 @@ def record(
     cfg = RecorderConfig(output=str(output), connect=list(connect), zenoh_config=str(zenoh_config) if zenoh_config else None,
                          mission=str(mission) if mission else None, command_line=list(sys.argv),
                          flush_interval=flush_interval)
-    raise typer.Exit(main(cfg))
+    try:
+        code = main(cfg)
+    except OSError as exc:
+        fail(f"{output}: {exc.strerror or exc}")
+    except Exception as exc:  # noqa: BLE001 - zenoh.ZError (bad config, no router) has no stable base class
+        if type(exc).__module__.startswith("zenoh") or type(exc).__name__ == "ZError":
+            fail(f"zenoh: {exc}")
+        raise
+    raise typer.Exit(code)
 
 
 @log_app.command("info")

@@ -436,6 +436,9 @@ class Recorder:
         if kind == "delete":
             self._malformed(key, "zenoh delete sample", b"", t)
             return
+        if _LONG_DIGITS.search(payload) and _has_big_int(payload):
+            self._malformed(key, "integer beyond 2**53 (JavaScript readers lose precision)", payload, t)
+            return
         tp = m.message_type(key)
         if tp is None:
             try:
@@ -599,6 +602,28 @@ class Recorder:
         except Exception:  # noqa: BLE001 - session closing, router away: retry later
             pass
         return got
+
+
+_LONG_DIGITS = re.compile(rb"(?<![\d.])\d{16,}(?![\d.eE])")  # an integer token of 16+ digits
+
+
+def _has_big_int(payload: bytes) -> bool:
+    try:
+        obj = json.loads(payload.decode("utf-8"), parse_constant=_reject)
+    except (ValueError, UnicodeDecodeError):
+        return False  # not JSON: the decoders below reject it with a better reason
+    stack = [obj]
+    while stack:
+        node = stack.pop()
+        if isinstance(node, bool):
+            continue
+        if isinstance(node, int) and abs(node) > 2**53:
+            return True
+        if isinstance(node, dict):
+            stack.extend(node.values())
+        elif isinstance(node, list):
+            stack.extend(node)
+    return False
 
 
 def _reject(name: str) -> Any:

@@ -191,3 +191,91 @@ def test_site_from_the_graph_query_alone(tmp_path):
     assert {"edges/required", "edges/connectivity", "depot"} <= ids
     assert not any(i.startswith("object/") for i in ids)
     assert validate_strict(out).returncode == 0
+
+
+def test_hostile_traffic_is_counted_and_the_log_stays_valid(tmp_path):
+    rng = __import__("random").Random(7)
+    ks = bus.KeySpace("fuzz")
+    keys = [ks.heartbeat("r1"), ks.pose("r1"), ks.progress("r1"), ks.tour("r1"), ks.assign("r1"), ks.status,
+            ks.events, ks.commands, ks.control]
+    good_pose = m.encode(m.Pose(robot="r1", x=1.5, y=2.5, heading=0.0, plan_seq=1, state="driving", remaining=3.0))
+    bad: list[tuple[str, bytes]] = []
+    for key in keys:
+        bad.append((key, bytes(rng.randrange(256) for _ in range(rng.randrange(1, 64)))))
+        bad.append((key, b'{"type": "Heartbeat", "robot": 7}'))
+        bad.append((key, b'{"stamp": NaN}'))
+        bad.append((key, b"[1, 2, 3]"))
+    bad.append((ks.pose("r1"), good_pose.replace(b'"plan_seq":1', b'"plan_seq":123456789012345678901')))
+    bad.append((ks.heartbeat("r1"), m.encode(m.Pose(robot="r1", x=0, y=0, heading=0, plan_seq=1, state="home",
+                                                     remaining=0))))
+    unknown = [("bcov/fuzz/robot/r1/unknown", b'{"hello": 1}'), ("bcov/elsewhere", b'{"stamp": 5.0, "a": [1]}')]
+    bad_unknown = [("bcov/fuzz/robot/r1/unknown", b"not json"), ("bcov/elsewhere", b"[]")]
+    out = tmp_path / "fuzz.mcap"
+    with router() as ep:
+        s = zenoh.open(bus.client_config([ep]))
+        try:
+            with running_recorder(out, ep) as rec:
+                pubs = {k: bus.reliable_publisher(s, k) for k, _ in bad + unknown + bad_unknown + [(ks.pose("r1"), b"")]}
+                wait_until(lambda: all(p.matching_status.matching for p in pubs.values()), what="subscription")
+                for k, data in bad + unknown + bad_unknown:
+                    pubs[k].put(data)
+                pubs[ks.pose("r1")].put(good_pose)
+                n = len(bad) + len(unknown) + len(bad_unknown) + 1
+                wait_until(lambda: rec.received >= n, what="samples")
+                assert rec.malformed == len(bad) + len(bad_unknown)
+        finally:
+            s.close()
+    res = validate_strict(out)
+    assert res.returncode == 0, res.stdout[-3000:]
+    log = read_log(str(out))
+    assert [lm.data for lm in log.messages if lm.topic == ks.pose("r1")] == [good_pose]
+    for key, data in unknown:
+        assert log.channels[key] == ""  # schemaless JSON
+        assert [lm.data for lm in log.messages if lm.topic == key] == [data]
+    assert sum(lm.topic == MALFORMED_TOPIC for lm in log.messages) == len(bad) + len(bad_unknown)
+    for key in keys:
+        assert key not in log.channels or key == ks.pose("r1")
+
+
+def test_a_late_recorder_fetches_the_assignments_in_force(tmp_path):
+    """Tokens and assignments exist before the recorder starts: it queries bcov/M/assign/R."""
+    ks = bus.KeySpace("late")
+    a1 = m.encode(m.Assignment(plan_seq=3, robot="r1", edges=[1, 2], start_vertex=0, end_vertex=0, graph_digest="d"))
+    out = tmp_path / "late.mcap"
+    with router() as ep:
+        sup = zenoh.open(bus.client_config([ep]))
+        try:
+            def on_query(q):
+                with q:
+                    if str(q.key_expr) == ks.assign("r1"):
+                        q.reply(ks.assign("r1"), a1)
+
+            qa = sup.declare_queryable(f"{ks.root}/assign/*", on_query)
+            tok = sup.liveliness().declare_token(ks.alive("r1"))
+            with running_recorder(out, ep) as rec:
+                wait_until(lambda: rec.received >= 1, what="assignment fetched")
+            tok.undeclare()
+            qa.undeclare()
+        finally:
+            sup.close()
+    log = read_log(str(out))
+    assert [lm.data for lm in log.messages if lm.topic == ks.assign("r1")] == [a1]
+    assert log.channels[ks.assign("r1")] == "bcov.Assignment"
+
+
+def test_record_command_errors_exit_2(tmp_path):
+    from typer.testing import CliRunner
+
+    from executive.cli import app
+
+    runner = CliRunner()
+    bad_mission = tmp_path / "bad.toml"
+    bad_mission.write_text("name = 3\n")
+    res = runner.invoke(app, ["record", "-o", str(tmp_path / "x.mcap"), "--mission", str(bad_mission)])
+    assert res.exit_code == 2 and res.output.startswith("error: ") and not (tmp_path / "x.mcap").exists()
+    blocker = tmp_path / "file"
+    blocker.write_text("")
+    res = runner.invoke(app, ["record", "-o", str(blocker / "sub" / "x.mcap"), "--connect", "tcp/127.0.0.1:1"])
+    assert res.exit_code == 2 and res.output.startswith("error: ")
+    res = runner.invoke(app, ["record", "-o", str(tmp_path / "y.mcap"), "--zenoh-config", str(tmp_path / "none.json5")])
+    assert res.exit_code == 2 and res.output.startswith("error: ")
