@@ -129,7 +129,8 @@ class RobotRevision(msgspec.Struct, frozen=True):
     """One live robot after revision.
 
     ``finishing`` is the edge it completes before its new tour (None when it
-    is at a vertex); ``finish_length`` the distance left on it.  ``tour``
+    is at a vertex); ``finish_length`` the distance left on it (see
+    ``turned_back``).  ``tour``
     starts at ``start`` (v'_depot,i) and ends at the depot.  ``kept`` is True
     when the robot keeps the remainder of its original tour.
     """
@@ -143,6 +144,10 @@ class RobotRevision(msgspec.Struct, frozen=True):
     finishing: int | None
     finish_length: float
     added: bool = False
+    turned_back: bool = False
+    """True: the robot drives back along its current edge (a deadhead, or an
+    edge no longer needing inspection) to ``start`` instead of finishing it;
+    ``finish_length`` is then the distance back."""
 
     @property
     def remaining_length(self) -> float:
@@ -229,6 +234,7 @@ def revise(
     end: int | None = None,
     keep: bool = True,
     improve_options: dict | None = None,
+    turn_back: bool = True,
 ) -> RevisionResult:
     """Revise a plan after robots are lost or added and edges dropped or added (Section V).
 
@@ -250,6 +256,11 @@ def revise(
         Where every tour ends (default: the network's depot).
     keep : bool
         Apply keep-or-revise (default True).
+    turn_back : bool
+        Beyond the paper: a live robot on an edge that needs no inspection
+        (a deadhead, or an edge already inspected or dropped) may drive back
+        to the edge's start vertex when that makes its remaining route shorter
+        (default True).  False: V-3 exactly (always finish the edge).
     improve_options : dict, optional
         Keyword arguments of ``planner.krpp.improve`` (default
         ``{"iterations": IMPROVE_ITERATIONS}``).
@@ -296,6 +307,7 @@ def revise(
 
     # V-1 / V-3: where each robot is free again, and what it is finishing
     live: list[tuple[RobotPlan, int | None, float, Tour]] = []
+    back_of: list[tuple[int, float] | None] = []  # (vertex, distance) if it may turn back
     lost_current: set[int] = set()
     for rp in plan.robots:
         prog = state.progress.get(rp.robot, Progress())
@@ -305,6 +317,11 @@ def revise(
                 lost_current.add(finishing)
             continue
         live.append((rp, finishing, left, rest))
+        if finishing is not None and turn_back:
+            step = rp.tour.steps[prog.step]
+            back_of.append((step.start, net.edges[step.edge].cost * prog.fraction))
+        else:
+            back_of.append(None)
     committed = {f for _, f, _, _ in live if f is not None and f in required and f not in inspected}
     remaining_set = required - inspected - committed
     returned = tuple(sorted(e for e in lost_current if e in remaining_set))
@@ -355,6 +372,13 @@ def revise(
             name = rp.robot
             if keep and rest.end == depot and set(group) <= {s.edge for s in rest.steps} and rest.length <= tour.length + _EPS:
                 tour, kept = rest, True
+            back = back_of[i] if finishing not in committed else None
+            if back is not None and not kept:
+                # the edge it is on needs no inspection: turning back may be shorter
+                tour_b = route(net, sp, list(group), back[0], depot, polish=polish)
+                if back[1] + tour_b.length < left + tour.length - _EPS:
+                    out.append(RobotRevision(name, group, back[0], tour_b, False, reps[i], finishing, back[1], False, True))
+                    continue
             out.append(RobotRevision(name, group, start, tour, kept, reps[i], finishing, left, False))
         else:
             name = changes.added[i - len(live)]

@@ -644,6 +644,9 @@ def simulate(
                     r = bots[rr.robot]
                     if rebuilt:
                         prefix = r.legs  # committed legs and the connector, all unnumbered
+                    elif rr.turned_back:
+                        leg = r.legs[0]  # the step it is on: drive back to where it began
+                        prefix = [_Leg([r.point] + [p for p, c in reversed(list(zip(leg.pts, leg.cum))) if c < r.pos - _EPS], None, gen, None)]
                     else:
                         prefix = [_Leg(leg.pts, leg.edge, leg.gen, None) for leg in committed_legs(r)]
                     r.legs = prefix + _tour_legs(graph, rr.tour, gen)

@@ -88,10 +88,18 @@ def _check_revision(net, plan, state, changes, res):
         rp = by_name[r.robot]
         prog = state.progress.get(r.robot, Progress())
         finishing, left, rest = tour_remainder(net, rp.tour, prog)
-        assert r.start == rest.start and r.finishing == finishing and r.finish_length == pytest.approx(left)
-        if prog.step < len(rp.tour.steps):
+        assert r.finishing == finishing
+        if r.turned_back:
+            # only off an edge that needs no inspection, back to where it began
             s = rp.tour.steps[prog.step]
-            assert r.start == (s.end if prog.fraction > 0 else s.start)
+            assert finishing is not None and finishing not in res.committed and finishing not in res.remaining
+            assert r.start == s.start and r.finish_length == pytest.approx(prog.fraction * net.edges[s.edge].cost)
+            assert not r.kept
+        else:
+            assert r.start == rest.start and r.finish_length == pytest.approx(left)
+            if prog.step < len(rp.tour.steps):
+                s = rp.tour.steps[prog.step]
+                assert r.start == (s.end if prog.fraction > 0 else s.start)
         if r.kept:
             assert r.tour.steps == rest.steps
     # lost robots' current edges go back into E'_R
@@ -356,3 +364,28 @@ def test_remap_state_by_coverage():
 
         seg = LineString([(v.x + 0.5, v.y + 0.5), (gv.x, gv.y)])
         assert not any(s.intersects(seg) and not s.touches(seg) for s in shapes)
+
+
+def test_robot_on_a_useless_edge_turns_back(sparse):
+    net, sp, p = sparse
+    plan = initial_plan(NAMES, p.tours, p.groups)
+    tour = p.tours[0]
+    # a deadhead step of r1 heading away from the depot
+    j = max(
+        (i for i, s in enumerate(tour.steps) if not net.edges[s.edge].required),
+        key=lambda i: sp.distance(tour.steps[i].end, net.depot) - sp.distance(tour.steps[i].start, net.depot),
+    )
+    s = tour.steps[j]
+    assert sp.distance(s.end, net.depot) > sp.distance(s.start, net.depot)
+    done = frozenset(x.edge for x in tour.steps[:j] if net.edges[x.edge].required)
+    rest = {x.edge for x in tour.steps[j:] if net.edges[x.edge].required} - done
+    state = MissionState({"r1": Progress(j, 0.1)}, done)
+    changes = Changes(dropped=frozenset(rest), lost=frozenset({"r2", "r3"}))
+    res = revise(net, sp, plan, state, changes, method="paper")
+    _check_revision(net, plan, state, changes, res)
+    r1 = res.robots[0]
+    assert r1.turned_back and r1.start == s.start
+    strict = revise(net, sp, plan, state, changes, method="paper", turn_back=False)
+    _check_revision(net, plan, state, changes, strict)
+    assert not strict.robots[0].turned_back and strict.robots[0].start == s.end
+    assert r1.remaining_length < strict.robots[0].remaining_length
