@@ -19,7 +19,7 @@ from typing import Sequence
 
 import numpy as np
 import shapely
-from scipy.spatial import Voronoi
+from scipy.spatial import QhullError, Voronoi
 from shapely import STRtree
 from shapely.geometry import Polygon
 
@@ -113,7 +113,10 @@ def gvg_edges(
     pts, labels = _samples(shapes, tree, objects, spacing, 2.0 * r_max + 3.0 * spacing)
     if len(np.unique(labels)) < 2 or len(pts) < 4:
         return empty
-    vor = Voronoi(pts)
+    try:
+        vor = Voronoi(pts)
+    except QhullError:  # degenerate samples (all collinear): no GVG, S_min loops cover
+        return empty
     rp = vor.ridge_points
     rv = np.asarray(vor.ridge_vertices, dtype=int)
     la, lb = labels[rp[:, 0]], labels[rp[:, 1]]

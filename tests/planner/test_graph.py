@@ -210,6 +210,16 @@ def test_objects_exactly_two_r_min_apart():
     check_all(m, g)
 
 
+def test_circles_exactly_two_r_min_apart_pinch_the_gvg():
+    a = circle("a", (40.0, 40.0), 8.0)
+    b = circle("b", (float(50.0 + 16.0 / np.cos(np.pi / 128)), 40.0), 8.0)
+    m = mission_from([a, b, ellipse("e", (53.0, 75.0), (10.0, 4.0), 10.0)])
+    shapes = shapes_of(list(m.objects))
+    assert shapes[0].distance(shapes[1]) == pytest.approx(10.0, abs=1e-6)  # exactly 2 r_min
+    g = build_graph(m)
+    check_all(m, g)
+
+
 def test_canonical_set_and_depot_vertex():
     m = mission_from(CANONICAL)
     g = build_graph(m)
@@ -239,17 +249,22 @@ def test_shipped_missions_are_fully_inspected(path):
 # ---- seeded random fields ---------------------------------------------------------
 
 
+BANDS = [(5.0, 25.0), (5.0, 25.0), (5.0, 8.0), (2.0, 30.0), (5.0, 50.0)]
+
+
 def _random_missions(count: int, seed: int):
     rng = random.Random(seed)
     for k in range(count):
         n = rng.randint(1, 30)
         tight = k % 2 == 0
-        yield k, random_mission(random.Random(rng.getrandbits(32)), n, tight=tight)
+        r_min, r_max = BANDS[k % len(BANDS)]
+        yield k, random_mission(random.Random(rng.getrandbits(32)), n, tight=tight, r_min=r_min, r_max=r_max)
 
 
 def test_random_fields():
     """200 seeded random missions (1-30 circles, ellipses and convex polygons; half of them
-    with gaps near 2 r_min): the graph builds, E_R inspects 100%, E_R ∪ E_C is connected."""
+    with gaps near 2 r_min; narrow, default and wide sensor bands): the graph builds, E_R
+    inspects 100%, required polylines keep the band, E_R ∪ E_C is connected."""
     failures = []
     for k, m in _random_missions(200, seed=20061):
         g = build_graph(m)
