@@ -234,7 +234,7 @@ def revise(
     end: int | None = None,
     keep: bool = True,
     improve_options: dict | None = None,
-    turn_back: bool = True,
+    turn_back: bool | None = None,
 ) -> RevisionResult:
     """Revise a plan after robots are lost or added and edges dropped or added (Section V).
 
@@ -259,8 +259,9 @@ def revise(
     turn_back : bool
         Beyond the paper: a live robot on an edge that needs no inspection
         (a deadhead, or an edge already inspected or dropped) may drive back
-        to the edge's start vertex when that makes its remaining route shorter
-        (default True).  False: V-3 exactly (always finish the edge).
+        to the edge's start vertex when that makes its remaining route shorter.
+        False: V-3 exactly (always finish the edge).  Default: True with
+        ``method="improved"``, False with ``method="paper"``.
     improve_options : dict, optional
         Keyword arguments of ``planner.krpp.improve`` (default
         ``{"iterations": IMPROVE_ITERATIONS}``).
@@ -280,6 +281,8 @@ def revise(
     from planner.partition import partition
 
     depot = net.depot if end is None else int(end)
+    if turn_back is None:
+        turn_back = method == "improved"
     names = [r.robot for r in plan.robots]
     if len(set(names)) != len(names):
         raise EventError(f"duplicate robot names in the plan: {names}")

@@ -381,11 +381,11 @@ def test_robot_on_a_useless_edge_turns_back(sparse):
     rest = {x.edge for x in tour.steps[j:] if net.edges[x.edge].required} - done
     state = MissionState({"r1": Progress(j, 0.1)}, done)
     changes = Changes(dropped=frozenset(rest), lost=frozenset({"r2", "r3"}))
-    res = revise(net, sp, plan, state, changes, method="paper")
+    res = revise(net, sp, plan, state, changes, method="paper", turn_back=True)
     _check_revision(net, plan, state, changes, res)
     r1 = res.robots[0]
     assert r1.turned_back and r1.start == s.start
-    strict = revise(net, sp, plan, state, changes, method="paper", turn_back=False)
+    strict = revise(net, sp, plan, state, changes, method="paper")  # the paper: always finish the edge
     _check_revision(net, plan, state, changes, strict)
     assert not strict.robots[0].turned_back and strict.robots[0].start == s.end
     assert r1.remaining_length < strict.robots[0].remaining_length
