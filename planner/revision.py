@@ -23,10 +23,16 @@ Beyond the paper:
 * keep-or-revise (the paper leaves it to future work, end of VI-B): when a
   robot's remaining original tour still serves its whole new group and is no
   longer than the revised tour, the robot keeps the original remainder;
+* the groups whose representatives the partition chose are paired with the
+  robots that had none (new robots, robots with no work left) by least
+  approach distance (the paper leaves the pairing open);
+* with ``method="improved"`` a robot on an edge that needs no inspection may
+  turn back when that is shorter;
 * every robot lost is a value (:class:`AllLost`) listing the uninspected edges;
 * new objects: :func:`remap_state` maps the inspection state onto a rebuilt
-  graph by boundary coverage, and :func:`nearest_free_vertex` maps a robot's
-  position onto it (see ``planner.simulate`` for the whole procedure).
+  graph by boundary coverage (``planner.coverage``), and
+  :func:`nearest_free_vertex` maps a robot's position onto it (see
+  ``planner.simulate`` for the whole procedure).
 
 Revision reuses the given all-pairs shortest paths; it never recomputes them.
 """
