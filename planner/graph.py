@@ -3,6 +3,25 @@ with its waypoint polyline) and connectivity edges E_C.
 
 Waypoints are data on the edge and add no vertices: that is the paper's order
 of magnitude reduction in |V| over the subdivision graph of Easton & Burdick.
+
+Construction (Williams & Burdick, ICRA 2006, Section III), one module per step:
+
+1. offset curves S_min / S_max (``planner.geometry``);
+2. inspection regions P_i and multiview regions M_i, truncated to the hull of
+   the S_min curves of P_i (``planner.regions``);
+3. GVG edges inside the truncated multiview regions, with vertices at
+   junctions and cut points (``planner.gvg``);
+4. tangent edges from each GVG cut point to the exterior tangent points on
+   S_j,min, and direct edges between two cut points of one object; S_j,min is
+   split at the tangent points and each piece is kept as a boundary-following
+   edge unless the GVG, tangent and direct edges already inspect all of it
+   (decided on the sensor rays of S_min samples, so the union of E_R inspects
+   100% of every boundary); tangent and direct edges are required only where
+   that decision needs them (weighted greedy cover);
+5. an object with no such piece keeps its whole S_min loop, split at its four
+   cardinal extreme points;
+6. the depot vertex, and the connectivity edges: the complete graph on the
+   vertices minus every straight segment that meets an object.
 """
 
 from __future__ import annotations

@@ -62,7 +62,8 @@ def draw_graph(ax: Axes, mission: Mission, graph: InspectionGraph, *, connect: b
     if connect:
         segs = [e.waypoints for e in graph.edges if not e.required]
         if segs:
-            ax.add_collection(LineCollection(segs, colors=KIND_COLOURS["connect"], linewidths=0.2, alpha=0.35))
+            alpha = max(0.04, min(0.35, 400.0 / len(segs)))  # a complete graph swamps the figure
+            ax.add_collection(LineCollection(segs, colors=KIND_COLOURS["connect"], linewidths=0.2, alpha=alpha))
     for kind in ("boundary", "tangent", "direct", "gvg"):
         segs = [e.waypoints for e in graph.edges if e.required and e.kind == kind]
         if segs:
