@@ -37,7 +37,10 @@ import os
 import re
 import secrets as _secrets
 import socket
+import shutil
 import stat
+import tempfile
+import atexit
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
@@ -67,6 +70,11 @@ __all__ = [
     "config_for",
     "load_config_file",
     "role_user",
+    "zenoh_config_file",
+    "resolve_zenoh_config",
+    "start_credentials",
+    "remove_credentials",
+    "SPARE_ROBOTS",
     "open_session",
     "explain_open_failure",
     "secrets_in",
@@ -85,6 +93,9 @@ CA_KEY = "ca.key"
 ROUTER_CERT = "router.pem"
 ROUTER_KEY = "router.key"
 REDACTED = "***"
+SPARE_ROBOTS = 8
+"""Robot users beyond the team that ``start --secure`` creates, for ``robot add``
+(the router's ACL is fixed when it starts)."""
 
 _FILE_MODE = 0o600
 _DIR_MODE = 0o700
@@ -214,6 +225,11 @@ def access_control(prefix: str, robots: Iterable[str], *, tls: bool = False) -> 
                 _rule(f"{robot}-write", ["ingress"],
                       ["put", "delete", "liveliness_token", "declare_queryable", "reply"], [own]),
                 _rule(f"{robot}-asked", ["egress"], ["query"], [own, f"{p}/robot/*/state"]),
+                # The router tells a client's publisher who listens (write-side
+                # filtering); the declarations carry the subscribers' own keys
+                # (bcov/M/robot/*/heartbeat, the recorder's bcov/**), which must be
+                # *included* in the rule.  Without this a Publisher sends nothing.
+                _rule(f"{robot}-listeners", ["egress"], ["declare_subscriber"], ["bcov/**"]),
                 _rule(f"{robot}-subscribe", ["ingress"], ["declare_subscriber"], reads),
                 _rule(f"{robot}-receive", ["egress"], ["put", "delete"], reads),
                 _rule(f"{robot}-query", ["ingress"], ["query"], queries),
@@ -229,6 +245,7 @@ def access_control(prefix: str, robots: Iterable[str], *, tls: bool = False) -> 
             _rule("supervisor-write", ["ingress"], ["put", "delete", "declare_queryable", "reply"], sup_keys),
             _rule("supervisor-token", ["ingress"], ["liveliness_token"], [f"{p}/supervisor/**"]),
             _rule("supervisor-read", ["ingress"], watch, [*everything, discover_alive]),
+            _rule("supervisor-listeners", ["egress"], ["declare_subscriber"], ["bcov/**"]),
             _rule("supervisor-ask", ["ingress"], ["query"], [f"{p}/robot/*/state"]),
             _rule("supervisor-receive", ["egress"], receive, everything),
             _rule("supervisor-asked", ["egress"], ["query"], [*sup_keys, discover_graph]),
@@ -239,14 +256,16 @@ def access_control(prefix: str, robots: Iterable[str], *, tls: bool = False) -> 
         ROLE_OPERATOR,
         [
             _rule("operator-query", ["ingress"], ["query"], operator_queries),
-            _rule("operator-read", ["ingress"], watch, [*everything, discover_alive]),
+            _rule("operator-read", ["ingress"], watch, [*everything, "bcov/**", discover_alive]),
             _rule("operator-receive", ["egress"], receive, [*everything, discover_graph]),
         ],
     )
     grant(
         ROLE_RECORDER,
         [
-            _rule("recorder-read", ["ingress"], watch, [*everything, discover_alive]),
+            # The recorder subscribes to bcov/**; what reaches it is still only
+            # this mission's traffic (egress rule below).
+            _rule("recorder-read", ["ingress"], watch, [*everything, "bcov/**", discover_alive]),
             _rule("recorder-query", ["ingress"], ["query"], [f"{p}/supervisor/graph", discover_graph]),
             _rule("recorder-receive", ["egress"], receive, [*everything, discover_graph]),
         ],
@@ -623,6 +642,92 @@ def role_user(config: Any) -> str | None:
         except Exception:
             return None
     return (((config.get("transport") or {}).get("auth") or {}).get("usrpwd") or {}).get("user")
+
+
+_materialized: list[Path] = []
+
+
+def _cleanup_materialized() -> None:
+    for d in _materialized:
+        shutil.rmtree(d, ignore_errors=True)
+
+
+def zenoh_config_file(
+    role: str,
+    directory: Path | str,
+    *,
+    listen: Iterable[str] | None = None,
+    connect: Iterable[str] | None = None,
+) -> str:
+    """A config file path for ``role`` that the executive's ``--zenoh-config``
+    plumbing (``zenoh.Config.from_file``) can load as is.
+
+    That is the role's own file when it needs no change; with endpoint overrides,
+    or when the credentials were copied elsewhere (recorded paths gone), it is a
+    private copy (0600 in a 0700 temp directory, removed when the process exits).
+    """
+    path = config_path(role, directory)
+    config = config_dict_for(role, directory, listen=listen, connect=connect)
+    import zenoh
+
+    original = json.loads(str(zenoh.Config.from_file(str(path))))
+    if config == original:
+        return str(path)
+    tmp = Path(tempfile.mkdtemp(prefix="bcov-zconf-"))
+    if not _materialized:
+        atexit.register(_cleanup_materialized)
+    _materialized.append(tmp)
+    out = tmp / f"{role}.json5"
+    _write_private(out, _json5_text(role, config))
+    return str(out)
+
+
+def resolve_zenoh_config(
+    role: str,
+    credentials: Path | str | None,
+    zenoh_config: Path | str | None,
+    *,
+    listen: Iterable[str] | None = None,
+    connect: Iterable[str] | None = None,
+    default_endpoints: Iterable[str] = ("tcp/" + DEFAULT_ENDPOINT,),
+) -> str | None:
+    """The ``zenoh_config`` file a CLI command should use: None (the built-in
+    loopback config), the ``--zenoh-config`` file, or ``role``'s config from
+    ``--credentials DIR``.  ``listen``/``connect`` are the command's endpoint
+    options; they override the credentials' endpoints only when they differ
+    from the command's default.  Errors are ``CredentialsError`` (exit 2)."""
+    if credentials is None:
+        if zenoh_config is None:
+            return None
+        _check_readable(Path(zenoh_config), "Zenoh config")
+        return str(zenoh_config)
+    if zenoh_config is not None:
+        raise CredentialsError("--credentials and --zenoh-config exclude each other")
+    defaults = list(default_endpoints)
+    listen = None if listen is None or list(listen) == defaults else list(listen)
+    connect = None if connect is None or list(connect) == defaults else list(connect)
+    return zenoh_config_file(role, credentials, listen=listen, connect=connect)
+
+
+def start_credentials(
+    mission: str,
+    robots: int,
+    endpoint: str,
+    *,
+    spare: int = SPARE_ROBOTS,
+    tls: bool = False,
+) -> Path:
+    """Fresh credentials for ``start --secure``: ``robots + spare`` robot users,
+    router and clients on ``endpoint``, in a new private temp directory (0700).
+    Remove it with ``remove_credentials`` when the mission ends."""
+    directory = Path(tempfile.mkdtemp(prefix="bcov-creds-"))
+    generate(mission, robots + spare, directory, tls=tls, listen=[endpoint], connect=[endpoint])
+    return directory
+
+
+def remove_credentials(directory: Path | str) -> None:
+    """Delete a credentials directory made by ``start_credentials``."""
+    shutil.rmtree(directory, ignore_errors=True)
 
 
 # --------------------------------------------------------------------------

@@ -236,6 +236,27 @@ def test_robot_cannot_publish_under_another_robots_keys(bus):
     sub.undeclare()
 
 
+def test_robot_publishers_reach_subscribers_of_wide_keys(bus):
+    # Agents publish through declared Publishers, which send only when the router
+    # has told them of a matching subscriber; the recorder subscribes to bcov/**.
+    r1, recorder = bus.client("r1"), bus.client("recorder")
+    wide, other = Collector(), Collector()
+    subs = [recorder.declare_subscriber("bcov/**", wide)]
+    heartbeat = r1.declare_publisher(f"{P}/robot/r1/heartbeat")
+    progress = r1.declare_publisher(f"{P}/robot/r1/progress", congestion_control=zenoh.CongestionControl.BLOCK)
+    wide.until(lambda: heartbeat.put(b"beat"), f"{P}/robot/r1/heartbeat")
+    bus.seen.until(lambda: progress.put(b"edge"), f"{P}/robot/r1/progress")
+    # The wide subscription still only delivers this mission's traffic.
+    bus.router.put("bcov/other-mission/supervisor/status", b"elsewhere")
+    bus.router.put(f"{P}/supervisor/status", b"here")
+    got = wide.wait_for(f"{P}/supervisor/status") + wide.drain()
+    assert "bcov/other-mission/supervisor/status" not in [g[0] for g in got]
+    heartbeat.undeclare()
+    progress.undeclare()
+    for s in subs:
+        s.undeclare()
+
+
 def test_robot_cannot_declare_another_robots_liveliness_token(bus):
     r1 = bus.client("r1")
     fake = r1.liveliness().declare_token(f"{P}/robot/r2/alive")
