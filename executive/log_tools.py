@@ -248,7 +248,7 @@ def driven_paths(log: Log, *, use_progress: bool = True) -> list[RobotPath]:
                 open_[pr.robot] = (lm.log_time, pr)
             elif pr.event == "finish":
                 st = open_.pop(pr.robot, None)
-                if st is None or st[1].edge != pr.edge or st[1].tour_index != pr.tour_index:
+                if st is None or st[1].edge != pr.edge:  # a revision may renumber the tour mid-edge
                     continue
                 if not 0 <= pr.edge < len(edges):
                     continue

@@ -174,8 +174,11 @@ def mission_traffic(mission: Mission | None = None, spacing: float = 4.0) -> Tra
                                                     length=tour.length,
                                                     vertices=[tour.start] + [s.end for s in tour.steps])))
 
-    def drive(r: str, plan_seq: int, tour, upto: int | None = None) -> tuple[float, float]:
+    def drive(r: str, plan_seq: int, tour, upto: int | None = None, renumber_last: bool = False) -> tuple[float, float]:
+        """``renumber_last``: the last required edge finishes under plan_seq + 1 with tour_index -1,
+        as an agent does when a revision arrives mid-edge."""
         walk = _walk(graph, tour.steps)
+        last_req = max((i for i, w in enumerate(walk[:upto]) if graph.edges[w[0]].required), default=-1)
         remaining = tour.length
         x = y = 0.0
         for i, (edge, a, b, pts) in enumerate(walk[:upto]):
@@ -189,8 +192,9 @@ def mission_traffic(mission: Mission | None = None, spacing: float = 4.0) -> Tra
             remaining -= graph.edges[edge].cost
             if graph.edges[edge].required and edge not in done[r]:
                 done[r].append(edge)
-            ops.append(("put", ks.progress(r), m.Progress(robot=r, plan_seq=plan_seq, tour_index=i, edge=edge,
-                                                          fraction=1.0, x=pts[-1][0], y=pts[-1][1], event="finish",
+            last = renumber_last and i == last_req
+            ops.append(("put", ks.progress(r), m.Progress(robot=r, plan_seq=plan_seq + last, tour_index=-1 if last else i,
+                                                          edge=edge, fraction=1.0, x=pts[-1][0], y=pts[-1][1], event="finish",
                                                           edges_done=list(done[r]), from_vertex=a, to_vertex=b)))
         return x, y
 
@@ -208,7 +212,7 @@ def mission_traffic(mission: Mission | None = None, spacing: float = 4.0) -> Tra
                                                              state="driving", remaining=0))))  # wrong type
     ops.append(("drop", ks.alive("r2"), None))
     ops.append(("put", ks.events, m.MissionEvent(kind="lost", robot="r2", plan_seq=1, detail="liveliness token dropped")))
-    drive("r1", 1, plan.tours[0])
+    drive("r1", 1, plan.tours[0], renumber_last=True)
     # revision: r1 takes every required edge not yet inspected
     left = [e for e in net.required if e not in set(done["r1"]) | set(done["r2"])]
     ops.append(("put", ks.events, m.MissionEvent(kind="replanned", plan_seq=2, robots=["r1"],
