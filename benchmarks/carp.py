@@ -3,7 +3,8 @@
 For every gdb instance and val6A, val7A, val10A, k = 2..10, both methods:
 our max tour, our lower bound, Ahr's tabu search (TInf, else T10m), the best
 known upper bound, our gap to it, and the time.  Prints the mean gap (headline)
-and the gdb k = 2..9 mean for ``improved``.
+and the gdb k = 2..9 mean for ``improved``.  Every plan is checked (closed
+walks at the depot covering every edge) before it is counted.
 
     python benchmarks/carp.py [--only gdb1,val6A] [--ks 2-10] [--methods improved,paper] [--csv out.csv]
 """
@@ -20,6 +21,7 @@ from pathlib import Path
 from planner.carp import load_carp
 from planner.krpp import solve
 from planner.network import shortest_paths
+from planner.tour import tour_problems
 
 SHARED = Path(__file__).resolve().parents[1] / ".." / "shared" / "benchmarks" / "carp"
 
@@ -34,6 +36,18 @@ def _num(x: str | None) -> float | None:
         return float(x) if x not in (None, "") else None
     except ValueError:
         return None
+
+
+def _check(net, plan, name: str, k: int) -> None:
+    """Every tour a closed walk at the depot, every edge driven (the numbers are only worth that)."""
+    driven = set()
+    for t in plan.tours:
+        bad = tour_problems(net, t)
+        if bad or t.start != net.depot or t.end != net.depot:
+            raise SystemExit(f"{name} k={k}: invalid tour: {bad}")
+        driven.update(s.edge for s in t.steps)
+    if not set(net.required) <= driven:
+        raise SystemExit(f"{name} k={k}: required edges not driven: {sorted(set(net.required) - driven)}")
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -69,6 +83,7 @@ def main(argv: list[str] | None = None) -> int:
                 t0 = time.perf_counter()
                 plan = solve(net, sp, k, method=method, seed=args.seed, iterations=args.iterations)
                 ms = (time.perf_counter() - t0) * 1000
+                _check(net, plan, name, k)
                 gap = 100.0 * (plan.max_length - best) / best if best else None
                 rows.append(dict(instance=name, k=k, method=method, ours=plan.max_length, lb=plan.lower_bound,
                                  ahr=ahr, best=best, gap=gap, ms=ms))
