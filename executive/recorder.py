@@ -14,6 +14,14 @@ changes go to ``/liveliness``.  Alongside, the recorder derives a Foxglove
 scene in the official schemas (:mod:`executive.scene`): ``/scene/site``,
 ``/scene/plan``, ``/scene/robots``, ``/events`` (foxglove.Log) and ``/tf``.
 
+The site needs the graph: the recorder queries the supervisor's graph queryable
+(``bcov/*/supervisor/graph``, retried until it answers, and again when an
+assignment names another digest) and records the reply on its key; the
+mission file (``--mission``) adds the objects and the sensor band.  A robot
+whose token appears before any assignment of it was recorded gets its current
+assignment fetched from ``bcov/M/assign/R`` (a recorder started late still
+logs the plan in force).
+
 Crash safety: chunks are closed and flushed to the OS every
 ``flush_interval`` seconds (``mcap.writer.Writer.flush``), so after SIGKILL
 every complete chunk is readable (``bcov-mission log recover``).  SIGINT and
