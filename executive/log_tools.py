@@ -209,6 +209,13 @@ class RobotPath:
 _END_KINDS = ("finished", "aborted", "failed")
 
 
+def _natural(name: str) -> tuple:
+    """Sort key: r2 before r10."""
+    import re
+
+    return tuple(int(t) if t.isdigit() else t for t in re.split(r"(\d+)", name))
+
+
 def _lost_robots(log: Log) -> set[str]:
     """Robots the supervisor declared lost while the mission was running and before they
     were home (agents leaving after the end, or after driving home, are not lost)."""
@@ -264,7 +271,7 @@ def driven_paths(log: Log, *, use_progress: bool = True) -> list[RobotPath]:
                         pts.reverse()
                 windows[pr.robot].append((st[0], lm.log_time, pts))
     out = []
-    for robot in sorted(set(poses) | set(windows)):
+    for robot in sorted(set(poses) | set(windows), key=_natural):
         seq: list[tuple[int, list[tuple[float, float]], bool]] = []
         for t, x, y in poses.get(robot, []):
             seq.append((t, [(x, y)], True))
@@ -373,7 +380,7 @@ def log_info(log: Log) -> LogInfo:
     revisions = max(len(plan_seqs) - 1, events.get("replanned", 0), 0)
     return LogInfo(
         path=log.path, mission=name, start=start, end=end, duration=end - start,
-        robots=sorted(robots), lost=sorted(_lost_robots(log)), plan_seqs=plan_seqs, revisions=revisions,
+        robots=sorted(robots, key=_natural), lost=sorted(_lost_robots(log), key=_natural), plan_seqs=plan_seqs, revisions=revisions,
         events=dict(sorted(events.items())), commands=commands, channels=dict(sorted(counts.items())),
         total_messages=len(log.messages), malformed=counts.get("/recorder/malformed", 0),
         dropped=dict(last.dropped) if last is not None else {}, phase=last.phase if last is not None else "",
