@@ -519,10 +519,10 @@ def default_iterations(n_required: int) -> int:
     """Ruin-and-recreate rounds when the caller gives no budget.
 
     A round costs roughly in proportion to the number of required edges, so the
-    default keeps the total work about constant (200 rounds for small instances,
+    default keeps the total work about constant (300 rounds for small instances,
     fewer for large ones, at least 10).
     """
-    return max(10, min(200, 12000 // max(1, n_required)))
+    return max(10, min(300, 12000 // max(1, n_required)))
 
 
 def _search(
@@ -562,7 +562,7 @@ def _search(
         n_iter, patience = 10**9, (patience if patience is not None else 10**9)
     else:
         n_iter = iterations if iterations is not None else default_iterations(len(all_req))
-        patience = patience if patience is not None else max(30, n_iter // 3)
+        patience = patience if patience is not None else max(50, n_iter // 2)
     cur = best.copy()
     since_best = 0
     for it in range(n_iter):
