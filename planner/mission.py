@@ -32,6 +32,8 @@ __all__ = [
     "Team",
     "Mission",
     "ObjectFile",
+    "MAX_MAGNITUDE",
+    "MAX_ROBOTS",
     "loads",
     "load",
     "load_objects",
@@ -82,8 +84,16 @@ class Depot(_Strict):
     position: Point
 
 
+MAX_ROBOTS = 1000
+"""Upper bound on ``team.robots`` (a typo such as 1e20 robots is an error, not an overflow)."""
+
+MAX_MAGNITUDE = 1e9
+"""Every number in a mission file is at most this in magnitude: beyond it the
+geometry (squared distances, offsets at r_min) loses the precision it needs."""
+
+
 class Team(_Strict):
-    robots: Annotated[int, Meta(ge=1)]
+    robots: Annotated[int, Meta(ge=1, le=MAX_ROBOTS)]
     speed: PositiveFloat
     """Distance units per second."""
 
@@ -380,8 +390,11 @@ def _translate(exc: msgspec.ValidationError, data: Any, source: str) -> str:
 
 
 def _first_non_finite(data: Any, tokens: list[str | int]) -> tuple[list[str | int], float] | None:
+    """The first number that is NaN, infinite or beyond MAX_MAGNITUDE, with its path."""
     if isinstance(data, float):
-        return None if math.isfinite(data) else (tokens, data)
+        return None if math.isfinite(data) and abs(data) <= MAX_MAGNITUDE else (tokens, data)
+    if isinstance(data, int) and not isinstance(data, bool):  # TOML integers in float fields
+        return None if abs(data) <= MAX_MAGNITUDE else (tokens, float(data))
     if isinstance(data, dict):
         items = data.items()
     elif isinstance(data, (list, tuple)):
@@ -400,6 +413,8 @@ def _decode(data: Any, typ: type, source: str) -> Any:
     if found is not None:
         tokens, value = found
         owner, field = _where(data, tokens)
+        if math.isfinite(value):
+            raise MissionError(_join(source, owner, field, f"must be at most {MAX_MAGNITUDE:g} in magnitude, got {value:g}"))
         raise MissionError(_join(source, owner, field, f"must be a finite number, got {value}"))
     try:
         return msgspec.convert(data, typ)

@@ -84,6 +84,12 @@ BAD_CASES: list[tuple[str, str, str]] = [
     ("negative-radius", _sub("radius = 8.0", "radius = -8.0"), r"object 'tank-1' circle.radius: must be > 0.0, got -8.0"),
     ("negative-axis", _sub("axes = [12.0, 6.0]", "axes = [12.0, -6.0]"), r"object 'silo' ellipse.axes\[1\]: must be > 0.0, got -6.0"),
     ("zero-speed", _sub("speed = 2.0", "speed = 0"), r"\[team\] speed: must be > 0.0, got 0"),
+    # numbers too large for the geometry (issue 2 QA: 1e300 used to crash the graph build)
+    ("huge-center", _sub("center = [50.0, 40.0]", "center = [1e300, 40.0]"), r"object 'tank-1' circle.center\[0\]: must be at most 1e\+09 in magnitude, got 1e\+300"),
+    ("huge-integer-vertex", _shed("[[80, 10], [100000000000000000000000, 10], [100, 25]]"), r"object 'shed' polygon\[1\]\[0\]: must be at most 1e\+09 in magnitude"),
+    ("huge-r_max", _sub("r_max = 25.0", "r_max = 1e300"), r"\[sensor\] r_max: must be at most 1e\+09 in magnitude"),
+    ("polygon-of-numbers", _shed("[80.0, 10.0, 100.0]"), r"object 'shed' polygon\[0\]: expected an array, got a number 80.0"),
+    ("too-many-robots", _sub("robots = 3", "robots = 5000"), r"\[team\] robots: must be <= 1000, got 5000"),
     # sensor band and team
     ("r_min-equal-r_max", _sub("r_max = 25.0", "r_max = 5.0"), r"\[sensor\]: r_min = 5 must be less than r_max = 5"),
     ("r_min-above-r_max", _sub("r_min = 5.0", "r_min = 30.0"), r"\[sensor\]: r_min = 30 must be less than r_max = 25"),
