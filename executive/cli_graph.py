@@ -5,13 +5,14 @@ from __future__ import annotations
 import json
 import time
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import typer
 
 from executive.cli_common import fail, handles_errors
-from planner.graph import InspectionGraph, build_graph_timed
-from planner.mission import load
+
+if TYPE_CHECKING:  # planner.graph pulls in scipy and shapely: imported in the command only
+    from planner.graph import InspectionGraph
 
 __all__ = ["register", "graph_json", "summary_lines"]
 
@@ -73,6 +74,9 @@ def graph_cmd(
     """Build the inspection graph of MISSION (Section III) and print a summary, or JSON."""
     if plot is not None and plot.suffix.lower() not in (".png", ".svg"):
         fail(f"{plot}: --plot needs a .png or .svg file name")
+    from planner.graph import build_graph_timed
+    from planner.mission import load
+
     m = load(mission)
     graph, timings = build_graph_timed(m, time.perf_counter)
     if as_json:

@@ -117,21 +117,23 @@ def simulate_cmd(
     add_object: list[str] = typer.Option([], "--add-object", help="Objects of a TOML file ([[objects]]) appear at T: FILE@T."),
     method: str = typer.Option("improved", "--method", help="improved | paper."),
     as_json: bool = typer.Option(False, "--json", help="Print the result as JSON."),
-    plot: Path = typer.Option(None, "--plot", help="Save a figure like Fig. 3(b)-(d) to FILE."),
+    plot: Path = typer.Option(None, "--plot", help="Save a figure like Fig. 3(b)-(d) to FILE (.png or .svg).", metavar="FILE"),
 ) -> None:
     """Simulate a mission with robot failures, retasking, new robots, ignored and new objects."""
     from planner.graph import build_graph
     from planner.krpp import solve
-    from planner.mission import load, load_objects
+    from planner.mission import MAX_ROBOTS, load, load_objects
     from planner.network import network_from_graph, shortest_paths
     from planner.simulate import simulate
 
     if method not in ("improved", "paper"):
         fail(f"--method {method!r}: use 'improved' or 'paper'")
+    if plot is not None and plot.suffix.lower() not in (".png", ".svg"):
+        fail(f"{plot}: --plot needs a .png or .svg file name")
     m = load(mission)
     k = m.team.robots if robots is None else robots
-    if k < 1:
-        fail(f"--robots must be at least 1 (got {k})")
+    if not 1 <= k <= MAX_ROBOTS:
+        fail(f"--robots must be between 1 and {MAX_ROBOTS} (got {k})")
     graph = build_graph(m)
     net = network_from_graph(graph)
     sp = shortest_paths(net)
@@ -142,7 +144,10 @@ def simulate_cmd(
     if plot is not None:
         from planner.sim_plot import simulation_figure
 
-        simulation_figure(result, tuple(m.depot.position)).savefig(plot, dpi=150)
+        try:
+            simulation_figure(result, tuple(m.depot.position)).savefig(plot, dpi=150)
+        except OSError as exc:
+            fail(f"{plot}: cannot write the figure ({exc.strerror or exc})")
     if as_json:
         typer.echo(json.dumps(result_json(result)))
     else:

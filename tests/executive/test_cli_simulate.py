@@ -91,7 +91,11 @@ def test_add_object_file(tmp_path):
         (["--fail", "r1@soon"], "not a number"),
         (["--add-robot", "x"], "not a number"),
         (["--method", "fast"], "--method"),
-        (["--robots", "0"], "at least 1"),
+        (["--robots", "0"], "between 1 and 1000"),
+        (["--robots", "5000"], "between 1 and 1000"),
+        (["--fail", "r1@nan"], "not finite"),
+        (["--fail", "r1@1e400s"], "not finite"),
+        (["--plot", "sim.pdf"], r"sim\.pdf: --plot needs a \.png or \.svg"),
     ],
 )
 def test_bad_events_exit_2(args, pattern):
@@ -102,6 +106,27 @@ def test_bad_events_exit_2(args, pattern):
     import re
 
     assert re.search(pattern, res.stderr), res.stderr
+
+
+def test_unwritable_figure_exit_2(tmp_path):
+    res = run("--plot", str(tmp_path / "no-such-dir" / "sim.png"))
+    assert res.exit_code == 2, res.output
+    assert "sim.png: cannot write the figure" in res.stderr
+
+
+@pytest.mark.parametrize(
+    "content, pattern",
+    [(b"", "no objects"), (b"objects = []\n", "no objects"), (b"\xff\xfe\x00binary", "not UTF-8"), (b"[[objects]]\nid = 3\n", "expected a string")],
+    ids=["empty", "zero-objects", "binary", "bad-id"],
+)
+def test_bad_object_file_contents_exit_2(tmp_path, content, pattern):
+    f = tmp_path / "objs.toml"
+    f.write_bytes(content)
+    res = run("--add-object", f"{f}@0.5")
+    assert res.exit_code == 2, res.output
+    assert res.stderr.startswith(f"error: --add-object {f}@0.5: {f}: ") and pattern in res.stderr, res.stderr
+    res = run("--add-object", f"{tmp_path}@0.5")  # a directory
+    assert res.exit_code == 2 and "is a directory" in res.stderr
 
 
 def test_overlapping_or_unreadable_object_file_exit_2(tmp_path):
