@@ -1,0 +1,190 @@
+"""A secured mission end to end, with real processes on tcp/127.0.0.1 free ports:
+supervisor (router with auth + ACL), three agents, the recorder, an operator
+command, and an impostor authenticated as r1 that tries to act as r2, forge an
+assignment and abort the mission.  Needs the security integration in the CLI
+(``--credentials``, ``start --secure``); skipped until it is applied."""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+import msgspec
+import pytest
+import zenoh
+
+from executive import messages as m
+from executive import security as sec
+from executive.bus import KeySpace, free_port
+
+ROOT = Path(__file__).resolve().parents[2]
+MISSION = ROOT / "missions" / "sparse.toml"
+IMPOSTOR_STAMP = 12345.5  # marks every forged message
+
+try:
+    from executive.start import StartConfig
+
+    _INTEGRATED = "secure" in StartConfig.__dataclass_fields__
+except ImportError:  # pragma: no cover - executive not there yet
+    _INTEGRATED = False
+
+pytestmark = pytest.mark.skipif(not _INTEGRATED, reason="security integration (start --secure, --credentials) not applied")
+
+
+def _cli(*args: str) -> list[str]:
+    return [sys.executable, "-m", "executive", *args]
+
+
+class Procs:
+    def __init__(self, logdir: Path) -> None:
+        self.logdir = logdir
+        self.procs: dict[str, subprocess.Popen] = {}
+
+    def spawn(self, name: str, argv: list[str]) -> subprocess.Popen:
+        out = open(self.logdir / f"{name}.log", "wb")
+        p = subprocess.Popen(argv, cwd=ROOT, stdout=out, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
+                             start_new_session=True)
+        out.close()
+        self.procs[name] = p
+        return p
+
+    def stop_all(self) -> None:
+        for name, p in self.procs.items():
+            if p.poll() is None:
+                p.send_signal(signal.SIGINT if name == "recorder" else signal.SIGTERM)
+        for p in self.procs.values():
+            try:
+                p.wait(15)
+            except subprocess.TimeoutExpired:
+                p.kill()
+                p.wait(5)
+
+
+def _scan_for_secrets(paths: list[Path], texts: list[str], secrets: list[str]) -> list[str]:
+    leaks = []
+    for path in paths:
+        data = path.read_bytes()
+        leaks += [f"{path.name}: {s[:6]}..." for s in secrets if s.encode() in data]
+    for i, text in enumerate(texts):
+        leaks += [f"output {i}: {s[:6]}..." for s in secrets if s in text]
+    return leaks
+
+
+def test_start_secure_completes_with_full_coverage(tmp_path):
+    port = free_port()
+    log = tmp_path / "secure.mcap"
+    run = subprocess.run(
+        _cli("start", str(MISSION), "--robots", "3", "--time-scale", "50", "--plain", "--secure",
+             "--listen", f"tcp/127.0.0.1:{port}", "--log", str(log)),
+        cwd=ROOT, capture_output=True, text=True, timeout=180,
+    )
+    assert run.returncode == 0, run.stdout[-2000:] + run.stderr[-2000:]
+    assert "coverage 100.0%" in run.stdout
+    from executive.log_tools import log_info, read_log
+
+    info = log_info(read_log(str(log)))
+    assert info.coverage_status == pytest.approx(1.0)  # a fraction in MissionStatus
+    for robot in ("r1", "r2", "r3"):
+        assert info.channels.get(f"bcov/sparse/robot/{robot}/progress", 0) > 0  # the recorder heard the robots
+
+
+def test_impostor_r1_cannot_act_as_r2_or_command(tmp_path):
+    port = free_port()
+    endpoint = f"tcp/127.0.0.1:{port}"
+    creds = tmp_path / "creds"
+    sec.generate("sparse", 3, creds, listen=[endpoint], connect=[endpoint])
+    secrets = sec.secrets_in(creds)
+    log = tmp_path / "mission.mcap"
+    procs = Procs(tmp_path)
+    ks = KeySpace("sparse")
+    outputs: list[str] = []
+    sessions: list = []  # closed in `finally`: an open session left at exit can hang the interpreter
+    try:
+        procs.spawn("supervisor", _cli("supervisor", str(MISSION), "--robots", "3", "--credentials", str(creds),
+                                       "--listen", endpoint))
+        # Watch the mission as the operator role (read-only plus commands).
+        watcher = None
+        deadline = time.monotonic() + 30
+        while watcher is None:
+            try:
+                watcher = zenoh.open(sec.config_for("operator", creds))
+                sessions.append(watcher)
+            except zenoh.ZError:
+                assert time.monotonic() < deadline, "supervisor did not come up"
+                time.sleep(0.2)
+        statuses: list = []
+        finished = threading.Event()
+
+        def on_status(sample) -> None:
+            st, _ = m.decode("status", sample.payload.to_bytes())
+            if st is not None:
+                statuses.append(st)
+                if st.phase in ("finished", "aborted", "failed"):
+                    finished.set()
+
+        sub = watcher.declare_subscriber(ks.status, on_status)
+        procs.spawn("recorder", _cli("record", "--credentials", str(creds), "--mission", str(MISSION), "-o", str(log)))
+        for robot in ("r1", "r2", "r3"):
+            procs.spawn(robot, _cli("agent", robot, "--credentials", str(creds), "--mission", "sparse",
+                                    "--time-scale", "50"))
+        deadline = time.monotonic() + 60
+        while not (statuses and any(r.done > 0 for r in statuses[-1].robots)):
+            assert time.monotonic() < deadline and not finished.is_set(), "mission did not get going"
+            time.sleep(0.1)
+
+        # The impostor: authenticated as r1, acting as r2 and as the supervisor/operator.
+        imp = zenoh.open(sec.config_for("r1", creds))
+        sessions.append(imp)
+        required = list(range(200))
+        forged = [
+            (ks.progress("r2"), m.Progress(robot="r2", plan_seq=1, tour_index=999, edge=0, fraction=1.0, x=0.0, y=0.0,
+                                           event="finish", edges_done=required, stamp=IMPOSTOR_STAMP)),
+            (ks.heartbeat("r2"), m.Heartbeat(robot="r2", seq=10**6, state="idle", plan_seq=99, stamp=IMPOSTOR_STAMP)),
+            (ks.assign("r2"), m.Assignment(plan_seq=99, robot="r2", edges=[], start_vertex=0, end_vertex=0,
+                                           graph_digest="forged", stamp=IMPOSTOR_STAMP)),
+            (ks.supervisor("status"), statuses[-1].__class__(**{**msgspec.structs.asdict(statuses[-1]),
+                                                                 "phase": "aborted", "stamp": IMPOSTOR_STAMP})),
+        ]
+        token = imp.liveliness().declare_token(ks.alive("r2"))
+        for key, msg in forged:
+            imp.put(key, m.encode(msg))
+        abort_replies = [r for r in imp.get(ks.command, payload=m.encode(m.Abort()), timeout=2.0) if r.ok]
+        assert abort_replies == []
+        # The operator can command: a status query is answered.
+        status = subprocess.run(_cli("status", "--credentials", str(creds), "--connect", endpoint, "--mission", "sparse"),
+                                cwd=ROOT, capture_output=True, text=True, timeout=60)
+        outputs += [status.stdout, status.stderr]
+        assert status.returncode == 0, status.stderr
+        assert status.stdout.startswith("ok: ")
+        # A robot's credentials cannot command (no reply: exit 1).
+        as_robot = subprocess.run(_cli("status", "--zenoh-config", str(creds / "r3.json5"), "--mission", "sparse",
+                                       "--connect", endpoint), cwd=ROOT, capture_output=True, text=True, timeout=60)
+        outputs += [as_robot.stdout, as_robot.stderr]
+        assert as_robot.returncode == 1 and "no reply" in as_robot.stderr
+
+        assert finished.wait(120), "mission did not finish"
+        token.undeclare()
+        final = statuses[-1]
+        assert final.phase == "finished" and final.inspected == final.required
+        assert all(st.stamp != IMPOSTOR_STAMP for st in statuses)
+        sub.undeclare()
+    finally:
+        for s in sessions:
+            s.close()
+        procs.stop_all()
+    from executive.log_tools import log_info, read_log
+
+    recorded = read_log(str(log))
+    forged_in_log = [lm.topic for lm in recorded.messages if b"12345.5" in lm.data]
+    assert forged_in_log == []
+    info = log_info(recorded)
+    assert info.phase == "finished"
+    assert info.coverage_recomputed == pytest.approx(100.0, abs=0.01)  # from the driven paths
+    # No password or private key in any log, MCAP or output of the run.
+    files = [log, *sorted(tmp_path.glob("*.log"))]
+    assert _scan_for_secrets(files, outputs, secrets) == []
