@@ -389,3 +389,23 @@ def test_robot_on_a_useless_edge_turns_back(sparse):
     _check_revision(net, plan, state, changes, strict)
     assert not strict.robots[0].turned_back and strict.robots[0].start == s.end
     assert r1.remaining_length < strict.robots[0].remaining_length
+
+
+def test_nearest_free_vertex_goes_around_a_blocking_object():
+    from shapely.geometry import box
+
+    from planner.graph import InspectionGraph, Vertex
+    from planner.revision import nearest_free_vertex
+
+    wall = box(4.0, -3.0, 6.0, 3.0)
+    behind = Vertex(0, 10.0, 0.0)  # nearest, but the straight segment crosses the wall
+    clear = Vertex(1, -15.0, 0.0)
+    graph = InspectionGraph((behind, clear), (), 1, 1, 0)
+    assert nearest_free_vertex(graph, (0.0, 0.0), [wall]) == 1
+    assert nearest_free_vertex(graph, (0.0, 0.0), []) == 0
+    # touching the wall's boundary is not entering it
+    graph2 = InspectionGraph((Vertex(0, 4.0, 5.0), clear), (), 1, 1, 0)
+    assert nearest_free_vertex(graph2, (4.0, -5.0), [wall]) == 0
+    # every vertex behind the wall: None
+    graph3 = InspectionGraph((behind, Vertex(1, 12.0, 1.0)), (), 0, 1, 0)
+    assert nearest_free_vertex(graph3, (0.0, 0.0), [wall]) is None
