@@ -71,3 +71,42 @@ def test_connectivity_edges_can_be_left_out(sparse):
 def _area(xy) -> float:
     x, y = np.asarray(xy).T
     return 0.5 * float(np.dot(x, np.roll(y, -1)) - np.dot(y, np.roll(x, -1)))
+
+
+def test_simulation_figure_shows_progress_at_the_first_event_then_the_complete_paths(sparse):
+    import math
+
+    from planner.events import Event
+    from planner.krpp import solve
+    from planner.network import network_from_graph, shortest_paths
+    from planner.sim_plot import path_until, simulation_figure
+    from planner.simulate import simulate
+
+    m, g = sparse
+    net = network_from_graph(g)
+    sp = shortest_paths(net)
+    plan = solve(net, sp, 3, method="paper")
+    t_fail = 0.4 * plan.max_length / m.team.speed
+    res = simulate(m, g, net, sp, plan, [Event(t_fail, "fail", robot="r1")], method="paper")
+    fig = simulation_figure(res, tuple(m.depot.position))
+    left, right = fig.axes
+    assert f"t = {t_fail:.1f} s" in left.get_title() and "fail" in left.get_title()
+    assert f"makespan {res.makespan:.1f} s" in right.get_title() and "coverage 100.0%" in right.get_title()
+
+    def paths(ax):
+        return {ln.get_label(): ln.get_xydata() for ln in ax.get_lines() if not ln.get_label().startswith("_")}
+
+    # left: each robot's path up to the event, which is shorter than what it drove in all
+    got = paths(left)
+    assert set(got) == {"r1", "r2", "r3"}
+    for r in res.robots:
+        xy = got[r.robot]
+        assert np.allclose(xy, path_until(r.waypoints, r.times, t_fail))
+        drove_then = float(np.hypot(*np.diff(xy, axis=0).T).sum())
+        assert drove_then == pytest.approx(min(r.length, t_fail * m.team.speed), rel=1e-6)
+    # right: the complete driven paths, the failed robot marked with an x where it stopped
+    full = paths(right)
+    for r in res.robots:
+        assert np.allclose(full[f"{r.robot} ({r.status})"], r.waypoints)
+    (cross,) = [ln for ln in right.get_lines() if ln.get_marker() == "x"]
+    assert math.dist(tuple(np.ravel(cross.get_xydata())), res.robots[0].waypoints[-1]) < 1e-9
