@@ -254,6 +254,28 @@ class _Obj:
         return self.V[j] + min(max(t, 0.0), 1.0) * self.E[j]
 
 
+_PREPARED: dict[bytes, _Obj] = {}
+"""Memo of prepared objects keyed by their encoding.  A prepared object is
+immutable (read-only arrays, shapely geometries), so sharing one between calls
+is invisible to callers; revision and the simulator check the same objects
+thousands of times."""
+
+_PREPARED_MAX = 4096
+
+
+def _prepared(obj: SiteObject) -> _Obj:
+    key = msgspec.json.encode(obj)
+    got = _PREPARED.get(key)
+    if got is None:
+        got = _Obj(obj)
+        for name in ("V", "E", "L", "L2", "N", "c", "cum", "center"):
+            getattr(got, name).setflags(write=False)
+        if len(_PREPARED) >= _PREPARED_MAX:
+            _PREPARED.clear()
+        _PREPARED[key] = got
+    return got
+
+
 def _prepare_objects(objects: Sequence[SiteObject]) -> list[_Obj]:
     seen: set[str] = set()
     out = []
@@ -261,7 +283,7 @@ def _prepare_objects(objects: Sequence[SiteObject]) -> list[_Obj]:
         if obj.id in seen:
             raise PlannerError(f"object id {obj.id!r} appears twice")
         seen.add(obj.id)
-        out.append(_Obj(obj))
+        out.append(_prepared(obj))
     return out
 
 

@@ -252,21 +252,39 @@ def test_shipped_missions_are_fully_inspected(path):
 BANDS = [(5.0, 25.0), (5.0, 25.0), (5.0, 8.0), (2.0, 30.0), (5.0, 50.0)]
 
 
-def _random_missions(count: int, seed: int):
+RANDOM_FIELDS = 200
+CHUNKS = 4
+
+
+def _random_specs(count: int, seed: int) -> list[tuple[int, int, int]]:
+    """(index, number of objects, field seed) of each random mission, cheap to list."""
     rng = random.Random(seed)
+    specs = []
     for k in range(count):
         n = rng.randint(1, 30)
-        tight = k % 2 == 0
+        specs.append((k, n, rng.getrandbits(32)))
+    return specs
+
+
+def _random_missions(count: int, seed: int, chunk: int = 0, chunks: int = 1):
+    for k, n, field_seed in _random_specs(count, seed)[chunk::chunks]:
         r_min, r_max = BANDS[k % len(BANDS)]
-        yield k, random_mission(random.Random(rng.getrandbits(32)), n, tight=tight, r_min=r_min, r_max=r_max)
+        yield k, random_mission(random.Random(field_seed), n, tight=k % 2 == 0, r_min=r_min, r_max=r_max)
 
 
-def test_random_fields():
-    """200 seeded random missions (1-30 circles, ellipses and convex polygons; half of them
-    with gaps near 2 r_min; narrow, default and wide sensor bands): the graph builds, E_R
-    inspects 100%, required polylines keep the band, E_R ∪ E_C is connected."""
+def test_random_specs_span_the_issue_range():
+    specs = _random_specs(RANDOM_FIELDS, seed=20061)
+    assert len(specs) >= 200
+    assert {n for _, n, _ in specs} == set(range(1, 31))
+
+
+@pytest.mark.parametrize("chunk", range(CHUNKS))
+def test_random_fields(chunk):
+    """200 seeded random missions in all (1-30 circles, ellipses and convex polygons; half of
+    them with gaps near 2 r_min; narrow, default and wide sensor bands), a quarter per chunk:
+    the graph builds, E_R inspects 100%, required polylines keep the band, E_R ∪ E_C is connected."""
     failures = []
-    for k, m in _random_missions(200, seed=20061):
+    for k, m in _random_missions(RANDOM_FIELDS, 20061, chunk, CHUNKS):
         g = build_graph(m)
         try:
             check_structure(m, g)
