@@ -5,15 +5,18 @@ from __future__ import annotations
 import json
 import time
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import typer
 
 from executive.cli_common import fail, handles_errors
-from planner.carp import load_carp
-from planner.krpp import Plan, solve
-from planner.network import network_from_graph, shortest_paths
-from planner.tour import tour_vertices, tour_waypoints
+
+if TYPE_CHECKING:  # pragma: no cover
+    from planner.krpp import Plan
+
+# The planner (numpy, scipy, networkx, shapely) is imported inside the functions:
+# every `bcov-mission` invocation, agent and recorder child loads this module,
+# and a module-level import would add about half a second to each start-up.
 
 __all__ = ["register", "krpp_json", "plan_json", "plan_mission"]
 
@@ -35,6 +38,8 @@ def _gap(plan: Plan) -> float | None:
 
 def krpp_json(plan: Plan, name: str, k: int, depot: int) -> dict[str, Any]:
     """The ``krpp --json`` document; vertex numbers as in the file (1-based)."""
+    from planner.tour import tour_vertices
+
     tours = []
     for t in plan.tours:
         walk = [v + 1 for v in tour_vertices(t)] if t.steps else [depot + 1]
@@ -80,6 +85,8 @@ def plan_mission(mission, k: int, method: str, *, seed: int = 0, iterations: int
                  budget: float | None = None):
     """Build the graph and plan: (graph, plan, timings_ms with graph/total)."""
     from planner.graph import build_graph
+    from planner.krpp import solve
+    from planner.network import network_from_graph, shortest_paths
 
     t0 = time.perf_counter()
     graph = build_graph(mission)
@@ -99,6 +106,8 @@ def plan_mission(mission, k: int, method: str, *, seed: int = 0, iterations: int
 
 def plan_json(mission, graph, plan: Plan, k: int, timings: dict[str, float]) -> dict[str, Any]:
     """The ``plan --json`` document (issue 3 shape, plus a few extra keys)."""
+    from planner.tour import tour_waypoints
+
     tours = []
     for i, (g, t) in enumerate(zip(plan.groups, plan.tours)):
         tours.append({
@@ -139,6 +148,10 @@ def krpp_cmd(
     budget: float | None = typer.Option(None, "--budget", help="Stop the balance phase after this many seconds."),
 ) -> None:
     """Solve the min-max k-Rural-Postman problem on a CARPLIB instance (gdb, val, egl)."""
+    from planner.carp import load_carp
+    from planner.krpp import solve
+    from planner.network import shortest_paths
+
     _check(robots, method)
     inst = load_carp(instance)
     net = inst.network
