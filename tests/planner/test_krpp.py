@@ -84,14 +84,30 @@ def test_rural_postman_with_deadheading():
     assert plan.lower_bound <= 4
 
 
+def _mmkcpp_instances() -> list[str]:
+    if not CARP.is_dir():
+        return []
+    return [f"{d}/{p.stem}" for d in ("gdb", "val") for p in sorted((CARP / d).glob("*.dat"))]
+
+
 @needs_carp
-@pytest.mark.parametrize("name", ["gdb/gdb1", "gdb/gdb8", "gdb/gdb11", "gdb/gdb19", "val/val1A", "val/val5A", "val/val10A"])
+@pytest.mark.parametrize("name", _mmkcpp_instances())
 def test_k1_equals_chinese_postman_optimum(name):
+    """Every gdb and val instance (all edges required): k = 1 is the CPP optimum, both methods."""
     net = load_carp(CARP / f"{name}.dat").network
+    assert len(net.required) == len(net.edges)
     sp = shortest_paths(net)
-    plan = solve(net, sp, 1, method="paper")
-    check_plan(net, plan, 1)
-    assert plan.max_length == pytest.approx(_cpp_networkx(net))
+    opt = _cpp_networkx(net)
+    for method in ("paper", "improved"):
+        plan = solve(net, sp, 1, method=method)
+        check_plan(net, plan, 1)
+        assert plan.max_length == pytest.approx(opt), method
+        assert plan.lower_bound == pytest.approx(opt), method  # CPP / 1 is tight
+
+
+def test_all_mmkcpp_instances_found():
+    if CARP.is_dir():
+        assert len(_mmkcpp_instances()) == 23 + 34  # gdb1-23, val1A-val10D
 
 
 @needs_carp
