@@ -87,6 +87,7 @@ __all__ = [
     "inspected_mask",
     "covered_fraction",
     "already_inspected",
+    "interval_shortfall",
 ]
 
 DEFAULT_TOLERANCE = 0.02
@@ -862,20 +863,35 @@ inspected_mask = covered_mask
 """Alias of :func:`covered_mask`."""
 
 
+def interval_shortfall(
+    mine: Sequence[tuple[float, float]], have: Sequence[tuple[float, float]], perimeter: float, gap: float
+) -> tuple[float, float]:
+    """Arc intervals of one boundary: the length of ``mine``, and the part of it
+    outside ``have`` (only pieces longer than ``gap`` count).
+
+    Intervals are arc-length ``(start, end)`` pairs in ``[0, perimeter]``, as
+    :func:`inspected_intervals` returns them.
+    """
+    need = float(sum(b - a for a, b in mine))
+    missing = 0.0
+    if need > 0.0:
+        holes = _complement(sorted(have), perimeter)
+        for a, b in mine:
+            for c, d in holes:
+                lo, hi = max(a, c), min(b, d)
+                if hi - lo > gap:
+                    missing += hi - lo
+    return need, missing
+
+
 def _missing(objs: list[_Obj], mine, have, gap: float) -> tuple[float, float]:
     """Length inspected by ``mine``, and the part of it not inspected by ``have`` (pieces > gap)."""
     need = 0.0
     missing = 0.0
     for obj, m, h in zip(objs, mine, have):
-        if not m:
-            continue
-        need += sum(b - a for a, b in m)
-        holes = _complement(h, obj.perimeter)
-        for a, b in m:
-            for c, d in holes:
-                lo, hi = max(a, c), min(b, d)
-                if hi - lo > gap:
-                    missing += hi - lo
+        n, x = interval_shortfall(m, h, obj.perimeter, gap)
+        need += n
+        missing += x
     return need, missing
 
 

@@ -530,7 +530,7 @@ def remap_state(
     views : dict, optional
         ``edge_views(graph, objects, sensor)``, if already computed.
     """
-    from planner.coverage import DEFAULT_TOLERANCE, inspected_intervals
+    from planner.coverage import DEFAULT_TOLERANCE, inspected_intervals, interval_shortfall
     from planner.shapes import shape_of
 
     tol = DEFAULT_TOLERANCE if tolerance is None else tolerance
@@ -549,28 +549,12 @@ def remap_state(
         for oid, arcs in mine.items():
             if oid in ignored:
                 continue
-            holes = _complement(have.get(oid, []), perim[oid])
-            for a, b in arcs:
-                need += b - a
-                for c, d in holes:
-                    lo, hi = max(a, c), min(b, d)
-                    if hi - lo > gap:
-                        missing += hi - lo
+            n, x = interval_shortfall(arcs, have.get(oid, []), perim[oid], gap)
+            need += n
+            missing += x
         if need > 0.0 and missing <= 0.0:
             done.add(eid)
     return frozenset(done)
-
-
-def _complement(intervals, length: float) -> list[tuple[float, float]]:
-    out = []
-    prev = 0.0
-    for a, b in sorted(intervals):
-        if a > prev:
-            out.append((prev, a))
-        prev = max(prev, b)
-    if prev < length:
-        out.append((prev, length))
-    return out
 
 
 def nearest_free_vertex(graph, point: tuple[float, float], shapes) -> int | None:

@@ -537,3 +537,15 @@ def test_already_inspected_per_target():
     assert already_inspected(objs, SENSOR, [], targets[:1]) == [False]
     for t, done in zip(targets, [True, False, False, True, True]):
         assert (covered_fraction(objs, SENSOR, executed, [t]) == 100.0) == done
+
+
+def test_interval_shortfall():
+    from planner.coverage import interval_shortfall
+
+    # mine = [1, 4] and [8, 9]; have covers [0, 2] and [3, 10] (unsorted): missing [2, 3]
+    assert interval_shortfall([(1.0, 4.0), (8.0, 9.0)], [(3.0, 10.0), (0.0, 2.0)], 10.0, 0.0) == pytest.approx((4.0, 1.0))
+    # a hole no longer than the gap does not count
+    assert interval_shortfall([(1.0, 4.0)], [(0.0, 2.0), (3.0, 10.0)], 10.0, 1.0) == pytest.approx((3.0, 0.0))
+    # nothing seen: everything of mine is missing; nothing of mine: nothing needed
+    assert interval_shortfall([(0.0, 10.0)], [], 10.0, 0.0) == pytest.approx((10.0, 10.0))
+    assert interval_shortfall([], [(0.0, 1.0)], 10.0, 0.0) == (0.0, 0.0)
