@@ -85,3 +85,56 @@ def test_bad_arguments_rejected():
     with pytest.raises(PlannerError, match="two groups"):
         partition(net, sp, req, 2, representatives=[req[0], req[0]])
     assert np.isfinite(sp.dist).all()
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_each_next_representative_maximises_the_sum_of_distances(seed):
+    """f_i, i >= 2, maximises the SUM (not the minimum) of its distances to f_1..f_{i-1}."""
+    net = _grid(n=6, seed=seed)
+    sp = shortest_paths(net)
+    req = list(net.required)
+    k = 6
+    reps = [g[0] for g in partition(net, sp, req, k)]
+    dm = edge_distances(net, sp, req, req)
+    for i in range(1, k):
+        score = dm[:, [req.index(r) for r in reps[:i]]].sum(axis=1)
+        score[[req.index(r) for r in reps[:i]]] = -np.inf
+        assert score[req.index(reps[i])] == pytest.approx(score.max()), i
+
+
+def test_free_representatives_extend_the_given_ones():
+    """With fixed representatives the free ones are chosen farthest-point from them (sum rule)."""
+    net = _grid(n=6, seed=4)
+    sp = shortest_paths(net)
+    req = list(net.required)
+    fixed = [None, req[5], None]
+    reps = [g[0] for g in partition(net, sp, req, 3, representatives=fixed)]
+    dm = edge_distances(net, sp, req, req)
+    chosen = [req[5]]
+    for i in (0, 2):
+        score = dm[:, [req.index(r) for r in chosen]].sum(axis=1)
+        score[[req.index(r) for r in chosen]] = -np.inf
+        assert score[req.index(reps[i])] == pytest.approx(score.max()), i
+        chosen.append(reps[i])
+
+
+def test_distances_are_between_nearest_endpoints():
+    """Checked against networkx Dijkstra: d(e, f) = min over endpoint pairs, d(depot, e) = min over endpoints."""
+    import networkx as nx
+
+    net = _grid(n=5, seed=2)
+    sp = shortest_paths(net)
+    g = nx.Graph()
+    for e in net.edges:
+        g.add_edge(e.u, e.v, weight=e.cost)
+    d = dict(nx.all_pairs_dijkstra_path_length(g))
+    req = list(net.required)
+    dm = edge_distances(net, sp, req, req)
+    dd = depot_distances(net, sp, req, net.depot)
+    for i, a in enumerate(req):
+        ea = net.edges[a]
+        assert dd[i] == pytest.approx(min(d[net.depot][ea.u], d[net.depot][ea.v]))
+        for j, b in enumerate(req):
+            eb = net.edges[b]
+            want = min(d[x][y] for x in (ea.u, ea.v) for y in (eb.u, eb.v))
+            assert dm[i, j] == pytest.approx(want)
