@@ -16,10 +16,13 @@ Stable API (other test modules import it; add, do not change):
   random valid field of circles, ellipses and convex polygons; ``tight`` puts most objects
   2*r_min*(1.02..1.15) from a neighbour.  Always passes ``planner.mission.validate``.
 - ``SHIPPED_MISSIONS``: sorted paths of ``missions/*.toml``.
+- ``planned(name="sparse", k=3, method="paper") -> (mission, graph, net, sp, plan)``: a shipped
+  mission with its graph, network, shortest paths and kRPP plan, built once per test session.
 """
 
 from __future__ import annotations
 
+import functools
 import math
 import random
 from pathlib import Path
@@ -49,6 +52,7 @@ __all__ = [
     "translated",
     "mission_from",
     "random_mission",
+    "planned",
 ]
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -242,3 +246,21 @@ def random_mission(
             objects.append(obj)
             geoms.append(g)
     return mission_from(objects, r_min=r_min, r_max=r_max, depot=(0.0, 0.0), name=f"random-{n_objects}")
+
+
+@functools.lru_cache(maxsize=8)
+def planned(name: str = "sparse", k: int = 3, method: str = "paper"):
+    """(mission, graph, net, sp, plan) of ``missions/NAME.toml`` with k robots, built once.
+
+    The values are immutable (frozen Structs); tests must not depend on identity.
+    """
+    from planner.graph import build_graph
+    from planner.krpp import solve
+    from planner.mission import load
+    from planner.network import network_from_graph, shortest_paths
+
+    mission = load(ROOT / "missions" / f"{name}.toml")
+    graph = build_graph(mission)
+    net = network_from_graph(graph)
+    sp = shortest_paths(net)
+    return mission, graph, net, sp, solve(net, sp, k, method=method)

@@ -8,17 +8,14 @@ from matplotlib.collections import LineCollection
 from matplotlib.colors import to_rgba
 from matplotlib.patches import Polygon as MplPolygon
 
-from planner.graph import build_graph
-from planner.mission import load
 from planner.plots import KIND_COLOURS, graph_figure
 from planner.shapes import shapes_of
-from tests.common import ROOT
+from tests.common import planned
 
 
 @pytest.fixture(scope="module")
 def sparse():
-    m = load(ROOT / "missions" / "sparse.toml")
-    return m, build_graph(m)
+    return planned("sparse")[:2]
 
 
 def _close(rgba, colour) -> bool:
@@ -77,15 +74,10 @@ def test_simulation_figure_shows_progress_at_the_first_event_then_the_complete_p
     import math
 
     from planner.events import Event
-    from planner.krpp import solve
-    from planner.network import network_from_graph, shortest_paths
     from planner.sim_plot import path_until, simulation_figure
     from planner.simulate import simulate
 
-    m, g = sparse
-    net = network_from_graph(g)
-    sp = shortest_paths(net)
-    plan = solve(net, sp, 3, method="paper")
+    m, g, net, sp, plan = planned("sparse", 3, "paper")
     t_fail = 0.4 * plan.max_length / m.team.speed
     res = simulate(m, g, net, sp, plan, [Event(t_fail, "fail", robot="r1")], method="paper")
     fig = simulation_figure(res, tuple(m.depot.position))

@@ -14,7 +14,7 @@ from planner.errors import EventError
 from planner.graph import build_graph
 from planner.krpp import solve
 from planner.mission import load
-from planner.network import make_network, network_from_graph, shortest_paths
+from planner.network import make_network, shortest_paths
 from planner.revision import (
     AllLost,
     Changes,
@@ -26,18 +26,14 @@ from planner.revision import (
     revise,
     tour_remainder,
 )
-from tests.common import ROOT
+from tests.common import ROOT, planned
 
 NAMES = ["r1", "r2", "r3"]
 
 
 @pytest.fixture(scope="module")
 def sparse():
-    mission = load(ROOT / "missions" / "sparse.toml")
-    graph = build_graph(mission)
-    net = network_from_graph(graph)
-    sp = shortest_paths(net)
-    plan = solve(net, sp, 3, method="paper")
+    _, _, net, sp, plan = planned("sparse", 3, "paper")
     return net, sp, plan
 
 

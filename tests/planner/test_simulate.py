@@ -15,11 +15,11 @@ from planner.errors import EventError, MissionError
 from planner.events import Event
 from planner.graph import build_graph
 from planner.krpp import solve
-from planner.mission import check_new_objects, load
+from planner.mission import check_new_objects
 from planner.network import network_from_graph, shortest_paths
 from planner.revision import edge_views
 from planner.simulate import simulate
-from tests.common import ROOT, circle, random_mission, square
+from tests.common import circle, planned, random_mission, square
 
 CENTRE = ("centre-tank", "centre-block", "centre-silo")
 
@@ -33,12 +33,7 @@ def _east(mission, n=3):
 
 @pytest.fixture(scope="module")
 def sparse():
-    mission = load(ROOT / "missions" / "sparse.toml")
-    graph = build_graph(mission)
-    net = network_from_graph(graph)
-    sp = shortest_paths(net)
-    plan = solve(net, sp, 3, method="paper")
-    return mission, graph, net, sp, plan
+    return planned("sparse", 3, "paper")
 
 
 # ---------------------------------------------------------------------------
