@@ -113,16 +113,17 @@ def test_robot_failure_vi_b(sparse, method):
     assert res.revisions[0].result == "revised" and set(res.revisions[0].groups) == {"r2", "r3"}
 
 
+@pytest.mark.parametrize("method", ["paper", "improved"])
 @pytest.mark.parametrize("which", ["centre", "east"])
-@pytest.mark.parametrize("at", [0.2, 0.5])
-def test_ignoring_objects_mid_task_vi_c(sparse, which, at):
+@pytest.mark.parametrize("at", [0.2, 0.5, 0.8])
+def test_ignoring_objects_mid_task_vi_c(sparse, which, at, method):
     mission, graph, net, sp, plan = sparse
     ids = CENTRE if which == "centre" else _east(mission)
     assert all(i in {o.id for o in mission.objects} for i in ids)
     T = plan.max_length / mission.team.speed
-    base = simulate(mission, graph, net, sp, plan, [])
+    base = simulate(mission, graph, net, sp, plan, [], method=method)
     events = [Event(at * T, "ignore", ids=ids)]
-    res = simulate(mission, graph, net, sp, plan, events)
+    res = simulate(mission, graph, net, sp, plan, events, method=method)
     check_result(mission, res, events)
     assert set(res.ignored) == set(ids) and not set(ids) & set(res.required_objects)
     assert res.makespan <= base.makespan + 1e-6
