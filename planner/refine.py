@@ -51,30 +51,49 @@ def refine(net, sp, tour: Tour, required: Collection[int], end: int) -> Tour:
     Returns
     -------
     Tour
-        A walk ``tour.start`` -> ``end`` serving ``required`` in the same order,
-        never longer than ``tour`` plus the shortest path from its end to ``end``.
+        A walk ``tour.start`` -> ``end`` serving ``required``, never longer than
+        ``tour`` plus the shortest path from its end to ``end``, in which every
+        deadheading run (between two services, and after the last one) is a
+        shortest path.  A shortcut that passes over a required edge served later
+        serves it there; passes repeat until the length stops falling.
     """
-    need = set(int(e) for e in required)
-    steps = list(tour.steps)
+    need = frozenset(int(e) for e in required)
+    cur = tour
+    # A shortcut may pass over required edges that the walk serves later; they
+    # are served there and their later traversal turns into deadheading, which a
+    # further pass can shortcut.  Every pass is never longer than its input.
+    for _ in range(len(tour.steps) + 1):
+        nxt = _refine_once(net, sp, cur, need, end)
+        if nxt.length >= cur.length - _EPS and cur is not tour:
+            break
+        cur = nxt
+    return cur
+
+
+def _refine_once(net, sp, tour: Tour, required: frozenset[int], end: int) -> Tour:
+    need = set(required)
     out: list[Step] = []
     cur = tour.start
     run_cost = 0.0
     run: list[Step] = []
-    for s in steps:
+    for s in tour.steps:
         if s.edge in need:
-            need.discard(s.edge)
             # close the deadheading run cur -> s.start
             if run_cost > sp.dist[cur, s.start] + _EPS:
-                out.extend(path_steps(sp, cur, s.start))
+                short = path_steps(sp, cur, s.start)
+                need.difference_update(p.edge for p in short)  # served on the way
+                out.extend(short)
             else:
                 out.extend(run)
-            out.append(s)
-            cur = s.end
             run, run_cost = [], 0.0
-        else:
-            run.append(s)
-            run_cost += net.edges[s.edge].cost
+            cur = s.start
+            if s.edge in need:
+                need.discard(s.edge)
+                out.append(s)
+                cur = s.end
+                continue
+        run.append(s)
+        run_cost += net.edges[s.edge].cost
     # after the last service: shortest path to `end`
     out.extend(path_steps(sp, cur, end))
     return tour_from_steps(net, tour.start, end, out)
-

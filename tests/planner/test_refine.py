@@ -39,3 +39,31 @@ def test_refine_never_longer_serves_all_and_ends_at_end(seed):
     assert out.start == 0 and out.end == end
     assert set(req) <= {s.edge for s in out.steps}
     assert out.length <= walk.length + sp.distance(0, end) + 1e-9
+
+
+@pytest.mark.parametrize("seed", range(5))
+def test_deadheading_is_shortest_and_tail_goes_straight_to_end(seed):
+    """After refine every run between two services, and the run after the last one, is a shortest path."""
+    rng = random.Random(50 + seed)
+    n = 12
+    edges = [(i, rng.randrange(i), rng.randint(1, 9), rng.random() < 0.4) for i in range(1, n)]
+    edges += [(rng.randrange(n), rng.randrange(n), rng.randint(1, 9), rng.random() < 0.4) for _ in range(12)]
+    net = make_network(n, edges, 0)
+    sp = shortest_paths(net)
+    from planner.postman import postman_tour
+
+    walk = postman_tour(net, sp, list(range(len(net.edges))), 0)
+    req = set(net.required)
+    end = rng.randrange(n)
+    out = refine(net, sp, walk, req, end)
+    need = set(req)
+    cur, run = out.start, 0.0
+    for s in out.steps:
+        if s.edge in need:
+            need.discard(s.edge)
+            assert run == pytest.approx(sp.distance(cur, s.start))
+            cur, run = s.end, 0.0
+        else:
+            run += net.edges[s.edge].cost
+    assert not need
+    assert run == pytest.approx(sp.distance(cur, end)), "after the last required edge: shortest path to end"
