@@ -30,6 +30,7 @@ planner never sees it.
 
 from __future__ import annotations
 
+import atexit
 import datetime as _dt
 import ipaddress
 import json
@@ -38,9 +39,7 @@ import re
 import secrets as _secrets
 import socket
 import shutil
-import stat
 import tempfile
-import atexit
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
@@ -108,7 +107,7 @@ _PATH_KEYS = (
     ("transport", "link", "tls", "connect_private_key"),
 )
 # Keys whose *values* are secrets wherever they appear (configs, metadata, status).
-_SECRET_KEY_RE = re.compile(r"(pass(word|wd)?|secret|token_?value|private_key(_pem|_base64)?|_pem$|^key_pem$)", re.I)
+_SECRET_KEY_RE = re.compile(r"(password|passwd|^pass$|secret|private_key|_pem$)", re.I)
 _PEM_PRIVATE_RE = re.compile(
     r"-----BEGIN ([A-Z0-9 ]*)PRIVATE KEY-----.*?-----END \1PRIVATE KEY-----", re.S
 )
@@ -853,8 +852,3 @@ def _redact_text(text: str, known: list[str]) -> str:
     for secret in known:
         text = text.replace(secret, REDACTED)
     return text
-
-
-def _mode_ok(path: Path) -> bool:
-    """Whether only the owner can read ``path``."""
-    return not (stat.S_IMODE(path.stat().st_mode) & 0o077)

@@ -122,3 +122,37 @@ def test_connect_check_process_accepted_and_rejected(tmp_path):
         router.close()
     gone = _connect_check(creds, "operator")
     assert gone.returncode == 1 and "cannot reach the router" in gone.stderr
+
+
+def test_resolve_zenoh_config_for_cli_options(tmp_path):
+    creds = tmp_path / "creds"
+    sec.generate("demo", 2, creds)
+    # No options: the built-in config; --zenoh-config: that file; both: a clear error.
+    assert sec.resolve_zenoh_config("r1", None, None) is None
+    assert sec.resolve_zenoh_config("r1", None, creds / "r2.json5") == str(creds / "r2.json5")
+    with pytest.raises(sec.CredentialsError, match="exclude each other"):
+        sec.resolve_zenoh_config("r1", creds, creds / "r2.json5")
+    with pytest.raises(sec.CredentialsError, match="does not exist"):
+        sec.resolve_zenoh_config("r1", None, tmp_path / "missing.json5")
+    # Default endpoints: the role's own file, untouched.
+    assert sec.resolve_zenoh_config("r1", creds, None, connect=["tcp/127.0.0.1:7447"]) == str(creds / "r1.json5")
+    # Another endpoint: a private copy with it, same credentials.
+    path = Path(sec.resolve_zenoh_config("r1", creds, None, connect=["tcp/127.0.0.1:9000"]))
+    assert path != creds / "r1.json5"
+    assert stat.S_IMODE(path.stat().st_mode) == 0o600 and stat.S_IMODE(path.parent.stat().st_mode) == 0o700
+    copy = json.loads(str(zenoh.Config.from_file(str(path))))
+    assert copy["connect"]["endpoints"] == ["tcp/127.0.0.1:9000"]
+    assert copy["transport"]["auth"]["usrpwd"] == sec.config_dict_for("r1", creds)["transport"]["auth"]["usrpwd"]
+    router = Path(sec.resolve_zenoh_config("supervisor", creds, None, listen=["tcp/127.0.0.1:9001"]))
+    assert json.loads(str(zenoh.Config.from_file(str(router))))["listen"]["endpoints"] == ["tcp/127.0.0.1:9001"]
+
+
+def test_start_credentials_are_private_and_removable():
+    creds = sec.start_credentials("demo", 2, "tcp/127.0.0.1:7999", spare=3)
+    try:
+        assert stat.S_IMODE(creds.stat().st_mode) == 0o700
+        assert sec.load_manifest(creds)["robots"] == sec.robot_ids(5)
+        assert sec.config_dict_for("r5", creds)["connect"]["endpoints"] == ["tcp/127.0.0.1:7999"]
+    finally:
+        sec.remove_credentials(creds)
+    assert not creds.exists()
