@@ -38,6 +38,15 @@ def _arrows(ax, pts: np.ndarray, colour, every: float) -> None:
         ax.annotate("", xy=p + d, xytext=p, arrowprops=dict(arrowstyle="-|>", color=colour, lw=0, mutation_scale=9))
 
 
+def _colours(k: int) -> list:
+    """One distinct colour per robot: tab10 / tab20, evenly spaced turbo beyond 20."""
+    if k <= 10:
+        return [matplotlib.colormaps["tab10"](i) for i in range(k)]
+    if k <= 20:
+        return [matplotlib.colormaps["tab20"](i) for i in range(k)]
+    return [matplotlib.colormaps["turbo"](x) for x in np.linspace(0.05, 0.95, k)]
+
+
 def plan_figure(mission, paths, lengths=None, *, title: str | None = None) -> Figure:
     """Objects plus one coloured, directed polyline per robot.
 
@@ -55,7 +64,7 @@ def plan_figure(mission, paths, lengths=None, *, title: str | None = None) -> Fi
         g = shape_of(obj)
         x, y = g.exterior.xy
         ax.fill(x, y, color="0.35", lw=0)
-    cmap = matplotlib.colormaps["tab10"]
+    colours = _colours(len(paths))
     span = 1.0
     allp = [np.asarray(p, dtype=float) for p in paths if len(p)]
     if allp:
@@ -63,7 +72,7 @@ def plan_figure(mission, paths, lengths=None, *, title: str | None = None) -> Fi
         span = float(max(np.ptp(stack[:, 0]), np.ptp(stack[:, 1]), 1.0))
     for i, p in enumerate(paths):
         pts = np.asarray(p, dtype=float).reshape(-1, 2)
-        colour = cmap(i % 10)
+        colour = colours[i]
         label = f"r{i + 1}" + (f" ({lengths[i]:.0f})" if lengths is not None else "")
         if len(pts) >= 2:
             ax.plot(pts[:, 0], pts[:, 1], "-", color=colour, lw=1.4, label=label, alpha=0.9)

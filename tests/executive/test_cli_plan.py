@@ -112,3 +112,70 @@ def test_plan_rejects_bad_input(tmp_path):
     assert res.exit_code == 2 and "at least 1" in res.stderr
     res = _invoke("plan", MISSIONS / "lone.toml", "--plot", tmp_path / "x.jpg")
     assert res.exit_code == 2 and "--plot" in res.stderr
+
+
+def test_krpp_json_parallel_edges_and_file_order(tmp_path):
+    """edges[j] is the file-order index (required list, then non-required) of the edge actually walked:
+    between 1 and 2 there are three parallel edges of different costs, and the cheap ones are non-required."""
+    inst = tmp_path / "par.dat"
+    inst.write_text(
+        " NOMBRE : par\n VERTICES : 3\n ARISTAS_REQ : 2\n ARISTAS_NOREQ : 2\n"
+        " LISTA_ARISTAS_REQ :\n ( 1, 2) coste 9 demanda 1\n ( 2, 3) coste 2 demanda 1\n"
+        " LISTA_ARISTAS_NOREQ :\n ( 2, 1) coste 1\n ( 1, 2) coste 4\n DEPOSITO : 3\n"
+    )
+    for method in ("paper", "improved"):
+        res = _invoke("krpp", inst, "--robots", "1", "--method", method, "--json")
+        assert res.exit_code == 0, res.stderr
+        (t,) = json.loads(res.stdout)["tours"]
+        net = load_carp(inst).network
+        assert t["walk"][0] == t["walk"][-1] == 3
+        for j, eid in enumerate(t["edges"]):
+            e = net.edges[eid]
+            assert {t["walk"][j], t["walk"][j + 1]} == {e.u + 1, e.v + 1}
+        assert {0, 1} <= set(t["edges"])
+        assert 3 not in t["edges"], "the cost-4 parallel edge is never the cheapest way back"
+        # 3 -> 2 (2), 2 -> 1 on the required edge (9), 1 -> 2 on the cheap edge 2 (1), 2 -> 3 (2)
+        assert t["length"] == pytest.approx(14) == sum(net.edges[i].cost for i in t["edges"])
+
+
+def test_plan_json_keys_and_waypoints_follow_the_driven_edges():
+    """Every key of the issue's shape; waypoints = each driven edge's polyline in driving direction, depot to depot."""
+    from planner.graph import build_graph
+    from planner.mission import load
+
+    res = _invoke("plan", MISSIONS / "sparse.toml", "--robots", "4", "--json", "--method", "paper")
+    assert res.exit_code == 0, res.stderr
+    doc = json.loads(res.stdout)
+    for key in ("mission", "robots", "method", "graph", "tours", "max_tour_length", "total_length", "lower_bound",
+                "timings_ms"):
+        assert key in doc
+    assert set(doc["graph"]) >= {"vertices", "edges", "required_edges"}
+    assert set(doc["timings_ms"]) >= {"graph", "partition", "connect", "postman", "refine", "improve", "total"}
+    mission = load(MISSIONS / "sparse.toml")
+    graph = build_graph(mission)
+    depot = list(map(float, mission.depot.position))
+    assert doc["graph"]["vertices"] == len(graph.vertices) and doc["graph"]["edges"] == len(graph.edges)
+    for t in doc["tours"]:
+        assert {"robot", "length", "edges", "waypoints"} <= set(t)
+        wp = [tuple(p) for p in t["waypoints"]]
+        assert list(wp[0]) == depot and list(wp[-1]) == depot, "starts and ends exactly at the depot"
+        # rebuild the polyline from the edge list: the walk's vertices decide each edge's direction
+        at = graph.depot
+        expect = [wp[0]]
+        for eid in t["edges"]:
+            e = graph.edges[eid]
+            assert at in (e.u, e.v)
+            pts = [tuple(map(float, p)) for p in e.waypoints]
+            if at != e.u:
+                pts.reverse()
+            at = e.v if at == e.u else e.u
+            assert max(abs(pts[0][0] - expect[-1][0]), abs(pts[0][1] - expect[-1][1])) < 1e-6, "edges join up"
+            expect.extend(pts[1:])
+        assert at == graph.depot
+        assert len(wp) <= len(expect)
+        # same polyline up to dropped duplicate points
+        dedup = [expect[0]] + [p for a, p in zip(expect, expect[1:]) if max(abs(p[0] - a[0]), abs(p[1] - a[1])) > 1e-6]
+        assert len(wp) == len(dedup)
+        for p, q in zip(wp, dedup):
+            assert p == pytest.approx(q, abs=1e-6)
+        assert t["length"] == pytest.approx(sum(graph.edges[i].cost for i in t["edges"]))
