@@ -142,7 +142,7 @@ def run_start(cfg: StartConfig, stop: threading.Event | None = None) -> int:
                 raise RuntimeError("the supervisor did not come up")
         tok_sub.undeclare()
         if cfg.log:
-            kids.spawn("recorder", child_command("record", "--connect", cfg.listen, "-o", cfg.log))
+            kids.spawn("recorder", child_command("record", "--connect", cfg.listen, "-o", cfg.log, "--mission", cfg.mission))
         for i in range(k):
             spawn_agent(f"r{i + 1}")
         emit(f"[   0.00s] started supervisor and {k} agents (pids {', '.join(str(kids.procs[n].pid) for n in ['supervisor', *agents])}; logs in {logdir})")
@@ -164,6 +164,7 @@ def run_start(cfg: StartConfig, stop: threading.Event | None = None) -> int:
                             for name in ev.robots:
                                 if name not in kids.procs:
                                     spawn_agent(name)
+                                    emit(f"[{time.time() - t0:7.2f}s] spawned {name} (pid {kids.procs[name].pid})")
                 view.update(render(final, events))
                 if final is not None and final.phase in ("finished", "aborted", "failed"):
                     break

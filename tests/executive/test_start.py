@@ -85,3 +85,39 @@ def test_start_ctrl_c_stops_every_child(tmp_path):
         assert not any(_alive(x) for x in pids), [x for x in pids if _alive(x)]
     finally:
         kill_all([p])
+
+
+def test_start_robot_add_spawns_and_no_robot_left_fails_with_summary(tmp_path):
+    port = bus.free_port()
+    ep = f"tcp/127.0.0.1:{port}"
+    p = subprocess.Popen(cli("start", str(MISSIONS / "lone.toml"), "--robots", "1", "--time-scale", "2", "--listen", ep),
+                         stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, cwd=ROOT, start_new_session=True)
+    lines: list[str] = []
+
+    def read_until(pred) -> str:
+        while True:
+            line = p.stdout.readline()
+            assert line, "".join(lines)
+            lines.append(line)
+            if pred(line):
+                return line
+
+    try:
+        pids = _pids(read_until(lambda ln: "pids" in ln))
+        add = subprocess.run(cli("robot", "add", "1", "--connect", ep), capture_output=True, text=True, cwd=ROOT, timeout=60)
+        assert add.returncode == 0, add.stdout + add.stderr
+        assert "r2" in add.stdout
+        spawned = read_until(lambda ln: "spawned r2" in ln)
+        r2 = int(re.search(r"pid (\d+)", spawned).group(1))
+        read_until(lambda ln: "joined r2" in ln)
+        read_until(lambda ln: "replanned" in ln and "r2" in ln)
+        for pid in (pids[1], r2):
+            os.kill(pid, signal.SIGKILL)
+        out, _ = p.communicate(timeout=60)
+        out = "".join(lines) + out
+        assert p.returncode == 1, out
+        assert "failed" in out and "no robot left" in out
+        assert re.search(r"uninspected objects: \S+", out), out
+        assert not any(_alive(x) for x in pids + [r2])
+    finally:
+        kill_all([p])
