@@ -100,9 +100,17 @@ def main(argv: list[str] | None = None) -> int:
             print(f"{method:8}: mean gap to best known {statistics.mean(gaps):6.2f}% over {len(gaps)} runs; "
                   f"gdb k=2..9 {statistics.mean(gdb) if gdb else float('nan'):6.2f}% ({len(gdb)} runs); "
                   f"median time {statistics.median(times):.0f} ms, max {max(times):.0f} ms")
+            if method == "improved" and gdb:
+                mg = statistics.mean(gdb)
+                print(f"{'':8}  target: improved within 5% of best known on gdb k=2..9: {'met' if mg <= 5 else 'NOT met'}")
         lbgap = [100.0 * (r["ours"] - r["lb"]) / r["lb"] for r in rows if r["method"] == method and r["lb"]]
         if lbgap:
             print(f"{'':8}  mean gap to our lower bound {statistics.mean(lbgap):6.2f}%")
+    if {"improved", "paper"} <= set(methods):
+        by = {(r["instance"], r["k"], r["method"]): r["ours"] for r in rows}
+        worse = [(n, k) for (n, k, m) in by if m == "improved" and by[(n, k, m)] > by.get((n, k, "paper"), float("inf")) + 1e-9]
+        print(f"improved longer than paper: {len(worse)} of {sum(1 for key in by if key[2] == 'improved')} runs"
+              + (f" {worse[:10]}" if worse else ""))
     if args.csv:
         with open(args.csv, "w", newline="") as f:
             w = csv.DictWriter(f, fieldnames=list(rows[0]))
