@@ -487,6 +487,25 @@ def _segments_cross(p1, p2, p3, p4, eps: float) -> bool:
     return on(p3, p4, p1, d1) or on(p3, p4, p2, d2) or on(p1, p2, p3, d3) or on(p1, p2, p4, d4)
 
 
+def _edge_pairs_near(pts: list[tuple[float, float]], eps: float) -> list[tuple[int, int]]:
+    """Non-adjacent edge pairs (i < j) of the closed polygon whose bounding boxes,
+    grown by eps, meet; sorted by (i, j).  An STRtree keeps this O(n log n), so a
+    polygon with many vertices is checked in a moment."""
+    import numpy as np
+    import shapely
+
+    n = len(pts)
+    P = np.asarray(pts, dtype=float)
+    Q = np.roll(P, -1, axis=0)
+    lo, hi = np.minimum(P, Q) - eps, np.maximum(P, Q) + eps
+    boxes = shapely.box(lo[:, 0], lo[:, 1], hi[:, 0], hi[:, 1])
+    a, b = shapely.STRtree(boxes).query(boxes)
+    keep = (b >= a + 2) & ~((a == 0) & (b == n - 1))
+    a, b = a[keep], b[keep]
+    order = np.lexsort((b, a))
+    return [(int(a[k]), int(b[k])) for k in order]
+
+
 def _check_polygon(obj: SiteObject, source: str) -> None:
     raw = list(obj.polygon or [])
     # Indices refer to the file's vertex list; repeated consecutive vertices
@@ -507,19 +526,14 @@ def _check_polygon(obj: SiteObject, source: str) -> None:
     scale = max(max(abs(c) for p in pts for c in p), 1.0)
     span = max(max(p[0] for p in pts) - min(p[0] for p in pts), max(p[1] for p in pts) - min(p[1] for p in pts))
     eps = 1e-12 * scale * max(span, 1.0)
-    # Self-intersection: non-adjacent edges must not meet.
-    for i in range(n):
-        a, b = pts[i], pts[(i + 1) % n]
-        for j in range(i + 2, n):
-            if i == 0 and j == n - 1:
-                continue
-            c, d = pts[j], pts[(j + 1) % n]
-            if _segments_cross(a, b, c, d, eps):
-                vi, vj = idx[i], idx[j]
-                raise MissionError(
-                    f"{source}: {label}: polygon is self-intersecting: edge from vertex {vi} {_fmt_pt(a)} "
-                    f"crosses edge from vertex {vj} {_fmt_pt(c)}"
-                )
+    # Self-intersection: non-adjacent edges must not meet (first pair in vertex order).
+    for i, j in _edge_pairs_near(pts, eps):
+        a, c = pts[i], pts[j]
+        if _segments_cross(a, pts[(i + 1) % n], c, pts[(j + 1) % n], eps):
+            raise MissionError(
+                f"{source}: {label}: polygon is self-intersecting: edge from vertex {idx[i]} {_fmt_pt(a)} "
+                f"crosses edge from vertex {idx[j]} {_fmt_pt(c)}"
+            )
     area2 = sum(pts[i][0] * pts[(i + 1) % n][1] - pts[(i + 1) % n][0] * pts[i][1] for i in range(n))
     if abs(area2) <= eps * span:
         raise MissionError(f"{source}: {label}: polygon has zero area (all vertices on one line)")

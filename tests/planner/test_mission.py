@@ -420,3 +420,13 @@ def test_new_objects_checked_among_themselves():
     with pytest.raises(MissionError, match=r"object 'a' is 6.00 from 'b'"):
         check_new_objects(mission, [a, b])
     check_new_objects(mission, [a, circle("b", (50.0, 171.0), 5.0)])
+
+
+def test_polygon_with_thousands_of_vertices():
+    """Convex: valid (the self-intersection check is O(n log n), not pairwise); wound twice: named."""
+    n = 3000
+    ring = [(100 + 50 * math.cos(2 * math.pi * k / n), 100 + 50 * math.sin(2 * math.pi * k / n)) for k in range(n)]
+    validate(mission_from([SiteObject(id="big", polygon=ring)], check=False))
+    twice = [(100 + 50 * math.cos(4 * math.pi * k / 1001), 100 + 50 * math.sin(4 * math.pi * k / 1001)) for k in range(1001)]
+    with pytest.raises(MissionError, match=r"object 'big': polygon is self-intersecting: edge from vertex 0 "):
+        validate(mission_from([SiteObject(id="big", polygon=twice)], check=False))
