@@ -30,7 +30,7 @@ from collections.abc import Callable, Sequence
 
 import numpy as np
 
-from planner.refine import path_steps
+from planner.refine import path_steps, service_order
 from planner.tour import Step, Tour, tour_from_steps
 
 __all__ = ["polish_tour", "polish_seq", "seq_cost", "seq_tour", "improve_plan", "improve", "split_giant", "default_iterations"]
@@ -671,15 +671,6 @@ def improve(
     out = [[x >> 1 for x in q] for q in best.seqs]
     new_tours = [route(net, sp, g, s, end) for g, s in zip(out, starts)]
     if _better(input_key, (max(t.length for t in new_tours), sum(t.length for t in new_tours))):
-        return [_order(tr, g) for tr, g in zip(tours, groups)]
+        return [service_order(tr, g) for tr, g in zip(tours, groups)]
     return out
 
-
-def _order(tour: Tour, group: Sequence[int]) -> list[int]:
-    need = set(group)
-    out = []
-    for s in tour.steps:
-        if s.edge in need:
-            need.discard(s.edge)
-            out.append(s.edge)
-    return out + [e for e in group if e in need]

@@ -20,7 +20,7 @@ from planner.connect import connect
 from planner.errors import PlannerError
 from planner.partition import partition
 from planner.postman import postman_tour
-from planner.refine import path_steps, refine
+from planner.refine import path_steps, refine, service_order
 from planner.tour import Tour, tour_from_steps
 
 __all__ = ["Plan", "route", "route_paper", "solve", "lower_bound", "improve"]
@@ -175,7 +175,7 @@ def solve(
         timings["lower_bound"] = (clock() - t4) * 1000.0
     if method == "improved":
         t2 = clock() if clock else 0.0
-        ordered = [_service_order(t, g) for t, g in zip(tours, groups)]
+        ordered = [service_order(t, g) for t, g in zip(tours, groups)]
         groups, tours = _improve_from(net, sp, ordered, tours, depot, seed=seed, iterations=iterations,
                                       time_budget=time_budget, clock=clock, target=lb)
         t3 = clock() if clock else 0.0
@@ -194,16 +194,6 @@ def solve(
         method,
         unreachable,
     )
-
-
-def _service_order(tour: Tour, group: Sequence[int]) -> list[int]:
-    need = set(group)
-    out = []
-    for s in tour.steps:
-        if s.edge in need:
-            need.discard(s.edge)
-            out.append(s.edge)
-    return out + [e for e in group if e in need]
 
 
 def _improve_from(net, sp, groups, tours, depot, **kwargs):

@@ -10,11 +10,11 @@ which may differ from the start vertex) by the shortest path.
 
 from __future__ import annotations
 
-from collections.abc import Collection
+from collections.abc import Collection, Sequence
 
 from planner.tour import Step, Tour, tour_from_steps
 
-__all__ = ["refine", "served_order", "path_steps"]
+__all__ = ["refine", "served_order", "service_order", "path_steps"]
 
 _EPS = 1e-9
 
@@ -33,6 +33,13 @@ def served_order(tour: Tour, required: Collection[int]) -> list[Step]:
             need.discard(s.edge)
             out.append(s)
     return out
+
+
+def service_order(tour: Tour, group: Sequence[int]) -> list[int]:
+    """Edge ids of ``group`` in the order ``tour`` serves them (edges it never drives last, as given)."""
+    served = [s.edge for s in served_order(tour, group)]
+    done = set(served)
+    return served + [int(e) for e in group if e not in done]
 
 
 def refine(net, sp, tour: Tour, required: Collection[int], end: int) -> Tour:

@@ -3,10 +3,8 @@
 from __future__ import annotations
 
 import csv
-import itertools
 from pathlib import Path
 
-import networkx as nx
 import pytest
 
 from planner.bounds import lower_bound
@@ -15,22 +13,10 @@ from planner.errors import PlannerError
 from planner.krpp import route, route_paper, solve
 from planner.network import make_network, shortest_paths
 from planner.tour import tour_problems
+from tests.planner.krpp_support import cpp_networkx, random_network
 
 CARP = Path(__file__).resolve().parents[2] / ".." / "shared" / "benchmarks" / "carp"
 needs_carp = pytest.mark.skipif(not CARP.is_dir(), reason="shared CARP benchmarks not present")
-
-
-def _cpp_networkx(net) -> float:
-    """Chinese-postman optimum computed independently: edge sum + min matching of odd vertices."""
-    g = nx.MultiGraph()
-    for e in net.edges:
-        g.add_edge(e.u, e.v, weight=e.cost)
-    odd = [v for v, d in g.degree() if d % 2]
-    dist = dict(nx.all_pairs_dijkstra_path_length(g))
-    h = nx.Graph()
-    for a, b in itertools.combinations(odd, 2):
-        h.add_edge(a, b, weight=dist[a][b])
-    return sum(e.cost for e in net.edges) + sum(dist[a][b] for a, b in nx.min_weight_matching(h))
 
 
 def check_plan(net, plan, k, start=None):
@@ -70,7 +56,7 @@ def test_k1_hand_made_graphs_are_optimal(name):
         plan = solve(net, sp, 1, method=method)
         check_plan(net, plan, 1)
         assert plan.max_length == pytest.approx(opt)
-        assert plan.max_length == pytest.approx(_cpp_networkx(net))
+        assert plan.max_length == pytest.approx(cpp_networkx(net))
         assert plan.lower_bound == pytest.approx(opt)  # CPP / 1 is tight
 
 
@@ -97,7 +83,7 @@ def test_k1_equals_chinese_postman_optimum(name):
     net = load_carp(CARP / f"{name}.dat").network
     assert len(net.required) == len(net.edges)
     sp = shortest_paths(net)
-    opt = _cpp_networkx(net)
+    opt = cpp_networkx(net)
     for method in ("paper", "improved"):
         plan = solve(net, sp, 1, method=method)
         check_plan(net, plan, 1)
@@ -213,12 +199,7 @@ def test_unreachable_required_edges_are_reported_not_raised():
 
 
 def _random_net(seed: int, n: int = 14, extra: int = 14, p_req: float = 0.7):
-    import random
-
-    rng = random.Random(seed)
-    edges = [(i, rng.randrange(i), rng.randint(1, 30), rng.random() < p_req) for i in range(1, n)]
-    edges += [(rng.randrange(n), rng.randrange(n), rng.randint(1, 30), rng.random() < p_req) for _ in range(extra)]
-    return make_network(n, edges, rng.randrange(n))
+    return random_network(seed, n, extra, p_req=p_req, max_cost=30, depot=None)
 
 
 @pytest.mark.parametrize("seed", range(8))

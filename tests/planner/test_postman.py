@@ -2,10 +2,8 @@
 
 from __future__ import annotations
 
-import itertools
 import random
 
-import networkx as nx
 import numpy as np
 import pytest
 
@@ -13,15 +11,11 @@ from planner.errors import PlannerError
 from planner.network import make_network, shortest_paths
 from planner.postman import euler_circuit, min_weight_perfect_matching, odd_vertices, postman_tour
 from planner.tour import tour_problems
+from tests.planner.krpp_support import cpp_networkx, random_network
 
 
 def _random_net(seed: int, n: int = 9, extra: int = 8):
-    rng = random.Random(seed)
-    edges = [(i, rng.randrange(i), rng.randint(1, 20), True) for i in range(1, n)]  # spanning tree
-    for _ in range(extra):
-        a, b = rng.randrange(n), rng.randrange(n)
-        edges.append((a, b, rng.randint(1, 20), True))  # parallels and self-loops allowed
-    return make_network(n, edges, 0)
+    return random_network(seed, n, extra)  # every edge required; parallels and self-loops allowed
 
 
 def _brute_matching(d: np.ndarray, vs: list[int]) -> float:
@@ -65,16 +59,7 @@ def test_postman_tour_is_closed_walk_covering_every_edge(seed):
     driven = [s.edge for s in tour.steps]
     for e in edges:
         assert e in driven
-    # Edmonds-Johnson optimum computed independently with networkx
-    g = nx.MultiGraph()
-    for e in net.edges:
-        g.add_edge(e.u, e.v, weight=e.cost)
-    odd = [v for v, deg in g.degree() if deg % 2]
-    dist = dict(nx.all_pairs_dijkstra_path_length(g))
-    h = nx.Graph()
-    for a, b in itertools.combinations(odd, 2):
-        h.add_edge(a, b, weight=dist[a][b])
-    opt = sum(e.cost for e in net.edges) + sum(dist[a][b] for a, b in nx.min_weight_matching(h))
+    opt = cpp_networkx(net)  # Edmonds-Johnson optimum computed independently with networkx
     assert tour.length == pytest.approx(opt)
 
 

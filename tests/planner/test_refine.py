@@ -9,6 +9,7 @@ import pytest
 from planner.network import make_network, shortest_paths
 from planner.refine import refine
 from planner.tour import Step, tour_from_steps, tour_problems
+from tests.planner.krpp_support import random_network
 
 
 def test_retraced_sequence_is_shortcut():
@@ -23,11 +24,9 @@ def test_retraced_sequence_is_shortcut():
 
 @pytest.mark.parametrize("seed", range(5))
 def test_refine_never_longer_serves_all_and_ends_at_end(seed):
-    rng = random.Random(seed)
+    rng = random.Random(1000 + seed)
     n = 12
-    edges = [(i, rng.randrange(i), rng.randint(1, 9), rng.random() < 0.5) for i in range(1, n)]
-    edges += [(rng.randrange(n), rng.randrange(n), rng.randint(1, 9), rng.random() < 0.5) for _ in range(10)]
-    net = make_network(n, edges, 0)
+    net = random_network(seed, n, 10, p_req=0.5, max_cost=9)
     sp = shortest_paths(net)
     from planner.postman import postman_tour
 
@@ -44,11 +43,9 @@ def test_refine_never_longer_serves_all_and_ends_at_end(seed):
 @pytest.mark.parametrize("seed", range(5))
 def test_deadheading_is_shortest_and_tail_goes_straight_to_end(seed):
     """After refine every run between two services, and the run after the last one, is a shortest path."""
-    rng = random.Random(50 + seed)
+    rng = random.Random(1050 + seed)
     n = 12
-    edges = [(i, rng.randrange(i), rng.randint(1, 9), rng.random() < 0.4) for i in range(1, n)]
-    edges += [(rng.randrange(n), rng.randrange(n), rng.randint(1, 9), rng.random() < 0.4) for _ in range(12)]
-    net = make_network(n, edges, 0)
+    net = random_network(50 + seed, n, 12, p_req=0.4, max_cost=9)
     sp = shortest_paths(net)
     from planner.postman import postman_tour
 

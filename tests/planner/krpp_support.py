@@ -1,0 +1,34 @@
+"""Shared helpers of the kRPP tests (Section IV): seeded random networks and an independent CPP optimum."""
+
+from __future__ import annotations
+
+import itertools
+import random
+
+import networkx as nx
+
+from planner.network import make_network
+
+
+def random_network(seed: int, n: int = 12, extra: int = 10, *, p_req: float = 1.0, max_cost: int = 20,
+                   depot: int | None = 0):
+    """A connected random multigraph: a random spanning tree plus ``extra`` edges (parallels and
+    self-loops allowed), each required with probability ``p_req``; ``depot=None`` picks it at random."""
+    rng = random.Random(seed)
+    edges = [(i, rng.randrange(i), rng.randint(1, max_cost), rng.random() < p_req) for i in range(1, n)]
+    edges += [(rng.randrange(n), rng.randrange(n), rng.randint(1, max_cost), rng.random() < p_req) for _ in range(extra)]
+    return make_network(n, edges, rng.randrange(n) if depot is None else depot)
+
+
+def cpp_networkx(net) -> float:
+    """Chinese-postman optimum over every edge of ``net``, computed independently of the planner:
+    the edge sum plus networkx's exact minimum-weight matching of the odd vertices."""
+    g = nx.MultiGraph()
+    for e in net.edges:
+        g.add_edge(e.u, e.v, weight=e.cost)
+    odd = [v for v, d in g.degree() if d % 2]
+    dist = dict(nx.all_pairs_dijkstra_path_length(g))
+    h = nx.Graph()
+    for a, b in itertools.combinations(odd, 2):
+        h.add_edge(a, b, weight=dist[a][b])
+    return sum(e.cost for e in net.edges) + sum(dist[a][b] for a, b in nx.min_weight_matching(h))
