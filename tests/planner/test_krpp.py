@@ -230,3 +230,32 @@ def test_improve_groups_with_different_starts():
     for t, s in zip(tours, starts):
         assert tour_problems(net, t) == [] and t.start == s and t.end == end
     assert max(t.length for t in tours) <= before + 1e-9
+
+
+def test_shortest_paths_are_computed_once_and_reused(monkeypatch):
+    """solve, route, improve, lower_bound and a plan revision (Section V) reuse `sp`: none computes APSP again."""
+    import scipy.sparse.csgraph
+
+    import planner.network
+    from planner.improve import improve
+    from planner.revision import Changes, MissionState, Progress, initial_plan, revise
+
+    net = _random_net(5, n=16, extra=16)
+    sp = shortest_paths(net)
+
+    def boom(*a, **kw):
+        raise AssertionError("all-pairs shortest paths recomputed")
+
+    monkeypatch.setattr(planner.network, "shortest_paths", boom)
+    monkeypatch.setattr(planner.network, "shortest_path", boom)
+    monkeypatch.setattr(scipy.sparse.csgraph, "shortest_path", boom)
+    plan = solve(net, sp, 3, method="improved", iterations=3)
+    solve(net, sp, 3, method="paper")
+    lower_bound(net, sp, 3)
+    route(net, sp, plan.groups[0], net.depot, net.depot)
+    improve(net, sp, [list(g) for g in plan.groups], [net.depot] * 3, net.depot, iterations=2)
+    robots = ["r1", "r2", "r3"]
+    cur = initial_plan(robots, plan.tours, plan.groups)
+    state = MissionState(progress={r: Progress(min(1, len(t.steps)), 0.0) for r, t in zip(robots, plan.tours)})
+    for method in ("paper", "improved"):
+        revise(net, sp, cur, state, Changes(lost=frozenset({"r2"})), method=method)
