@@ -42,7 +42,6 @@ from planner.geometry import (
     segments_near,
     tangent_indices,
 )
-from planner.gvg import gvg_edges
 from planner.mission import Mission
 from planner.regions import inspection_regions, multiview_regions, region_hulls
 from planner.shapes import shapes_of
@@ -323,6 +322,8 @@ def _construct(mission: Mission, clock: Callable[[], float] | None) -> tuple[Ins
     mv = multiview_regions(shapes, groups, hulls, r_max)
     mv_objects = sorted({j for m in mv for j in m.objects})
     lap("multiview_regions")
+
+    from planner.gvg import gvg_edges  # scipy: loaded on the first build, not on import (messages import this module)
 
     gvg = gvg_edges(
         shapes, tree, mv_objects, group_of, hulls, r_min, r_max,
