@@ -21,6 +21,7 @@ from planner.mission import load
 from planner.subdivision import subdivision_graph
 
 ROOT = Path(__file__).resolve().parent.parent
+TARGET_SPARSE_S = 0.100
 
 
 def _median_time(fn, runs: int) -> float:
@@ -47,11 +48,13 @@ def main(argv: list[str] | None = None) -> int:
     print(head)
     print("-" * len(head))
     steps: dict[str, dict[str, float]] = {}
+    medians: dict[str, float] = {}
     for path in paths:
         m = load(path)
         runs = args.runs if len(m.objects) < 60 else max(3, args.runs // 2)
         g = build_graph(m)
         t = _median_time(lambda: build_graph(m), runs)
+        medians[path.stem] = t
         per: dict[str, list[float]] = {}
         for _ in range(runs):
             _, tm = build_graph_timed(m, time.perf_counter)
@@ -67,6 +70,10 @@ def main(argv: list[str] | None = None) -> int:
             f"{t * 1e3:>8.1f} {len(eb.vertices):>7} {len(eb.edges):>7} {eb_req:>8} {t_eb * 1e3:>7.1f} "
             f"{len(eb.vertices) / len(g.vertices):>9.1f}"
         )
+    if "sparse" in medians:
+        ok = medians["sparse"] <= TARGET_SPARSE_S
+        print(f"\ntarget: sparse builds in <= {TARGET_SPARSE_S * 1e3:.0f} ms median: "
+              f"{'PASS' if ok else 'FAIL'} ({medians['sparse'] * 1e3:.1f} ms)")
     print()
     print("median step times (ms):")
     for name, tm in steps.items():
