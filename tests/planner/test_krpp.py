@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import csv
+import itertools
 from pathlib import Path
 
 import pytest
@@ -259,3 +260,63 @@ def test_shortest_paths_are_computed_once_and_reused(monkeypatch):
     state = MissionState(progress={r: Progress(min(1, len(t.steps)), 0.0) for r, t in zip(robots, plan.tours)})
     for method in ("paper", "improved"):
         revise(net, sp, cur, state, Changes(lost=frozenset({"r2"})), method=method)
+
+
+def _exact_minmax(net, sp, k: int) -> float:
+    """Brute-force min-max kRPP optimum for a handful of required edges.  An optimal walk serves its
+    edges in some order and orientation joined by shortest paths, so per subset of edges a Held-Karp
+    dynamic programme over (served set, last edge, direction) gives the best single tour; then every
+    assignment of the edges to the k robots is tried."""
+    req = list(net.required)
+    m = len(req)
+    d = sp.dist
+    dep = net.depot
+    ends = [((net.edges[e].u, net.edges[e].v), (net.edges[e].v, net.edges[e].u)) for e in req]
+    cost = [net.edges[e].cost for e in req]
+    inf = float("inf")
+    f = {}  # (mask, i, o) -> shortest walk from the depot serving mask, last edge i driven in orientation o
+    for i in range(m):
+        for o in (0, 1):
+            a, _ = ends[i][o]
+            f[(1 << i, i, o)] = d[dep, a] + cost[i]
+    for mask in range(1, 1 << m):
+        for i in range(m):
+            for o in (0, 1):
+                cur = f.get((mask, i, o))
+                if cur is None:
+                    continue
+                b = ends[i][o][1]
+                for j in range(m):
+                    if mask >> j & 1:
+                        continue
+                    for p in (0, 1):
+                        key = (mask | 1 << j, j, p)
+                        val = cur + d[b, ends[j][p][0]] + cost[j]
+                        if val < f.get(key, inf):
+                            f[key] = val
+    best = [0.0] + [inf] * ((1 << m) - 1)
+    for (mask, i, o), val in f.items():
+        best[mask] = min(best[mask], val + d[ends[i][o][1], dep])
+    opt = inf
+    for assign in itertools.product(range(k), repeat=m):
+        if assign and assign[0] != 0:
+            continue  # robots are interchangeable
+        masks = [0] * k
+        for j, r in enumerate(assign):
+            masks[r] |= 1 << j
+        opt = min(opt, max(best[x] for x in masks))
+    return opt
+
+
+@pytest.mark.parametrize("seed", range(8))
+def test_lower_bound_and_plans_against_the_exact_optimum(seed):
+    """lower bound <= exact min-max optimum <= improved <= paper, on small rural instances (4-7 required edges)."""
+    net = next(n for s in range(100) if 4 <= len((n := random_network(1000 * seed + s, 9, 7, p_req=0.45,
+                                                                      max_cost=12, depot=None)).required) <= 7)
+    sp = shortest_paths(net)
+    for k in (1, 2, 3):
+        opt = _exact_minmax(net, sp, k)
+        paper = solve(net, sp, k, method="paper")
+        improved = solve(net, sp, k, method="improved", iterations=20)
+        assert paper.lower_bound <= opt + 1e-9, k
+        assert opt <= improved.max_length + 1e-9 <= paper.max_length + 2e-9, k
