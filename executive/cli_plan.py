@@ -24,8 +24,12 @@ _METHODS = ("improved", "paper")
 
 
 def _check(k: int, method: str) -> None:
+    from planner.mission import MAX_ROBOTS
+
     if k < 1:
         fail(f"--robots must be at least 1 (got {k})")
+    if k > MAX_ROBOTS:
+        fail(f"--robots must be at most {MAX_ROBOTS} (got {k})")
     if method not in _METHODS:
         fail(f"--method must be one of {', '.join(_METHODS)} (got {method!r})")
 

@@ -17,7 +17,7 @@ from pathlib import Path
 import msgspec
 
 from planner.errors import InstanceError
-from planner.network import Network, NetEdge
+from planner.network import MAX_VERTICES, NetEdge, Network
 
 __all__ = ["CarpInstance", "parse_carp", "load_carp"]
 
@@ -92,8 +92,8 @@ def parse_carp(text: str, source: str = "<string>") -> CarpInstance:
             except (ValueError, IndexError):
                 raise InstanceError(f"{source}: header {key} = {header[key]!r} is not an integer") from None
     n = counts["VERTICES"]
-    if n < 1:
-        raise InstanceError(f"{source}: VERTICES = {n}; need at least 1")
+    if not 1 <= n <= MAX_VERTICES:
+        raise InstanceError(f"{source}: VERTICES = {n}; need 1..{MAX_VERTICES}")
     for key, sec in (("ARISTAS_REQ", "REQ"), ("ARISTAS_NOREQ", "NOREQ")):
         if key in counts and counts[key] != len(raw[sec]):
             raise InstanceError(f"{source}: {key} says {counts[key]} edges but the list has {len(raw[sec])}")

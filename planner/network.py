@@ -27,7 +27,11 @@ from planner.errors import PlannerError
 if TYPE_CHECKING:  # pragma: no cover
     from planner.graph import InspectionGraph
 
-__all__ = ["NetEdge", "Network", "ShortestPaths", "network_from_graph", "shortest_paths", "make_network"]
+__all__ = ["NetEdge", "Network", "ShortestPaths", "network_from_graph", "shortest_paths", "make_network", "MAX_VERTICES"]
+
+MAX_VERTICES = 10_000
+"""Largest network whose all-pairs table is built: n^2 distances and predecessors
+take 12 n^2 bytes (1.2 GB at 10 000 vertices)."""
 
 
 class NetEdge(msgspec.Struct, frozen=True):
@@ -84,6 +88,8 @@ def _validate(net: Network) -> None:
     n = net.n_vertices
     if n < 1:
         raise PlannerError(f"network has {n} vertices; need at least 1")
+    if n > MAX_VERTICES:
+        raise PlannerError(f"network has {n} vertices; the all-pairs shortest paths support at most {MAX_VERTICES}")
     if not 0 <= net.depot < n:
         raise PlannerError(f"depot {net.depot} is not a vertex (0..{n - 1})")
     for i, e in enumerate(net.edges):
@@ -172,6 +178,8 @@ def shortest_paths(net: Network) -> ShortestPaths:
     cheapest one counts (and is the one a path is recovered through).
     """
     n = net.n_vertices
+    if n > MAX_VERTICES:
+        raise PlannerError(f"network has {n} vertices; the all-pairs shortest paths support at most {MAX_VERTICES}")
     u, v, c = net._arrays
     ids = np.arange(len(u), dtype=np.int64)
     keep = u != v

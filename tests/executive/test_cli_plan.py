@@ -67,6 +67,8 @@ def test_krpp_rejects_bad_input(tmp_path):
     good.write_text(" NOMBRE : x\n VERTICES : 2\n LISTA_ARISTAS_REQ :\n ( 1, 2) coste 3 demanda 1\n DEPOSITO : 1\n")
     res = _invoke("krpp", good, "--robots", "0")
     assert res.exit_code == 2 and "at least 1" in res.stderr
+    res = _invoke("krpp", good, "--robots", "1001")
+    assert res.exit_code == 2 and "at most 1000" in res.stderr
     res = _invoke("krpp", good, "--robots", "2", "--method", "magic")
     assert res.exit_code == 2 and "--method" in res.stderr
     res = _invoke("krpp", good, "--robots", "2", "--budget", "0")

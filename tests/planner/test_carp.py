@@ -64,6 +64,7 @@ def test_every_shipped_instance_parses():
         (lambda s: s.replace("DEPOSITO :   2", "DEPOSITO :   7"), "depot 7 is not a vertex"),
         (lambda s: s.replace("coste 4", "coste -4"), "must be finite and >= 0"),
         (lambda s: s.replace("VERTICES : 3", "VERTICES : three"), "VERTICES"),
+        (lambda s: s.replace("VERTICES : 3", "VERTICES : 1000000000"), r"VERTICES = 1000000000; need 1\.\.10000"),
         (lambda s: "garbage here\n" + s, r"bad\.dat:1: unexpected line"),
     ],
 )

@@ -64,6 +64,8 @@ def test_invalid_networks_rejected():
         make_network(2, [(0, 1, -1.0, True)], 0)
     with pytest.raises(PlannerError, match="depot"):
         make_network(2, [(0, 1, 1.0, True)], 5)
+    with pytest.raises(PlannerError, match="at most 10000"):  # n^2 table: refuse before allocating it
+        make_network(10**6, [(0, 1, 1.0, True)], 0)
 
 
 def test_dist_is_read_only():
