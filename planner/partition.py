@@ -74,7 +74,10 @@ def partition(
         Vertex f_1 is measured from (default ``net.depot``).
     representatives : sequence of (int or None), optional
         ``representatives[i]``, if given and not None, fixes group ``i``'s
-        representative; the others are chosen farthest-point.
+        representative; the others are chosen farthest-point, in group order,
+        each maximising the sum of its distances to all representatives
+        chosen so far (the given ones included; f_1 farthest from ``depot``
+        only when none is given).
 
     Returns
     -------
