@@ -169,11 +169,12 @@ class Agent:
         self._decls.append(s.declare_subscriber(ks.status, self._on_status_sample))
         self._decls.append(s.declare_subscriber(ks.robots("pose"), self._on_pose_sample))
         self._decls.append(s.declare_queryable(ks.state(self.robot_id), self._on_state_query))
-        self._token = s.liveliness().declare_token(ks.alive(self.robot_id))
         while not self._fetch_graph():
             if time.monotonic() > deadline:
                 raise AgentSetupError(f"no valid graph from the supervisor on {ks.graph}")
             time.sleep(0.1)
+        # Presence last: from here on the agent heartbeats at once (step() publishes on its first tick).
+        self._token = s.liveliness().declare_token(ks.alive(self.robot_id))
         self._fetch_assignment()
 
     def _discover_mission(self, deadline: float) -> str:

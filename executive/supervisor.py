@@ -448,6 +448,7 @@ class Supervisor:
                 self._pending_join.append(name)
             elif r.status == "pending" and r.token:
                 r.status = "active"
+                self.event("joined", robot=name)
             if r.status in ("lost", "removed", "stood_down") and msg.plan_seq < r.assigned_seq and t - r.last_republish > 1.0:
                 # a frozen robot came back: tell it again to stand down
                 r.last_republish = t
@@ -510,12 +511,8 @@ class Supervisor:
                 r = self.robots[name] = _Robot(name, t)
                 r.token, r.status = True, "joining"
                 return
+            # a member counts as joined at its first heartbeat (its setup may take a while)
             r.token = True
-            r.seen = True
-            r.last_hb = max(r.last_hb, t)
-            if r.status == "pending":
-                r.status = "active"
-                self.event("joined", robot=name)
         else:
             if r is None:
                 return

@@ -172,8 +172,11 @@ class MissionRun:
         self.procs.append(self.supervisor)
         return self.supervisor
 
-    def start_agent(self, name: str) -> subprocess.Popen:
-        argv = cli("agent", name, "--connect", self.endpoint, "--mission", self.mission.name, "--time-scale", str(self.time_scale))
+    def start_agent(self, name: str, discover: bool = False) -> subprocess.Popen:
+        """Start agent ``name``; ``discover``: no --mission, it finds the supervisor's mission on the bus."""
+        argv = cli("agent", name, "--connect", self.endpoint, "--time-scale", str(self.time_scale))
+        if not discover:
+            argv += ["--mission", self.mission.name]
         if self.proximity is not None:
             argv += ["--proximity", str(self.proximity)]
         p = popen(argv, self.tmp / f"{name}.log")

@@ -73,7 +73,7 @@ def test_pause_resume_replan_remove_add_ignore(tmp_path):
         assert rep.ok
         spawn = obs.wait_for(lambda: obs.event("spawn"), 10, "spawn event")
         assert spawn.robots == ["r4"]
-        run.start_agent("r4")
+        run.start_agent("r4", discover=True)  # no --mission: found from the supervisor's token
         obs.wait_for(lambda: obs.event("joined", "r4"), 20, "r4 joined")
         obs.wait_for(lambda: [a for a in obs.assignments if a.robot == "r4" and a.active], 10, "r4 assignment")
 
