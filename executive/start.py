@@ -204,6 +204,9 @@ def run_start(cfg: StartConfig, stop: threading.Event | None = None) -> int:
         print("interrupted: every child process stopped", flush=True)
         return 130
     if final is not None and final.phase == "finished":
+        import shutil
+
+        shutil.rmtree(logdir, ignore_errors=True)  # child logs are kept only when something went wrong
         return 0
     print(f"the mission did not finish (child logs in {logdir})", flush=True)
     return 1
