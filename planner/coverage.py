@@ -88,6 +88,7 @@ __all__ = [
     "covered_fraction",
     "already_inspected",
     "interval_shortfall",
+    "inspected_intervals_each",
 ]
 
 DEFAULT_TOLERANCE = 0.02
@@ -678,6 +679,27 @@ def inspected_intervals(
     objs = _prepare_objects(objects)
     arcs = _arcs(objs, sensor, paths, spacing, tolerance)
     return {o.id: a for o, a in zip(objs, arcs)}
+
+
+def inspected_intervals_each(
+    objects: Sequence[SiteObject],
+    sensor: Sensor,
+    path_sets: Sequence[Sequence[Sequence[Point]]],
+    *,
+    spacing: float | None = None,
+    tolerance: float = DEFAULT_TOLERANCE,
+) -> list[dict[str, list[tuple[float, float]]]]:
+    """:func:`inspected_intervals` of several path sets in one pass.
+
+    ``result[k]`` is what ``inspected_intervals(objects, sensor, path_sets[k])``
+    returns.  The objects are prepared and the segments indexed once, so
+    asking what each of many edges inspects costs about one call.
+    """
+    scene = _Scene(_prepare_objects(objects), sensor, spacing, tolerance)
+    out: list[dict[str, list[tuple[float, float]]]] = []
+    for arcs in scene.arcs_of_groups(path_sets):
+        out.append({o.id: a for o, a in zip(scene.objs, arcs)})
+    return out
 
 
 def coverage(

@@ -476,27 +476,14 @@ def edge_views(graph, objects, sensor, *, tolerance: float | None = None) -> dic
     the edge names.  ``objects`` are all objects of the site (every one may
     block a sight line).  Depends only on the graph: compute it once per graph.
     """
-    from shapely.geometry import LineString
-
-    from planner.coverage import DEFAULT_TOLERANCE, inspected_intervals
-    from planner.shapes import shape_of
+    from planner.coverage import DEFAULT_TOLERANCE, inspected_intervals_each
 
     tol = DEFAULT_TOLERANCE if tolerance is None else tolerance
-    shapes = {o.id: shape_of(o) for o in objects}
-    reach = float(sensor.r_max) * 1.01
-    out: dict[int, dict[str, list[tuple[float, float]]]] = {}
-    for e in graph.edges:
-        if not e.required or len(e.waypoints) < 2:
-            continue
-        mine_ids = [o for o in e.objects if o in shapes]
-        if not mine_ids:
-            continue
-        line = LineString(e.waypoints)
-        # the edge's objects and every object that could block one of its sight lines
-        near = [o for o in objects if o.id in mine_ids or shapes[o.id].distance(line) <= reach]
-        arcs = inspected_intervals(near, sensor, [list(e.waypoints)], tolerance=tol)
-        out[e.id] = {oid: arcs[oid] for oid in mine_ids}
-    return out
+    ids = {o.id for o in objects}
+    edges = [e for e in graph.edges if e.required and len(e.waypoints) >= 2 and any(o in ids for o in e.objects)]
+    # one pass over all edges (each its own path set): objects prepared and segments indexed once
+    got = inspected_intervals_each(objects, sensor, [[list(e.waypoints)] for e in edges], tolerance=tol)
+    return {e.id: {oid: arcs[oid] for oid in e.objects if oid in ids} for e, arcs in zip(edges, got)}
 
 
 def remap_state(

@@ -33,7 +33,7 @@ from planner.coverage import (
 from planner.errors import PlannerError
 from planner.mission import Sensor, SiteObject
 from planner.shapes import shape_of
-from tests.common import circle, ellipse, random_mission, square, triangle
+from tests.common import CANONICAL, circle, ellipse, mission_from, random_mission, square, triangle
 
 R_MIN, R_MAX = 5.0, 25.0
 SENSOR = Sensor(r_min=R_MIN, r_max=R_MAX)
@@ -549,3 +549,20 @@ def test_interval_shortfall():
     # nothing seen: everything of mine is missing; nothing of mine: nothing needed
     assert interval_shortfall([(0.0, 10.0)], [], 10.0, 0.0) == pytest.approx((10.0, 10.0))
     assert interval_shortfall([], [(0.0, 1.0)], 10.0, 0.0) == (0.0, 0.0)
+
+
+def test_inspected_intervals_each_is_one_call_per_path_set():
+    from planner.coverage import inspected_intervals_each
+
+    m = mission_from(CANONICAL)
+    sets = [
+        [[(5.0, 5.0), (60.0, 5.0)]],
+        [[(55.0, 20.0), (55.0, 95.0)], [(10.0, 60.0), (50.0, 60.0)]],
+        [],
+        [[(200.0, 200.0), (210.0, 200.0)]],
+    ]
+    got = inspected_intervals_each(m.objects, m.sensor, sets)
+    assert len(got) == len(sets)
+    for paths, each in zip(sets, got):
+        assert each == inspected_intervals(m.objects, m.sensor, paths)
+    assert any(any(iv) for iv in got[1].values()) and not any(any(iv) for iv in got[3].values())
