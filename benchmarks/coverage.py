@@ -4,7 +4,9 @@ Two inputs per mission: every object's S_min loop (shapely ``buffer(r_min)`` of
 its polygon), where each object is inspected by its own loop and by its
 neighbours' loops; and the required edges' waypoints of the inspection graph
 (``planner.graph.build_graph``), what the tests check.  Prints the median of a
-few runs.
+few runs, each cold: the memo of prepared objects is emptied before every run,
+so object preparation is in the figure (warm calls, as in plan revision, are
+faster).
 
     python benchmarks/coverage.py [--repeat N]
 """
@@ -19,6 +21,7 @@ from pathlib import Path
 
 import shapely
 
+import planner.coverage
 from planner.coverage import coverage, path_intrusions
 from planner.mission import load
 from planner.shapes import shape_of
@@ -47,9 +50,11 @@ def main() -> None:
             times, itimes = [], []
             report = None
             for _ in range(args.repeat):
+                planner.coverage._PREPARED.clear()  # cold: objects prepared inside the timed call
                 t0 = time.perf_counter()
                 report = coverage(mission.objects, mission.sensor, paths)
                 times.append(time.perf_counter() - t0)
+                planner.coverage._PREPARED.clear()
                 t0 = time.perf_counter()
                 path_intrusions(mission.objects, paths)
                 itimes.append(time.perf_counter() - t0)
