@@ -109,13 +109,13 @@ def _timeline(mission, k: int, method: str, result) -> str:
 @handles_errors
 def simulate_cmd(
     mission: Path = typer.Argument(..., help="Mission file (TOML).", metavar="MISSION", show_default=False),
-    robots: int = typer.Option(None, "--robots", help="Number of robots (default: team.robots)."),
-    fail_: list[str] = typer.Option([], "--fail", help="Robot R fails at T: R@T (T in [0,1] of the planned makespan, or seconds: 40s)."),
-    retask: list[str] = typer.Option([], "--retask", help="Robot R leaves the mission at T and drives to the depot: R@T."),
-    add_robot: list[str] = typer.Option([], "--add-robot", help="A new robot joins at the depot at T."),
-    ignore: list[str] = typer.Option([], "--ignore", help="Objects no longer need inspection: ID[,ID...]@T."),
-    add_object: list[str] = typer.Option([], "--add-object", help="Objects of a TOML file ([[objects]]) appear at T: FILE@T."),
-    method: str = typer.Option("improved", "--method", help="improved | paper."),
+    robots: int = typer.Option(None, "--robots", help="Number of robots (default: team.robots).", metavar="K"),
+    fail_: list[str] = typer.Option([], "--fail", help="Robot R fails at T: R@T (T a fraction 0..1 of the planned makespan, or seconds: 40s).", metavar="R@T"),
+    retask: list[str] = typer.Option([], "--retask", help="Robot R leaves the mission at T and drives to the depot: R@T.", metavar="R@T"),
+    add_robot: list[str] = typer.Option([], "--add-robot", help="A new robot joins at the depot at T.", metavar="T"),
+    ignore: list[str] = typer.Option([], "--ignore", help="Objects no longer need inspection: ID,ID,...@T.", metavar="IDS@T"),
+    add_object: list[str] = typer.Option([], "--add-object", help="The objects of FILE (TOML with objects tables, checked like a mission's) appear at T: FILE@T.", metavar="FILE@T"),
+    method: str = typer.Option("improved", "--method", help="Revision method: improved or paper (Section V exactly).", metavar="METHOD"),
     as_json: bool = typer.Option(False, "--json", help="Print the result as JSON."),
     plot: Path = typer.Option(None, "--plot", help="Save a figure like Fig. 3(b)-(d) to FILE (.png or .svg).", metavar="FILE"),
 ) -> None:
