@@ -23,7 +23,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from planner.connect import components
+from planner.connect import component_distances, components
 from planner.postman import EXACT_MATCHING_LIMIT, matching_lower_bound, min_weight_perfect_matching, odd_vertices
 
 __all__ = ["lower_bound", "round_trip_bound", "total_bound"]
@@ -79,12 +79,7 @@ def total_bound(net, sp, required: Sequence[int], start: int, end: int, k: int) 
     dead_match = _matching_lb(sp, sorted(odd))
     comps = components(net, req, extra=[start, end])
     if len(comps) > 1:
-        arrs = [np.asarray(cv, dtype=np.int64) for cv in comps]
-        verts = np.concatenate(arrs)
-        offsets = np.cumsum([0] + [len(a) for a in arrs[:-1]])
-        sub = sp.dist[np.ix_(verts, verts)]
-        w = np.minimum.reduceat(np.minimum.reduceat(sub, offsets, axis=0), offsets, axis=1)
-        dead_conn = _mst_weight(w) / 2.0
+        dead_conn = _mst_weight(component_distances(sp, comps)) / 2.0
     else:
         dead_conn = 0.0
     return length + max(dead_match, dead_conn)

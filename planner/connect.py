@@ -14,7 +14,7 @@ import numpy as np
 
 from planner.errors import PlannerError
 
-__all__ = ["connect", "components"]
+__all__ = ["connect", "components", "component_distances"]
 
 
 def components(net, edges: Sequence[int], extra: Sequence[int] = ()) -> list[list[int]]:
@@ -42,6 +42,15 @@ def components(net, edges: Sequence[int], extra: Sequence[int] = ()) -> list[lis
     for x in sorted(parent):
         comps.setdefault(find(x), []).append(x)
     return list(comps.values())
+
+
+def component_distances(sp, comps: Sequence[Sequence[int]]) -> np.ndarray:
+    """``(c, c)`` shortest-path distances between vertex sets (nearest members)."""
+    arrs = [np.asarray(cv, dtype=np.int64) for cv in comps]
+    verts = np.concatenate(arrs)
+    offsets = np.cumsum([0] + [len(a) for a in arrs[:-1]])
+    sub = sp.dist[np.ix_(verts, verts)]
+    return np.minimum.reduceat(np.minimum.reduceat(sub, offsets, axis=0), offsets, axis=1)
 
 
 def connect(net, sp, group: Sequence[int], start: int) -> list[int]:
@@ -75,10 +84,7 @@ def connect(net, sp, group: Sequence[int], start: int) -> list[int]:
         return out
     # component-to-component distance and the vertex pair that realises it
     arrs = [np.asarray(cv, dtype=np.int64) for cv in comps]
-    verts = np.concatenate(arrs)
-    offsets = np.cumsum([0] + [len(a) for a in arrs[:-1]])
-    sub = sp.dist[np.ix_(verts, verts)]
-    w = np.minimum.reduceat(np.minimum.reduceat(sub, offsets, axis=0), offsets, axis=1)
+    w = component_distances(sp, comps)
 
     def pair(i: int, j: int) -> tuple[int, int]:
         s = sp.dist[np.ix_(arrs[i], arrs[j])]
