@@ -18,6 +18,7 @@ from __future__ import annotations
 import enum
 import math
 import queue
+import sys
 import threading
 import time
 from dataclasses import dataclass, field
@@ -368,7 +369,11 @@ class Agent:
                 channel, payload = self._inbox.get_nowait()
             except queue.Empty:
                 break
-            self.handle(channel, payload)
+            try:
+                self.handle(channel, payload)
+            except Exception as exc:  # a bad message must never stop the robot
+                self.drops.drop("error")
+                print(f"[agent {self.robot_id}] error handling {channel}: {exc!r}", file=sys.stderr, flush=True)
         if self._pending is not None:
             self.on_assignment(self._pending)
         dt = min(gap, 0.1)

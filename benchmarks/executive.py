@@ -49,13 +49,13 @@ def _kill(procs):
 
 
 class _Watch:
-    def __init__(self, ep: str, mission: str) -> None:
+    def __init__(self, ep: str, mission: str, conf=None) -> None:
         self.ks = bus.KeySpace(mission)
         self.cond = threading.Condition()
         self.events, self.tours = [], []
         for _ in range(100):
             try:
-                self.s = zenoh.open(bus.client_config([ep]))
+                self.s = zenoh.open(conf() if conf else bus.client_config([ep]))
                 break
             except Exception:
                 time.sleep(0.1)
@@ -82,21 +82,24 @@ class _Watch:
             return v
 
 
-def latency(mission: str, trials: int, robots: int, time_scale: float, logdir: Path) -> list[float]:
+def latency(mission: str, trials: int, robots: int, time_scale: float, logdir: Path, *, endpoint: str | None = None,
+            supervisor_args: tuple[str, ...] = (), agent_args=lambda name: (), watch_conf=None) -> list[float]:
+    """Loss -> survivors on new tours, ms per trial.  The keyword hooks let a caller run the same
+    measurement in secure mode (credentials / --zenoh-config per role, a tls/ endpoint)."""
     from planner.mission import load
 
     m = load(mission)
-    ep = f"tcp/127.0.0.1:{bus.free_port()}"
-    procs = [_spawn(_cli("supervisor", mission, "--listen", ep, "--robots", str(robots)), logdir / "supervisor.log")]
+    ep = endpoint or f"tcp/127.0.0.1:{bus.free_port()}"
+    procs = [_spawn(_cli("supervisor", mission, "--listen", ep, "--robots", str(robots), *supervisor_args), logdir / "supervisor.log")]
     agents: dict[str, subprocess.Popen] = {}
     out: list[float] = []
     detect: list[float] = []
     try:
-        w = _Watch(ep, m.name)
+        w = _Watch(ep, m.name, watch_conf)
         w.wait(lambda: [e for e in w.events if e.kind == "planned"], 60)
 
         def start(name):
-            p = _spawn(_cli("agent", name, "--connect", ep, "--mission", m.name, "--time-scale", str(time_scale)), logdir / f"{name}.log")
+            p = _spawn(_cli("agent", name, "--connect", ep, "--mission", m.name, "--time-scale", str(time_scale), *agent_args(name)), logdir / f"{name}.log")
             procs.append(p)
             agents[name] = p
 
@@ -210,7 +213,7 @@ def main() -> None:
     print(f"replanning latency on {args.mission}, {args.robots} agents, {args.trials} trials (logs in {logdir})")
     lat = latency(args.mission, args.trials, args.robots, args.time_scale, logdir) if args.trials > 0 else []
     if len(lat) >= 2:
-        q = statistics.quantiles(lat, n=20)
+        q = statistics.quantiles(lat, n=20, method="inclusive")
         print(f"loss detected -> every survivor driving its new tour: p50 {statistics.median(lat):.1f} ms, p95 {q[18]:.1f} ms, max {max(lat):.1f} ms (target p95 <= 300 ms)")
     pct = supervisor_cpu(args.mission, args.agents, args.seconds, logdir)
     print(f"supervisor CPU: {pct:.1f}% of one core (target < 30%)")

@@ -261,7 +261,20 @@ class Supervisor:
         plan = CurrentPlan(tuple(robots), self.required)
         state = MissionState(progress, frozenset(self.inspected & self.required))
         changes = Changes(lost=frozenset(lost) & {r.name for r in members}, added=tuple(added), dropped=frozenset(dropped))
-        result = revise(self.net, self.sp, plan, state, changes, method=self.config.method)
+        try:
+            result = revise(self.net, self.sp, plan, state, changes, method=self.config.method)
+        except Exception as exc:  # inconsistent reports must not stop the mission: replan from the vertices
+            print(f"[supervisor] revision from the tours failed ({exc!r}); replanning from the robots' vertices", file=sys.stderr, flush=True)
+            from planner.revision import Progress
+            from planner.tour import Tour
+
+            robots = []
+            for r in members:
+                v = r.on_leg[2] if r.on_leg is not None else (r.vertex if r.vertex >= 0 else self.graph.depot)
+                robots.append(RobotPlan(r.name, Tour(v, v, (), 0.0), None))
+            plan = CurrentPlan(tuple(robots), self.required)
+            state = MissionState({r.robot: Progress(0, 0.0) for r in robots}, state.inspected)
+            result = revise(self.net, self.sp, plan, state, changes, method=self.config.method)
         self.plan_seq += 1
         if not isinstance(result, Revision):
             self.required = result.required
@@ -383,7 +396,11 @@ class Supervisor:
             now = time.monotonic()
             self._drain(now)
             self._check_losses(now)
-            self._flush_changes()
+            try:
+                self._flush_changes()
+            except Exception as exc:
+                self.drops.drop("error")
+                print(f"[supervisor] error while revising: {exc!r}", file=sys.stderr, flush=True)
             if self.phase not in _TERMINAL:
                 self._check_end()
             if now >= self._next_status:
