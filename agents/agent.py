@@ -152,11 +152,16 @@ class Agent:
         import zenoh
 
         cfg = self.config
+        from executive.security import explain_open_failure, redact
+
         try:
             zconf = busmod.make_config(mode="client", endpoints=cfg.connect, config_file=cfg.zenoh_config)
+        except Exception as exc:  # zenoh raises ZError
+            raise AgentSetupError(f"bad Zenoh config {cfg.zenoh_config}: {redact(str(exc))}") from None
+        try:
             self._session = zenoh.open(zconf)
         except Exception as exc:  # zenoh raises ZError
-            raise AgentSetupError(f"cannot connect to {', '.join(cfg.connect)}: {exc}") from None
+            raise AgentSetupError(explain_open_failure(zconf, exc)) from None
         deadline = time.monotonic() + cfg.setup_timeout
         mission = cfg.mission or self._discover_mission(deadline)
         self._ks = ks = busmod.KeySpace(mission)

@@ -22,14 +22,17 @@ def record(
     connect: list[str] = typer.Option(["tcp/127.0.0.1:7447"], "--connect", help="Zenoh router endpoint(s)."),
     mission: Optional[Path] = typer.Option(None, "--mission", help="Mission file: recorded, and used for the site."),
     zenoh_config: Optional[Path] = typer.Option(None, "--zenoh-config", help="Zenoh JSON5 config (replaces the built-in)."),
+    credentials: Optional[Path] = typer.Option(None, "--credentials", help="Credentials directory: use the recorder role's config."),
     flush_interval: float = typer.Option(0.5, "--flush-interval", help="Seconds between chunk flushes (crash safety)."),
 ) -> None:
     """Record all mission traffic (bcov/**) to FILE.mcap until Ctrl-C / SIGTERM."""
     from executive.recorder import RecorderConfig, main
+    from executive.security import ROLE_RECORDER, resolve_zenoh_config
 
     if not flush_interval > 0:
         fail("--flush-interval must be positive")
-    cfg = RecorderConfig(output=str(output), connect=list(connect), zenoh_config=str(zenoh_config) if zenoh_config else None,
+    zconf = resolve_zenoh_config(ROLE_RECORDER, credentials, zenoh_config, connect=connect)
+    cfg = RecorderConfig(output=str(output), connect=list(connect), zenoh_config=zconf,
                          mission=str(mission) if mission else None, command_line=list(sys.argv),
                          flush_interval=flush_interval)
     try:

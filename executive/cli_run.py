@@ -18,6 +18,7 @@ __all__ = ["register"]
 _CONNECT = typer.Option(busmod.DEFAULT_ENDPOINT, "--connect", help="Zenoh endpoint of the supervisor's router.")
 _MISSION = typer.Option(None, "--mission", help="Mission name or file (default: the one supervisor found on the bus).")
 _ZCONF = typer.Option(None, "--zenoh-config", help="Zenoh JSON5 config file (replaces the built-in loopback config).")
+_CREDS = typer.Option(None, "--credentials", help="Credentials directory (`bcov-mission credentials`): use this role's config.")
 
 
 def _stop_on_signals() -> threading.Event:
@@ -44,11 +45,14 @@ def _print_reply(reply, as_json: bool = False) -> None:
         Console().print(status_table(reply.status))
 
 
-def _send(cmd, connect: str, mission: Optional[str], zenoh_config: Optional[Path], as_json: bool = False) -> None:
+def _send(cmd, connect: str, mission: Optional[str], zenoh_config: Optional[Path], as_json: bool = False,
+          credentials: Optional[Path] = None) -> None:
     from executive.operator import OperatorError, send_command
+    from executive.security import ROLE_OPERATOR, resolve_zenoh_config
 
+    zconf = resolve_zenoh_config(ROLE_OPERATOR, credentials, zenoh_config, connect=[connect])
     try:
-        reply = send_command(cmd, connect=[connect], mission=mission, zenoh_config=str(zenoh_config) if zenoh_config else None)
+        reply = send_command(cmd, connect=[connect], mission=mission, zenoh_config=zconf)
     except OperatorError as exc:
         fail(str(exc), 1)
     _print_reply(reply, as_json)
@@ -63,6 +67,7 @@ def register(app: typer.Typer) -> None:
         mission: Path = typer.Argument(..., help="Mission file (TOML)."),
         listen: list[str] = typer.Option([busmod.DEFAULT_ENDPOINT], "--listen", help="Endpoint(s) the embedded router listens on."),
         zenoh_config: Optional[Path] = _ZCONF,
+        credentials: Optional[Path] = _CREDS,
         heartbeat_timeout: float = typer.Option(1.0, "--heartbeat-timeout", help="Seconds without a heartbeat before a robot is lost."),
         robots: Optional[int] = typer.Option(None, "--robots", help="Team size (default: the mission's team.robots)."),
         resume: bool = typer.Option(False, "--resume", help="Rebuild the state from the running agents and finish the mission."),
@@ -70,11 +75,13 @@ def register(app: typer.Typer) -> None:
         proximity: Optional[float] = typer.Option(None, "--proximity", help="Proximity radius suggested to agents (default 0.5 r_min)."),
     ) -> None:
         """Run the mission supervisor (embedded Zenoh router)."""
+        from executive.security import ROLE_SUPERVISOR, resolve_zenoh_config
         from executive.supervisor import SupervisorConfig, main
 
+        zconf = resolve_zenoh_config(ROLE_SUPERVISOR, credentials, zenoh_config, listen=listen)
         stop = _stop_on_signals()
         cfg = SupervisorConfig(
-            mission=str(mission), listen=list(listen), zenoh_config=str(zenoh_config) if zenoh_config else None,
+            mission=str(mission), listen=list(listen), zenoh_config=zconf,
             heartbeat_timeout=heartbeat_timeout, robots=robots, resume=resume, method=method, proximity=proximity,
         )
         raise typer.Exit(main(cfg, stop))
@@ -85,18 +92,21 @@ def register(app: typer.Typer) -> None:
         robot: str = typer.Argument(..., help="Robot id, e.g. r1."),
         connect: list[str] = typer.Option([busmod.DEFAULT_ENDPOINT], "--connect", help="Router endpoint(s)."),
         zenoh_config: Optional[Path] = _ZCONF,
+        credentials: Optional[Path] = _CREDS,
         mission: Optional[str] = typer.Option(None, "--mission", help="Mission name (default: discovered from the supervisor)."),
         time_scale: float = typer.Option(1.0, "--time-scale", help="Simulated speed multiplier."),
         proximity: Optional[float] = typer.Option(None, "--proximity", help="Proximity radius (0 disables; default from the supervisor)."),
     ) -> None:
         """Run one robot agent (simulated robot)."""
         from agents.agent import AgentConfig, main
+        from executive.security import resolve_zenoh_config
 
         if time_scale <= 0:
             fail("--time-scale must be positive")
+        zconf = resolve_zenoh_config(robot, credentials, zenoh_config, connect=connect)
         stop = _stop_on_signals()
         cfg = AgentConfig(
-            robot=robot, connect=list(connect), zenoh_config=str(zenoh_config) if zenoh_config else None,
+            robot=robot, connect=list(connect), zenoh_config=zconf,
             mission=busmod.mission_slug(mission) if mission else None, time_scale=time_scale, proximity=proximity,
         )
         raise typer.Exit(main(cfg, stop))
@@ -112,6 +122,7 @@ def register(app: typer.Typer) -> None:
         heartbeat_timeout: float = typer.Option(1.0, "--heartbeat-timeout"),
         proximity: Optional[float] = typer.Option(None, "--proximity", help="Proximity radius (0 disables)."),
         plain: bool = typer.Option(False, "--plain", help="Plain event lines instead of the live view."),
+        secure: bool = typer.Option(False, "--secure", help="Fresh per-run credentials: user/password auth and per-robot access control on the router."),
     ) -> None:
         """Run a whole mission on this machine: supervisor, agents (and recorder) as child processes."""
         from executive.start import StartConfig, run_start
@@ -120,7 +131,7 @@ def register(app: typer.Typer) -> None:
             fail("--time-scale must be positive")
         cfg = StartConfig(
             mission=str(mission), robots=robots, time_scale=time_scale, listen=listen, log=str(log) if log else None,
-            heartbeat_timeout=heartbeat_timeout, proximity=proximity, live=False if plain else None,
+            heartbeat_timeout=heartbeat_timeout, proximity=proximity, live=False if plain else None, secure=secure,
         )
         raise typer.Exit(run_start(cfg))
 
@@ -130,47 +141,52 @@ def register(app: typer.Typer) -> None:
     def status_cmd(
         json_out: bool = typer.Option(False, "--json", help="Print the MissionStatus as JSON."),
         connect: str = _CONNECT, mission: Optional[str] = _MISSION, zenoh_config: Optional[Path] = _ZCONF,
+        credentials: Optional[Path] = _CREDS,
     ) -> None:
         """Show the mission state table."""
         from executive.messages import Status
 
-        _send(Status(), connect, mission, zenoh_config, json_out)
+        _send(Status(), connect, mission, zenoh_config, json_out, credentials)
 
     robot_app = typer.Typer(help="Add or remove robots of a running mission.", no_args_is_help=True)
     app.add_typer(robot_app, name="robot")
 
     @robot_app.command("remove")
     @handles_errors
-    def robot_remove(robot: str, connect: str = _CONNECT, mission: Optional[str] = _MISSION, zenoh_config: Optional[Path] = _ZCONF) -> None:
+    def robot_remove(robot: str, connect: str = _CONNECT, mission: Optional[str] = _MISSION, zenoh_config: Optional[Path] = _ZCONF,
+                     credentials: Optional[Path] = _CREDS) -> None:
         """Retask robot R home and replan the others."""
         from executive.messages import RobotRemove
 
-        _send(RobotRemove(robot=robot), connect, mission, zenoh_config)
+        _send(RobotRemove(robot=robot), connect, mission, zenoh_config, credentials=credentials)
 
     @robot_app.command("add")
     @handles_errors
-    def robot_add(count: int = typer.Argument(1), connect: str = _CONNECT, mission: Optional[str] = _MISSION, zenoh_config: Optional[Path] = _ZCONF) -> None:
+    def robot_add(count: int = typer.Argument(1), connect: str = _CONNECT, mission: Optional[str] = _MISSION, zenoh_config: Optional[Path] = _ZCONF,
+                  credentials: Optional[Path] = _CREDS) -> None:
         """Add N robots (spawned by `start`; otherwise start their agents yourself)."""
         from executive.messages import RobotAdd
 
-        _send(RobotAdd(count=count), connect, mission, zenoh_config)
+        _send(RobotAdd(count=count), connect, mission, zenoh_config, credentials=credentials)
 
     @app.command("ignore")
     @handles_errors
-    def ignore_cmd(ids: list[str], connect: str = _CONNECT, mission: Optional[str] = _MISSION, zenoh_config: Optional[Path] = _ZCONF) -> None:
+    def ignore_cmd(ids: list[str], connect: str = _CONNECT, mission: Optional[str] = _MISSION, zenoh_config: Optional[Path] = _ZCONF,
+                   credentials: Optional[Path] = _CREDS) -> None:
         """Stop requiring the inspection of these objects."""
         from executive.messages import Ignore
 
-        _send(Ignore(ids=list(ids)), connect, mission, zenoh_config)
+        _send(Ignore(ids=list(ids)), connect, mission, zenoh_config, credentials=credentials)
 
     @app.command("add-object")
     @handles_errors
-    def add_object_cmd(file: Path, connect: str = _CONNECT, mission: Optional[str] = _MISSION, zenoh_config: Optional[Path] = _ZCONF) -> None:
+    def add_object_cmd(file: Path, connect: str = _CONNECT, mission: Optional[str] = _MISSION, zenoh_config: Optional[Path] = _ZCONF,
+                       credentials: Optional[Path] = _CREDS) -> None:
         """Add the objects of an object file (TOML [[objects]]) to the running mission."""
         from executive.messages import AddObject
         from planner.mission import load_objects
 
-        _send(AddObject(objects=load_objects(file)), connect, mission, zenoh_config)
+        _send(AddObject(objects=load_objects(file)), connect, mission, zenoh_config, credentials=credentials)
 
     for name, doc in (("pause", "Every robot holds position."), ("resume", "Robots continue."), ("abort", "Every robot returns to the depot; the mission ends with a report."), ("replan", "Revise the plan now.")):
         _register_simple(app, name, doc)
@@ -182,8 +198,9 @@ def _register_simple(app: typer.Typer, name: str, doc: str) -> None:
     cls = {"pause": messages.Pause, "resume": messages.Resume, "abort": messages.Abort, "replan": messages.Replan}[name]
 
     @handles_errors
-    def cmd(connect: str = _CONNECT, mission: Optional[str] = _MISSION, zenoh_config: Optional[Path] = _ZCONF) -> None:
-        _send(cls(), connect, mission, zenoh_config)
+    def cmd(connect: str = _CONNECT, mission: Optional[str] = _MISSION, zenoh_config: Optional[Path] = _ZCONF,
+            credentials: Optional[Path] = _CREDS) -> None:
+        _send(cls(), connect, mission, zenoh_config, credentials=credentials)
 
     cmd.__doc__ = doc
     app.command(name)(cmd)

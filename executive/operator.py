@@ -41,10 +41,16 @@ def send_command(cmd, *, connect: list[str], mission: str | None = None, zenoh_c
     """Send ``cmd`` (a messages.Command) and return the supervisor's Reply; OperatorError if none came."""
     import zenoh
 
+    from executive.security import explain_open_failure, redact
+
     try:
-        session = zenoh.open(busmod.make_config(mode="client", endpoints=connect, config_file=zenoh_config))
+        conf = busmod.make_config(mode="client", endpoints=connect, config_file=zenoh_config)
     except Exception as exc:
-        raise OperatorError(f"cannot connect to {', '.join(connect)}: {exc}") from None
+        raise OperatorError(f"bad Zenoh config {zenoh_config}: {redact(str(exc))}") from None
+    try:
+        session = zenoh.open(conf)
+    except Exception as exc:
+        raise OperatorError(explain_open_failure(conf, exc)) from None
     try:
         slug = resolve_mission(session, mission)
         ks = busmod.KeySpace(slug)

@@ -13,6 +13,7 @@ import time
 from dataclasses import dataclass, field
 
 from executive import bus as busmod
+from executive import security
 from executive.live import event_line, render, summary_lines
 from executive.messages import decode
 
@@ -32,6 +33,9 @@ class StartConfig:
     """None: the rich live view when stdout is a TTY, plain event lines otherwise."""
     extra_supervisor_args: list[str] = field(default_factory=list)
     startup_timeout: float = 30.0
+    secure: bool = False
+    """Fresh credentials for this run (a private temp dir, deleted at the end):
+    auth and per-robot access control on the supervisor's router."""
 
 
 def child_command(*args: str) -> list[str]:
@@ -107,9 +111,11 @@ def run_start(cfg: StartConfig, stop: threading.Event | None = None) -> int:
     agents: list[str] = []
     t0 = time.time()
     events: list[str] = []
+    creds = security.start_credentials(mission.name, k, cfg.listen) if cfg.secure else None
+    cred_args = ["--credentials", str(creds)] if creds is not None else []
 
     def spawn_agent(name: str) -> None:
-        argv = ["agent", name, "--connect", cfg.listen, "--mission", mission.name, "--time-scale", str(cfg.time_scale)]
+        argv = ["agent", name, "--connect", cfg.listen, "--mission", mission.name, "--time-scale", str(cfg.time_scale), *cred_args]
         if cfg.proximity is not None:
             argv += ["--proximity", str(cfg.proximity)]
         kids.spawn(name, child_command(*argv))
@@ -121,7 +127,7 @@ def run_start(cfg: StartConfig, stop: threading.Event | None = None) -> int:
             print(line, flush=True)
 
     try:
-        sup_args = ["supervisor", cfg.mission, "--listen", cfg.listen, "--robots", str(k), "--heartbeat-timeout", str(cfg.heartbeat_timeout)]
+        sup_args = ["supervisor", cfg.mission, "--listen", cfg.listen, "--robots", str(k), "--heartbeat-timeout", str(cfg.heartbeat_timeout), *cred_args]
         if cfg.proximity is not None:
             sup_args += ["--proximity", str(cfg.proximity)]
         sup = kids.spawn("supervisor", child_command(*sup_args, *cfg.extra_supervisor_args))
@@ -130,7 +136,7 @@ def run_start(cfg: StartConfig, stop: threading.Event | None = None) -> int:
             if sup.poll() is not None or time.monotonic() > deadline or stop.is_set():
                 raise RuntimeError("the supervisor did not start")
             try:
-                session = zenoh.open(busmod.client_config([cfg.listen]))
+                session = zenoh.open(security.config_for(security.ROLE_OPERATOR, creds) if creds else busmod.client_config([cfg.listen]))
             except Exception:
                 stop.wait(0.2)
         up = threading.Event()
@@ -142,7 +148,7 @@ def run_start(cfg: StartConfig, stop: threading.Event | None = None) -> int:
                 raise RuntimeError("the supervisor did not come up")
         tok_sub.undeclare()
         if cfg.log:
-            kids.spawn("recorder", child_command("record", "--connect", cfg.listen, "-o", cfg.log, "--mission", cfg.mission))
+            kids.spawn("recorder", child_command("record", "--connect", cfg.listen, "-o", cfg.log, "--mission", cfg.mission, *cred_args))
         for i in range(k):
             spawn_agent(f"r{i + 1}")
         emit(f"[   0.00s] started supervisor and {k} agents (pids {', '.join(str(kids.procs[n].pid) for n in ['supervisor', *agents])}; logs in {logdir})")
@@ -196,6 +202,8 @@ def run_start(cfg: StartConfig, stop: threading.Event | None = None) -> int:
         kids.stop(agents)
         kids.stop(["supervisor"])
         kids.stop(["recorder"], signal.SIGINT, timeout=10.0)
+        if creds is not None:
+            security.remove_credentials(creds)
         for s, h in old.items():
             signal.signal(s, h)
     for line in summary_lines(final):
