@@ -147,11 +147,14 @@ def run_start(cfg: StartConfig, stop: threading.Event | None = None) -> int:
             if sup.poll() is not None or time.monotonic() > deadline or stop.is_set():
                 raise RuntimeError("the supervisor did not come up")
         tok_sub.undeclare()
+        rec_note = ""
         if cfg.log:
-            kids.spawn("recorder", child_command("record", "--connect", cfg.listen, "-o", cfg.log, "--mission", cfg.mission, *cred_args))
+            rec = kids.spawn("recorder", child_command("record", "--connect", cfg.listen, "-o", cfg.log, "--mission", cfg.mission, *cred_args))
+            _wait_recorder_ready(rec, os.path.join(logdir, "recorder.log"), time.monotonic() + cfg.startup_timeout, stop)
+            rec_note = f"; recorder (pid {rec.pid}) ready, writing {cfg.log}"
         for i in range(k):
             spawn_agent(f"r{i + 1}")
-        emit(f"[   0.00s] started supervisor and {k} agents (pids {', '.join(str(kids.procs[n].pid) for n in ['supervisor', *agents])}; logs in {logdir})")
+        emit(f"[   0.00s] started supervisor and {k} agents (pids {', '.join(str(kids.procs[n].pid) for n in ['supervisor', *agents])}; logs in {logdir}){rec_note}")
         with Live(render(None, events), console=console, refresh_per_second=4, transient=False) if live else _NoLive() as view:
             while not stop.is_set():
                 try:
@@ -218,6 +221,30 @@ def run_start(cfg: StartConfig, stop: threading.Event | None = None) -> int:
         return 0
     print(f"the mission did not finish (child logs in {logdir})", flush=True)
     return 1
+
+
+RECORDER_READY = b"recorder: ready"
+"""The line ``bcov-mission record`` prints once its subscribers are declared (executive/recorder.py main)."""
+
+
+def _wait_recorder_ready(proc: subprocess.Popen, log_path: str, deadline: float, stop: threading.Event) -> None:
+    """Block until the recorder has said it is ready, so that it sees every agent's first message."""
+    while True:
+        try:
+            with open(log_path, "rb") as f:
+                text = f.read()
+        except OSError:
+            text = b""
+        if RECORDER_READY in text:
+            return
+        if proc.poll() is not None:
+            last = text.decode("utf-8", "replace").strip().splitlines()[-1:] or ["no output"]
+            raise RuntimeError(f"the recorder exited (code {proc.returncode}) before it was ready: {last[0]}")
+        if time.monotonic() > deadline:
+            raise RuntimeError("the recorder did not become ready in time (no 'recorder: ready' line)")
+        if stop.is_set():
+            raise RuntimeError("interrupted while waiting for the recorder")
+        stop.wait(0.05)
 
 
 class _NoLive:

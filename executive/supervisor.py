@@ -534,9 +534,23 @@ class Supervisor:
             if r is None:
                 return
             r.token = False
+            if self.phase in _TERMINAL:
+                # the mission is over: agents exit on the final status, that is no loss
+                self.event("left", robot=name, detail=f"mission {self.phase}")
+                return
+            if r.status == "active" and self._done_and_home(r):
+                # home with nothing left: it leaves the team, there is nothing to replan
+                r.status = "left"
+                self.event("left", robot=name, detail="home with nothing left")
+                return
             if r.status in ("active", "pending") and name not in self._pending_lost:
                 self._pending_lost.add(name)
                 self.event("lost", robot=name, detail="liveliness token dropped")
+
+    def _done_and_home(self, r: _Robot) -> bool:
+        """True when ``r`` holds the current plan, is home and none of its required edges is left."""
+        return (r.state == "home" and r.hb_plan_seq >= r.assigned_seq and r.assigned_seq == self.plan_seq
+                and not (set(r.group) & (self.required - self.inspected)))
 
     def _check_losses(self, now: float) -> None:
         if self.phase in _TERMINAL:

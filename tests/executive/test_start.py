@@ -38,7 +38,9 @@ def test_start_sparse_three_robots_full_coverage(tmp_path):
     port = bus.free_port()
     ep = f"tcp/127.0.0.1:{port}"
     mission = load(MISSIONS / "sparse.toml")
-    p = subprocess.Popen(cli("start", str(MISSIONS / "sparse.toml"), "--robots", "3", "--time-scale", "50", "--listen", ep),
+    log = tmp_path / "run.mcap"
+    p = subprocess.Popen(cli("start", str(MISSIONS / "sparse.toml"), "--robots", "3", "--time-scale", "50", "--listen", ep,
+                             "--log", str(log)),
                          stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, cwd=ROOT, start_new_session=True)
     obs = None
     try:
@@ -63,6 +65,14 @@ def test_start_sparse_three_robots_full_coverage(tmp_path):
         depot = graph.vertices[graph.depot]
         for pose in obs.poses.values():
             assert abs(pose.x - depot.x) < 1e-6 and abs(pose.y - depot.y) < 1e-6, pose
+        # agents leaving a finished mission are not losses (no replan, no "lost" event)
+        kinds = [(ev.kind, ev.robot) for ev in obs.events]
+        assert not [k for k in kinds if k[0] == "lost"], kinds
+        assert any(k[0] == "left" for k in kinds), kinds
+        # --log: the recorder was ready before the agents started, so the log holds every
+        # robot's first tour (plan_seq 1), a pose at the depot and its "joined" event
+        _check_log_has_the_start(log, mission.name, depot)
+        assert "recorder (pid" in lines[0] and "ready" in lines[0], lines[0]
     finally:
         if obs is not None:
             obs.close()
@@ -121,3 +131,36 @@ def test_start_robot_add_spawns_and_no_robot_left_fails_with_summary(tmp_path):
         assert not any(_alive(x) for x in pids + [r2])
     finally:
         kill_all([p])
+
+
+def _check_log_has_the_start(path, mission_name: str, depot) -> None:
+    from executive.log_tools import read_log
+    from executive.messages import decode
+
+    ks = bus.KeySpace(mission_name)
+    first_tour: dict[str, int] = {}
+    first_pose: dict[str, object] = {}
+    joined: set[str] = set()
+    for lm in read_log(str(path)).messages:
+        parsed = ks.parse(lm.topic)
+        if parsed is None:
+            continue
+        channel = parsed[2]
+        if channel in ("tour", "pose"):
+            msg, _ = decode(channel, lm.data)
+            if msg is None:
+                continue
+            if channel == "tour":
+                first_tour.setdefault(msg.robot, msg.plan_seq)
+            else:
+                first_pose.setdefault(msg.robot, msg)
+        elif lm.topic == ks.events:
+            ev, _ = decode("events", lm.data)
+            if ev is not None and ev.kind == "joined":
+                joined.add(ev.robot)
+    robots = {"r1", "r2", "r3"}
+    assert first_tour == {r: 1 for r in robots}, first_tour
+    assert set(first_pose) == robots, first_pose
+    for pose in first_pose.values():
+        assert abs(pose.x - depot.x) < 1e-6 and abs(pose.y - depot.y) < 1e-6, pose
+    assert joined == robots, joined
