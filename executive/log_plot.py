@@ -1,22 +1,34 @@
 """``log plot``: a figure of a recorded mission for people without Foxglove (issue 6).
 
-Draws the site (objects, S_min / S_max curves and required edges of Section III
-of Williams & Burdick, ICRA 2006, when the log holds the mission and graph),
-each robot's executed path in its scene colour, the robots' positions at every
-plan revision (Section V) and where lost robots stopped.
+Draws the site of Section II-III of Williams & Burdick (ICRA 2006): the
+objects, their r_max sensor regions and S_min curves, and the required edges;
+then each robot's executed path in its scene colour, the robots' positions at
+every plan revision (Section V) and where lost robots stopped.
+
+The site comes from the best source the log holds (:func:`log_site`): the
+mission file recorded in the metadata (``--mission``), else the last
+``/scene/site`` message (objects as filled triangles, S_min / S_max curves),
+else the supervisor's GraphMessage (required edges only: the objects are then
+unknown and only labelled).
 """
 
 from __future__ import annotations
 
 import bisect
+import json
+from dataclasses import dataclass, field
+from typing import Any
 
 import matplotlib
 
 matplotlib.use("Agg")
 
 import numpy as np  # noqa: E402
+import shapely  # noqa: E402
 from matplotlib.collections import LineCollection  # noqa: E402
 from matplotlib.figure import Figure  # noqa: E402
+from matplotlib.patches import PathPatch  # noqa: E402
+from matplotlib.path import Path as MplPath  # noqa: E402
 
 from executive import messages as m  # noqa: E402
 from executive.log_tools import Log, _typed, driven_paths, log_graph, log_mission, site_objects  # noqa: E402
@@ -24,7 +36,106 @@ from executive.scene import robot_colour  # noqa: E402
 from planner.geometry import offset_ring  # noqa: E402
 from planner.shapes import shape_of  # noqa: E402
 
-__all__ = ["log_figure", "revision_points"]
+__all__ = ["SiteView", "log_site", "log_figure", "revision_points"]
+
+_SCENE_SITE = "/scene/site"  # executive.recorder.SCENE_SITE (not imported: the recorder pulls in zenoh)
+
+
+@dataclass
+class SiteView:
+    """What ``log plot`` draws of the site, whatever part of the log it came from."""
+
+    source: str
+    """"mission" (metadata), "scene" (/scene/site), "graph" (GraphMessage only) or "" (nothing)."""
+    objects: list[tuple[str, shapely.Polygon]] = field(default_factory=list)
+    ignored: set[str] = field(default_factory=set)
+    r_min_rings: list[np.ndarray] = field(default_factory=list)
+    r_max_rings: list[np.ndarray] = field(default_factory=list)
+    required: list[list[tuple[float, float]]] = field(default_factory=list)
+    depot: tuple[float, float] | None = None
+    labels: list[tuple[str, float, float]] = field(default_factory=list)
+    """Object ids placed at the centre of their S_min edges (when the shapes are unknown)."""
+    name: str = ""
+
+
+def _scene_site(log: Log) -> dict[str, Any] | None:
+    for lm in reversed(log.messages):
+        if lm.topic == _SCENE_SITE:
+            try:
+                return json.loads(lm.data)
+            except ValueError:
+                return None
+    return None
+
+
+def _xy(points: list[dict[str, float]]) -> list[tuple[float, float]]:
+    return [(float(p["x"]), float(p["y"])) for p in points]
+
+
+def _from_scene(view: SiteView, upd: dict[str, Any]) -> None:
+    """Objects, bands, required edges and depot of a recorded ``/scene/site`` update."""
+    for e in upd.get("entities", []):
+        ident = str(e.get("id", ""))
+        meta = {kv["key"]: kv["value"] for kv in e.get("metadata", [])}
+        if ident.startswith("object/"):
+            pts = [p for tri in e.get("triangles", []) for p in _xy(tri.get("points", []))]
+            if len(pts) >= 3:
+                # objects are convex (Section II), so the hull of the triangles is the object
+                hull = shapely.MultiPoint(pts).convex_hull
+                if isinstance(hull, shapely.Polygon):
+                    view.objects.append((ident[len("object/"):], hull))
+        elif ident.startswith("band/"):
+            lines = [np.asarray(_xy(ln.get("points", []))) for ln in e.get("lines", [])]
+            names = [k for k in ("r_min", "r_max") if meta.get(k, "None") != "None"]
+            for k, ring in zip(names, lines):
+                if len(ring) >= 3:
+                    (view.r_min_rings if k == "r_min" else view.r_max_rings).append(ring)
+        elif ident == "edges/required":
+            view.required = [_xy(ln.get("points", [])) for ln in e.get("lines", [])]
+        elif ident == "depot" and e.get("cubes"):
+            p = e["cubes"][0]["pose"]["position"]
+            view.depot = (float(p["x"]), float(p["y"]))
+
+
+def log_site(log: Log) -> SiteView:
+    """The site as recorded: mission metadata first, then ``/scene/site``, then the graph."""
+    mission = log_mission(log)
+    gm = log_graph(log)
+    upd = _scene_site(log)
+    view = SiteView(source="")
+    if mission is not None:
+        objects, view.ignored = site_objects(log, mission)
+        for obj in objects:
+            s = shape_of(obj)
+            view.objects.append((obj.id, s))
+            view.r_min_rings.append(offset_ring(s, mission.sensor.r_min))
+            view.r_max_rings.append(offset_ring(s, mission.sensor.r_max))
+        view.depot = tuple(mission.depot.position)
+        view.source, view.name = "mission", mission.name
+    elif upd is not None:
+        _from_scene(view, upd)
+        _added, view.ignored = site_objects(log, None)
+        if view.objects:
+            view.source = "scene"
+    if gm is not None:
+        g = gm.graph
+        view.required = [[(float(x), float(y)) for x, y in e.waypoints] for e in g.edges
+                         if e.required and len(e.waypoints) >= 2]
+        if view.depot is None and 0 <= g.depot < len(g.vertices):
+            view.depot = (g.vertices[g.depot].x, g.vertices[g.depot].y)
+        view.name = view.name or gm.mission
+        if not view.objects:
+            pts: dict[str, list[tuple[float, float]]] = {}
+            for e in g.edges:
+                if e.required and e.kind == "boundary" and len(e.objects) == 1:
+                    pts.setdefault(e.objects[0], []).extend((float(x), float(y)) for x, y in e.waypoints)
+            for oid, ps in sorted(pts.items()):
+                c = shapely.MultiPoint(ps).convex_hull.centroid
+                view.labels.append((oid, c.x, c.y))
+            view.source = view.source or "graph"
+    elif upd is not None and not view.source and view.required:
+        view.source = "scene"
+    return view
 
 
 def revision_points(log: Log) -> list[tuple[int, float, list[tuple[str, float, float]]]]:
@@ -51,57 +162,116 @@ def revision_points(log: Log) -> list[tuple[int, float, list[tuple[str, float, f
     return out
 
 
+def _poly_patch(poly: shapely.Polygon, **kw: Any) -> PathPatch:
+    """A patch of a polygon (holes kept), for shapely (multi)polygons."""
+    verts: list[Any] = []
+    codes: list[int] = []
+    for ring in [poly.exterior, *poly.interiors]:
+        xy = np.asarray(ring.coords)
+        verts.extend(xy)
+        codes += [MplPath.MOVETO] + [MplPath.LINETO] * (len(xy) - 2) + [MplPath.CLOSEPOLY]
+    return PathPatch(MplPath(np.asarray(verts), codes), **kw)
+
+
+def _draw_site(ax: Any, view: SiteView) -> None:
+    regions = [shapely.Polygon(r) for r in view.r_max_rings if len(r) >= 3]
+    if regions:
+        union = shapely.union_all(regions)
+        for i, part in enumerate(getattr(union, "geoms", [union])):
+            if isinstance(part, shapely.Polygon) and not part.is_empty:
+                ax.add_patch(_poly_patch(part, facecolor=(0.2, 0.55, 0.85, 0.07), edgecolor=(0.2, 0.55, 0.85, 0.45),
+                                         lw=0.6, ls=(0, (2, 2)), zorder=0, gid="region",
+                                         label="sensor range r_max" if i == 0 else None))
+    if view.r_min_rings:
+        ax.add_collection(LineCollection([np.vstack([r, r[:1]]) for r in view.r_min_rings], colors=[(0.8, 0.25, 0.2, 0.6)],
+                                         linewidths=0.6, zorder=1, label="S_min (r_min)"))
+    if view.required:
+        ax.add_collection(LineCollection(view.required, colors=[(0.0, 0.0, 0.0, 0.18)], linewidths=3.0, zorder=2,
+                                         capstyle="round", label="required edges", gid="required"))
+    first = True
+    for oid, poly in view.objects:
+        ignored = oid in view.ignored
+        ax.add_patch(_poly_patch(poly, facecolor="0.8" if ignored else "0.35", edgecolor="0.15", lw=0.6, zorder=4,
+                                 gid=f"object/{oid}",
+                                 label=("objects" if first else None), hatch="////" if ignored else None))
+        first = False
+    for oid, x, y in view.labels:
+        ax.annotate(oid, (x, y), ha="center", va="center", fontsize=6, color="0.25", zorder=4)
+    if view.depot is not None:
+        ax.plot([view.depot[0]], [view.depot[1]], marker="s", ms=9, color="black", ls="none", zorder=9,
+                label="depot")
+
+
+def _status_coverage(log: Log) -> float | None:
+    statuses = _typed(log, m.MissionStatus)
+    return statuses[-1][1].coverage if statuses else None
+
+
 def log_figure(log: Log) -> Figure:
     """A new Figure: site, executed paths, revision points, lost robots."""
-    fig = Figure(figsize=(9, 7), dpi=120)
-    ax = fig.add_subplot(1, 1, 1)
-    mission = log_mission(log)
-    gm = log_graph(log)
-    if mission is not None:
-        objects, ignored = site_objects(log, mission)
-        for obj in objects:
-            s = shape_of(obj)
-            x, y = s.exterior.xy
-            ax.fill(x, y, color="0.75" if obj.id in ignored else "0.4", lw=0, zorder=1)
-            for r, style in ((mission.sensor.r_min, "-"), (mission.sensor.r_max, ":")):
-                ring = offset_ring(s, r)
-                ring = np.vstack([ring, ring[:1]])
-                ax.plot(ring[:, 0], ring[:, 1], style, color="0.6", lw=0.5, zorder=1)
-        dx, dy = mission.depot.position
-        ax.plot([dx], [dy], "s", ms=8, color="tab:green", zorder=6, label="depot")
-    if gm is not None:
-        segs = [e.waypoints for e in gm.graph.edges if e.required and len(e.waypoints) >= 2]
-        if segs:
-            ax.add_collection(LineCollection(segs, colors="0.15", linewidths=0.6, alpha=0.5, zorder=2,
-                                             label="required edges"))
-        if mission is None:
-            d = gm.graph.vertices[gm.graph.depot]
-            ax.plot([d.x], [d.y], "s", ms=8, color="tab:green", zorder=6, label="depot")
+    view = log_site(log)
     paths = driven_paths(log)
+    revisions = revision_points(log)
+    xs: list[float] = []
+    ys: list[float] = []
+    for ring in view.r_max_rings:
+        xs += list(ring[:, 0])
+        ys += list(ring[:, 1])
+    for line in view.required:
+        xs += [p[0] for p in line]
+        ys += [p[1] for p in line]
     for p in paths:
-        if len(p.waypoints) < 1:
+        xs += [w[0] for w in p.waypoints]
+        ys += [w[1] for w in p.waypoints]
+    w = (max(xs) - min(xs)) if xs else 1.0
+    h = (max(ys) - min(ys)) if ys else 1.0
+    aspect = min(max(h / w if w > 0 else 1.0, 0.35), 1.6)
+    fig = Figure(figsize=(11, max(4.0, 8.2 * aspect + 1.2)), dpi=110)
+    ax = fig.add_subplot(1, 1, 1)
+    _draw_site(ax, view)
+    for p in paths:
+        if not p.waypoints:
             continue
         xy = np.asarray(p.waypoints)
         col = robot_colour(p.robot)
-        ax.plot(xy[:, 0], xy[:, 1], "-", color=col, lw=1.6, alpha=0.9, zorder=3,
-                label=f"{p.robot}{' (lost)' if p.partial else ''}")
+        ax.plot(xy[:, 0], xy[:, 1], "-", color=col, lw=1.7, alpha=0.95, zorder=5, solid_capstyle="round",
+                label=f"{p.robot} path{' (lost)' if p.partial else ''}", gid=f"path/{p.robot}")
         if p.partial:
-            ax.plot([xy[-1, 0]], [xy[-1, 1]], "X", ms=11, color=col, mec="black", zorder=7)
-    for i, (seq, _t, where) in enumerate(revision_points(log)):
+            ax.plot([xy[-1, 0]], [xy[-1, 1]], marker="X", ms=14, color=col, mec="black", mew=1.2, ls="none",
+                    zorder=8, gid=f"lost/{p.robot}")
+            ax.annotate(f"{p.robot} lost", (xy[-1, 0], xy[-1, 1]), xytext=(8, -12), textcoords="offset points",
+                        fontsize=8, fontweight="bold", color=col, zorder=10,
+                        bbox={"boxstyle": "round,pad=0.2", "fc": "white", "ec": col, "alpha": 0.85})
+    lost = [p.robot for p in paths if p.partial]
+    for i, (seq, _t, where) in enumerate(revisions):
         if not where:
             continue
-        xs = [w[1] for w in where]
-        ys = [w[2] for w in where]
-        ax.plot(xs, ys, "o", ms=9, mfc="none", mec="black", mew=1.5, zorder=8,
-                label="revision points" if i == 0 else None)
-        for _robot, x, y in where:
-            ax.annotate(f"plan {seq}", (x, y), xytext=(4, 4), textcoords="offset points", fontsize=6, zorder=9)
+        ax.plot([q[1] for q in where], [q[2] for q in where], "o", ms=10, mfc="none", mec="black", mew=1.6,
+                zorder=9, label="robots at a revision" if i == 0 else None, gid=f"revision/{seq}")
+        for robot, x, y in where:
+            if robot in lost:
+                continue  # the lost marker says it
+            ax.annotate(f"{robot}: plan {seq}", (x, y), xytext=(7, 5), textcoords="offset points", fontsize=7,
+                        zorder=10, bbox={"boxstyle": "round,pad=0.15", "fc": "white", "ec": "none", "alpha": 0.75})
     ax.set_aspect("equal")
     ax.autoscale_view()
-    title = mission.name if mission is not None else (gm.mission if gm is not None else log.path)
-    n_rev = len(revision_points(log))
-    ax.set_title(f"{title}: executed paths of {len(paths)} robots, {n_rev} revision(s)", fontsize=9)
+    ax.margins(0.03)
+    ax.grid(True, color="0.92", lw=0.5, zorder=-1)
+    ax.set_axisbelow(True)
+    ax.tick_params(labelsize=8)
+    title = view.name or log.path
+    parts = [f"{len(paths)} robots", f"lost: {', '.join(lost)}" if lost else "none lost",
+             f"{len(revisions)} revision(s)"]
+    cov = _status_coverage(log)
+    if cov is not None:
+        parts.append(f"{100.0 * cov:.0f}% of required edges inspected")
+    ax.set_title(f"mission {title}: executed paths ({'; '.join(parts)})", fontsize=10)
+    if view.source == "graph":
+        ax.text(0.01, 0.01, "objects not in the log: site drawn from the inspection graph", transform=ax.transAxes,
+                fontsize=7, color="0.3")
+    elif not view.source:
+        ax.text(0.01, 0.01, "no site in the log", transform=ax.transAxes, fontsize=7, color="0.3")
     if ax.get_legend_handles_labels()[0]:
-        ax.legend(loc="upper right", fontsize=7)
+        ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=8, frameon=False, borderaxespad=0.0)
     fig.tight_layout()
     return fig

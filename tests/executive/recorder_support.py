@@ -292,3 +292,24 @@ def record_fixture(path: Path, *, with_mission: bool = True) -> Traffic:
         finally:
             sup.close()
     return traffic
+
+
+def rewrite_log(src: str | Path, dst: str | Path, *, drop_metadata: tuple[str, ...] = ()) -> None:
+    """Copy a finished log without some metadata records (an older recorder's log)."""
+    from mcap.writer import CompressionType, Writer
+
+    from executive.log_tools import read_log
+
+    log = read_log(str(src))
+    with open(dst, "wb") as f:
+        w = Writer(f, compression=CompressionType.NONE)
+        w.start(profile="", library="test rewrite")
+        sid = {s.id: w.register_schema(s.name, s.encoding, bytes(s.data)) for s in log.schemas}
+        cid = {c.topic: w.register_channel(c.topic, c.message_encoding, sid.get(c.schema_id, 0))
+               for c in log.channel_records}
+        for md in log.metadata_records:
+            if md.name not in drop_metadata:
+                w.add_metadata(md.name, dict(md.metadata))
+        for lm in log.messages:
+            w.add_message(cid[lm.topic], log_time=lm.log_time, data=lm.data, publish_time=lm.publish_time)
+        w.finish()

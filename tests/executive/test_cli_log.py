@@ -16,10 +16,11 @@ from typer.testing import CliRunner
 from executive import bus
 from executive import messages as m
 from executive.cli import app
-from executive.log_plot import revision_points
+from executive.log_plot import log_figure, log_site, revision_points
 from executive.log_tools import read_log
 from planner.coverage import coverage
-from tests.executive.recorder_support import record_fixture, router, validate_strict, wait_until
+from planner.shapes import shape_of
+from tests.executive.recorder_support import record_fixture, rewrite_log, router, validate_strict, wait_until
 
 runner = CliRunner()
 
@@ -127,6 +128,66 @@ def test_plot_writes_a_png_with_revision_points(fixture_log, tmp_path):
     assert where["r2"] == (last_r2.x, last_r2.y)
     res = _run("log", "plot", str(path), "-o", str(tmp_path / "no-such-dir" / "x.png"))
     assert res.exit_code == 2
+
+
+def _drawn(fig) -> tuple[dict[str, shapely.Polygon], set[str]]:
+    """Object patches (gid object/<id>) as polygons, and the gids of every drawn line."""
+    ax = fig.axes[0]
+    objects = {}
+    for patch in ax.patches:
+        gid = patch.get_gid() or ""
+        if gid.startswith("object/"):
+            objects[gid[len("object/"):]] = shapely.Polygon(patch.get_path().vertices[:-1])
+    lines = {ln.get_gid() for ln in ax.lines if ln.get_gid()}
+    return objects, lines
+
+
+def _assert_site_objects_drawn(fig, mission) -> None:
+    objects, lines = _drawn(fig)
+    assert set(objects) == {o.id for o in mission.objects}
+    for o in mission.objects:
+        shape = shape_of(o)
+        assert objects[o.id].symmetric_difference(shape).area < 0.01 * shape.area, o.id
+    assert {"path/r1", "path/r2", "lost/r2", "revision/2"} <= lines
+
+
+def test_plot_draws_the_objects_from_the_recorded_mission(fixture_log):
+    path, traffic = fixture_log
+    log = read_log(str(path))
+    assert log_site(log).source == "mission"
+    fig = log_figure(log)
+    _assert_site_objects_drawn(fig, traffic.mission)
+    required = [c for c in fig.axes[0].collections if c.get_gid() == "required"]
+    assert len(required) == 1 and len(required[0].get_segments()) == sum(e.required for e in traffic.graph.edges)
+
+
+def test_plot_draws_the_objects_from_the_scene_when_the_mission_is_not_in_the_metadata(fixture_log, tmp_path):
+    path, traffic = fixture_log
+    old = tmp_path / "no-mission-metadata.mcap"
+    rewrite_log(path, old, drop_metadata=("mission",))
+    log = read_log(str(old))
+    assert "mission" not in log.metadata
+    view = log_site(log)
+    assert view.source == "scene" and len(view.r_min_rings) == len(view.r_max_rings) == len(traffic.mission.objects)
+    _assert_site_objects_drawn(log_figure(log), traffic.mission)
+    res = _run("log", "plot", str(old), "-o", str(tmp_path / "old.png"))
+    assert res.exit_code == 0, res.output
+
+
+def test_plot_without_objects_in_the_log_draws_the_graph_and_names_the_objects(tmp_path):
+    path = tmp_path / "graph-only.mcap"
+    traffic = record_fixture(path, with_mission=False)
+    log = read_log(str(path))
+    view = log_site(log)
+    assert view.source == "graph" and not view.objects
+    names = {o.id for o in traffic.mission.objects}
+    assert view.labels and {lab[0] for lab in view.labels} <= names
+    fig = log_figure(log)
+    objects, lines = _drawn(fig)
+    assert not objects and {"path/r1", "path/r2", "lost/r2"} <= lines
+    required = [c for c in fig.axes[0].collections if c.get_gid() == "required"]
+    assert len(required[0].get_segments()) == sum(e.required for e in traffic.graph.edges)
+    assert {t.get_text() for t in fig.axes[0].texts} >= {lab[0] for lab in view.labels}
 
 
 def test_replay_republishes_the_recorded_traffic(fixture_log):
