@@ -71,6 +71,7 @@ __all__ = [
     "MALFORMED_SCHEMA",
     "STATS_SCHEMA",
     "package_version",
+    "scene_period",
 ]
 
 LIVELINESS_TOPIC = "/liveliness"
@@ -144,8 +145,11 @@ class RecorderConfig:
     flush_interval: float = 0.5
     """Seconds between forced chunk ends; after SIGKILL at most this much (plus one write) is lost."""
     chunk_size: int = 1024 * 1024
-    scene_rate: float = 2.0
-    """``/scene/robots`` updates per second."""
+    scene_rate: float = 10.0
+    """Most ``/scene/robots`` updates per second (the agents' pose rate: smooth replay)."""
+    scene_budget: float = 50.0
+    """Most robot entities per second on ``/scene/robots``: with many robots the update
+    rate drops (10 robots: 5 Hz, 50: 1 Hz) so the scene stays a bounded share of the log."""
     trail_points: int = 40
     trail_spacing: float = 0.5
     """Seconds between trail points (so the trail shows the last ~20 s)."""
@@ -160,6 +164,14 @@ def package_version() -> str:
         return version("bcov-mission")
     except Exception:  # noqa: BLE001 - not installed: still record something
         return "unknown"
+
+
+def scene_period(rate: float, budget: float, robots: int) -> float:
+    """Seconds between ``/scene/robots`` updates: at most ``rate`` per second, and at
+    most ``budget`` robot entities per second in all, but the budget never slows the
+    updates below 1 Hz."""
+    per_second = min(max(rate, 0.01), max(budget / max(robots, 1), 1.0))
+    return 1.0 / per_second
 
 
 def _is_secret(name: str) -> bool:
@@ -338,7 +350,8 @@ class Recorder:
                 pass
             now = time.monotonic()
             if now >= next_scene:
-                next_scene = now + 1.0 / max(cfg.scene_rate, 0.01)
+                next_scene = now + scene_period(cfg.scene_rate, cfg.scene_budget,
+                                                sum(1 for r in self._robots.values() if r.seen))
                 self._emit_robots(time.time_ns())
             if now >= next_stats:
                 next_stats = now + 1.0

@@ -13,7 +13,15 @@ import zenoh
 from executive import bus
 from executive import messages as m
 from executive.log_tools import read_log
-from executive.recorder import EVENTS_TOPIC, LIVELINESS_TOPIC, MALFORMED_TOPIC, SCENE_PLAN, SCENE_SITE
+from executive.recorder import (
+    EVENTS_TOPIC,
+    LIVELINESS_TOPIC,
+    MALFORMED_TOPIC,
+    SCENE_PLAN,
+    SCENE_ROBOTS,
+    SCENE_SITE,
+    RecorderConfig,
+)
 from tests.executive.recorder_support import (
     MISSION_TOML,
     graph_queryable,
@@ -127,6 +135,31 @@ def test_scene_site_plan_and_events(recorded):
     live = [json.loads(lm.data) for lm in log.messages if lm.topic == LIVELINESS_TOPIC]
     assert {"key": "bcov/fixture/robot/r2/alive", "kind": "delete", "robot": "r2"} in live
     assert {"key": "bcov/fixture/robot/r2/alive", "kind": "put", "robot": "r2"} in live
+
+
+def test_scene_robots_show_the_last_poses_with_short_trails(recorded):
+    _path, traffic, log = recorded
+    poses: dict[str, list[tuple[float, float]]] = defaultdict(list)
+    for op, _k, v in traffic.ops:
+        if op == "put" and isinstance(v, m.Pose):
+            poses[v.robot].append((v.x, v.y))
+    updates = [json.loads(lm.data) for lm in log.messages if lm.topic == SCENE_ROBOTS]
+    assert updates and log.channels[SCENE_ROBOTS] == "foxglove.SceneUpdate"
+    last = {e["id"]: e for e in updates[-1]["entities"]}
+    assert set(last) == {f"robot/{r}" for r in poses}
+    limit = RecorderConfig(output="unused").trail_points + 1
+    assert any(e["lines"] for e in last.values()), "no trail drawn"
+    for robot, seen in poses.items():
+        ent = last[f"robot/{robot}"]
+        (sphere,) = ent["spheres"]
+        at = (sphere["pose"]["position"]["x"], sphere["pose"]["position"]["y"])
+        assert at == pytest.approx(seen[-1])  # where the robot was last seen
+        meta = {kv["key"]: kv["value"] for kv in ent["metadata"]}
+        assert meta["lost"] == ("true" if robot == traffic.lost else "false")
+        for line in ent["lines"]:  # the trail: recorded poses, ending at the robot
+            pts = [(p["x"], p["y"]) for p in line["points"]]
+            assert 2 <= len(pts) <= limit and pts[-1] == pytest.approx(seen[-1])
+            assert all(p in seen for p in pts)
 
 
 def test_zenoh_config_file_replaces_builtin_and_secrets_are_redacted(tmp_path):

@@ -296,3 +296,16 @@ def test_redact_hides_secrets_and_private_keys():
     assert out["access_control"]["rules"][0]["key_exprs"] == ["bcov/**"]
     assert out["transport"]["auth"]["pubkey"]["private_key_file"] is None  # nothing to hide
     assert conf["transport"]["auth"]["usrpwd"]["password"] == "hunter2"  # input not mutated
+
+
+def test_scene_period_is_the_pose_rate_for_a_few_robots_and_bounded_for_many():
+    from executive.recorder import RecorderConfig, scene_period
+
+    cfg = RecorderConfig(output="unused.mcap")
+    assert scene_period(cfg.scene_rate, cfg.scene_budget, 3) == pytest.approx(0.1)  # 10 Hz: smooth replay
+    for n in (1, 5, 10, 20, 50, 200):
+        per_second = 1.0 / scene_period(cfg.scene_rate, cfg.scene_budget, n)
+        assert per_second <= cfg.scene_rate + 1e-9
+        assert n * per_second <= max(cfg.scene_budget, n) + 1e-9  # bounded entities per second
+        assert per_second >= min(1.0, cfg.scene_rate) - 1e-9
+    assert scene_period(0.5, 50.0, 1) == pytest.approx(2.0)  # an explicit slow rate is kept
