@@ -145,6 +145,11 @@ class Agent:
         self._suffix: list[float] = []
         self._lock = threading.Lock()
         self._pending: Assignment | None = None
+        self.objects: list = []
+        """Site objects of the graph held (GraphMessage.objects)."""
+        self.ignored: list[str] = []
+        """Object ids ignored by the operator (from the newest assignment)."""
+        self._shapes = None
 
     # ------------------------------------------------------------------ setup
     def setup(self) -> None:
@@ -218,6 +223,8 @@ class Agent:
         self.net = network_from_graph(msg.graph)
         self.sp = shortest_paths(self.net)
         self.digest = msg.digest
+        self.objects = list(msg.objects)
+        self._shapes = None
         self.speed = msg.speed * self.config.time_scale
         if self.config.proximity is None:
             self.proximity = msg.proximity
@@ -297,6 +304,7 @@ class Agent:
         self.plan_seq = a.plan_seq
         self.assignment = a
         self.active = a.active
+        self.ignored = list(a.ignored)
         self._replan(a, graph_changed)
         return True
 
@@ -311,13 +319,21 @@ class Agent:
             free = cur.end
         else:
             free = self.vertex
+        start_vertex = a.start_vertex
+        if graph_changed:
+            # Another graph (add-object): the old edge ids mean nothing now; the supervisor
+            # remapped what was inspected.  Never drive into a new object (as planner.simulate).
+            self.edges_done = set()
+            keep, start_vertex = self._clear_of_objects(keep, a.start_vertex)
+            free = -1
         if graph_changed or free < 0 or free >= self.net.n_vertices:
             # The old graph's vertices mean nothing now: bridge straight to the assigned start.
-            free = a.start_vertex
+            here = tuple(keep[-1].points[-1] if keep else self.robot.position())
+            free = start_vertex = self._free_start(here, start_vertex)
             sv = self.graph.vertices[free]
-            here = keep[0].points[-1] if keep else self.robot.position()
-            pts = [tuple(here), (sv.x, sv.y)]
-            keep.append(Leg(-1, -1, free, pts, _polyline_length(pts), False, -1))
+            pts = [here, (sv.x, sv.y)]
+            if math.hypot(pts[1][0] - pts[0][0], pts[1][1] - pts[0][1]) > 1e-9 or not keep:
+                keep.append(Leg(-1, -1, free, pts, _polyline_length(pts), False, -1))
         edges = [e for e in a.edges if 0 <= e < len(self.net.edges)] if a.active else []
         tour = route(self.net, self.sp, edges, free, a.end_vertex)
         legs = keep + [self._leg(s.edge, s.start, s.end, i) for i, s in enumerate(tour.steps)]
@@ -347,6 +363,57 @@ class Agent:
                 vertices=self.tour_vertices,
             ),
         )
+
+    def _clear_of_objects(self, keep: list[Leg], start_vertex: int) -> tuple[list[Leg], int]:
+        """The committed walk and start vertex after a graph change, never entering an object.
+
+        The edge being driven is finished if the rest of it is clear; otherwise the robot
+        turns back along what it drove, or (if that is blocked too) stops where it is.  It
+        then heads for the nearest vertex joined by a clear straight segment."""
+        shapes = self._object_shapes()
+        here = tuple(self.robot.position())
+        out: list[Leg] = []
+        if keep:
+            cur = keep[0]
+            rest = [here] + [tuple(p) for p in cur.points[self.wp_i :]]
+            back = [here] + [tuple(p) for p in reversed(cur.points[: self.wp_i])]
+            if not _enters(rest, shapes):
+                pts = rest
+            elif len(back) >= 2 and not _enters(back, shapes):
+                pts = back
+                print(f"[agent {self.robot_id}] a new object blocks edge {cur.edge}: turning back", file=sys.stderr, flush=True)
+            else:
+                pts = []
+                print(f"[agent {self.robot_id}] a new object blocks edge {cur.edge} both ways: stopping here", file=sys.stderr, flush=True)
+            if len(pts) >= 2:
+                # an old-graph walk: no edge id, no vertex ids, nothing credited
+                out.append(Leg(-1, -1, -1, pts, _polyline_length(pts), False, -1))
+                self.wp_i = 0
+                self.robot.navigate(pts[0])
+            else:
+                self.on_leg = False
+                self.robot.stop()
+        return out, start_vertex
+
+    def _free_start(self, point: tuple[float, float], start_vertex: int) -> int:
+        """``start_vertex`` if the straight bridge to it is clear of every object, else the nearest vertex that is."""
+        from planner.revision import nearest_free_vertex
+
+        shapes = self._object_shapes()
+        sv = self.graph.vertices[start_vertex]
+        if shapes and _enters([point, (sv.x, sv.y)], shapes):
+            v = nearest_free_vertex(self.graph, point, shapes)
+            if v is not None:
+                return v
+            print(f"[agent {self.robot_id}] no vertex reachable in a straight line from {point}", file=sys.stderr, flush=True)
+        return start_vertex
+
+    def _object_shapes(self) -> list:
+        if self._shapes is None:
+            from planner.shapes import shapes_of
+
+            self._shapes = shapes_of(self.objects) if self.objects else []
+        return self._shapes
 
     def _leg(self, edge: int, start: int, end: int, index: int) -> Leg:
         e = self.graph.edges[edge]
@@ -567,6 +634,8 @@ class Agent:
             steps=[(lg.edge, lg.start, lg.end) for lg in self.legs[self.leg_i :] if lg.edge >= 0],
             on_edge=bool(leg and self.on_leg),
             end_vertex=self.assignment.end_vertex if self.assignment else self.vertex,
+            objects=list(self.objects),
+            ignored=list(self.ignored),
         )
 
     # ---------------------------------------------------------------- shutdown
@@ -591,6 +660,16 @@ class Agent:
             except Exception:
                 pass
             self._session = None
+
+
+def _enters(points: list, shapes) -> bool:
+    """True when the polyline meets the interior of one of ``shapes`` (touching a boundary is allowed)."""
+    if len(points) < 2 or not shapes:
+        return False
+    from shapely.geometry import LineString
+
+    line = LineString(points)
+    return any(line.intersects(sh) and not line.touches(sh) for sh in shapes)
 
 
 def _goes_first(rem_a: float, id_a: str, rem_b: float, id_b: str) -> bool:

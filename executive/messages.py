@@ -170,6 +170,10 @@ class AgentState(Message):
     on_edge: bool = False
     """True when the robot is driving ``steps[0]`` (committed to it); False: at ``to_vertex``."""
     end_vertex: int = -1
+    objects: list[SiteObject] = []
+    """The site objects of the graph the agent holds (from its GraphMessage): ``--resume`` rebuilds an edited graph from them."""
+    ignored: list[str] = []
+    """Object ids ignored by the operator, from the newest assignment the agent holds."""
 
 
 # --- supervisor -> robots ----------------------------------------------------
@@ -190,6 +194,8 @@ class Assignment(Message):
     stamp: float = msgspec.field(default_factory=_now)
     active: bool = True
     reason: str = ""
+    ignored: list[str] = []
+    """Object ids the operator has ignored so far (kept by agents for ``supervisor --resume``)."""
 
 
 class GraphMessage(Message):
@@ -203,6 +209,9 @@ class GraphMessage(Message):
     stamp: float = msgspec.field(default_factory=_now)
     proximity: float = 0.0
     """Suggested proximity radius (Section IV-B), from the sensor band."""
+    objects: list[SiteObject] = []
+    """The site objects the graph was built from (mission file plus operator add-object):
+    agents use them to keep clear of new objects, ``--resume`` to rebuild the same graph."""
 
 
 class Control(Message):

@@ -128,6 +128,8 @@ class Supervisor:
         self._next_status = 0.0
         self._spawned = 0
         self.revision_ms: list[float] = []
+        self.graph_seq = 0
+        """plan_seq from which the current graph holds (add-object): older edge ids mean another graph."""
 
     # ------------------------------------------------------------------ setup
     def load(self) -> None:
@@ -149,7 +151,8 @@ class Supervisor:
         self.digest = graph_digest(graph)
         prox = self.config.proximity if self.config.proximity is not None else 0.5 * self.mission.sensor.r_min
         self.graph_bytes = encode(
-            GraphMessage(mission=self.mission.name, digest=self.digest, speed=self.mission.team.speed, graph=graph, proximity=prox)
+            GraphMessage(mission=self.mission.name, digest=self.digest, speed=self.mission.team.speed, graph=graph, proximity=prox,
+                         objects=list(self.mission.objects))
         )
 
     def open(self) -> None:
@@ -212,6 +215,7 @@ class Supervisor:
         print(f"[supervisor] {kind} {robot} {detail}".rstrip(), file=sys.stderr, flush=True)
 
     def _publish_assignment(self, a: Assignment) -> None:
+        a = msgspec.structs.replace(a, ignored=list(self.ignored))
         data = encode(a)
         self.assignments[a.robot] = data
         pub = self._pubs.get("assign/" + a.robot)
@@ -357,6 +361,7 @@ class Supervisor:
             if states and time.monotonic() > deadline - self.config.resume_wait / 2:
                 break
             time.sleep(0.1)
+        self._recover_changes(states)
         now = time.monotonic()
         for st in states.values():
             r = self.robots.setdefault(st.robot, _Robot(st.robot, now))
@@ -388,6 +393,32 @@ class Supervisor:
                 self._fail("no active robot found on resume")
             return
         self.revise(reason="resume")
+
+    def _recover_changes(self, states: dict[str, AgentState]) -> None:
+        """``--resume``: objects added and ignored by the operator, as the agent holding the newest plan knows them."""
+        if not states:
+            return
+        best = max(states.values(), key=lambda st: (st.plan_seq, st.robot))
+        if best.graph_digest != self.digest and best.objects:
+            from planner.graph import build_graph
+
+            mission = msgspec.structs.replace(self.mission, objects=list(best.objects))
+            try:
+                graph = build_graph(mission)
+            except Exception as exc:  # noqa: BLE001 - a bad report must not stop the resume
+                graph = None
+                print(f"[supervisor] resume: cannot rebuild the graph the agents hold ({exc!r})", file=sys.stderr, flush=True)
+            if graph is not None and graph_digest(graph) == best.graph_digest:
+                self.mission = mission
+                self._set_graph(graph)
+                self.graph_seq = min(st.plan_seq for st in states.values() if st.graph_digest == best.graph_digest)
+            elif graph is not None:
+                print("[supervisor] resume: the agents' objects do not rebuild their graph (digest differs); keeping the mission file's",
+                      file=sys.stderr, flush=True)
+        known = {o.id for o in self.mission.objects}
+        self.ignored = [i for i in best.ignored if i in known]
+        ign = set(self.ignored)
+        self.required = frozenset(e.id for e in self.graph.edges if e.required and not (e.objects and set(e.objects) <= ign))
 
     # ------------------------------------------------------------------ loop
     def run(self, stop: threading.Event) -> int:
@@ -485,6 +516,9 @@ class Supervisor:
                 self._adopt_tour(r, msg)
             return
         if kind == "progress":
+            if msg.plan_seq < self.graph_seq:
+                self.drops.drop("stale_plan_seq")  # edge ids of the graph before add-object
+                return
             new = {e for e in msg.edges_done if 0 <= e < len(self.net.edges) and self.net.edges[e].required}
             r.edges_done |= new
             self.inspected |= new
@@ -727,13 +761,19 @@ class Supervisor:
         # What has been driven: every inspected edge, plus the edges live robots are finishing.
         paths = [list(old_graph.edges[e].waypoints) for e in sorted(self.inspected)]
         ends: dict[str, tuple[float, float]] = {}
+        new_shapes = shapes_of(objects)
         for r in self.robots.values():
             if r.status != "active":
                 continue
             if r.on_leg is not None and 0 <= r.on_leg[0] < len(old_graph.edges):
                 e = old_graph.edges[r.on_leg[0]]
-                paths.append(list(e.waypoints))
-                v = old_graph.vertices[r.on_leg[2]]
+                if _enters(list(e.waypoints), new_shapes):
+                    # the agent turns back (or stops) rather than drive into the new object: the
+                    # edge is not counted as driven; its own tour starts from where it ends up
+                    v = old_graph.vertices[r.on_leg[1]]
+                else:
+                    paths.append(list(e.waypoints))
+                    v = old_graph.vertices[r.on_leg[2]]
             else:
                 v = old_graph.vertices[r.vertex if r.vertex >= 0 else old_graph.depot]
             ends[r.name] = (v.x, v.y)
@@ -758,6 +798,7 @@ class Supervisor:
 
             progress[name] = Progress(0, 0.0)
         self.plan_seq += 1
+        self.graph_seq = self.plan_seq
         result = revise(self.net, self.sp, CurrentPlan(tuple(robots), self.required), MissionState(progress, frozenset(inspected & self.required)), method=self.config.method)
         if not isinstance(result, Revision):
             self._fail("no robot left")
@@ -809,6 +850,16 @@ class Supervisor:
             except Exception:
                 pass
             self.session = None
+
+
+def _enters(points: list, shapes) -> bool:
+    """True when the polyline meets the interior of one of ``shapes`` (touching a boundary is allowed)."""
+    from shapely.geometry import LineString
+
+    if len(points) < 2 or not shapes:
+        return False
+    line = LineString(points)
+    return any(line.intersects(sh) and not line.touches(sh) for sh in shapes)
 
 
 def main(config: SupervisorConfig, stop: threading.Event | None = None) -> int:

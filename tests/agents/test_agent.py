@@ -214,3 +214,56 @@ def test_sim_robot_carries_distance_over_waypoints():
     r.update(0.2)
     assert r.position() == pytest.approx((1.0, 5.0))
     assert math.isclose(r.odometer, 6.0)
+
+
+@pytest.mark.parametrize("where", ["ahead", "behind"])
+def test_new_object_on_the_current_edge_is_never_entered(graph, where):
+    """add-object mid-edge (as planner.simulate): an object ahead on the edge makes the robot
+    turn back along what it drove; one behind lets it finish the edge.  Old edge ids are not
+    credited under the new graph."""
+    import msgspec
+    from shapely.geometry import LineString, Point
+
+    from planner.graph import Vertex
+    from planner.mission import Circle, SiteObject
+    from planner.shapes import shape_of
+
+    a = _agent(graph)
+    req = _required(graph)
+    a.on_assignment(_assign(graph, 1, req))
+    edge = max(req, key=lambda e: len(graph.edges[e].waypoints))
+    n = len(graph.edges[edge].waypoints)
+    assert n >= 6
+    _drive(a, until=lambda x: x.on_leg and x.legs[x.leg_i].edge == edge and x.wp_i >= n // 2)
+    cur = a.legs[a.leg_i]
+    here = a.robot.position()
+    i = a.wp_i
+    center = cur.points[i + 1] if where == "ahead" else cur.points[i - 2]
+    gap = min(math.dist(here, center), *(math.dist(p, q) for p, q in zip(cur.points, cur.points[1:])))
+    blocker = SiteObject(id="blocker", circle=Circle(tuple(center), 0.3 * gap))
+    shape = shape_of(blocker)
+    # a new graph (another digest) carrying the new object
+    g2 = msgspec.structs.replace(graph, vertices=list(graph.vertices) + [Vertex(len(graph.vertices), 1e4, 1e4)])
+    objects = list(mission_from(CANONICAL[:2], robots=2).objects) + [blocker]
+    msg = GraphMessage(mission="test", digest=graph_digest(g2), speed=2.0, graph=g2, proximity=0.0, objects=objects)
+    assert a.set_graph(msg)
+    a2 = Assignment(plan_seq=2, robot="r1", edges=[], start_vertex=cur.end, end_vertex=g2.depot, graph_digest=msg.digest, ignored=["x"])
+    assert a.on_assignment(a2)
+    assert a.edges_done == set() and a.ignored == ["x"]
+    walk = [lg for lg in a.legs if lg.edge < 0]  # the old-graph walk and the bridge to the new graph
+    first = walk[0]
+    assert first.points[0] == pytest.approx(here)
+    if where == "ahead":
+        # turned back: the walk heads back towards the edge's start
+        assert first.points[-1] == pytest.approx(cur.points[0])
+    else:
+        assert first.points[-1] == pytest.approx(cur.points[-1])
+    pts = [p for lg in walk for p in lg.points]
+    line = LineString(pts)
+    assert not (line.intersects(shape) and not line.touches(shape))
+    # drive the walk: no position ever inside the new object, nothing credited
+    seen = []
+    _drive(a, until=lambda x: seen.append(x.robot.position()) or x.leg_i >= len(walk))
+    assert not any(shape.contains(Point(p)) for p in seen)
+    assert a.edges_done == set()
+    assert a.agent_state().objects == objects and a.agent_state().ignored == ["x"]
