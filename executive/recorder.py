@@ -72,6 +72,7 @@ __all__ = [
     "STATS_SCHEMA",
     "package_version",
     "scene_period",
+    "zenoh_config_metadata",
 ]
 
 LIVELINESS_TOPIC = "/liveliness"
@@ -198,6 +199,17 @@ def redact(node: Any) -> Any:
     return node
 
 
+def zenoh_config_metadata(conf: Any, source: str | None) -> dict[str, str]:
+    """The ``zenoh_config`` metadata record: where the config came from and the
+    config as JSON with its secrets redacted (:func:`redact`)."""
+    try:
+        conf_json = redact(json.loads(str(conf)))
+    except ValueError:
+        conf_json = {"unreadable": True}
+    return {"source": str(source) if source else "built-in client",
+            "config": json.dumps(conf_json, sort_keys=True)}
+
+
 def _stamp_ns(stamp: Any, fallback: int) -> int:
     try:
         f = float(stamp)
@@ -298,13 +310,7 @@ class Recorder:
         if mission_text is not None:
             self._writer.add_metadata("mission", {"path": str(cfg.mission), "text": mission_text,
                                                   "name": self._mission.name})
-        try:
-            conf_json = redact(json.loads(str(conf)))
-        except ValueError:
-            conf_json = {"unreadable": True}
-        self._writer.add_metadata("zenoh_config", {
-            "source": str(cfg.zenoh_config) if cfg.zenoh_config else "built-in client",
-            "config": json.dumps(conf_json, sort_keys=True)})
+        self._writer.add_metadata("zenoh_config", zenoh_config_metadata(conf, cfg.zenoh_config))
         self._write_json(TF_TOPIC, "foxglove.FrameTransform", None, scene.frame_transform(now), now)
         if self._mission is not None:
             self._emit_site(now)

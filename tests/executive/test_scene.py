@@ -309,3 +309,29 @@ def test_scene_period_is_the_pose_rate_for_a_few_robots_and_bounded_for_many():
         assert n * per_second <= max(cfg.scene_budget, n) + 1e-9  # bounded entities per second
         assert per_second >= min(1.0, cfg.scene_rate) - 1e-9
     assert scene_period(0.5, 50.0, 1) == pytest.approx(2.0)  # an explicit slow rate is kept
+
+
+def test_zenoh_config_metadata_hides_passwords_and_private_keys(tmp_path):
+    """A real zenoh.Config read from a file with a password, a TLS private key path and key text."""
+    import zenoh
+
+    from executive.recorder import zenoh_config_metadata
+
+    conf_file = tmp_path / "recorder.json5"
+    conf_file.write_text("{ mode: 'client', connect: { endpoints: ['tcp/127.0.0.1:7447'] },\n"
+                         "  scouting: { multicast: { enabled: false } },\n"
+                         "  transport: { auth: { usrpwd: { user: 'operator', password: 's3cret-pw' } },\n"
+                         "    link: { tls: { connect_private_key: '/keys/recorder-secret.key',\n"
+                         "                   connect_certificate: '/keys/recorder.pem',\n"
+                         "                   connect_private_key_base64: 'UFJJVkFURUtFWVRFWFQ=' } } } }\n")
+    md = zenoh_config_metadata(zenoh.Config.from_file(str(conf_file)), str(conf_file))
+    assert md["source"] == str(conf_file)
+    text = json.dumps(md)
+    for secret in ("s3cret-pw", "recorder-secret.key", "UFJJVkFURUtFWVRFWFQ="):  # password, key path, key text
+        assert secret not in text, secret
+    conf = json.loads(md["config"])
+    tls = conf["transport"]["link"]["tls"]
+    assert tls["connect_private_key"] == "<redacted>" and tls["connect_certificate"] == "/keys/recorder.pem"
+    usrpwd = conf["transport"]["auth"]["usrpwd"]
+    assert usrpwd["user"] == "operator" and usrpwd["password"] == "<redacted>"
+    assert conf["connect"]["endpoints"] == ["tcp/127.0.0.1:7447"]
