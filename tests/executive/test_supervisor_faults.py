@@ -95,3 +95,38 @@ def test_supervisor_killed_and_resumed(tmp_path):
         assert st.coverage == 1.0
         assert len(obs.progress) > n_before
         assert run.coverage_pct() >= 99.9
+
+
+def test_resume_after_add_object_and_ignore_rebuilds_the_same_graph(tmp_path):
+    from executive.messages import AddObject, Ignore
+    from executive.operator import send_command
+    from planner.mission import loads_objects
+
+    new = loads_objects('[[objects]]\nid = "new-tank"\ncircle = { center = [120.0, 10.0], radius = 6.0 }\n')
+    with MissionRun(tmp_path) as run:
+        obs = run.obs
+
+        def cmd(c):
+            return send_command(c, connect=[run.endpoint], mission=run.mission.name, timeout=10)
+
+        obs.wait_for(lambda: sum(1 for p in obs.progress if p.event == "finish") >= 3, 60, "robots driving")
+        rep = cmd(AddObject(objects=new))
+        assert rep.ok, rep.message
+        rep = cmd(Ignore(ids=["east-2"]))
+        assert rep.ok, rep.message
+        digest, seq, required = rep.status.graph_digest, rep.status.plan_seq, rep.status.required
+        # every agent holds the edited plan before the supervisor dies
+        obs.wait_for(lambda: {t.robot for t in obs.tours if t.plan_seq == seq} == {"r1", "r2", "r3"}, 15, "tours of the edited plan")
+        run.supervisor.send_signal(signal.SIGKILL)
+        run.supervisor.wait(10)
+        run.start_supervisor("--resume")
+        obs.wait_for(lambda: obs.event("resumed"), 30, "the resumed supervisor")
+        obs.wait_for(lambda: obs.status is not None and obs.status.plan_seq > seq, 15, "a status of the resumed supervisor")
+        st = obs.status
+        assert st.graph_digest == digest  # the same edited graph, rebuilt from what the agents hold
+        assert st.ignored == ["east-2"] and st.required == required
+        assert not [r.robot for r in st.robots if r.state == "stood_down"], st.robots
+        st = run.wait_end(90)
+        assert st.phase == "finished", run.logs()
+        assert st.coverage == 1.0 and st.graph_digest == digest
+        assert "east-2" not in st.uninspected_objects
