@@ -3,6 +3,7 @@ about the last second (every complete chunk is recovered); SIGINT/SIGTERM finish
 
 from __future__ import annotations
 
+import contextlib
 import os
 import queue
 import signal
@@ -10,6 +11,7 @@ import subprocess
 import sys
 import threading
 import time
+from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
@@ -90,22 +92,29 @@ def _stream(session: zenoh.Session, seconds: float, rate: float) -> list[tuple[f
     return sent
 
 
-def test_sigkill_loses_at_most_the_last_second(tmp_path):
-    out = tmp_path / "crash.mcap"
+@contextlib.contextmanager
+def recording(output: Path) -> Iterator[tuple[RecorderProcess, zenoh.Session]]:
+    """A router, a ready `bcov-mission record` process writing ``output``, and a client session."""
     with router() as ep:
-        rec = RecorderProcess(ep, out)
+        rec = RecorderProcess(ep, output)
         try:
             rec.wait_ready()
             session = zenoh.open(bus.client_config([ep]))
             try:
-                sent = _stream(session, seconds=3.0, rate=200.0)
-                killed_at = time.monotonic()
-                os.kill(rec.proc.pid, signal.SIGKILL)
-                rec.proc.wait(timeout=30)
+                yield rec, session
             finally:
                 session.close()
         finally:
             rec.stop()
+
+
+def test_sigkill_loses_at_most_the_last_second(tmp_path):
+    out = tmp_path / "crash.mcap"
+    with recording(out) as (rec, session):
+        sent = _stream(session, seconds=3.0, rate=200.0)
+        killed_at = time.monotonic()
+        os.kill(rec.proc.pid, signal.SIGKILL)
+        rec.proc.wait(timeout=30)
     assert rec.proc.returncode == -signal.SIGKILL
     # the unfinished file is refused with a pointer to recover, exit 2
     res = cli("log", "info", str(out))
@@ -127,21 +136,12 @@ def test_sigkill_loses_at_most_the_last_second(tmp_path):
 @pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGINT], ids=["SIGTERM", "SIGINT"])
 def test_signal_finishes_the_file_with_summary_and_index(tmp_path, sig):
     out = tmp_path / "clean.mcap"
-    with router() as ep:
-        rec = RecorderProcess(ep, out)
-        try:
-            rec.wait_ready()
-            session = zenoh.open(bus.client_config([ep]))
-            try:
-                sent = _stream(session, seconds=0.5, rate=200.0)
-            finally:
-                session.close()
-            # everything sent is on disk once the periodic flush has run
-            wait_until(lambda: len(_bcov_poses(out)) == len(sent), what="samples flushed to disk")
-            os.kill(rec.proc.pid, sig)
-            assert rec.proc.wait(timeout=30) == 0
-        finally:
-            rec.stop()
+    with recording(out) as (rec, session):
+        sent = _stream(session, seconds=0.5, rate=200.0)
+        # everything sent is on disk once the periodic flush has run
+        wait_until(lambda: len(_bcov_poses(out)) == len(sent), what="samples flushed to disk")
+        os.kill(rec.proc.pid, sig)
+        assert rec.proc.wait(timeout=30) == 0
     log = read_log(str(out))  # complete: raises if there is no footer
     assert log.complete
     assert [lm.data for lm in log.messages if lm.topic == "bcov/crash/robot/r1/pose"] == [d for _t, d in sent]

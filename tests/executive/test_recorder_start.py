@@ -100,6 +100,12 @@ def test_start_with_an_agent_killed_leaves_a_complete_valid_log(tmp_path):
     log = read_log(str(out))
     assert log.channels["/scene/site"] == "foxglove.SceneUpdate"
     assert log.channels["/scene/plan"] == "foxglove.SceneUpdate"
+    assert log.channels["/scene/robots"] == "foxglove.SceneUpdate"
+    mission = load(MISSION)
+    assert log.metadata["mission"]["name"] == mission.name  # start passes --mission to the recorder
+    site = [json.loads(lm.data) for lm in log.messages if lm.topic == "/scene/site"][-1]
+    ids = {e["id"] for e in site["entities"]}
+    assert {f"object/{o.id}" for o in mission.objects} | {"edges/required", "depot"} <= ids
     lost_at = min(lm.log_time for lm in log.messages
                   if lm.topic == "bcov/sparse/supervisor/events" and json.loads(lm.data)["kind"] == "lost"
                   and json.loads(lm.data)["robot"] == "r2")
@@ -121,6 +127,17 @@ def test_start_with_an_agent_killed_leaves_a_complete_valid_log(tmp_path):
     tours = json.loads(res.output)["tours"]
     by_robot = {t["robot"]: t for t in tours}
     assert by_robot["r2"]["partial"] is True and by_robot["r1"]["partial"] is False
-    mission = load(MISSION)
     rep = coverage(mission.objects, mission.sensor, [[tuple(p) for p in t["waypoints"]] for t in tours])
     assert rep.overall_pct == pytest.approx(100.0), rep.per_object
+
+    # the figure for people without Foxglove shows the site, not only the paths
+    from executive.log_plot import log_figure
+
+    fig = log_figure(log)
+    ax = fig.axes[0]
+    drawn = {p.get_gid() for p in ax.patches} | {ln.get_gid() for ln in ax.lines}
+    assert {f"object/{o.id}" for o in mission.objects} <= drawn
+    assert {"path/r1", "path/r2", "path/r3", "lost/r2", "revision/2"} <= drawn
+    out_png = tmp_path / "mission.png"
+    res = CliRunner().invoke(app, ["log", "plot", str(out), "-o", str(out_png)])
+    assert res.exit_code == 0 and out_png.read_bytes()[:4] == b"\x89PNG", res.output
