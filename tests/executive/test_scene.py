@@ -90,12 +90,16 @@ def test_site_update_is_valid_and_complete(site):
     assert (t["sec"], t["nsec"]) == (1_700_000_000, 123_456_789)
 
 
-def test_filled_objects_cover_exactly_the_object(site):
+def _per_object(site):
+    """(object, its polygon, the site entities by id) for each object of the site."""
     mission, graph = site
     upd = scene.site_update(0, mission.objects, 5.0, 25.0, graph)
     by_id = {e["id"]: e for e in upd["entities"]}
-    for obj in mission.objects:
-        poly = shape_of(obj)
+    return [(obj, shape_of(obj), by_id) for obj in mission.objects]
+
+
+def test_filled_objects_cover_exactly_the_object(site):
+    for obj, poly, by_id in _per_object(site):
         (tri,) = by_id[f"object/{obj.id}"]["triangles"]
         pts = [(p["x"], p["y"]) for p in tri["points"]]
         assert len(pts) % 3 == 0
@@ -105,11 +109,7 @@ def test_filled_objects_cover_exactly_the_object(site):
 
 
 def test_band_curves_sit_at_r_min_and_r_max(site):
-    mission, graph = site
-    upd = scene.site_update(0, mission.objects, 5.0, 25.0, graph)
-    by_id = {e["id"]: e for e in upd["entities"]}
-    for obj in mission.objects:
-        poly = shape_of(obj)
+    for obj, poly, by_id in _per_object(site):
         smin, smax = by_id[f"band/{obj.id}"]["lines"]
         assert smin["type"] == smax["type"] == 1  # closed loops
         for curve, r in ((smin, 5.0), (smax, 25.0)):
