@@ -16,7 +16,6 @@ from typing import Any
 
 import zenoh
 
-from executive.messages import encode
 
 __all__ = [
     "DEFAULT_ENDPOINT",
@@ -188,6 +187,8 @@ def lossy_publisher(session: zenoh.Session, key: str) -> zenoh.Publisher:
 
 
 def put(publisher: zenoh.Publisher, msg: Any) -> None:
+    from executive.messages import encode  # lazy: `import executive.bus` stays light for the CLI
+
     publisher.put(encode(msg))
 
 

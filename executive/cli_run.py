@@ -193,13 +193,12 @@ def register(app: typer.Typer) -> None:
 
 
 def _register_simple(app: typer.Typer, name: str, doc: str) -> None:
-    from executive import messages
-
-    cls = {"pause": messages.Pause, "resume": messages.Resume, "abort": messages.Abort, "replan": messages.Replan}[name]
-
     @handles_errors
     def cmd(connect: str = _CONNECT, mission: Optional[str] = _MISSION, zenoh_config: Optional[Path] = _ZCONF,
             credentials: Optional[Path] = _CREDS) -> None:
+        from executive import messages  # heavy (planner.graph, numpy): only when the command runs
+
+        cls = {"pause": messages.Pause, "resume": messages.Resume, "abort": messages.Abort, "replan": messages.Replan}[name]
         _send(cls(), connect, mission, zenoh_config, credentials=credentials)
 
     cmd.__doc__ = doc

@@ -7,7 +7,6 @@ from typing import Optional
 
 import typer
 
-from executive import security
 from executive.cli_common import fail, handles_errors
 
 __all__ = ["register"]
@@ -42,6 +41,7 @@ def register(app: typer.Typer) -> None:
         force: bool = typer.Option(False, "--force", help="Overwrite existing credentials in --out."),
     ) -> None:
         """Generate per-mission credentials: a user per robot, supervisor, recorder and operator."""
+        from executive import security
         name, team = _mission_name_and_team(mission)
         count = robots if robots is not None else team
         if count is None:
@@ -70,6 +70,7 @@ def register(app: typer.Typer) -> None:
         connect: list[str] = typer.Option([], "--connect", help="Router endpoint(s), overriding the file's."),
     ) -> None:
         """Open a session as ROLE against the router and report whether it is accepted."""
+        from executive import security
         if role == security.ROLE_SUPERVISOR:
             fail("the supervisor is the router; check a client role (r1, recorder, operator)")
         config = security.config_for(role, credentials_dir, connect=connect or None)

@@ -63,3 +63,15 @@ def test_router_client_publish_and_query():
             assert bus.query(client, ks.command, encode(msg), timeout=0.5) == []  # no queryable: no reply
         sub.undeclare()
         q.undeclare()
+
+
+def test_cli_import_stays_light():
+    """`bcov-mission --help` / `validate` must not pay for numpy, shapely or the message module (lazy imports)."""
+    import subprocess
+    import sys
+
+    code = ("import sys, executive.cli; "
+            "print(sorted(m for m in ('numpy', 'shapely', 'planner.graph', 'executive.messages', 'executive.security') if m in sys.modules))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.strip() == "[]", out.stdout

@@ -110,6 +110,7 @@ def test_add_object_mid_mission(tmp_path):
         paths = [list(t.waypoints) for t in obs.tours if t.plan_seq >= seq and len(t.waypoints) >= 2]
         rep = coverage(new, run.mission.sensor, paths)
         assert rep.overall_pct >= 99.9, rep.per_object
+        assert not rep.intrusions  # no tour after the change drives into the new object
         # a second add of the same id is refused with a clear message
         again = _cmd(run, AddObject(objects=new))
         assert not again.ok
