@@ -61,6 +61,7 @@ def _counts(path: Path) -> Counter:
 
 
 def main(argv: list[str] | None = None) -> int:
+    """Run the benchmark; exit 0 when every channel recorded exactly what was sent."""
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--robots", type=int, default=50)
     ap.add_argument("--seconds", type=float, default=60.0)

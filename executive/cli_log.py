@@ -134,5 +134,6 @@ def recover_cmd(file: Path = typer.Argument(..., help="A crashed or unfinished r
 
 
 def register(app: typer.Typer) -> None:
+    """Add ``record`` and the ``log`` group to the ``bcov-mission`` app."""
     app.command("record")(record)
     app.add_typer(log_app, name="log")

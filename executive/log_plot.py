@@ -31,7 +31,7 @@ from matplotlib.patches import PathPatch  # noqa: E402
 from matplotlib.path import Path as MplPath  # noqa: E402
 
 from executive import messages as m  # noqa: E402
-from executive.log_tools import Log, _typed, driven_paths, log_graph, log_mission, site_objects  # noqa: E402
+from executive.log_tools import Log, typed_messages, driven_paths, log_graph, log_mission, site_objects  # noqa: E402
 from executive.scene import robot_colour  # noqa: E402
 from planner.geometry import offset_ring  # noqa: E402
 from planner.shapes import shape_of  # noqa: E402
@@ -142,11 +142,11 @@ def revision_points(log: Log) -> list[tuple[int, float, list[tuple[str, float, f
     """``(plan_seq, time_s, [(robot, x, y), ...])`` for each revision after the first plan:
     every robot's last recorded pose when the first assignment of that plan_seq arrived."""
     firsts: dict[int, int] = {}
-    for lm, a in _typed(log, m.Assignment):
+    for lm, a in typed_messages(log, m.Assignment):
         firsts.setdefault(a.plan_seq, lm.log_time)
     seqs = sorted(firsts)[1:]
     poses: dict[str, tuple[list[int], list[tuple[float, float]]]] = {}
-    for lm, p in _typed(log, m.Pose):
+    for lm, p in typed_messages(log, m.Pose):
         ts, xy = poses.setdefault(p.robot, ([], []))
         ts.append(lm.log_time)
         xy.append((p.x, p.y))
@@ -203,7 +203,7 @@ def _draw_site(ax: Any, view: SiteView) -> None:
 
 
 def _status_coverage(log: Log) -> float | None:
-    statuses = _typed(log, m.MissionStatus)
+    statuses = typed_messages(log, m.MissionStatus)
     return statuses[-1][1].coverage if statuses else None
 
 

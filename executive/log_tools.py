@@ -44,6 +44,7 @@ __all__ = [
     "log_mission",
     "log_graph",
     "site_objects",
+    "typed_messages",
 ]
 
 _MAGIC = b"\x89MCAP0\r\n"
@@ -55,6 +56,8 @@ class LogFileError(PlannerError):
 
 @dataclass(frozen=True)
 class LogMessage:
+    """One recorded message: channel topic, schema name, times (ns) and the payload bytes."""
+
     topic: str
     schema: str
     log_time: int
@@ -165,7 +168,8 @@ def _decode(msg: LogMessage) -> Any | None:
         return None
 
 
-def _typed(log: Log, tp: type) -> list[tuple[LogMessage, Any]]:
+def typed_messages(log: Log, tp: type) -> list[tuple[LogMessage, Any]]:
+    """The messages of ``log`` recorded with schema ``bcov.<tp>`` that decode as ``tp``."""
     out = []
     for lm in log.messages:
         if lm.schema == f"bcov.{tp.__name__}":
@@ -190,7 +194,7 @@ def log_mission(log: Log) -> Any | None:
 
 def log_graph(log: Log) -> Any | None:
     """The last GraphMessage recorded (the recorder queries the supervisor), or None."""
-    graphs = _typed(log, m.GraphMessage)
+    graphs = typed_messages(log, m.GraphMessage)
     return graphs[-1][1] if graphs else None
 
 
@@ -199,6 +203,8 @@ def log_graph(log: Log) -> Any | None:
 
 @dataclass
 class RobotPath:
+    """One robot's driven path (``partial``: the robot was lost before it finished)."""
+
     robot: str
     partial: bool
     waypoints: list[tuple[float, float]]
@@ -219,12 +225,12 @@ def _natural(name: str) -> tuple:
 def _lost_robots(log: Log) -> set[str]:
     """Robots the supervisor declared lost while the mission was running and before they
     were home (agents leaving after the end, or after driving home, are not lost)."""
-    end = next((lm.log_time for lm, ev in _typed(log, m.MissionEvent) if ev.kind in _END_KINDS), None)
+    end = next((lm.log_time for lm, ev in typed_messages(log, m.MissionEvent) if ev.kind in _END_KINDS), None)
     states: dict[str, list[tuple[int, str]]] = defaultdict(list)
-    for lm, p in _typed(log, m.Pose):
+    for lm, p in typed_messages(log, m.Pose):
         states[p.robot].append((lm.log_time, p.state))
     lost = set()
-    for lm, ev in _typed(log, m.MissionEvent):
+    for lm, ev in typed_messages(log, m.MissionEvent):
         if ev.kind != "lost" or not ev.robot or (end is not None and lm.log_time >= end):
             continue
         before = [st for t, st in states.get(ev.robot, []) if t <= lm.log_time]
@@ -245,12 +251,12 @@ def driven_paths(log: Log, *, use_progress: bool = True) -> list[RobotPath]:
     gm = log_graph(log) if use_progress else None
     edges = gm.graph.edges if gm is not None else ()
     poses: dict[str, list[tuple[int, float, float]]] = defaultdict(list)
-    for lm, p in _typed(log, m.Pose):
+    for lm, p in typed_messages(log, m.Pose):
         poses[p.robot].append((lm.log_time, p.x, p.y))
     windows: dict[str, list[tuple[int, int, list[tuple[float, float]]]]] = defaultdict(list)
     if edges:
         open_: dict[str, tuple[int, Any]] = {}
-        for lm, pr in _typed(log, m.Progress):
+        for lm, pr in typed_messages(log, m.Progress):
             if pr.event == "start":
                 open_[pr.robot] = (lm.log_time, pr)
             elif pr.event == "finish":
@@ -303,6 +309,8 @@ def paths_json(paths: list[RobotPath]) -> dict[str, Any]:
 
 @dataclass
 class LogInfo:
+    """What ``log info`` reports."""
+
     path: str
     mission: str
     start: float
@@ -331,7 +339,7 @@ def site_objects(log: Log, mission: Any) -> tuple[list[Any], set[str]]:
     ids ignored by successful Ignore commands."""
     objects = list(mission.objects) if mission is not None else []
     ignored: set[str] = set()
-    for _lm, rec in _typed(log, m.CommandRecord):
+    for _lm, rec in typed_messages(log, m.CommandRecord):
         if not rec.reply.ok:
             continue
         if isinstance(rec.command, m.AddObject):
@@ -355,6 +363,8 @@ def _coverage_pct(log: Log, mission: Any, paths: list[RobotPath]) -> float | Non
 
 
 def log_info(log: Log) -> LogInfo:
+    """Summarise a log: duration, robots (lost ones), revisions, events, commands,
+    messages per channel, drops, and coverage (last status and recomputed)."""
     times = [lm.log_time for lm in log.messages]
     start = min(times) / 1e9 if times else 0.0
     end = max(times) / 1e9 if times else 0.0
@@ -368,11 +378,11 @@ def log_info(log: Log) -> LogInfo:
                 robots.add(parts[3])
             elif parts[2] == "assign" and len(parts) >= 4:
                 robots.add(parts[3])
-    plan_seqs = sorted({a.plan_seq for _lm, a in _typed(log, m.Assignment)})
-    events = Counter(ev.kind for _lm, ev in _typed(log, m.MissionEvent))
-    commands = [type(c.command).__name__ for _lm, c in _typed(log, m.CommandRecord)]
+    plan_seqs = sorted({a.plan_seq for _lm, a in typed_messages(log, m.Assignment)})
+    events = Counter(ev.kind for _lm, ev in typed_messages(log, m.MissionEvent))
+    commands = [type(c.command).__name__ for _lm, c in typed_messages(log, m.CommandRecord)]
     counts = Counter(lm.topic for lm in log.messages)
-    statuses = _typed(log, m.MissionStatus)
+    statuses = typed_messages(log, m.MissionStatus)
     last = statuses[-1][1] if statuses else None
     mission = log_mission(log)
     cov = _coverage_pct(log, mission, driven_paths(log)) if mission is not None else None
@@ -389,6 +399,7 @@ def log_info(log: Log) -> LogInfo:
 
 
 def format_info(info: LogInfo) -> str:
+    """The human-readable ``log info`` text."""
     lines = [
         f"log:        {info.path}",
         f"mission:    {info.mission or '-'}",
@@ -420,6 +431,8 @@ def format_info(info: LogInfo) -> str:
 
 @dataclass
 class RecoverResult:
+    """What ``log recover`` saved (``complete``: the input had a footer already)."""
+
     output: str
     messages: int
     channels: int

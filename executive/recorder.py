@@ -159,6 +159,7 @@ class RecorderConfig:
 
 
 def package_version() -> str:
+    """The installed bcov-mission version ("unknown" when not installed)."""
     try:
         from importlib.metadata import version
 
@@ -279,6 +280,8 @@ class Recorder:
     # --- lifecycle ---------------------------------------------------------------
 
     def setup(self) -> None:
+        """Load the mission, open the file (header, metadata, first scene), then the
+        Zenoh session and its subscribers; a bad mission fails before anything is opened."""
         cfg = self.config
         mission_text = None
         if cfg.mission is not None:
