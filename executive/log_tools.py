@@ -389,7 +389,8 @@ def log_info(log: Log) -> LogInfo:
     name = mission.name if mission is not None else (last.mission if last is not None else ", ".join(sorted(missions)))
     revisions = max(len(plan_seqs) - 1, events.get("replanned", 0), 0)
     return LogInfo(
-        path=log.path, mission=name, start=start, end=end, duration=end - start,
+        path=log.path, mission=name, start=start, end=end,
+        duration=(max(times) - min(times)) / 1e9 if times else 0.0,  # from ns: no float cancellation
         robots=sorted(robots, key=_natural), lost=sorted(_lost_robots(log), key=_natural), plan_seqs=plan_seqs, revisions=revisions,
         events=dict(sorted(events.items())), commands=commands, channels=dict(sorted(counts.items())),
         total_messages=len(log.messages), malformed=counts.get("/recorder/malformed", 0),
