@@ -6,8 +6,12 @@
    each kill a fresh agent joins, so the team size stays constant.
 2. Supervisor CPU with 50 agents at 10 Hz heartbeat and 10 Hz pose (lightweight
    simulated agents: Zenoh publishers in this process), over a fixed window.
+3. The cost of secure mode (issue 7, done-when 5): the same two figures, plain and
+   secure (auth + per-robot access control), in the same run, one client session per
+   simulated agent in both modes (benchmarks/executive_secure.py ``secure_vs_plain``).
+   On by default; ``--no-secure`` skips it.
 
-    python benchmarks/executive.py [--mission missions/sparse.toml] [--trials 20] [--agents 50] [--seconds 20]
+    python benchmarks/executive.py [--mission missions/sparse.toml] [--trials 20] [--agents 50] [--seconds 20] [--no-secure]
 """
 
 from __future__ import annotations
@@ -206,6 +210,9 @@ def main() -> None:
     ap.add_argument("--agents", type=int, default=50)
     ap.add_argument("--seconds", type=float, default=20.0)
     ap.add_argument("--logdir", default=None)
+    ap.add_argument("--secure", action=argparse.BooleanOptionalAction, default=True,
+                    help="also measure secure mode against plain in this run (default: on)")
+    ap.add_argument("--secure-trials", type=int, default=None, help="trials per mode for the comparison (default: --trials)")
     args = ap.parse_args()
     import tempfile
 
@@ -217,6 +224,28 @@ def main() -> None:
         print(f"loss detected -> every survivor driving its new tour: p50 {statistics.median(lat):.1f} ms, p95 {q[18]:.1f} ms, max {max(lat):.1f} ms (target p95 <= 300 ms)")
     pct = supervisor_cpu(args.mission, args.agents, args.seconds, logdir)
     print(f"supervisor CPU: {pct:.1f}% of one core (target < 30%)")
+    if args.secure:
+        secure_section(args, logdir)
+
+
+def secure_section(args, logdir: Path) -> dict:
+    """Issue 7, done-when 5: loss-to-replan latency and supervisor CPU, secure against plain."""
+    from benchmarks.executive_secure import secure_vs_plain
+
+    trials = args.trials if args.secure_trials is None else args.secure_trials
+    print(f"\nsecure mode against plain ({trials} trials and {args.agents} agents per mode, one session per agent):", flush=True)
+    (logdir / "secure-vs-plain").mkdir(parents=True, exist_ok=True)
+    f = secure_vs_plain(args.mission, trials=trials, robots=args.robots, time_scale=args.time_scale, agents=args.agents,
+                        seconds=args.seconds, logdir=logdir / "secure-vs-plain")
+    plain, sec = f["plain"], f["secure"]
+    print(f"{'':8s} {'latency p50':>12s} {'p95':>9s} {'trials':>7s} {'sup. CPU':>9s} {'false losses':>13s}")
+    for tag, row in (("plain", plain), ("secure", sec)):
+        print(f"{tag:8s} {row['p50']:9.1f} ms {row['p95']:6.1f} ms {len(row['latency_ms']):7d} {row['cpu_pct']:8.1f}% {row['false_losses']:13d}")
+    print(f"secure mode cost: latency p50 {sec['p50'] - plain['p50']:+.1f} ms, p95 {sec['p95'] - plain['p95']:+.1f} ms; "
+          f"supervisor CPU {sec['cpu_pct'] - plain['cpu_pct']:+.1f} points of one core "
+          f"(targets hold in secure mode too: p95 <= 300 ms {'PASS' if sec['p95'] <= 300 else 'FAIL'}, "
+          f"CPU < 30% {'PASS' if sec['cpu_pct'] < 30 else 'FAIL'})", flush=True)
+    return f
 
 
 if __name__ == "__main__":

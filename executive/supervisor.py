@@ -635,7 +635,7 @@ class Supervisor:
                 self.message = "aborted by the operator"
                 self.event("aborted", detail=f"uninspected objects: {', '.join(self.uninspected_objects()) or 'none'}")
             return
-        if self.phase == "running" and self.required <= self.inspected and home and members:
+        if self.phase == "running" and self.required <= self.inspected and home and (members or any(r.status == "left" for r in self.robots.values())):
             self.phase = "finished"
             self.message = "every required edge inspected, every robot home"
             self.event("finished", detail=f"{len(self.required)} required edges inspected")

@@ -75,3 +75,26 @@ def test_cli_import_stays_light():
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
     assert out.returncode == 0, out.stderr
     assert out.stdout.strip() == "[]", out.stdout
+
+
+def test_assignments_events_and_control_are_reliable_and_block():
+    """Issue 5, Messages: assignments (and events, command records, pause/resume control) use
+    reliable delivery with congestion_control=BLOCK; periodic status stays lossy."""
+    import zenoh
+
+    from executive.supervisor import Supervisor, SupervisorConfig
+    from tests.executive.procs import MISSIONS
+
+    sup = Supervisor(SupervisorConfig(mission=str(MISSIONS / "lone.toml"), listen=[f"tcp/127.0.0.1:{bus.free_port()}"], robots=2))
+    sup.load()
+    sup.open()
+    try:
+        sup.initial_plan()
+        assigns = {k: p for k, p in sup._pubs.items() if k.startswith("assign/")}
+        assert set(assigns) == {"assign/r1", "assign/r2"}
+        for name, pub in [*assigns.items(), *((n, sup._pubs[n]) for n in ("events", "commands", "control"))]:
+            assert pub.congestion_control == zenoh.CongestionControl.BLOCK, name
+            assert pub.reliability == zenoh.Reliability.RELIABLE, name
+        assert sup._pubs["status"].congestion_control != zenoh.CongestionControl.BLOCK
+    finally:
+        sup.close()

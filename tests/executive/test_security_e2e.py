@@ -144,7 +144,7 @@ def test_impostor_r1_cannot_act_as_r2_or_command(tmp_path):
         forged = [
             (ks.progress("r2"), m.Progress(robot="r2", plan_seq=1, tour_index=999, edge=0, fraction=1.0, x=0.0, y=0.0,
                                            event="finish", edges_done=required, stamp=IMPOSTOR_STAMP)),
-            (ks.heartbeat("r2"), m.Heartbeat(robot="r2", seq=10**6, state="idle", plan_seq=99, stamp=IMPOSTOR_STAMP)),
+            (ks.heartbeat("r2"), m.Heartbeat(robot="r2", seq=10**6, state="home", plan_seq=99, stamp=IMPOSTOR_STAMP)),
             (ks.assign("r2"), m.Assignment(plan_seq=99, robot="r2", edges=[], start_vertex=0, end_vertex=0,
                                            graph_digest="forged", stamp=IMPOSTOR_STAMP)),
             (ks.supervisor("status"), statuses[-1].__class__(**{**msgspec.structs.asdict(statuses[-1]),
@@ -172,6 +172,10 @@ def test_impostor_r1_cannot_act_as_r2_or_command(tmp_path):
         final = statuses[-1]
         assert final.phase == "finished" and final.inspected == final.required
         assert all(st.stamp != IMPOSTOR_STAMP for st in statuses)
+        # r2's state and the plan are unchanged: the supervisor never held the forged heartbeat's
+        # plan_seq for r2, and no revision happened (no loss, no forged join)
+        assert not [r for st in statuses for r in st.robots if r.robot == "r2" and r.plan_seq == 99]
+        assert final.plan_seq == 1, final
         sub.undeclare()
     finally:
         for s in sessions:
