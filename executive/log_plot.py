@@ -38,6 +38,7 @@ from planner.shapes import shape_of  # noqa: E402
 
 __all__ = ["SiteView", "log_site", "log_figure", "revision_points"]
 
+_MAX_LEGEND_ROBOTS = 12
 _SCENE_SITE = "/scene/site"  # executive.recorder.SCENE_SITE (not imported: the recorder pulls in zenoh)
 
 
@@ -229,13 +230,16 @@ def log_figure(log: Log) -> Figure:
     fig = Figure(figsize=(11, max(4.0, 8.2 * aspect + 1.2)), dpi=110)
     ax = fig.add_subplot(1, 1, 1)
     _draw_site(ax, view)
-    for p in paths:
+    many = len(paths) > _MAX_LEGEND_ROBOTS  # one legend entry for all paths, lost ones still marked
+    for k, p in enumerate(paths):
         if not p.waypoints:
             continue
         xy = np.asarray(p.waypoints)
         col = robot_colour(p.robot)
+        label = (f"robot paths ({len(paths)})" if k == 0 else None) if many else \
+            f"{p.robot} path{' (lost)' if p.partial else ''}"
         ax.plot(xy[:, 0], xy[:, 1], "-", color=col, lw=1.7, alpha=0.95, zorder=5, solid_capstyle="round",
-                label=f"{p.robot} path{' (lost)' if p.partial else ''}", gid=f"path/{p.robot}")
+                label=label, gid=f"path/{p.robot}")
         if p.partial:
             ax.plot([xy[-1, 0]], [xy[-1, 1]], marker="X", ms=14, color=col, mec="black", mew=1.2, ls="none",
                     zorder=8, gid=f"lost/{p.robot}")

@@ -290,3 +290,22 @@ def test_recover_refuses_non_mcap_and_saves_a_truncated_prefix(fixture_log, tmp_
     assert 0 < len(got) < len(full)
     assert [x.data for x in got] == [x.data for x in full[: len(got)]]
     assert validate_strict(out).returncode == 0
+
+
+def test_plot_of_a_large_fleet_keeps_the_legend_short():
+    from executive.log_tools import Log, LogMessage
+
+    msgs = []
+    for k in range(3):
+        for i in range(30):
+            pose = m.Pose(robot=f"r{i + 1}", x=10.0 * i + k, y=2.0 * k, heading=0.0, plan_seq=1, state="driving",
+                          remaining=1.0, stamp=1000.0 + k)
+            t = int((1000.0 + k) * 1e9) + i
+            msgs.append(LogMessage(f"bcov/big/robot/r{i + 1}/pose", "bcov.Pose", t, t, m.encode(pose)))
+    log = Log(path="big.mcap", messages=msgs, metadata={}, channels={}, complete=True)
+    fig = log_figure(log)
+    _objects, lines = _drawn(fig)
+    assert {f"path/r{i + 1}" for i in range(30)} <= lines
+    labels = [t.get_text() for t in fig.axes[0].get_legend().get_texts()]
+    assert labels == ["robot paths (30)"]
+    assert log_site(log).source == ""
