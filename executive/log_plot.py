@@ -55,7 +55,7 @@ class SiteView:
     required: list[list[tuple[float, float]]] = field(default_factory=list)
     depot: tuple[float, float] | None = None
     labels: list[tuple[str, float, float]] = field(default_factory=list)
-    """Object ids placed at the centre of their S_min edges (when the shapes are unknown)."""
+    """Object ids placed amid their required edges (when the shapes are unknown)."""
     name: str = ""
 
 
@@ -128,8 +128,9 @@ def log_site(log: Log) -> SiteView:
         if not view.objects:
             pts: dict[str, list[tuple[float, float]]] = {}
             for e in g.edges:
-                if e.required and e.kind == "boundary" and len(e.objects) == 1:
-                    pts.setdefault(e.objects[0], []).extend((float(x), float(y)) for x, y in e.waypoints)
+                if e.required:  # S_min arcs of one object, GVG edges between two: the object sits inside
+                    for oid in e.objects:
+                        pts.setdefault(oid, []).extend((float(x), float(y)) for x, y in e.waypoints)
             for oid, ps in sorted(pts.items()):
                 c = shapely.MultiPoint(ps).convex_hull.centroid
                 view.labels.append((oid, c.x, c.y))
@@ -269,12 +270,9 @@ def log_figure(log: Log) -> Figure:
     cov = _status_coverage(log)
     if cov is not None:
         parts.append(f"{100.0 * cov:.0f}% of required edges inspected")
-    ax.set_title(f"mission {title}: executed paths ({'; '.join(parts)})", fontsize=10)
-    if view.source == "graph":
-        ax.text(0.01, 0.01, "objects not in the log: site drawn from the inspection graph", transform=ax.transAxes,
-                fontsize=7, color="0.3")
-    elif not view.source:
-        ax.text(0.01, 0.01, "no site in the log", transform=ax.transAxes, fontsize=7, color="0.3")
+    note = {"graph": "\n(the log has no objects: site drawn from the inspection graph, objects named)",
+            "": "\n(the log has no site)"}.get(view.source, "")
+    ax.set_title(f"mission {title}: executed paths ({'; '.join(parts)}){note}", fontsize=10)
     if ax.get_legend_handles_labels()[0]:
         ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=8, frameon=False, borderaxespad=0.0)
     fig.tight_layout()
