@@ -7,6 +7,7 @@ assignment and abort the mission.  Needs the security integration in the CLI
 from __future__ import annotations
 
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -65,13 +66,38 @@ class Procs:
                 p.wait(5)
 
 
+def _mcap_plain_bytes(path: Path) -> bytes:
+    """Every message payload and metadata record of an MCAP file, decompressed (chunks are zstd)."""
+    from mcap.reader import make_reader
+
+    parts: list[bytes] = []
+    with open(path, "rb") as f:
+        reader = make_reader(f)
+        for _schema, channel, message in reader.iter_messages():
+            parts += [channel.topic.encode(), bytes(message.data)]
+        f.seek(0)
+        for meta in make_reader(f).iter_metadata():
+            parts += [meta.name.encode()] + [f"{k}={v}".encode() for k, v in meta.metadata.items()]
+    return b"\n".join(parts)
+
+
+_GENERIC_SECRET = re.compile(rb'(BEGIN [A-Z ]*PRIVATE KEY-----|"password"\s*:\s*"(?!(?:\*\*\*|<redacted>)")[^"]+")')
+
+
 def _scan_for_secrets(paths: list[Path], texts: list[str], secrets: list[str]) -> list[str]:
+    """Known secrets (or, with none given, anything that looks like a password value or a private key)."""
     leaks = []
     for path in paths:
         data = path.read_bytes()
+        if path.suffix == ".mcap":
+            data += _mcap_plain_bytes(path)
+        if not secrets and _GENERIC_SECRET.search(data):
+            leaks.append(f"{path.name}: {_GENERIC_SECRET.search(data).group(0)[:20]!r}")
         leaks += [f"{path.name}: {s[:6]}..." for s in secrets if s.encode() in data]
     for i, text in enumerate(texts):
         leaks += [f"output {i}: {s[:6]}..." for s in secrets if s in text]
+        if not secrets and _GENERIC_SECRET.search(text.encode()):
+            leaks.append(f"output {i}: looks like a secret")
     return leaks
 
 
@@ -91,6 +117,8 @@ def test_start_secure_completes_with_full_coverage(tmp_path):
     assert info.coverage_status == pytest.approx(1.0)  # a fraction in MissionStatus
     for robot in ("r1", "r2", "r3"):
         assert info.channels.get(f"bcov/sparse/robot/{robot}/progress", 0) > 0  # the recorder heard the robots
+    # its credentials were temporary: nothing in the log or the output looks like a password or a key
+    assert _scan_for_secrets([log], [run.stdout, run.stderr], []) == []
 
 
 def test_impostor_r1_cannot_act_as_r2_or_command(tmp_path):
