@@ -283,6 +283,8 @@ class Recorder:
         """Load the mission, open the file (header, metadata, first scene), then the
         Zenoh session and its subscribers; a bad mission fails before anything is opened."""
         cfg = self.config
+        if not hasattr(Writer, "flush"):  # mcap < 1.5 cannot close a chunk on demand: no crash safety
+            raise RuntimeError("the recorder needs mcap >= 1.5 (mcap.writer.Writer.flush); pip install -U mcap")
         mission_text = None
         if cfg.mission is not None:
             from planner.mission import load
