@@ -53,3 +53,49 @@ def test_token_drops_after_the_mission_finished_are_left(sup):
         sup._liveliness(name, False, time.monotonic())
     assert not sup._pending_lost and sup.plan_seq == seq
     assert all(r.status == "active" for r in sup.robots.values())  # members to the end, not lost
+
+
+def test_add_object_on_the_edge_a_robot_drives_replans_it_from_where_it_turns_back():
+    """The supervisor's side of add-object (the agent turns back rather than enter the object,
+    tests/agents): the blocked edge is not counted as driven and the robot's new start is the
+    free vertex nearest the edge's start, not its end."""
+    import math
+
+    from shapely.geometry import Point
+
+    from executive.messages import decode
+    from planner.mission import Circle, SiteObject, check_new_objects
+    from planner.revision import nearest_free_vertex
+    from planner.shapes import shapes_of
+
+    s = Supervisor(SupervisorConfig(mission=str(MISSIONS / "sparse.toml"), listen=[f"tcp/127.0.0.1:{bus.free_port()}"], robots=1))
+    s.load()
+    s.open()
+    try:
+        s.initial_plan()
+        r1 = _member(s, "r1", "driving")
+        shapes = shapes_of(s.mission.objects)
+        depot = s.mission.depot.position
+        # a long connectivity edge whose middle is far from every object and the depot
+        far = 2 * s.mission.sensor.r_min + 4.0
+        candidates = []
+        for e in s.graph.edges:
+            if e.required or len(e.waypoints) < 2:
+                continue
+            mid = e.waypoints[len(e.waypoints) // 2] if len(e.waypoints) > 2 else tuple((a + b) / 2 for a, b in zip(*e.waypoints[:2]))
+            clear = min(sh.distance(Point(mid)) for sh in shapes)
+            if clear > far and math.dist(mid, depot) > far:
+                candidates.append((e, mid))
+        e, mid = max(candidates, key=lambda c: s.graph.edges[c[0].id].cost)
+        blocker = SiteObject(id="blocker", circle=Circle(tuple(mid), 2.0))
+        check_new_objects(s.mission, [blocker], "test")
+        r1.on_leg = (e.id, e.u, e.v, s.plan_seq, 0)
+        u = s.graph.vertices[e.u]
+        ok, message = s._add_objects([blocker])
+        assert ok, message
+        a, _ = decode("assign", s.assignments["r1"])
+        expected = nearest_free_vertex(s.graph, (u.x, u.y), shapes_of(s.mission.objects))
+        assert a.start_vertex == expected and a.graph_digest == s.digest
+        assert s.graph_seq == s.plan_seq  # progress of older plans (old edge ids) is dropped from now on
+    finally:
+        s.close()
