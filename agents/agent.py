@@ -150,6 +150,8 @@ class Agent:
         self.ignored: list[str] = []
         """Object ids ignored by the operator (from the newest assignment)."""
         self._shapes = None
+        self.inspected_before: list[int] = []
+        """Edges of the held graph inspected before it replaced the previous one (Assignment.inspected)."""
 
     # ------------------------------------------------------------------ setup
     def setup(self) -> None:
@@ -324,6 +326,7 @@ class Agent:
             # Another graph (add-object): the old edge ids mean nothing now; the supervisor
             # remapped what was inspected.  Never drive into a new object (as planner.simulate).
             self.edges_done = set()
+            self.inspected_before = list(a.inspected)
             keep, start_vertex = self._clear_of_objects(keep, a.start_vertex)
             free = -1
         if graph_changed or free < 0 or free >= self.net.n_vertices:
@@ -636,6 +639,7 @@ class Agent:
             end_vertex=self.assignment.end_vertex if self.assignment else self.vertex,
             objects=list(self.objects),
             ignored=list(self.ignored),
+            inspected=list(self.inspected_before),
         )
 
     # ---------------------------------------------------------------- shutdown

@@ -174,6 +174,8 @@ class AgentState(Message):
     """The site objects of the graph the agent holds (from its GraphMessage): ``--resume`` rebuilds an edited graph from them."""
     ignored: list[str] = []
     """Object ids ignored by the operator, from the newest assignment the agent holds."""
+    inspected: list[int] = []
+    """Edges of the held graph already inspected when it replaced the previous one (Assignment.inspected)."""
 
 
 # --- supervisor -> robots ----------------------------------------------------
@@ -196,6 +198,9 @@ class Assignment(Message):
     reason: str = ""
     ignored: list[str] = []
     """Object ids the operator has ignored so far (kept by agents for ``supervisor --resume``)."""
+    inspected: list[int] = []
+    """With a new graph (add-object): its edges already inspected (remapped from the driven paths),
+    kept by agents for ``supervisor --resume``."""
 
 
 class GraphMessage(Message):

@@ -368,6 +368,8 @@ class Supervisor:
             r.seen, r.token, r.last_hb, r.state = True, True, now, st.state
             r.x, r.y, r.edges_done = st.x, st.y, set(st.edges_done)
             self.inspected |= {e for e in st.edges_done if 0 <= e < len(self.net.edges)}
+            if st.graph_digest == self.digest:
+                self.inspected |= {e for e in st.inspected if 0 <= e < len(self.net.edges)}
             self.plan_seq = max(self.plan_seq, st.plan_seq)
             r.assigned_seq = st.plan_seq
             r.vertex = st.to_vertex
@@ -809,7 +811,7 @@ class Supervisor:
             r.tour, r.group, r.assigned_seq = rr.tour, tuple(rr.group), self.plan_seq
             self._publish_assignment(
                 Assignment(plan_seq=self.plan_seq, robot=r.name, edges=list(rr.group), start_vertex=rr.start,
-                           end_vertex=graph.depot, graph_digest=self.digest, reason="add-object")
+                           end_vertex=graph.depot, graph_digest=self.digest, reason="add-object", inspected=sorted(inspected))
             )
         for r in self.robots.values():
             if r.status in ("lost", "removed", "stood_down"):

@@ -247,7 +247,7 @@ def test_new_object_on_the_current_edge_is_never_entered(graph, where):
     objects = list(mission_from(CANONICAL[:2], robots=2).objects) + [blocker]
     msg = GraphMessage(mission="test", digest=graph_digest(g2), speed=2.0, graph=g2, proximity=0.0, objects=objects)
     assert a.set_graph(msg)
-    a2 = Assignment(plan_seq=2, robot="r1", edges=[], start_vertex=cur.end, end_vertex=g2.depot, graph_digest=msg.digest, ignored=["x"])
+    a2 = Assignment(plan_seq=2, robot="r1", edges=[], start_vertex=cur.end, end_vertex=g2.depot, graph_digest=msg.digest, ignored=["x"], inspected=[1, 2])
     assert a.on_assignment(a2)
     assert a.edges_done == set() and a.ignored == ["x"]
     walk = [lg for lg in a.legs if lg.edge < 0]  # the old-graph walk and the bridge to the new graph
@@ -266,4 +266,5 @@ def test_new_object_on_the_current_edge_is_never_entered(graph, where):
     _drive(a, until=lambda x: seen.append(x.robot.position()) or x.leg_i >= len(walk))
     assert not any(shape.contains(Point(p)) for p in seen)
     assert a.edges_done == set()
-    assert a.agent_state().objects == objects and a.agent_state().ignored == ["x"]
+    st = a.agent_state()
+    assert st.objects == objects and st.ignored == ["x"] and st.inspected == [1, 2]

@@ -98,6 +98,8 @@ def test_supervisor_killed_and_resumed(tmp_path):
 
 
 def test_resume_after_add_object_and_ignore_rebuilds_the_same_graph(tmp_path):
+    import re
+
     from executive.messages import AddObject, Ignore
     from executive.operator import send_command
     from planner.mission import loads_objects
@@ -120,7 +122,10 @@ def test_resume_after_add_object_and_ignore_rebuilds_the_same_graph(tmp_path):
         run.supervisor.send_signal(signal.SIGKILL)
         run.supervisor.wait(10)
         run.start_supervisor("--resume")
-        obs.wait_for(lambda: obs.event("resumed"), 30, "the resumed supervisor")
+        resumed = obs.wait_for(lambda: obs.event("resumed"), 30, "the resumed supervisor")
+        # what was inspected before the graph changed is not forgotten (the agents keep it)
+        inspected = int(re.search(r"(\d+)/\d+ edges inspected", resumed.detail).group(1))
+        assert inspected >= rep.status.inspected, (resumed.detail, rep.status.inspected)
         obs.wait_for(lambda: obs.status is not None and obs.status.plan_seq > seq, 15, "a status of the resumed supervisor")
         st = obs.status
         assert st.graph_digest == digest  # the same edited graph, rebuilt from what the agents hold

@@ -99,3 +99,43 @@ def test_add_object_on_the_edge_a_robot_drives_replans_it_from_where_it_turns_ba
         assert s.graph_seq == s.plan_seq  # progress of older plans (old edge ids) is dropped from now on
     finally:
         s.close()
+
+
+def test_resume_rebuilds_the_edited_graph_from_the_agents(monkeypatch):
+    """``--resume`` after add-object and ignore: the objects and ignored ids the agents hold give the
+    same graph (digest), the same required set, and what was inspected before the change."""
+    import msgspec
+
+    from executive.messages import AgentState, encode, graph_digest
+    from planner.graph import build_graph
+    from planner.mission import Circle, SiteObject, load
+
+    mission = load(MISSIONS / "sparse.toml")
+    new = SiteObject(id="new-tank", circle=Circle((120.0, 10.0), 6.0))
+    edited = msgspec.structs.replace(mission, objects=list(mission.objects) + [new])
+    graph = build_graph(edited)
+    digest = graph_digest(graph)
+    ign = {"east-2"}
+    required = {e.id for e in graph.edges if e.required and not (e.objects and set(e.objects) <= ign)}
+    hint = sorted(required)[:5]
+    done = sorted(required)[5:8]
+    depot = graph.depot
+    states = [
+        AgentState(robot=name, plan_seq=4, state="driving", assigned=[], edges_done=done if name == "r1" else [],
+                   tour_index=0, edge=-1, to_vertex=depot, x=0.0, y=0.0, graph_digest=digest, active=True,
+                   steps=[], end_vertex=depot, objects=list(edited.objects), ignored=sorted(ign), inspected=hint)
+        for name in ("r1", "r2")
+    ]
+    s = Supervisor(SupervisorConfig(mission=str(MISSIONS / "sparse.toml"), listen=[f"tcp/127.0.0.1:{bus.free_port()}"],
+                                    resume=True, resume_wait=0.2))
+    s.load()
+    s.open()
+    try:
+        monkeypatch.setattr("executive.supervisor.busmod.query", lambda *a, **k: [encode(st) for st in states])
+        s.resume_state()
+        assert s.digest == digest and s.ignored == ["east-2"]
+        assert set(hint) | set(done) <= s.inspected
+        assert {r.status for r in s.robots.values()} == {"active"}
+        assert set(s.required) == required
+    finally:
+        s.close()
