@@ -36,6 +36,7 @@ __all__ = [
     "MAX_ROBOTS",
     "loads",
     "load",
+    "load_site",
     "load_objects",
     "loads_objects",
     "validate",
@@ -136,7 +137,7 @@ _REL_TOL = 1e-9
 
 
 def loads(text: str, source: str = "<mission>") -> Mission:
-    """Parse and validate a mission from TOML text.
+    """Parse and validate a mission from TOML text (or a GeoJSON site, see ``planner.geojson_site``).
 
     Parameters
     ----------
@@ -155,6 +156,10 @@ def loads(text: str, source: str = "<mission>") -> Mission:
     MissionError
         On the first violation found, with a message ``"SOURCE: what is wrong"``.
     """
+    from planner.geojson_site import is_geojson, loads_site  # it imports this module
+
+    if is_geojson(text):
+        return loads_site(text, source).mission
     data = _parse_toml(text, source)
     mission = _decode(data, Mission, source)
     _check_mission(mission, source)
@@ -168,6 +173,15 @@ def load(path: str | os.PathLike[str]) -> Mission:
     """
     source = os.fspath(path)
     return loads(_read(source), source)
+
+
+def load_site(path: str | os.PathLike[str]) -> Any:
+    """Read a mission file as a ``planner.geojson_site.Site``: the mission and, for a
+    GeoJSON site, the map frame its local coordinates map back to (None for TOML)."""
+    from planner.geojson_site import site_of_text
+
+    source = os.fspath(path)
+    return site_of_text(_read(source), source)
 
 
 def validate(mission: Mission, source: str = "<mission>") -> Mission:
