@@ -176,7 +176,7 @@ def krpp_cmd(
 
 @handles_errors
 def plan_cmd(
-    mission_file: Path = typer.Argument(..., help="Mission file (TOML).", metavar="MISSION", show_default=False),
+    mission_file: Path = typer.Argument(..., help="Mission file (TOML or GeoJSON site).", metavar="MISSION", show_default=False),
     robots: int | None = typer.Option(None, "--robots", "-k", help="Number of robots (default: team.robots)."),
     method: str = typer.Option("improved", "--method", help="improved (default) or paper (Section IV-A exactly)."),
     as_json: bool = typer.Option(False, "--json", help="Print the plan as JSON."),
@@ -184,13 +184,17 @@ def plan_cmd(
     seed: int = typer.Option(0, "--seed", help="Seed of the balance phase."),
     iterations: int | None = typer.Option(None, "--iterations", help="Balance-phase rounds (default: by size)."),
     budget: float | None = typer.Option(None, "--budget", help="Stop the balance phase after this many seconds."),
+    geojson: Path | None = typer.Option(None, "--geojson", help="Write the tours as WGS84 LineStrings (GeoJSON site only).", metavar="OUT"),
 ) -> None:
     """Plan k robot tours that inspect every object boundary of MISSION (Sections III-IV)."""
-    from planner.mission import load
+    from planner.mission import load_site
 
     if plot is not None and plot.suffix.lower() not in (".png", ".svg"):
         fail(f"{plot}: --plot needs a .png or .svg file name")
-    mission = load(mission_file)
+    site = load_site(mission_file)
+    mission = site.mission
+    if geojson is not None and site.frame is None:
+        fail(f"{mission_file}: --geojson needs a GeoJSON site (a TOML mission has no map frame)")
     k = mission.team.robots if robots is None else robots
     _check(k, method)
     if budget is not None and not budget > 0:
@@ -206,6 +210,13 @@ def plan_cmd(
             fig.savefig(plot)
         except OSError as exc:
             fail(f"{plot}: cannot write figure: {exc.strerror or exc}")
+    if geojson is not None:
+        from executive.cli_convert import write_geojson
+        from planner.geojson_site import lines_geojson
+
+        write_geojson(geojson, lines_geojson(site.frame, [
+            (t["waypoints"], {"robot": t["robot"], "length_m": t["length"], "edges": t["edges"]}) for t in doc["tours"]
+        ], {"mission": mission.name, "max_tour_length_m": plan.max_length}))
     if as_json:
         typer.echo(json.dumps(doc))
         return
@@ -219,6 +230,8 @@ def plan_cmd(
         lines.append(f"idle robots (more robots than required edges to share): {', '.join(doc['idle_robots'])}")
     if plot is not None:
         lines.append(f"figure: {plot}")
+    if geojson is not None:
+        lines.append(f"tours (WGS84 GeoJSON): {geojson}")
     typer.echo("\n".join(lines))
 
 
