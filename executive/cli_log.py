@@ -63,17 +63,39 @@ def info(file: Path = typer.Argument(..., help="Recorder log (.mcap)."),
 @handles_errors
 def paths(file: Path = typer.Argument(..., help="Recorder log (.mcap)."),
           as_json: bool = typer.Option(False, "--json", help="The simulator's JSON shape {\"tours\": [...]}."),
-          raw: bool = typer.Option(False, "--raw", help="Poses only (do not use the progress edges).")) -> None:
+          raw: bool = typer.Option(False, "--raw", help="Poses only (do not use the progress edges)."),
+          geojson: Optional[Path] = typer.Option(None, "--geojson", help="Write the paths as WGS84 LineStrings (GeoJSON site logs).", metavar="OUT")) -> None:
     """Each robot's driven path reconstructed from the recorded poses."""
     from executive.log_tools import driven_paths, paths_json, read_log
 
-    ps = driven_paths(read_log(str(file)), use_progress=not raw)
+    log = read_log(str(file))
+    ps = driven_paths(log, use_progress=not raw)
+    if geojson is not None:
+        _paths_geojson(file, log, ps, geojson)
     if as_json:
         typer.echo(json.dumps(paths_json(ps)))
         return
     for p in ps:
         length = sum(((b[0] - a[0]) ** 2 + (b[1] - a[1]) ** 2) ** 0.5 for a, b in zip(p.waypoints, p.waypoints[1:]))
         typer.echo(f"{p.robot}: {len(p.waypoints)} waypoints, length {length:.1f}{' (partial: lost)' if p.partial else ''}")
+
+
+def _paths_geojson(file: Path, log, ps, out: Path) -> None:
+    """The driven paths in WGS84, through the frame of the GeoJSON site recorded in the log."""
+    from executive.cli_convert import write_geojson
+    from planner.geojson_site import is_geojson, lines_geojson, loads_site
+
+    meta = log.metadata.get("mission", {})
+    text = meta.get("text") or ""
+    if not is_geojson(text):
+        fail(f"{file}: --geojson needs a log of a GeoJSON site (recorded with --mission SITE.geojson): "
+             + ("its mission is TOML, with no map frame" if text else "no mission recorded"))
+    site = loads_site(text, meta.get("path") or f"{file} (recorded mission)")
+    from planner.geometry import polyline_length
+
+    lines = [(p.waypoints, {"robot": p.robot, "length_m": polyline_length(p.waypoints),
+                            "partial": p.partial}) for p in ps]
+    write_geojson(out, lines_geojson(site.frame, lines, {"mission": site.mission.name, "log": str(file)}))
 
 
 @log_app.command("plot")
