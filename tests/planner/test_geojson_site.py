@@ -196,3 +196,12 @@ def test_other_bad_sites():
         loads_site("{oops", "s")
     with pytest.raises(MissionError, match=r"expected a GeoJSON FeatureCollection, got 'Feature'"):
         loads_site('{"type": "Feature"}', "s")
+
+
+def test_readme_example_is_a_valid_site():
+    readme = (MISSIONS.parent / "README.md").read_text()
+    section = readme[readme.index("## GeoJSON sites"):]
+    block = section[section.index("```json\n") + 8:]
+    site = loads_site(block[:block.index("```")], "README example")
+    assert [o.id for o in site.mission.objects] == ["T-101", "pump-house-1"]
+    assert site.mission.objects[0].circle.radius == 9.0
