@@ -226,6 +226,8 @@ def loads_site(text: str, source: str = "<site>") -> Site:
             parts.append((i, oid, "polygon", rings[0]))
     if not depots:
         raise MissionError(f'{source}: no depot: add a Point feature with "properties": {{"role": "depot"}}')
+    if len(parts) == 1:
+        raise MissionError(f'{source}: no objects: add Polygon features, or Point features with a "radius"')
 
     # One transformation for every position: source CRS -> WGS84 -> local frame.
     flat: list[Sequence[float]] = []
@@ -420,4 +422,5 @@ def _relabel(msg: str, labels: dict[str, str], depot_label: str, rings: dict[str
             return f"vertex {k} [{ring[k][0]!r}, {ring[k][1]!r}]"
 
         out = _VERTEX.sub(vertex, out)
+    out = out.replace("[sensor]", "properties.sensor").replace("[team]", "properties.team")
     return _DEPOT.sub(f"the depot {depot_label}", out) if depot_label else out

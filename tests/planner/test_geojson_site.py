@@ -192,6 +192,14 @@ def test_other_bad_sites():
     del d["properties"]
     with pytest.raises(MissionError, match=r"no \"properties\" with the sensor band and the team"):
         loads_site(json.dumps(d), "s")
+    d = _site()
+    d["properties"]["sensor"]["r_min"] = 20.0
+    with pytest.raises(MissionError, match=r"^s: properties\.sensor: r_min = 20 must be less than r_max = 15$"):
+        loads_site(json.dumps(d), "s")
+    d = _site()
+    d["features"] = d["features"][:1]
+    with pytest.raises(MissionError, match=r"^s: no objects: add Polygon features"):
+        loads_site(json.dumps(d), "s")
     with pytest.raises(MissionError, match=r"^s: not valid JSON: .* \(line 1, column 2\)"):
         loads_site("{oops", "s")
     with pytest.raises(MissionError, match=r"expected a GeoJSON FeatureCollection, got 'Feature'"):
