@@ -32,12 +32,16 @@ import re
 from typing import Annotated, Any, Literal, Sequence
 
 import msgspec
+import numpy as np
 from msgspec import Meta
 
 from planner.errors import MissionError
 from planner.mission import Circle, Depot, Mission, Point, Sensor, SiteObject, Team, validate
 
-__all__ = ["Site", "is_geojson", "loads_site", "site_of_text", "lines_geojson", "COORD_DIGITS"]
+__all__ = ["Site", "is_geojson", "loads_site", "site_of_text", "lines_geojson", "COORD_DIGITS", "MAX_SITE_RADIUS"]
+
+MAX_SITE_RADIUS = 100e3
+"""Metres from the site centre: the local transverse Mercator's scale error there is 1.2e-4."""
 
 COORD_DIGITS = 8
 """Decimals of the WGS84 degrees written by ``lines_geojson`` (1.1 mm)."""
@@ -238,20 +242,31 @@ def loads_site(text: str, source: str = "<site>") -> Site:
         flat.extend(p[:2] for p in pts)
     for (i, _oid, _kind, _c), (a, b) in zip(parts, spans):
         for p in flat[a:b]:
-            if not all(math.isfinite(c) for c in p) or (geographic and not (abs(p[0]) <= 180 and abs(p[1]) <= 90)):
+            if not all(math.isfinite(c) for c in p):
+                raise MissionError(f"{source}: {_label(i, coll.features[i])}: position {list(p)} is not finite")
+            if geographic and not (abs(p[0]) <= 180 and abs(p[1]) <= 90):
                 raise MissionError(
                     f"{source}: {_label(i, coll.features[i])}: position [{p[0]:g}, {p[1]:g}] is not a lon/lat in "
                     'degrees; for projected coordinates declare the CRS: "crs": {"type": "name", "properties": '
                     '{"name": "EPSG:...."}}'
                 )
-    lonlat = fr.source_to_wgs84(crs, flat) if flat else None
-    bad = [k for k in range(len(flat)) if not all(math.isfinite(c) for c in lonlat[k])]
-    if bad:
-        i = next(p[0] for p, (a, b) in zip(parts, spans) if a <= bad[0] < b)
-        raise MissionError(f"{source}: {_label(i, coll.features[i])}: position {list(flat[bad[0]])} is outside the "
-                           f"area of crs {crs!r}")
+    def owner(k: int) -> str:
+        i = next(p[0] for p, (a, b) in zip(parts, spans) if a <= k < b)
+        return f"{source}: {_label(i, coll.features[i])}: position {list(flat[k])}"
+
+    lonlat = fr.source_to_wgs84(crs, flat)
+    bad = np.flatnonzero(~np.isfinite(lonlat).all(axis=1))
+    if bad.size:
+        raise MissionError(f"{owner(int(bad[0]))} is outside the area of crs {crs!r}")
     frame = fr.site_frame(lonlat, crs)
     xy = fr.to_local(frame, lonlat)
+    far = np.flatnonzero(~(np.abs(xy) <= MAX_SITE_RADIUS).all(axis=1))
+    if far.size:
+        raise MissionError(
+            f"{owner(int(far[0]))} is more than {MAX_SITE_RADIUS / 1e3:g} km from the site centre "
+            f"({frame.origin[0]:g}, {frame.origin[1]:g}); the local frame keeps ground metres only for smaller "
+            "sites: split the site"
+        )
 
     objects: list[SiteObject] = []
     labels: dict[str, str] = {}

@@ -173,6 +173,22 @@ def test_other_bad_sites():
     with pytest.raises(MissionError, match=r"features\[3\] 'T-103': position \[590000, 5\.684e\+06\] is not a lon/lat"):
         loads_site(json.dumps(d), "s")
     d = _site()
+    d["features"][3]["geometry"]["coordinates"] = [7.5, 51.286]  # 220 km east of the rest: 110 km from the centre
+    with pytest.raises(MissionError, match=r"features\[\d+\] '.*': position \[.*\] is more than 100 km from the site centre"):
+        loads_site(json.dumps(d), "s")
+    d = _site()
+    d["features"][3]["geometry"]["coordinates"] = [float("nan"), 51.286]
+    with pytest.raises(MissionError, match=r"features\[3\] 'T-103': position \[nan, 51.286\] is not finite"):
+        loads_site(json.dumps(d), "s")
+    d = _site()
+    d["crs"] = {"type": "name", "properties": {"name": "EPSG:32631"}}
+    for f in d["features"]:  # metres, but one point far outside zone 31N's area
+        g = f["geometry"]
+        g["coordinates"] = [500000.0, 5.68e6] if g["type"] == "Point" else [[[500000.0 + 20 * k, 5.68e6 + 30 * (k % 2)] for k in range(3)]]
+    d["features"][3]["geometry"]["coordinates"] = [1e30, 5.68e6]
+    with pytest.raises(MissionError, match=r"features\[3\] 'T-103': position \[1e\+30, 5680000.0\] is outside the area of crs"):
+        loads_site(json.dumps(d), "s")
+    d = _site()
     del d["features"][3]["properties"]["radius"]
     with pytest.raises(MissionError, match=r"features\[3\] 'T-103': a Point needs a \"radius\" property"):
         loads_site(json.dumps(d), "s")
