@@ -94,7 +94,7 @@ class _FeatureProps(msgspec.Struct, frozen=True):
     """The feature properties the planner reads (unknown ones ignored)."""
 
     id: str | int | None = None
-    name: str | None = None
+    name: str | int | None = None
     role: Literal["depot", "object"] | None = None
     radius: Annotated[float, Meta(gt=0)] | None = None
     """Metres: a Point with a radius is a circle."""
