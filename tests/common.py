@@ -16,6 +16,9 @@ Stable API (other test modules import it; add, do not change):
   random valid field of circles, ellipses and convex polygons; ``tight`` puts most objects
   2*r_min*(1.02..1.15) from a neighbour.  Always passes ``planner.mission.validate``.
 - ``SHIPPED_MISSIONS``: sorted paths of ``missions/*.toml``.
+- ``SHARED``: ``../shared`` beside the checkout (CARP instances, ``tools/validate_mcap.py``);
+  ``shared_path(rel)`` returns ``SHARED / rel`` or skips the calling test when it is absent,
+  ``needs_shared(rel)`` is the same as a decorator.  The one place tests locate ../shared.
 - ``planned(name="sparse", k=3, method="paper") -> (mission, graph, net, sp, plan)``: a shipped
   mission with its graph, network, shortest paths and kRPP plan, built once per test session.
 """
@@ -29,6 +32,7 @@ from pathlib import Path
 from typing import Sequence
 
 import numpy as np
+import pytest
 import shapely
 
 from planner.mission import Circle, Depot, Ellipse, Mission, Point, Sensor, SiteObject, Team, validate
@@ -37,6 +41,9 @@ from planner.shapes import shape_of
 __all__ = [
     "ROOT",
     "SHIPPED_MISSIONS",
+    "SHARED",
+    "shared_path",
+    "needs_shared",
     "SPACING_MARGIN",
     "UNIT_SQUARE",
     "SQUARE",
@@ -57,6 +64,25 @@ __all__ = [
 
 ROOT = Path(__file__).resolve().parent.parent
 SHIPPED_MISSIONS: list[Path] = sorted((ROOT / "missions").glob("*.toml"))
+SHARED = ROOT.parent / "shared"
+"""The team's shared data beside the checkout; optional (README: the checks that need it skip)."""
+
+
+def _shared_missing(rel: str) -> str:
+    return f"../shared/{rel} is not beside the checkout ({SHARED / rel})"
+
+
+def shared_path(rel: str) -> Path:
+    """``SHARED / rel``; skips the calling test (with the reason) when it does not exist."""
+    path = SHARED / rel
+    if not path.exists():
+        pytest.skip(_shared_missing(rel))
+    return path
+
+
+def needs_shared(rel: str) -> pytest.MarkDecorator:
+    """Skip the decorated test when ``../shared/rel`` does not exist."""
+    return pytest.mark.skipif(not (SHARED / rel).exists(), reason=_shared_missing(rel))
 
 SPACING_MARGIN = 1.02
 """random_mission keeps gaps >= 2*r_min*SPACING_MARGIN (depot >= r_min*SPACING_MARGIN)."""

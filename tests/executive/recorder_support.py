@@ -29,12 +29,11 @@ from planner.graph import build_graph
 from planner.krpp import route, solve
 from planner.mission import Mission
 from planner.network import network_from_graph, shortest_paths
-from tests.common import CIRCLE, SQUARE, mission_from
+from tests.common import CIRCLE, ROOT, SQUARE, mission_from, shared_path
 
-ROOT = Path(__file__).resolve().parents[2]
-SHARED = ROOT.parent / "shared"
-VALIDATOR = SHARED / "tools" / "validate_mcap.py"
-SCHEMAS_DIR = SHARED / "tools" / "foxglove_schemas"
+VALIDATOR = "tools/validate_mcap.py"
+SCHEMAS_DIR = "tools/foxglove_schemas"
+"""Paths under ../shared (resolve with ``tests.common.shared_path``, which skips when absent)."""
 MISSION_TOML = """name = "fixture"
 [sensor]
 r_min = 5.0
@@ -54,8 +53,9 @@ circle = { center = [80.0, 30.0], radius = 10.0 }
 
 
 def validate_strict(path: str | Path) -> subprocess.CompletedProcess:
-    """Run ../shared/tools/validate_mcap.py --strict on ``path``."""
-    return subprocess.run([sys.executable, str(VALIDATOR), str(path), "--strict"],
+    """Run ../shared/tools/validate_mcap.py --strict on ``path``; skips the test when it is absent
+    (call it last, after the test's own checks)."""
+    return subprocess.run([sys.executable, str(shared_path(VALIDATOR)), str(path), "--strict"],
                           capture_output=True, text=True, timeout=120)
 
 

@@ -10,11 +10,12 @@ from typer.testing import CliRunner
 
 from executive.cli import app
 from planner.carp import load_carp
+from tests.common import SHARED, needs_shared
 
 ROOT = Path(__file__).resolve().parents[2]
-CARP = ROOT / ".." / "shared" / "benchmarks" / "carp"
+CARP = SHARED / "benchmarks" / "carp"
 MISSIONS = ROOT / "missions"
-needs_carp = pytest.mark.skipif(not CARP.is_dir(), reason="shared CARP benchmarks not present")
+needs_carp = needs_shared("benchmarks/carp")
 runner = CliRunner()
 
 

@@ -258,8 +258,6 @@ def test_hostile_traffic_is_counted_and_the_log_stays_valid(tmp_path):
                 assert rec.malformed == len(bad) + len(bad_unknown)
         finally:
             s.close()
-    res = validate_strict(out)
-    assert res.returncode == 0, res.stdout[-3000:]
     log = read_log(str(out))
     assert [lm.data for lm in log.messages if lm.topic == ks.pose("r1")] == [good_pose]
     for key, data in unknown:
@@ -268,6 +266,8 @@ def test_hostile_traffic_is_counted_and_the_log_stays_valid(tmp_path):
     assert sum(lm.topic == MALFORMED_TOPIC for lm in log.messages) == len(bad) + len(bad_unknown)
     for key in keys:
         assert key not in log.channels or key == ks.pose("r1")
+    res = validate_strict(out)
+    assert res.returncode == 0, res.stdout[-3000:]
 
 
 def test_a_late_recorder_fetches_the_assignments_in_force(tmp_path):

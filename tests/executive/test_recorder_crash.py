@@ -127,10 +127,10 @@ def test_sigkill_loses_at_most_the_last_second(tmp_path):
     assert got == sent_bytes[: len(got)]  # a prefix, verbatim, in order
     older = sum(1 for t, _d in sent if t < killed_at - 1.0)
     assert len(got) >= older, f"recovered {len(got)} of {len(sent)}; {older} were sent more than 1 s before the kill"
-    res = validate_strict(fixed)
-    assert res.returncode == 0, res.stdout[-2000:]
     # reading the crashed file directly gives the same complete chunks
     assert _bcov_poses(out) == got
+    res = validate_strict(fixed)
+    assert res.returncode == 0, res.stdout[-2000:]
 
 
 @pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGINT], ids=["SIGTERM", "SIGINT"])

@@ -95,8 +95,6 @@ def test_start_with_an_agent_killed_leaves_a_complete_valid_log(tmp_path):
         if proc.stdout is not None:
             proc.stdout.close()
 
-    res = validate_strict(out)
-    assert res.returncode == 0, res.stdout[-3000:]
     log = read_log(str(out))
     assert log.channels["/scene/site"] == "foxglove.SceneUpdate"
     assert log.channels["/scene/plan"] == "foxglove.SceneUpdate"
@@ -141,3 +139,5 @@ def test_start_with_an_agent_killed_leaves_a_complete_valid_log(tmp_path):
     out_png = tmp_path / "mission.png"
     res = CliRunner().invoke(app, ["log", "plot", str(out), "-o", str(out_png)])
     assert res.exit_code == 0 and out_png.read_bytes()[:4] == b"\x89PNG", res.output
+    res = validate_strict(out)  # last: skips when ../shared is absent
+    assert res.returncode == 0, res.stdout[-3000:]

@@ -22,18 +22,18 @@ from executive.recorder import LIVELINESS_SCHEMA, MALFORMED_SCHEMA, STATS_SCHEMA
 from planner.graph import build_graph
 from planner.mission import Circle, SiteObject
 from planner.shapes import shape_of
-from tests.common import CANONICAL, mission_from
+from tests.common import CANONICAL, mission_from, shared_path
 from tests.executive.recorder_support import SCHEMAS_DIR, VALIDATOR
 
 
 def _official(name: str) -> jsonschema.Validator:
-    with open(SCHEMAS_DIR / f"{name.split('.')[1]}.json", encoding="utf-8") as f:
+    with open(shared_path(SCHEMAS_DIR) / f"{name.split('.')[1]}.json", encoding="utf-8") as f:
         return jsonschema.Draft202012Validator(json.load(f))
 
 
 def _validator_module():
     if "validate_mcap" not in sys.modules:
-        spec = importlib.util.spec_from_file_location("validate_mcap", VALIDATOR)
+        spec = importlib.util.spec_from_file_location("validate_mcap", shared_path(VALIDATOR))
         mod = importlib.util.module_from_spec(spec)
         sys.modules["validate_mcap"] = mod  # dataclasses look their module up while it loads
         spec.loader.exec_module(mod)
@@ -64,8 +64,9 @@ def site():
 
 
 def test_embedded_schemas_are_the_official_ones():
+    schemas_dir = shared_path(SCHEMAS_DIR)
     for name, schema in FOXGLOVE_SCHEMAS.items():
-        with open(SCHEMAS_DIR / f"{name.split('.')[1]}.json", encoding="utf-8") as f:
+        with open(schemas_dir / f"{name.split('.')[1]}.json", encoding="utf-8") as f:
             assert json.load(f) == schema, name
 
 
