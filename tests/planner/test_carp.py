@@ -3,14 +3,14 @@
 from __future__ import annotations
 
 import re
-from pathlib import Path
 
 import pytest
 
 from planner.carp import load_carp, parse_carp
 from planner.errors import InstanceError
+from tests.common import SHARED, needs_shared
 
-CARP = Path(__file__).resolve().parents[2] / ".." / "shared" / "benchmarks" / "carp"
+CARP = SHARED / "benchmarks" / "carp"
 
 GOOD = """ NOMBRE : tiny
  COMENTARIO : made up
@@ -40,7 +40,7 @@ def test_good_instance_in_file_order():
         (0, 1, 2.0, True), (1, 2, 3.0, True), (0, 2, 4.0, False), (0, 2, 1.0, False)]
 
 
-@pytest.mark.skipif(not CARP.is_dir(), reason="shared CARP benchmarks not present")
+@needs_shared("benchmarks/carp")
 def test_every_shipped_instance_parses():
     files = sorted(CARP.glob("*/*.dat"))
     assert len(files) > 50

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import csv
 import itertools
-from pathlib import Path
 
 import pytest
 
@@ -14,10 +13,11 @@ from planner.errors import PlannerError
 from planner.krpp import route, route_paper, solve
 from planner.network import make_network, shortest_paths
 from planner.tour import tour_problems
+from tests.common import SHARED, needs_shared
 from tests.planner.krpp_support import cpp_networkx, random_network
 
-CARP = Path(__file__).resolve().parents[2] / ".." / "shared" / "benchmarks" / "carp"
-needs_carp = pytest.mark.skipif(not CARP.is_dir(), reason="shared CARP benchmarks not present")
+CARP = SHARED / "benchmarks" / "carp"
+needs_carp = needs_shared("benchmarks/carp")
 
 
 def check_plan(net, plan, k, start=None):
