@@ -1,9 +1,20 @@
-"""Zenoh plumbing of the mission bus: configs, the key space, publishing helpers.
+"""The mission bus contract and its Zenoh plumbing.
+
+The contract (Williams & Burdick, ICRA 2006, Sections IV-V: the supervisor
+assigns, each robot reports heartbeats and progress) is one table,
+:data:`CHANNELS`: every key of a mission ``bcov/<slug>/...``, the message type
+published (or answered) on it, and who may read or query it.  From that table
+come the key expressions (:class:`KeySpace`, built and parsed), the message type
+of a key (:func:`message_type`), its decoder (:func:`decoder`, the channel's one
+decoder in :data:`executive.messages.DECODERS`) and the router's ACL key lists
+(:func:`acl_keys`, used by :mod:`executive.security.acl`).  The mission slug,
+the default endpoint and the terminal mission phases are defined here once.
 
 The supervisor (or ``start``) runs an embedded router; agents, the recorder and
 operator commands are clients.  Built-in configs are loopback-only with
 multicast scouting off; a ``--zenoh-config`` JSON5 file replaces them (TLS,
-auth, other hosts).
+auth, other hosts).  ``import executive.bus`` stays light (messages are imported
+on first use).
 """
 
 from __future__ import annotations
@@ -11,20 +22,33 @@ from __future__ import annotations
 import json
 import re
 import socket
+from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, Literal
 
 import zenoh
 
 
 __all__ = [
+    "DEFAULT_HOST_PORT",
     "DEFAULT_ENDPOINT",
+    "TERMINAL_PHASES",
+    "Channel",
+    "CHANNELS",
     "router_config",
     "client_config",
     "load_config",
     "make_config",
     "mission_slug",
+    "robot_ids",
+    "robot_order",
     "KeySpace",
+    "ANY_MISSION",
+    "parse_key",
+    "channel_of",
+    "message_type",
+    "decoder",
+    "acl_keys",
     "free_port",
     "reliable_publisher",
     "lossy_publisher",
@@ -32,7 +56,53 @@ __all__ = [
     "query",
 ]
 
-DEFAULT_ENDPOINT = "tcp/127.0.0.1:7447"
+DEFAULT_HOST_PORT = "127.0.0.1:7447"
+"""The router's default address; ``tcp/`` or ``tls/`` is prefixed by the command."""
+DEFAULT_ENDPOINT = f"tcp/{DEFAULT_HOST_PORT}"
+TERMINAL_PHASES: tuple[str, ...] = ("finished", "aborted", "failed")
+"""``MissionStatus.phase`` values after which the mission is over (also the kinds of its last event)."""
+
+Area = Literal["robot", "assign", "supervisor"]
+Role = Literal["robot", "supervisor", "operator", "recorder"]
+
+
+@dataclass(frozen=True)
+class Channel:
+    """One key of the mission bus.
+
+    ``area`` is the subtree: ``robot/R/<name>``, ``assign/R`` or
+    ``supervisor/<name>``.  ``message`` names the type in
+    :mod:`executive.messages` (None: a liveliness token, no payload).
+    ``robots_read``: robots receive every robot's sample ("all") or only their
+    own ("own"); ``queried_by``: roles that may query it (its queryable is held
+    by the key's owner); ``discoverable``: also reachable across missions by
+    ``bcov/*/...`` (a client that does not know the mission slug yet)."""
+
+    name: str
+    area: Area
+    message: str | None
+    robots_read: Literal["", "own", "all"] = ""
+    queried_by: tuple[Role, ...] = ()
+    discoverable: bool = False
+
+
+CHANNELS: tuple[Channel, ...] = (
+    Channel("heartbeat", "robot", "Heartbeat"),
+    Channel("pose", "robot", "Pose", robots_read="all"),  # proximity (Section IV-B)
+    Channel("progress", "robot", "Progress"),
+    Channel("tour", "robot", "TourReport"),
+    Channel("state", "robot", "AgentState", queried_by=("supervisor",)),
+    Channel("alive", "robot", None),
+    Channel("assign", "assign", "Assignment", robots_read="own", queried_by=("robot",)),
+    Channel("graph", "supervisor", "GraphMessage", queried_by=("robot", "operator", "recorder"), discoverable=True),
+    Channel("command", "supervisor", "Command", queried_by=("operator",)),  # replies are Reply
+    Channel("status", "supervisor", "MissionStatus", robots_read="all"),
+    Channel("events", "supervisor", "MissionEvent"),
+    Channel("commands", "supervisor", "CommandRecord"),
+    Channel("control", "supervisor", "Control", robots_read="all"),
+    Channel("alive", "supervisor", None, discoverable=True),
+)
+_BY_AREA: dict[tuple[str, str], Channel] = {(c.area, c.name): c for c in CHANNELS}
 
 
 def _base_config(mode: str) -> zenoh.Config:
@@ -73,9 +143,20 @@ def make_config(*, mode: str, endpoints: list[str], config_file: str | Path | No
 
 
 def mission_slug(name: str) -> str:
-    """A key-expression-safe name: lowercase, runs of other characters become '-'."""
-    slug = re.sub(r"[^a-z0-9_-]+", "-", name.lower()).strip("-")
+    """A key-expression-safe name: lowercase, runs of other characters become '-'
+    (``"mission"`` when nothing is left)."""
+    slug = re.sub(r"[^a-z0-9_-]+", "-", name.strip().lower()).strip("-")
     return slug or "mission"
+
+
+def robot_ids(k: int, start: int = 1) -> list[str]:
+    """The robot ids of a team of ``k``: ``r1 .. rk`` (the bus layout's R)."""
+    return [f"r{i}" for i in range(start, start + k)]
+
+
+def robot_order(name: str) -> tuple:
+    """Sort key of robot ids: natural order, ``r2`` before ``r10``."""
+    return tuple(int(t) if t.isdigit() else t for t in re.split(r"(\d+)", name))
 
 
 class KeySpace:
@@ -85,9 +166,29 @@ class KeySpace:
         self.mission = mission_slug(mission)
         self.root = f"bcov/{self.mission}"
 
+    @classmethod
+    def from_root(cls, root: str) -> "KeySpace":
+        """The key space under ``root`` as given: ``bcov/<slug>``, or ``bcov/*`` for every mission."""
+        ks = cls.__new__(cls)
+        ks.root = root
+        ks.mission = root.split("/", 1)[1] if "/" in root else root
+        return ks
+
+    def key(self, channel: Channel, robot: str = "*") -> str:
+        """The key of ``channel`` (of robot ``robot``; ``*`` for every robot)."""
+        if channel.area == "robot":
+            return self.robot(robot, channel.name)
+        if channel.area == "assign":
+            return self.assign(robot)
+        return self.supervisor(channel.name)
+
     # robot subtree
     def robot(self, robot: str, channel: str) -> str:
         return f"{self.root}/robot/{robot}/{channel}"
+
+    def robot_tree(self, robot: str) -> str:
+        """Everything robot ``robot`` owns: ``bcov/M/robot/R/**``."""
+        return f"{self.root}/robot/{robot}/**"
 
     def heartbeat(self, robot: str) -> str:
         return self.robot(robot, "heartbeat")
@@ -157,14 +258,85 @@ class KeySpace:
         prefix = self.root + "/"
         if not key.startswith(prefix):
             return None
-        parts = key[len(prefix) :].split("/")
-        if len(parts) == 3 and parts[0] == "robot":
-            return ("robot", parts[1], parts[2])
-        if len(parts) == 2 and parts[0] == "assign":
-            return ("assign", parts[1], "assign")
-        if len(parts) == 2 and parts[0] == "supervisor":
-            return ("supervisor", "", parts[1])
+        return _parse_rest(key[len(prefix) :].split("/"))
+
+
+ANY_MISSION = KeySpace.from_root("bcov/*")
+"""``bcov/*/...``: keys of every mission (discovery by a client that does not know the slug)."""
+
+
+def _parse_rest(parts: list[str]) -> tuple[str, str, str] | None:
+    if len(parts) == 3 and parts[0] == "robot":
+        return ("robot", parts[1], parts[2])
+    if len(parts) == 2 and parts[0] == "assign":
+        return ("assign", parts[1], "assign")
+    if len(parts) == 2 and parts[0] == "supervisor":
+        return ("supervisor", "", parts[1])
+    return None
+
+
+def parse_key(key: str) -> tuple[KeySpace, str, str, str] | None:
+    """``(key space, area, robot_or_empty, channel)`` of a key of any mission
+    (``bcov/<slug>/...``, see :meth:`KeySpace.parse`), or None."""
+    parts = key.split("/")
+    if len(parts) < 3 or parts[0] != "bcov":
         return None
+    parsed = _parse_rest(parts[2:])
+    return None if parsed is None else (KeySpace.from_root(f"bcov/{parts[1]}"), *parsed)
+
+
+def channel_of(key: str) -> Channel | None:
+    """The :class:`Channel` of a key ``bcov/<any mission>/...``, or None for a key outside the contract."""
+    parsed = parse_key(key)
+    return None if parsed is None else _BY_AREA.get((parsed[1], parsed[3]))
+
+
+def message_type(key: str) -> Any | None:
+    """The message type published (or answered) on ``key``, or None (unknown key, liveliness token).
+
+    The command queryable gives the ``Command`` union (its replies are ``Reply``)."""
+    ch = channel_of(key)
+    if ch is None or ch.message is None:
+        return None
+    from executive import messages  # lazy: keeps `import executive.bus` light for the CLI
+
+    return getattr(messages, ch.message)
+
+
+def decoder(key: str) -> Any | None:
+    """The one msgspec decoder of ``key``'s channel (``executive.messages.DECODERS``), or None."""
+    ch = channel_of(key)
+    if ch is None or ch.message is None:
+        return None
+    from executive.messages import DECODERS
+
+    return DECODERS[ch.name]
+
+
+def acl_keys(ks: KeySpace, robot: str) -> dict[str, list[str]]:
+    """The key lists of the router's ACL for ``ks``, from :data:`CHANNELS`.
+
+    ``robot_reads``/``robot_queries`` are robot ``robot``'s; ``supervisor_queries``,
+    ``operator_queries``, ``recorder_queries`` the other roles'; ``discover_*`` are
+    the cross-mission keys (``bcov/*/supervisor/...``)."""
+    anyk = ANY_MISSION
+
+    def who(ch: Channel) -> str:
+        return robot if ch.robots_read == "own" or ch.area == "assign" else "*"
+
+    def queries(role: Role) -> list[str]:
+        out = [ks.key(c, who(c)) for c in CHANNELS if role in c.queried_by]
+        return out + [anyk.key(c) for c in CHANNELS if role in c.queried_by and c.discoverable and role != "robot"]
+
+    return {
+        "robot_reads": [ks.key(c, who(c)) for c in CHANNELS if c.robots_read],
+        "robot_queries": queries("robot"),
+        "supervisor_queries": queries("supervisor"),
+        "operator_queries": queries("operator"),
+        "recorder_queries": queries("recorder"),
+        "discover_alive": [anyk.key(c) for c in CHANNELS if c.discoverable and c.message is None],
+        "discover_graph": [anyk.key(c) for c in CHANNELS if c.discoverable and c.message is not None],
+    }
 
 
 def free_port() -> int:

@@ -36,6 +36,57 @@ def test_keyspace_parse_round_trip():
     assert bus.mission_slug("  ") == "mission"
 
 
+def _contract_keys(ks):
+    return [ks.key(c, "r7") for c in bus.CHANNELS]
+
+
+def test_every_contract_key_parses_back_to_its_channel_and_type():
+    """One table: a key built from CHANNELS parses back to that channel, its type is the
+    one executive.messages names for it, and its decoder is that channel's one decoder."""
+    from typing import get_args, get_type_hints
+
+    from executive import messages as m
+
+    for ks in (bus.KeySpace("Sparse!"), bus.KeySpace("x")):
+        for ch, key in zip(bus.CHANNELS, _contract_keys(ks)):
+            area, robot, name = ks.parse(key)
+            assert (area, name) == (ch.area, ch.name), key
+            assert robot == ("" if ch.area == "supervisor" else "r7"), key
+            assert bus.parse_key(key)[0].root == ks.root
+            assert bus.channel_of(key) is ch
+            tp = bus.message_type(key)
+            assert tp is m.message_type(key), key  # the copy in messages agrees until it goes
+            if ch.message is None:
+                assert tp is None and bus.decoder(key) is None
+            else:
+                assert bus.decoder(key) is m.DECODERS[ch.name], key
+    assert bus.message_type("bcov/x/robot/r1/unknown") is None and bus.decoder("elsewhere/k") is None
+    assert bus.message_type("bcov/x/supervisor/command") is m.Command
+    assert set(bus.TERMINAL_PHASES) < set(get_args(get_type_hints(m.MissionStatus)["phase"]))
+
+
+def test_acl_keys_come_from_the_table():
+    ks = bus.KeySpace("demo")
+    keys = bus.acl_keys(ks, "r3")
+    readable = {c.name for c in bus.CHANNELS if c.robots_read}
+    assert {ks.parse(k)[2] for k in keys["robot_reads"]} == readable
+    assert ks.assign("r3") in keys["robot_reads"] and ks.assign("*") not in keys["robot_reads"]
+    assert keys["operator_queries"] == [ks.graph, ks.command, "bcov/*/supervisor/graph"]
+    assert keys["supervisor_queries"] == [ks.robots("state")]
+    assert keys["discover_alive"] == ["bcov/*/supervisor/alive"]
+
+
+def test_mission_slug_and_robot_order():
+    assert bus.mission_slug(" Sparse Field! ") == "sparse-field"
+    assert bus.KeySpace("").root == "bcov/mission"
+    from executive import security
+
+    assert security.key_prefix("  ") == bus.KeySpace("  ").root  # the credentials' prefix is the bus's
+    assert sorted(["r10", "r2", "r1", "b", "r2a"], key=bus.robot_order) == ["b", "r1", "r2", "r2a", "r10"]
+    assert bus.robot_ids(3) == ["r1", "r2", "r3"]
+    assert bus.DEFAULT_ENDPOINT == "tcp/" + bus.DEFAULT_HOST_PORT
+
+
 def test_router_client_publish_and_query():
     port = bus.free_port()
     ep = f"tcp/127.0.0.1:{port}"
