@@ -9,6 +9,7 @@ from typing import Optional
 
 import typer
 
+from executive import bus as busmod
 from executive.cli_common import fail, handles_errors
 
 __all__ = ["register", "log_app"]
@@ -19,7 +20,7 @@ log_app = typer.Typer(help="Inspect, plot, replay and recover recorder logs (MCA
 @handles_errors
 def record(
     output: Path = typer.Option(..., "-o", "--output", help="MCAP file to write."),
-    connect: list[str] = typer.Option(["tcp/127.0.0.1:7447"], "--connect", help="Zenoh router endpoint(s)."),
+    connect: list[str] = typer.Option([busmod.DEFAULT_ENDPOINT], "--connect", help="Zenoh router endpoint(s)."),
     mission: Optional[Path] = typer.Option(None, "--mission", help="Mission file: recorded, and used for the site."),
     zenoh_config: Optional[Path] = typer.Option(None, "--zenoh-config", help="Zenoh JSON5 config (replaces the built-in)."),
     credentials: Optional[Path] = typer.Option(None, "--credentials", help="Credentials directory: use the recorder role's config."),
@@ -97,20 +98,19 @@ def plot(file: Path = typer.Argument(..., help="Recorder log (.mcap)."),
 def replay_cmd(
     file: Path = typer.Argument(..., help="Recorder log (.mcap)."),
     speed: float = typer.Option(1.0, "--speed", help="Replay speed (2 = twice real time)."),
-    connect: list[str] = typer.Option(["tcp/127.0.0.1:7447"], "--connect", help="Zenoh router endpoint(s)."),
+    connect: list[str] = typer.Option([busmod.DEFAULT_ENDPOINT], "--connect", help="Zenoh router endpoint(s)."),
     zenoh_config: Optional[Path] = typer.Option(None, "--zenoh-config", help="Zenoh JSON5 config (replaces the built-in)."),
     wait: float = typer.Option(2.0, "--wait", help="Seconds to wait for a subscriber before starting."),
 ) -> None:
     """Re-publish the recorded traffic on Zenoh to the original key expressions."""
     import zenoh
 
-    from executive import bus
     from executive.log_tools import read_log, replay
 
     if not speed > 0:
         fail(f"--speed must be positive, got {speed}")
     log = read_log(str(file))
-    conf = bus.make_config(mode="client", endpoints=list(connect), config_file=zenoh_config)
+    conf = busmod.make_config(mode="client", endpoints=list(connect), config_file=zenoh_config)
     with zenoh.open(conf) as session:
         try:
             n = replay(log, session, speed=speed, wait=wait)

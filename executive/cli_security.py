@@ -7,6 +7,7 @@ from typing import Optional
 
 import typer
 
+from executive import bus as busmod
 from executive.cli_common import fail, handles_errors
 
 __all__ = ["register"]
@@ -34,8 +35,8 @@ def register(app: typer.Typer) -> None:
             help="Robot users r1..rK (default: the mission's team size). Include spares for `robot add`.",
         ),
         tls: bool = typer.Option(False, "--tls", help="Also write a private CA and certificates; use tls/ endpoints with mutual TLS."),
-        listen: list[str] = typer.Option([], "--listen", help="Router endpoint(s) [default: 127.0.0.1:7447]."),
-        connect: list[str] = typer.Option([], "--connect", help="Client endpoint(s) [default: 127.0.0.1:7447]."),
+        listen: list[str] = typer.Option([], "--listen", help=f"Router endpoint(s) [default: {busmod.DEFAULT_HOST_PORT}]."),
+        connect: list[str] = typer.Option([], "--connect", help=f"Client endpoint(s) [default: {busmod.DEFAULT_HOST_PORT}]."),
         host: list[str] = typer.Option([], "--host", help="Extra DNS name or IP for the router certificate (--tls)."),
         days: int = typer.Option(365, "--days", min=1, help="Certificate validity (--tls)."),
         force: bool = typer.Option(False, "--force", help="Overwrite existing credentials in --out."),

@@ -30,10 +30,11 @@ def resolve_mission(session, mission: str | None, timeout: float = 2.0) -> str:
         return busmod.mission_slug(mission)
     deadline = time.monotonic() + timeout
     while time.monotonic() < deadline:
-        for reply in session.liveliness().get("bcov/*/supervisor/alive", timeout=min(1.0, timeout)):
+        for reply in session.liveliness().get(busmod.ANY_MISSION.supervisor_alive, timeout=min(1.0, timeout)):
             ok = reply.ok
-            if ok is not None:
-                return str(ok.key_expr).split("/")[1]
+            parsed = busmod.parse_key(str(ok.key_expr)) if ok is not None else None
+            if parsed is not None:
+                return parsed[0].mission
     raise OperatorError("no supervisor found (no bcov/*/supervisor/alive token); check --connect or give --mission")
 
 
@@ -51,7 +52,7 @@ def send_command(cmd, *, connect: list[str], mission: str | None = None, zenoh_c
         session = zenoh.open(conf)
     except Exception as exc:
         raise OperatorError(explain_open_failure(conf, exc)) from None
-    try:
+    with session:
         slug = resolve_mission(session, mission)
         ks = busmod.KeySpace(slug)
         for payload in busmod.query(session, ks.command, encode(cmd), timeout=timeout):
@@ -59,5 +60,3 @@ def send_command(cmd, *, connect: list[str], mission: str | None = None, zenoh_c
             if reply is not None:
                 return reply
         raise OperatorError(f"no reply from the supervisor of mission {slug!r} on {ks.command} within {timeout:.0f} s")
-    finally:
-        session.close()

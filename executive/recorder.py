@@ -31,6 +31,7 @@ SIGTERM end the recording with the summary and index.
 from __future__ import annotations
 
 import base64
+import contextlib
 import json
 import math
 import os
@@ -53,12 +54,12 @@ from executive import bus, scene
 from executive import messages as m
 from executive.foxglove_schemas import foxglove_schema_bytes
 from executive.mcap_schema import schema_bytes, schema_for
+from executive.security.redact import redact
 
 __all__ = [
     "RecorderConfig",
     "Recorder",
     "main",
-    "redact",
     "LIVELINESS_TOPIC",
     "MALFORMED_TOPIC",
     "STATS_TOPIC",
@@ -127,8 +128,6 @@ STATS_SCHEMA: dict[str, Any] = {
 }
 
 _MAX_MALFORMED_BYTES = 4096
-_SECRET_WORDS = ("password", "passwd", "secret", "token", "private", "credential")
-_PEM_PRIVATE = re.compile(r"-----BEGIN [A-Z ]*PRIVATE KEY-----")
 
 
 @dataclass
@@ -176,33 +175,9 @@ def scene_period(rate: float, budget: float, robots: int) -> float:
     return 1.0 / per_second
 
 
-def _is_secret(name: str) -> bool:
-    n = name.lower()
-    return (any(w in n for w in _SECRET_WORDS) or n == "key" or n.endswith("_key")
-            or n.endswith("_key_pem") or "key_base64" in n or n.endswith("_key_file_content"))
-
-
-def redact(node: Any) -> Any:
-    """A copy of a JSON value with secrets replaced by ``"<redacted>"``: values of
-    password / secret / token / private-key fields, and any string holding a PEM private key."""
-    if isinstance(node, dict):
-        out = {}
-        for k, v in node.items():
-            if _is_secret(str(k)) and v not in (None, "", [], {}):
-                out[k] = "<redacted>"
-            else:
-                out[k] = redact(v)
-        return out
-    if isinstance(node, list):
-        return [redact(v) for v in node]
-    if isinstance(node, str) and _PEM_PRIVATE.search(node):
-        return "<redacted>"
-    return node
-
-
 def zenoh_config_metadata(conf: Any, source: str | None) -> dict[str, str]:
     """The ``zenoh_config`` metadata record: where the config came from and the
-    config as JSON with its secrets redacted (:func:`redact`)."""
+    config as JSON with its secrets redacted (:func:`executive.security.redact.redact`)."""
     try:
         conf_json = redact(json.loads(str(conf)))
     except ValueError:
@@ -219,13 +194,6 @@ def _stamp_ns(stamp: Any, fallback: int) -> int:
     if not math.isfinite(f) or f <= 0 or f > 9.2e9:
         return fallback
     return int(f * 1e9)
-
-
-def _robot_of(key: str) -> str:
-    parts = key.split("/")
-    if len(parts) >= 5 and parts[0] == "bcov" and parts[2] == "robot":
-        return parts[3]
-    return ""
 
 
 class _Robot:
@@ -252,21 +220,20 @@ class Recorder:
         self.malformed = 0
         self.liveliness = 0
         self._queue: queue.SimpleQueue = queue.SimpleQueue()
+        self._stack = contextlib.ExitStack()
+        """The file, the session and its subscribers; closed in reverse by ``shutdown``."""
         self._session: Any = None
-        self._subs: list[Any] = []
         self._file: Any = None
         self._writer: Writer | None = None
         self._schemas: dict[str, int] = {}
         self._channels: dict[str, int] = {}
         self._channel_type: dict[str, Any] = {}
         self._last_log: dict[int, int] = {}
-        self._decoders: dict[Any, msgspec.json.Decoder] = {}
         self._stop_graph = threading.Event()
         self._want_graph = threading.Event()
         self._query_keys: queue.SimpleQueue = queue.SimpleQueue()
         self._asked: set[str] = set()
         self._graph_thread: threading.Thread | None = None
-        self._finished = False
         # scene state
         self._mission: Any = None
         self._objects: list[Any] = []
@@ -294,7 +261,9 @@ class Recorder:
             mission_text = Path(cfg.mission).read_text(encoding="utf-8")
         conf = bus.make_config(mode="client", endpoints=list(cfg.connect), config_file=cfg.zenoh_config)
         Path(cfg.output).parent.mkdir(parents=True, exist_ok=True)
-        self._file = open(cfg.output, "wb")
+        stack = self._stack
+        self._file = stack.enter_context(open(cfg.output, "wb"))
+        stack.callback(self._finish_file)  # after the session is closed: write what arrived, then the summary
         compression = CompressionType.NONE
         try:
             import zstandard  # noqa: F401
@@ -324,7 +293,8 @@ class Recorder:
 
         import zenoh
 
-        self._session = zenoh.open(conf)
+        stack.callback(self._join_graph_thread)  # once the session is closed (a pending query ends)
+        self._session = stack.enter_context(zenoh.open(conf))
         q = self._queue
 
         def on_sample(sample: Any) -> None:
@@ -337,10 +307,11 @@ class Recorder:
             kind = "put" if sample.kind == zenoh.SampleKind.PUT else "delete"
             q.put(("liveliness", str(sample.key_expr), kind, t))
 
-        self._subs.append(self._session.declare_subscriber(cfg.key, on_sample))
-        self._subs.append(self._session.liveliness().declare_subscriber(cfg.key, on_liveliness, history=True))
+        stack.enter_context(self._session.declare_subscriber(cfg.key, on_sample))
+        stack.enter_context(self._session.liveliness().declare_subscriber(cfg.key, on_liveliness, history=True))
         self._graph_thread = threading.Thread(target=self._graph_loop, name="recorder-graph", daemon=True)
         self._graph_thread.start()
+        stack.callback(self._stop_graph_thread)  # first thing on shutdown
         self.ready.set()
 
     def run(self, stop: threading.Event) -> None:
@@ -373,25 +344,19 @@ class Recorder:
                 self._writer.flush()
 
     def shutdown(self) -> None:
-        """Stop receiving, write everything received, and finish the file (summary + index)."""
-        if self._finished:
-            return
-        self._finished = True
+        """Stop receiving, write everything received, and finish the file (summary + index).
+        Idempotent; also finishes what a failed ``setup`` had opened."""
+        self._stack.close()
+
+    def _stop_graph_thread(self) -> None:
         self._stop_graph.set()
         self._query_keys.put(None)
-        for sub in self._subs:
-            try:
-                sub.undeclare()
-            except Exception:  # noqa: BLE001 - session may be gone already
-                pass
-        self._subs.clear()
-        if self._session is not None:
-            try:
-                self._session.close()
-            except Exception:  # noqa: BLE001
-                pass
+
+    def _join_graph_thread(self) -> None:
         if self._graph_thread is not None:
             self._graph_thread.join(timeout=5.0)
+
+    def _finish_file(self) -> None:
         if self._writer is not None:
             while True:
                 try:
@@ -407,10 +372,9 @@ class Recorder:
                 "channels": str(len(self._channels)),
                 "ended": datetime.now(timezone.utc).isoformat()})
             self._writer.finish()
-        if self._file is not None:
-            self._file.flush()
-            os.fsync(self._file.fileno())
-            self._file.close()
+        assert self._file is not None
+        self._file.flush()
+        os.fsync(self._file.fileno())
 
     # --- writing -------------------------------------------------------------------
 
@@ -445,12 +409,6 @@ class Recorder:
         cid = self._channel_id(topic, schema_name, data)
         self._write(cid, json.dumps(obj, separators=(",", ":"), allow_nan=False).encode(), t_ns, t_ns)
 
-    def _decoder(self, tp: Any) -> msgspec.json.Decoder:
-        d = self._decoders.get(tp)
-        if d is None:
-            d = self._decoders[tp] = msgspec.json.Decoder(tp)
-        return d
-
     def _type_channel(self, key: str, tp: Any) -> int:
         cid = self._channels.get(key)
         if cid is None:
@@ -471,7 +429,7 @@ class Recorder:
         if _LONG_DIGITS.search(payload) and _has_big_int(payload):
             self._malformed(key, "integer beyond 2**53 (JavaScript readers lose precision)", payload, t)
             return
-        tp = m.message_type(key)
+        tp = bus.message_type(key)
         if tp is None:
             try:
                 obj = json.loads(payload.decode("utf-8"), parse_constant=_reject)
@@ -484,7 +442,7 @@ class Recorder:
             self._write(self._channel_id(key, None, None), payload, t, _stamp_ns(obj.get("stamp"), t))
             return
         try:
-            msg = self._decoder(tp).decode(payload)
+            msg = bus.decoder(key).decode(payload)
         except (msgspec.DecodeError, UnicodeDecodeError, ValueError) as exc:
             self._malformed(key, f"not a valid {getattr(tp, '__name__', 'Command')}: {exc}", payload, t)
             return
@@ -499,11 +457,12 @@ class Recorder:
 
     def _handle_liveliness(self, key: str, kind: str, t: int) -> None:
         self.liveliness += 1
-        robot = _robot_of(key) if key.endswith("/alive") else ""
+        parsed = bus.parse_key(key)
+        robot = parsed[2] if parsed is not None and parsed[1:4:2] == ("robot", "alive") else ""
         self._write_json(LIVELINESS_TOPIC, "bcov.Liveliness", LIVELINESS_SCHEMA,
                          {"key": key, "kind": kind, "robot": robot}, t)
         if kind == "put" and robot:
-            assign_key = key[: -len(f"robot/{robot}/alive")] + f"assign/{robot}"
+            assign_key = parsed[0].assign(robot)
             if assign_key not in self._channels and assign_key not in self._asked:
                 self._asked.add(assign_key)
                 self._query_keys.put(assign_key)
@@ -614,7 +573,7 @@ class Recorder:
             if self._want_graph.is_set():
                 self._want_graph.clear()
                 graph_pending = True
-            if graph_pending and self._fetch("bcov/*/supervisor/graph"):
+            if graph_pending and self._fetch(bus.ANY_MISSION.graph):
                 graph_pending = False
             try:
                 key = self._query_keys.get(timeout=self.config.graph_retry if graph_pending else 0.2)

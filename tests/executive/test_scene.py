@@ -18,7 +18,8 @@ from executive import messages as m
 from executive import scene
 from executive.foxglove_schemas import FOXGLOVE_SCHEMAS
 from executive.mcap_schema import SchemaFlattenError, flatten_schema, schema_for
-from executive.recorder import LIVELINESS_SCHEMA, MALFORMED_SCHEMA, STATS_SCHEMA, redact
+from executive.recorder import LIVELINESS_SCHEMA, MALFORMED_SCHEMA, STATS_SCHEMA
+from executive.security.redact import redact
 from planner.graph import build_graph
 from planner.mission import Circle, SiteObject
 from planner.shapes import shape_of
