@@ -11,6 +11,7 @@ off, with a :class:`LogFileError` (the CLI's exit 2) that points at
 
 from __future__ import annotations
 
+import contextlib
 import math
 import os
 import time
@@ -24,6 +25,7 @@ from mcap.records import Attachment, Channel, Footer, Header, Message, Metadata,
 from mcap.stream_reader import StreamReader
 from mcap.writer import CompressionType, Writer
 
+from executive import bus
 from executive import messages as m
 from planner.errors import PlannerError
 
@@ -152,16 +154,10 @@ def read_log(path: str, *, allow_incomplete: bool = False) -> Log:
 
 # --- decoding helpers ----------------------------------------------------------------
 
-_DECODERS: dict[Any, msgspec.json.Decoder] = {}
-
-
 def _decode(msg: LogMessage) -> Any | None:
-    tp = m.message_type(msg.topic)
-    if tp is None:
-        return None
-    d = _DECODERS.get(tp)
+    d = bus.decoder(msg.topic)
     if d is None:
-        d = _DECODERS[tp] = msgspec.json.Decoder(tp)
+        return None
     try:
         return d.decode(msg.data)
     except (msgspec.DecodeError, UnicodeDecodeError, ValueError):
@@ -212,20 +208,10 @@ class RobotPath:
     """log_time (seconds since the epoch) of each waypoint that came from a pose."""
 
 
-_END_KINDS = ("finished", "aborted", "failed")
-
-
-def _natural(name: str) -> tuple:
-    """Sort key: r2 before r10."""
-    import re
-
-    return tuple(int(t) if t.isdigit() else t for t in re.split(r"(\d+)", name))
-
-
 def _lost_robots(log: Log) -> set[str]:
     """Robots the supervisor declared lost while the mission was running and before they
     were home (agents leaving after the end, or after driving home, are not lost)."""
-    end = next((lm.log_time for lm, ev in typed_messages(log, m.MissionEvent) if ev.kind in _END_KINDS), None)
+    end = next((lm.log_time for lm, ev in typed_messages(log, m.MissionEvent) if ev.kind in bus.TERMINAL_PHASES), None)
     states: dict[str, list[tuple[int, str]]] = defaultdict(list)
     for lm, p in typed_messages(log, m.Pose):
         states[p.robot].append((lm.log_time, p.state))
@@ -277,7 +263,7 @@ def driven_paths(log: Log, *, use_progress: bool = True) -> list[RobotPath]:
                         pts.reverse()
                 windows[pr.robot].append((st[0], lm.log_time, pts))
     out = []
-    for robot in sorted(set(poses) | set(windows), key=_natural):
+    for robot in sorted(set(poses) | set(windows), key=bus.robot_order):
         seq: list[tuple[int, list[tuple[float, float]], bool]] = []
         for t, x, y in poses.get(robot, []):
             seq.append((t, [(x, y)], True))
@@ -391,7 +377,7 @@ def log_info(log: Log) -> LogInfo:
     return LogInfo(
         path=log.path, mission=name, start=start, end=end,
         duration=(max(times) - min(times)) / 1e9 if times else 0.0,  # from ns: no float cancellation
-        robots=sorted(robots, key=_natural), lost=sorted(_lost_robots(log), key=_natural), plan_seqs=plan_seqs, revisions=revisions,
+        robots=sorted(robots, key=bus.robot_order), lost=sorted(_lost_robots(log), key=bus.robot_order), plan_seqs=plan_seqs, revisions=revisions,
         events=dict(sorted(events.items())), commands=commands, channels=dict(sorted(counts.items())),
         total_messages=len(log.messages), malformed=counts.get("/recorder/malformed", 0),
         dropped=dict(last.dropped) if last is not None else {}, phase=last.phase if last is not None else "",
@@ -496,27 +482,40 @@ def replay(log: Log, session: Any, *, speed: float = 1.0, wait: float = 0.0,
         raise LogFileError(f"--speed must be a positive number, got {speed}")
     traffic = [lm for lm in log.messages if lm.topic.startswith("bcov/") or lm.topic == "/liveliness"]
     traffic.sort(key=lambda lm: lm.log_time)
-    pubs: dict[str, Any] = {}
-    tokens: dict[str, Any] = {}
+    with contextlib.ExitStack() as stack:
+        pubs: dict[str, Any] = {}
+        tokens: dict[str, Any] = {}
 
-    def publisher(key: str) -> Any:
-        p = pubs.get(key)
-        if p is None:
-            p = pubs[key] = session.declare_publisher(
-                key, congestion_control=zenoh.CongestionControl.BLOCK, reliability=zenoh.Reliability.RELIABLE)
-        return p
+        def publisher(key: str) -> Any:
+            p = pubs.get(key)
+            if p is None:
+                p = pubs[key] = stack.enter_context(session.declare_publisher(
+                    key, congestion_control=zenoh.CongestionControl.BLOCK, reliability=zenoh.Reliability.RELIABLE))
+            return p
 
-    sent = 0
-    if traffic and wait > 0:
-        first = next((lm.topic for lm in traffic if lm.topic.startswith("bcov/")), None)
-        if first is not None:
-            p = publisher(first)
-            deadline = clock() + wait
-            while not p.matching_status.matching and clock() < deadline:
-                sleep(0.01)
-    t0_log = traffic[0].log_time if traffic else 0
-    t0 = clock()
-    try:
+        def linger_then_close() -> None:
+            # Zenoh has no flush: samples still in the transmit queue are lost if the session
+            # closes at once, so give them time to leave (BLOCK keeps that queue short).
+            if linger > 0:
+                sleep(linger)
+
+        def undeclare_tokens() -> None:  # the tokens a recorded delete has not undeclared yet
+            for tok in tokens.values():
+                tok.undeclare()
+
+        # Callbacks run last-in first-out: publishers, then tokens, then the linger.
+        stack.callback(linger_then_close)
+        stack.callback(undeclare_tokens)
+        sent = 0
+        if traffic and wait > 0:
+            first = next((lm.topic for lm in traffic if lm.topic.startswith("bcov/")), None)
+            if first is not None:
+                p = publisher(first)
+                deadline = clock() + wait
+                while not p.matching_status.matching and clock() < deadline:
+                    sleep(0.01)
+        t0_log = traffic[0].log_time if traffic else 0
+        t0 = clock()
         for lm in traffic:
             due = t0 + (lm.log_time - t0_log) / 1e9 / speed
             delay = due - clock()
@@ -539,13 +538,4 @@ def replay(log: Log, session: Any, *, speed: float = 1.0, wait: float = 0.0,
             sent += 1
             if on_message is not None:
                 on_message(lm)
-    finally:
-        for tok in tokens.values():
-            tok.undeclare()
-        for p in pubs.values():
-            p.undeclare()
-        # Zenoh has no flush: samples still in the transmit queue are lost if the session
-        # closes at once, so give them time to leave (BLOCK keeps that queue short).
-        if linger > 0:
-            sleep(linger)
     return sent
