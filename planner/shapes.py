@@ -15,7 +15,7 @@ import numpy as np
 import shapely
 from shapely.geometry import Polygon
 
-from planner.mission import SiteObject
+from planner.schema import SiteObject
 
 __all__ = ["CURVE_SEGMENTS", "shape_of", "shapes_of"]
 
