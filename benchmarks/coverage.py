@@ -21,7 +21,7 @@ from pathlib import Path
 
 import shapely
 
-import planner.coverage
+import planner.projection
 from planner.coverage import coverage, path_intrusions
 from planner.mission import load
 from planner.shapes import shape_of
@@ -50,11 +50,11 @@ def main() -> None:
             times, itimes = [], []
             report = None
             for _ in range(args.repeat):
-                planner.coverage._PREPARED.clear()  # cold: objects prepared inside the timed call
+                planner.projection.clear_prepared()  # cold: objects prepared inside the timed call
                 t0 = time.perf_counter()
                 report = coverage(mission.objects, mission.sensor, paths)
                 times.append(time.perf_counter() - t0)
-                planner.coverage._PREPARED.clear()
+                planner.projection.clear_prepared()
                 t0 = time.perf_counter()
                 path_intrusions(mission.objects, paths)
                 itimes.append(time.perf_counter() - t0)

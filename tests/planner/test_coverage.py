@@ -18,15 +18,10 @@ from shapely.geometry import LineString
 from shapely.ops import substring
 
 from planner.coverage import (
-    already_inspected,
     DEFAULT_TOLERANCE,
     RADIAL_SLACK,
     CoverageReport,
-    boundary_samples,
     coverage,
-    covered_fraction,
-    covered_mask,
-    inspected_at,
     inspected_intervals,
     path_intrusions,
 )
@@ -34,6 +29,13 @@ from planner.errors import PlannerError
 from planner.mission import Sensor, SiteObject
 from planner.shapes import shape_of
 from tests.common import CANONICAL, circle, ellipse, mission_from, random_mission, square, triangle
+from tests.planner.coverage_support import (
+    already_inspected,
+    boundary_samples,
+    covered_fraction,
+    covered_mask,
+    inspected_at,
+)
 
 R_MIN, R_MAX = 5.0, 25.0
 SENSOR = Sensor(r_min=R_MIN, r_max=R_MAX)
