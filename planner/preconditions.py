@@ -14,7 +14,6 @@ from typing import Any
 
 from planner.errors import MissionError
 from planner.schema import SHAPE_FIELDS, Mission, SiteObject
-from planner.shapes import shape_of
 
 __all__ = ["check_mission", "check_objects", "check_spacing", "check_new_objects"]
 
@@ -177,6 +176,8 @@ def _check_polygon(obj: SiteObject, source: str) -> None:
 
 
 def _shapes(objects: list[SiteObject]) -> list[Any]:
+    from planner.shapes import shape_of  # shapely on first use: `import planner.mission` stays light for the CLI
+
     return [shape_of(o) for o in objects]
 
 
