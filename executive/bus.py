@@ -28,6 +28,7 @@ from typing import Any, Literal
 
 import zenoh
 
+from planner.schema import robot_ids, robot_order  # robot naming is the mission's (planner/ is pure)
 
 __all__ = [
     "DEFAULT_HOST_PORT",
@@ -147,16 +148,6 @@ def mission_slug(name: str) -> str:
     (``"mission"`` when nothing is left)."""
     slug = re.sub(r"[^a-z0-9_-]+", "-", name.strip().lower()).strip("-")
     return slug or "mission"
-
-
-def robot_ids(k: int, start: int = 1) -> list[str]:
-    """The robot ids of a team of ``k``: ``r1 .. rk`` (the bus layout's R)."""
-    return [f"r{i}" for i in range(start, start + k)]
-
-
-def robot_order(name: str) -> tuple:
-    """Sort key of robot ids: natural order, ``r2`` before ``r10``."""
-    return tuple(int(t) if t.isdigit() else t for t in re.split(r"(\d+)", name))
 
 
 class KeySpace:

@@ -9,6 +9,7 @@ error messages live in :mod:`planner.mission`; the geometric preconditions in
 
 from __future__ import annotations
 
+import re
 from typing import Annotated, Any
 
 import msgspec
@@ -28,6 +29,8 @@ __all__ = [
     "MAX_ROBOTS",
     "SHAPE_FIELDS",
     "mission_schema",
+    "robot_ids",
+    "robot_order",
 ]
 
 PositiveFloat = Annotated[float, Meta(gt=0)]
@@ -88,6 +91,16 @@ class Team(_Strict):
     robots: Annotated[int, Meta(ge=1, le=MAX_ROBOTS)]
     speed: PositiveFloat
     """Distance units per second."""
+
+
+def robot_ids(k: int, start: int = 1) -> list[str]:
+    """The robot ids of a team of ``k``: ``r1 .. rk`` (numbering from ``start``)."""
+    return [f"r{i}" for i in range(start, start + k)]
+
+
+def robot_order(name: str) -> tuple:
+    """Sort key of robot ids: natural order, ``r2`` before ``r10``."""
+    return tuple(int(t) if t.isdigit() else t for t in re.split(r"(\d+)", name))
 
 
 class Mission(_Strict):

@@ -13,11 +13,11 @@ import math
 
 import numpy as np
 import shapely
-from shapely.geometry import Polygon
+from shapely.geometry import LineString, Point, Polygon
 
 from planner.schema import SiteObject
 
-__all__ = ["CURVE_SEGMENTS", "shape_of", "shapes_of"]
+__all__ = ["CURVE_SEGMENTS", "shape_of", "shapes_of", "enters"]
 
 CURVE_SEGMENTS = 128
 """Vertices used for a circle or an ellipse; the relative sagitta is 1 - cos(pi/128) = 3e-4."""
@@ -57,3 +57,17 @@ def shape_of(obj: SiteObject) -> Polygon:
 def shapes_of(objects: list[SiteObject]) -> list[Polygon]:
     """``shape_of`` for each object, in order."""
     return [shape_of(o) for o in objects]
+
+
+def enters(points, shapes) -> bool:
+    """Whether the polyline ``points`` meets the interior of one of ``shapes``
+    (Section II: robots stay in free space).  Touching a boundary is allowed; a
+    single point enters when it lies strictly inside; no points, no shapes: False.
+
+    The runtime predicate of replanning (a kept leg after ``add-object``); the
+    oracle over whole runs, with its shrink tolerance, is ``planner.intrusions``."""
+    if len(points) == 0 or not shapes:
+        return False
+    geom = LineString(points) if len(points) >= 2 else Point(points[0])
+    return any(geom.intersects(sh) and not geom.touches(sh) for sh in shapes)
+
