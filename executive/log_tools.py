@@ -28,6 +28,7 @@ from mcap.writer import CompressionType, Writer
 from executive import bus
 from executive import messages as m
 from planner.errors import PlannerError
+from planner.graph import driven_waypoints
 
 __all__ = [
     "LogFileError",
@@ -252,11 +253,9 @@ def driven_paths(log: Log, *, use_progress: bool = True) -> list[RobotPath]:
                 if not 0 <= pr.edge < len(edges):
                     continue
                 e = edges[pr.edge]
-                pts = [(float(x), float(y)) for x, y in e.waypoints]
                 frm = st[1].from_vertex if st[1].from_vertex >= 0 else pr.from_vertex
-                if frm == e.v and e.u != e.v:
-                    pts.reverse()
-                elif frm < 0 and st[1].x is not None and pts:
+                pts = driven_waypoints(e, frm)
+                if frm < 0 and st[1].x is not None and pts:
                     d0 = math.dist((st[1].x, st[1].y), pts[0])
                     d1 = math.dist((st[1].x, st[1].y), pts[-1])
                     if d1 < d0:

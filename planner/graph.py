@@ -46,7 +46,7 @@ from planner.mission import Mission
 from planner.regions import inspection_regions, multiview_regions, region_hulls
 from planner.shapes import shapes_of
 
-__all__ = ["EdgeKind", "Vertex", "Edge", "InspectionGraph", "build_graph", "build_graph_timed"]
+__all__ = ["EdgeKind", "Vertex", "Edge", "InspectionGraph", "driven_waypoints", "build_graph", "build_graph_timed"]
 
 EdgeKind = Literal["gvg", "direct", "tangent", "boundary", "connect"]
 
@@ -70,6 +70,17 @@ class Edge(msgspec.Struct, frozen=True):
     objects: tuple[str, ...]
     """Ids of the objects this edge inspects (empty for connectivity edges)."""
     waypoints: tuple[tuple[float, float], ...]
+
+
+def driven_waypoints(edge: Edge, start: int) -> list[tuple[float, float]]:
+    """``edge.waypoints`` in the order a robot drives them from vertex ``start``.
+
+    They are stored u -> v; driven from v they are reversed (a self-loop is
+    driven as stored).  Empty when the edge has no waypoints."""
+    pts = [(float(x), float(y)) for x, y in edge.waypoints]
+    if start == edge.v and edge.u != edge.v:
+        pts.reverse()
+    return pts
 
 
 class InspectionGraph(msgspec.Struct, frozen=True):

@@ -293,3 +293,16 @@ def test_random_fields(chunk):
         except AssertionError as exc:  # collect, so one run names every failing field
             failures.append((k, len(m.objects), str(exc)[:300]))
     assert not failures, failures
+
+
+def test_driven_waypoints_run_from_the_start_vertex():
+    from planner.graph import Edge, driven_waypoints
+
+    e = Edge(id=0, u=3, v=5, required=True, kind="boundary", cost=2.0, objects=("a",),
+             waypoints=((0.0, 0.0), (1.0, 0.0), (1.0, 1.0)))
+    assert driven_waypoints(e, 3) == [(0.0, 0.0), (1.0, 0.0), (1.0, 1.0)]
+    assert driven_waypoints(e, 5) == [(1.0, 1.0), (1.0, 0.0), (0.0, 0.0)]
+    loop = Edge(id=1, u=4, v=4, required=True, kind="boundary", cost=3.0, objects=("a",),
+                waypoints=((0.0, 0.0), (1.0, 0.0), (0.0, 0.0)))
+    assert driven_waypoints(loop, 4) == list(loop.waypoints)  # a self-loop is driven as stored
+    assert e.waypoints[0] == (0.0, 0.0)  # the edge is not changed
