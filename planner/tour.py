@@ -78,16 +78,14 @@ def tour_waypoints(graph, tour: Tour) -> list[tuple[float, float]]:
     polyline starts exactly at the start vertex and ends exactly at the end
     vertex; an idle tour is the single point of its vertex.
     """
+    from planner.graph import driven_waypoints  # the graph is loaded: it is the argument
+
     vs = graph.vertices
     first = (float(vs[tour.start].x), float(vs[tour.start].y))
     out: list[tuple[float, float]] = [first]
     for s in tour.steps:
         e = graph.edges[s.edge]
-        wp = list(e.waypoints)
-        if not wp:
-            wp = [(vs[e.u].x, vs[e.u].y), (vs[e.v].x, vs[e.v].y)]
-        if s.start != e.u:  # driven v -> u (a self-loop is driven as stored)
-            wp.reverse()
+        wp = driven_waypoints(e, s.start) or [(vs[s.start].x, vs[s.start].y), (vs[s.end].x, vs[s.end].y)]
         for p in wp[1:]:
             q = (float(p[0]), float(p[1]))
             if q != out[-1]:
