@@ -1,6 +1,6 @@
 """The robot seam: what an agent needs from a robot (navigate, stop, position).
 
-``SimRobot`` drives straight at ``speed`` towards the waypoint it was given,
+``PointRobot`` drives straight at ``speed`` towards the waypoint it was given,
 advanced by ``update(dt)``.  A real driver implements the same three calls
 (plus ``update``, which it may ignore) and replaces it.  Distance left over
 when a waypoint is reached within a tick is credited to the next ``navigate``,
@@ -12,7 +12,7 @@ from __future__ import annotations
 import math
 from typing import Protocol
 
-__all__ = ["Robot", "SimRobot"]
+__all__ = ["Robot", "PointRobot", "SimRobot"]
 
 _EPS = 1e-9
 
@@ -37,8 +37,10 @@ class Robot(Protocol):
         """Advance ``dt`` seconds (simulation only; a real robot moves by itself)."""
 
 
-class SimRobot:
-    """Point robot moving at ``speed`` (units per second, already time-scaled)."""
+class PointRobot:
+    """Point robot moving at ``speed`` (units per second, already time-scaled).
+
+    Not ``planner.simulate.SimRobot``, which is the path a simulated robot drove."""
 
     def __init__(self, start: tuple[float, float], speed: float) -> None:
         self.x, self.y = float(start[0]), float(start[1])
@@ -91,3 +93,9 @@ class SimRobot:
             self.x += dx / d * budget
             self.y += dy / d * budget
             self.odometer += budget
+
+
+SimRobot = PointRobot
+"""Former name of :class:`PointRobot`, kept until ``agents/agent.py`` switches (it clashed with
+``planner.simulate.SimRobot``)."""
+
