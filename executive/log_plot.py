@@ -34,6 +34,7 @@ from executive import messages as m  # noqa: E402
 from executive.log_tools import Log, typed_messages, driven_paths, log_graph, log_mission, site_objects  # noqa: E402
 from executive.scene import robot_colour  # noqa: E402
 from planner.geometry import offset_ring  # noqa: E402
+from planner.schema import robot_order  # noqa: E402
 from planner.shapes import shape_of  # noqa: E402
 
 __all__ = ["SiteView", "log_site", "log_figure", "revision_points"]
@@ -156,7 +157,7 @@ def revision_points(log: Log) -> list[tuple[int, float, list[tuple[str, float, f
     for seq in seqs:
         t = firsts[seq]
         where = []
-        for robot, (ts, xy) in sorted(poses.items()):
+        for robot, (ts, xy) in sorted(poses.items(), key=lambda kv: robot_order(kv[0])):
             i = bisect.bisect_right(ts, t) - 1
             if i >= 0:
                 where.append((robot, xy[i][0], xy[i][1]))

@@ -552,7 +552,7 @@ class Recorder:
             return
         self._robots_dirty = False
         views = [scene.RobotView(name, r.x, r.y, r.heading, r.state, tuple(r.trail), r.lost)
-                 for name, r in sorted(self._robots.items()) if r.seen]
+                 for name, r in sorted(self._robots.items(), key=lambda kv: bus.robot_order(kv[0])) if r.seen]
         if views:
             self._write_json(SCENE_ROBOTS, "foxglove.SceneUpdate", None, scene.robots_update(t, views, self._scale), t)
 

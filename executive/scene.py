@@ -24,6 +24,7 @@ import shapely
 from planner.geometry import offset_ring
 from planner.graph import InspectionGraph
 from planner.mission import SiteObject
+from planner.schema import robot_order
 from planner.shapes import shape_of
 
 __all__ = [
@@ -226,7 +227,7 @@ def plan_update(t_ns: int, tours: Mapping[str, tuple[int, Sequence[Sequence[floa
     colour; ``tours`` maps robot -> (plan_seq, waypoints, length).  Entities with the
     same id replace the previous tour; ``removed`` robots' tours are deleted."""
     entities = []
-    for robot, (plan_seq, waypoints, length) in sorted(tours.items()):
+    for robot, (plan_seq, waypoints, length) in sorted(tours.items(), key=lambda kv: robot_order(kv[0])):
         rgb = robot_colour(robot)
         lines = [_line(waypoints, rgb, 0.9, 0.4 * scale, z=0.05)] if len(waypoints) >= 2 else []
         texts = [_text(waypoints[0][0], waypoints[0][1] + 2.0 * scale, f"{robot} plan {plan_seq}", 1.2 * scale, rgb)] \
