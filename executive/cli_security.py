@@ -79,10 +79,8 @@ def register(app: typer.Typer) -> None:
             session = security.open_session(config)
         except security.SessionOpenError as exc:
             fail(str(exc), 1)
-        try:
+        with session:
             routers = [str(z) for z in session.info.routers_zid()]
-        finally:
-            session.close()
         if not routers:
             fail(f"{role} opened a session but sees no router", 1)
         typer.echo(f"ok: {role} authenticated to router {routers[0]}")
