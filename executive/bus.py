@@ -36,6 +36,7 @@ __all__ = [
     "TERMINAL_PHASES",
     "Channel",
     "CHANNELS",
+    "base_config_dict",
     "router_config",
     "client_config",
     "load_config",
@@ -106,11 +107,30 @@ CHANNELS: tuple[Channel, ...] = (
 _BY_AREA: dict[tuple[str, str], Channel] = {(c.area, c.name): c for c in CHANNELS}
 
 
+_BASE_SETTINGS: tuple[tuple[str, Any], ...] = (
+    ("scouting/multicast/enabled", False),
+    ("scouting/gossip/enabled", False),
+)
+"""What every config of the project sets besides its mode: no scouting (peers come from endpoints)."""
+
+
+def base_config_dict(mode: str) -> dict:
+    """The settings of every built-in or generated config as a plain dict (credential files)."""
+    out: dict[str, Any] = {"mode": mode}
+    for path, value in _BASE_SETTINGS:
+        node = out
+        *parents, leaf = path.split("/")
+        for k in parents:
+            node = node.setdefault(k, {})
+        node[leaf] = value
+    return out
+
+
 def _base_config(mode: str) -> zenoh.Config:
     conf = zenoh.Config()
     conf.insert_json5("mode", json.dumps(mode))
-    conf.insert_json5("scouting/multicast/enabled", "false")
-    conf.insert_json5("scouting/gossip/enabled", "false")
+    for path, value in _BASE_SETTINGS:
+        conf.insert_json5(path, json.dumps(value))
     return conf
 
 

@@ -27,7 +27,7 @@ from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
 
-from executive.bus import DEFAULT_HOST_PORT, mission_slug, robot_ids
+from executive.bus import DEFAULT_HOST_PORT, base_config_dict, mission_slug, robot_ids
 from executive.security.acl import ROLE_OPERATOR, ROLE_RECORDER, ROLE_SUPERVISOR, ROLES, access_control
 from planner.errors import PlannerError
 
@@ -100,13 +100,6 @@ def _endpoint(proto: str, host_port: str) -> str:
     return host_port if "/" in host_port else f"{proto}/{host_port}"
 
 
-def _base_config(mode: str) -> dict:
-    return {
-        "mode": mode,
-        "scouting": {"multicast": {"enabled": False}, "gossip": {"enabled": False}},
-    }
-
-
 def json5_text(role: str, config: dict) -> str:
     header = (
         f"// Zenoh config for role '{role}' (bcov-mission credentials). SECRET: keep mode 0600.\n"
@@ -167,7 +160,7 @@ def generate(
         tls_files = _write_pki(out, roles, hosts, days)
 
     configs: dict[str, Path] = {}
-    router = _base_config("router")
+    router = base_config_dict("router")
     router["listen"] = {"endpoints": listen_eps}
     router["transport"] = {
         "auth": {
@@ -197,7 +190,7 @@ def generate(
     write_private(configs[ROLE_SUPERVISOR], json5_text(ROLE_SUPERVISOR, router))
 
     for role in roles[1:]:
-        client = _base_config("client")
+        client = base_config_dict("client")
         client["connect"] = {"endpoints": connect_eps}
         client["transport"] = {"auth": {"usrpwd": {"user": role, "password": passwords[role]}}}
         if tls:
