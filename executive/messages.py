@@ -388,26 +388,11 @@ def decode(channel: str, payload: bytes) -> tuple[Any, DropReason | None]:
 
 
 def message_type(key: str) -> Any | None:
-    """The message type published (or answered) on key expression ``key``, or None.
+    """The message type published (or answered) on key expression ``key``, or None:
+    :func:`executive.bus.message_type`, where the bus contract's table lives."""
+    from executive.bus import message_type as of_key
 
-    ``bcov/M/robot/R/<channel>``, ``bcov/M/assign/R``, ``bcov/M/supervisor/<channel>``;
-    the command queryable gives the ``Command`` union (its replies are ``Reply``)."""
-    parts = key.split("/")
-    if len(parts) < 3 or parts[0] != "bcov":
-        return None
-    if len(parts) == 4 and parts[2] == "assign":
-        return Assignment
-    if len(parts) == 5 and parts[2] == "robot":
-        if parts[4] == "alive":
-            return None
-        return _CHANNEL_TYPES.get(parts[4]) if parts[4] in ("heartbeat", "pose", "progress", "tour", "state") else None
-    if len(parts) == 4 and parts[2] == "supervisor":
-        return (
-            _CHANNEL_TYPES.get(parts[3])
-            if parts[3] in ("graph", "control", "command", "status", "events", "commands")
-            else None
-        )
-    return None
+    return of_key(key)
 
 
 def graph_digest(graph: InspectionGraph) -> str:
