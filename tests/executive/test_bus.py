@@ -42,7 +42,8 @@ def _contract_keys(ks):
 
 def test_every_contract_key_parses_back_to_its_channel_and_type():
     """One table: a key built from CHANNELS parses back to that channel, its type is the
-    one executive.messages names for it, and its decoder is that channel's one decoder."""
+    one executive.messages names for it (test_messages pins each), and its decoder is that
+    channel's one decoder."""
     from typing import get_args, get_type_hints
 
     from executive import messages as m
@@ -55,11 +56,10 @@ def test_every_contract_key_parses_back_to_its_channel_and_type():
             assert bus.parse_key(key)[0].root == ks.root
             assert bus.channel_of(key) is ch
             tp = bus.message_type(key)
-            assert tp is m.message_type(key), key  # the copy in messages agrees until it goes
             if ch.message is None:
                 assert tp is None and bus.decoder(key) is None
             else:
-                assert bus.decoder(key) is m.DECODERS[ch.name], key
+                assert tp is getattr(m, ch.message) and bus.decoder(key) is m.DECODERS[ch.name], key
     assert bus.message_type("bcov/x/robot/r1/unknown") is None and bus.decoder("elsewhere/k") is None
     assert bus.message_type("bcov/x/supervisor/command") is m.Command
     assert set(bus.TERMINAL_PHASES) < set(get_args(get_type_hints(m.MissionStatus)["phase"]))
