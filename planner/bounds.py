@@ -24,7 +24,7 @@ from collections.abc import Sequence
 import numpy as np
 
 from planner.connect import component_distances, components
-from planner.postman import EXACT_MATCHING_LIMIT, matching_lower_bound, min_weight_perfect_matching, odd_vertices
+from planner.postman import EXACT_BOUND_LIMIT, matching_lower_bound, min_weight_perfect_matching, odd_vertices
 
 __all__ = ["lower_bound", "round_trip_bound", "total_bound"]
 
@@ -45,7 +45,7 @@ def round_trip_bound(net, sp, required: Sequence[int], start: int, end: int) -> 
 def _matching_lb(sp, odd: list[int]) -> float:
     if not odd:
         return 0.0
-    if len(odd) <= EXACT_MATCHING_LIMIT:
+    if len(odd) <= EXACT_BOUND_LIMIT:
         return float(sum(sp.dist[a, b] for a, b in min_weight_perfect_matching(sp, odd)))
     return matching_lower_bound(sp, odd)  # half the optimal cycle cover
 

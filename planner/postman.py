@@ -5,32 +5,48 @@ The odd-degree vertices are paired by a minimum-weight perfect matching on
 their shortest-path distances, the matched paths are duplicated, and an Euler
 circuit is taken from the start vertex (Hierholzer, tracking each copy of an
 edge separately so parallel edges and repeated traversals stay distinct).
+
+The matching is exact at every size: Edmonds' blossom algorithm in compiled
+code (``rustworkx.max_weight_matching`` with ``max_cardinality=True`` on the
+integer weights ``C - d``).  The paper matches through the robot's own
+subgraph G_i (its required edges and the connecting paths of Section IV-A.2);
+``within="graph"`` matches through the whole network G instead (beyond the
+paper: never longer, and the Chinese-postman optimum whenever the group and
+the start vertex are connected).
 """
 
 from __future__ import annotations
 
 from collections.abc import Sequence
+from typing import Literal
 
-import networkx as nx
 import numpy as np
+import rustworkx as rx
 from scipy.optimize import linear_sum_assignment
+from scipy.sparse import csr_matrix
+from scipy.sparse.csgraph import dijkstra
 
 from planner.errors import PlannerError
+from planner.network import Network, ShortestPaths
 from planner.tour import Step, Tour, tour_from_steps
 
-__all__ = ["postman_tour", "odd_vertices", "min_weight_perfect_matching", "matching_lower_bound", "euler_circuit", "EXACT_MATCHING_LIMIT"]
+__all__ = ["postman_tour", "odd_vertices", "min_weight_perfect_matching", "matching_pairs", "matching_lower_bound",
+           "euler_circuit", "EXACT_BOUND_LIMIT", "WEIGHT_BITS"]
 
-EXACT_MATCHING_LIMIT = 60
-"""Above this many odd vertices the exact blossom matching (networkx, pure
-Python, O(n^3): about 0.2 s at 60 and 1 s at 100 vertices on the project machine) is replaced
-by a heuristic: the better of (a) the optimal cycle cover (assignment problem,
-scipy, C) split into pairs and (b) greedy pairing, both improved by 2-opt
-pair exchanges.  Half the cycle cover's cost is a lower bound on the optimum
-(:func:`matching_lower_bound`), and when the cover consists of 2-cycles only
-the heuristic is exact."""
+EXACT_BOUND_LIMIT = 600
+"""The lower bound (:mod:`planner.bounds`) uses the exact matching up to this
+many odd vertices (about 1 s on a complete graph here: blossom is O(n^3)) and
+half the optimal cycle cover (scipy, C) above; tours always match exactly."""
+
+WEIGHT_BITS = 40
+"""Non-integral distances are scaled so the largest is about 2**40 and rounded:
+the matching returned is then optimal to within n * max(d) * 2**-40 (float
+resolution), and exactly optimal whenever the distances are integers."""
+
+Within = Literal["group", "graph"]
 
 
-def odd_vertices(net, edges: Sequence[int]) -> list[int]:
+def odd_vertices(net: Network, edges: Sequence[int]) -> list[int]:
     """Vertices of odd degree in the multiset ``edges`` (ascending)."""
     deg: dict[int, int] = {}
     for eid in edges:
@@ -40,38 +56,55 @@ def odd_vertices(net, edges: Sequence[int]) -> list[int]:
     return sorted(x for x, d in deg.items() if d % 2)
 
 
-def min_weight_perfect_matching(sp, vertices: Sequence[int], *, exact_limit: int = EXACT_MATCHING_LIMIT) -> list[tuple[int, int]]:
-    """A minimum-weight perfect matching of ``vertices`` under shortest-path distance.
+def matching_pairs(dist: np.ndarray) -> list[tuple[int, int]]:
+    """Exact minimum-weight perfect matching of the square distance matrix ``dist``.
 
-    Exact (networkx blossom) for up to ``exact_limit`` vertices; above that a
-    greedy matching improved by pair-exchange 2-opt (not guaranteed optimal).
+    ``inf`` entries are pairs that cannot be matched.  Returns index pairs
+    ``(i, j)`` with ``i < j``, ascending.
+
+    Raises
+    ------
+    PlannerError
+        If no perfect matching exists (odd size, or an odd part unreachable).
     """
-    vs = [int(x) for x in vertices]
-    n = len(vs)
+    n = len(dist)
     if n % 2:
         raise PlannerError(f"cannot perfectly match an odd number ({n}) of vertices")
     if n == 0:
         return []
-    sub = sp.dist[np.ix_(vs, vs)]
-    if not np.isfinite(sub).all():
-        raise PlannerError("odd vertices lie in different connected components; no perfect matching")
     if n == 2:
-        return [(vs[0], vs[1])]
-    if n <= exact_limit:
-        g = nx.Graph()
-        integral = bool(np.all(sub == np.round(sub)))
-        for i in range(n):
-            for j in range(i + 1, n):
-                w = sub[i, j]
-                g.add_edge(i, j, weight=int(w) if integral else float(w))
-        m = nx.min_weight_matching(g)
-        pairs = sorted((min(a, b), max(a, b)) for a, b in m)
-        if len(pairs) * 2 != n:  # pragma: no cover - blossom on a complete graph is perfect
-            raise PlannerError("matching is not perfect")
-        return [(vs[a], vs[b]) for a, b in pairs]
-    cands = [_two_opt_pairs(sub, _greedy(sub)), _two_opt_pairs(sub, _cover_pairs(sub))]
-    best = min(cands, key=lambda m: sum(sub[a, b] for a, b in m))
-    return [(vs[a], vs[b]) for a, b in best]
+        if not np.isfinite(dist[0, 1]):
+            raise PlannerError("odd vertices lie in different connected components; no perfect matching")
+        return [(0, 1)]
+    iu, ju = np.triu_indices(n, 1)
+    d = dist[iu, ju]
+    ok = np.isfinite(d)
+    iu, ju, d = iu[ok], ju[ok], d[ok]
+    if len(d) and np.all(d == np.round(d)) and float(d.max()) <= 2.0**50:
+        w = d.astype(np.int64)
+    else:
+        top = float(d.max()) if len(d) else 1.0
+        scale = 2.0 ** WEIGHT_BITS / top if top > 0 else 1.0
+        w = np.round(d * scale).astype(np.int64)
+    # maximum-cardinality matching first, then the largest sum of C - w: the
+    # minimum-weight perfect matching (the same reduction as networkx's min_weight_matching)
+    big = int(w.max()) + 1 if len(w) else 1
+    g = rx.PyGraph(multigraph=False)
+    g.add_nodes_from(range(n))
+    g.add_edges_from(list(zip(iu.tolist(), ju.tolist(), (big - w).tolist())))
+    mate = rx.max_weight_matching(g, max_cardinality=True, weight_fn=int)
+    pairs = sorted((min(a, b), max(a, b)) for a, b in mate)
+    if 2 * len(pairs) != n:
+        raise PlannerError("odd vertices lie in different connected components; no perfect matching")
+    return pairs
+
+
+def min_weight_perfect_matching(sp: ShortestPaths, vertices: Sequence[int]) -> list[tuple[int, int]]:
+    """An exact minimum-weight perfect matching of ``vertices`` under shortest-path distance in G."""
+    vs = [int(x) for x in vertices]
+    if len(vs) % 2:
+        raise PlannerError(f"cannot perfectly match an odd number ({len(vs)}) of vertices")
+    return [(vs[a], vs[b]) for a, b in matching_pairs(sp.dist[np.ix_(vs, vs)])]
 
 
 def _cycle_cover(sub: np.ndarray) -> tuple[np.ndarray, float]:
@@ -83,7 +116,7 @@ def _cycle_cover(sub: np.ndarray) -> tuple[np.ndarray, float]:
     return cols, float(w[rows, cols].sum())
 
 
-def matching_lower_bound(sp, vertices: Sequence[int]) -> float:
+def matching_lower_bound(sp: ShortestPaths, vertices: Sequence[int]) -> float:
     """A lower bound on the minimum perfect matching: half the optimal cycle cover.
 
     A perfect matching M is a cycle cover of 2-cycles of cost 2 w(M).
@@ -95,88 +128,7 @@ def matching_lower_bound(sp, vertices: Sequence[int]) -> float:
     return cost / 2.0
 
 
-def _greedy(sub: np.ndarray) -> np.ndarray:
-    n = len(sub)
-    iu, ju = np.triu_indices(n, 1)
-    order = np.argsort(sub[iu, ju], kind="stable")
-    mate = np.full(n, -1, dtype=np.int64)
-    for t in order:
-        a, b = int(iu[t]), int(ju[t])
-        if mate[a] < 0 and mate[b] < 0:
-            mate[a], mate[b] = b, a
-    return mate
-
-
-def _cover_pairs(sub: np.ndarray) -> np.ndarray:
-    """Pairs from the optimal cycle cover: alternate edges of each cycle; odd cycles leave one vertex to greedy."""
-    n = len(sub)
-    succ, _ = _cycle_cover(sub)
-    seen = np.zeros(n, dtype=bool)
-    mate = np.full(n, -1, dtype=np.int64)
-    left: list[int] = []
-    for v0 in range(n):
-        if seen[v0]:
-            continue
-        cyc = []
-        v = v0
-        while not seen[v]:
-            seen[v] = True
-            cyc.append(v)
-            v = int(succ[v])
-        L = len(cyc)
-        best = None
-        # leave out position `skip` (odd cycles) or nothing, pair the path alternately
-        for skip in (range(L) if L % 2 else (None, 0)):
-            if skip is None:
-                order = cyc
-            else:
-                order = cyc[skip + 1 :] + cyc[:skip] if L % 2 else cyc[1:] + cyc[:1]
-            pairs = [(order[i], order[i + 1]) for i in range(0, len(order) - 1, 2)]
-            cost = sum(sub[a, b] for a, b in pairs)
-            if best is None or cost < best[0]:
-                best = (cost, pairs, cyc[skip] if (skip is not None and L % 2) else None)
-        for a, b in best[1]:
-            mate[a], mate[b] = b, a
-        if best[2] is not None:
-            left.append(best[2])
-    if left:
-        sub_left = sub[np.ix_(left, left)]
-        m = _greedy(sub_left)
-        for i, j in enumerate(m):
-            mate[left[i]] = left[int(j)]
-    return mate
-
-
-def _two_opt_pairs(sub_arr: np.ndarray, mate: np.ndarray) -> list[tuple[int, int]]:
-    n = len(sub_arr)
-    sub = sub_arr.tolist()
-    improved = True
-    rounds = 0
-    while improved and rounds < 50:
-        improved = False
-        rounds += 1
-        pairs = [(a, int(mate[a])) for a in range(n) if a < mate[a]]
-        for x in range(len(pairs)):
-            a, b = pairs[x]
-            for y in range(x + 1, len(pairs)):
-                c, d = pairs[y]
-                cur = sub[a][b] + sub[c][d]
-                alt1 = sub[a][c] + sub[b][d]
-                alt2 = sub[a][d] + sub[b][c]
-                if alt1 < cur - 1e-12 and alt1 <= alt2:
-                    pairs[x], pairs[y] = (a, c), (b, d)
-                elif alt2 < cur - 1e-12:
-                    pairs[x], pairs[y] = (a, d), (b, c)
-                else:
-                    continue
-                a, b = pairs[x]
-                improved = True
-        for a, b in pairs:
-            mate[a], mate[b] = b, a
-    return [(a, int(mate[a])) for a in range(n) if a < mate[a]]
-
-
-def euler_circuit(net, edges: Sequence[int], start: int) -> list[Step]:
+def euler_circuit(net: Network, edges: Sequence[int], start: int) -> list[Step]:
     """Hierholzer's algorithm: an Euler circuit of the multiset ``edges`` from ``start``.
 
     Raises
@@ -225,7 +177,41 @@ def euler_circuit(net, edges: Sequence[int], start: int) -> list[Step]:
     return steps
 
 
-def postman_tour(net, sp, edges: Sequence[int], start: int) -> Tour:
+def _subgraph_paths(net: Network, edges: Sequence[int], odd: Sequence[int]) -> list[tuple[int, int, list[int]]]:
+    """Matched pairs of ``odd`` and their shortest paths (edge ids) inside the subgraph of ``edges``: G_i."""
+    ids = sorted(set(int(e) for e in edges))
+    verts = sorted({x for e in ids for x in (net.edges[e].u, net.edges[e].v)})
+    local = {x: i for i, x in enumerate(verts)}
+    best: dict[tuple[int, int], int] = {}  # cheapest edge per vertex pair, lowest id on ties
+    for e in ids:
+        ed = net.edges[e]
+        if ed.u == ed.v:
+            continue
+        key = (min(local[ed.u], local[ed.v]), max(local[ed.u], local[ed.v]))
+        if key not in best or ed.cost < net.edges[best[key]].cost:
+            best[key] = e
+    n = len(verts)
+    rows = [a for a, _ in best]
+    cols = [b for _, b in best]
+    costs = [net.edges[e].cost for e in best.values()]
+    # explicit zeros of a sparse matrix are edges to csgraph, so zero-cost edges are kept
+    mat = csr_matrix((np.asarray(costs, dtype=float), (rows, cols)), shape=(n, n))
+    src = [local[x] for x in odd]
+    dist, pred = dijkstra(mat, directed=False, indices=src, return_predecessors=True)
+    pairs = matching_pairs(dist[:, src])
+    out = []
+    for a, b in pairs:
+        path = []
+        x = src[b]
+        while x != src[a]:
+            y = int(pred[a, x])
+            path.append(best[(min(x, y), max(x, y))])
+            x = y
+        out.append((odd[a], odd[b], path))
+    return out
+
+
+def postman_tour(net: Network, sp: ShortestPaths, edges: Sequence[int], start: int, *, within: Within = "graph") -> Tour:
     """Closed postman walk from ``start`` over the connected multiset ``edges`` (Section IV-A.3).
 
     Parameters
@@ -235,6 +221,10 @@ def postman_tour(net, sp, edges: Sequence[int], start: int) -> Tour:
         Edge ids (repeats allowed) forming a connected graph containing ``start``,
         typically the output of :func:`planner.connect.connect`.
     start : int
+    within : {"graph", "group"}
+        Where the matched odd vertices are joined: "group" through the
+        subgraph G_i of ``edges`` only (the paper), "graph" by shortest paths
+        of the whole network G.
 
     Returns
     -------
@@ -245,7 +235,12 @@ def postman_tour(net, sp, edges: Sequence[int], start: int) -> Tour:
     multiset = [int(e) for e in edges]
     if not multiset:
         return Tour(start, start, (), 0.0)
-    for a, b in min_weight_perfect_matching(sp, odd_vertices(net, multiset)):
-        multiset.extend(eid for eid, _, _ in sp.path_edges(a, b))
+    odd = odd_vertices(net, multiset)
+    if within == "group":
+        for _, _, path in _subgraph_paths(net, multiset, odd):
+            multiset.extend(path)
+    else:
+        for a, b in min_weight_perfect_matching(sp, odd):
+            multiset.extend(eid for eid, _, _ in sp.path_edges(a, b))
     steps = euler_circuit(net, multiset, start)
     return tour_from_steps(net, start, start, steps)
