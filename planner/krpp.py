@@ -1,11 +1,13 @@
 """The min-max k-Rural-Postman heuristic of Section IV-A, and its balance phase.
 
-``route`` runs steps 2-4 (connect, postman tour, refine) for one robot: it is
-what an agent calls for decentralized planning.  ``solve`` partitions the
-required edges (step 1) and routes every group; with ``method="improved"`` (the
-default, beyond the paper) a balance phase then moves and swaps required edges
-between tours to lower the longest tour, never returning a longer maximum than
-the paper heuristic.
+``solve`` partitions the required edges (step 1, :mod:`planner.partition`)
+and routes every group (steps 2-4, :mod:`planner.route`); with
+``method="improved"`` (the default, beyond the paper) the balance phase
+(:mod:`planner.balance`) then moves and swaps required edges between tours to
+lower the longest tour, never returning a longer maximum than the paper
+heuristic.  The module chain is one-way: polish <- route <- balance <- krpp.
+``route``, ``route_paper``, ``improve`` and ``lower_bound`` are re-exported
+here for the callers that route one robot or revise a plan.
 """
 
 from __future__ import annotations
@@ -15,13 +17,14 @@ from typing import Literal
 
 import msgspec
 
+from planner.balance import improve, improve_plan
 from planner.bounds import lower_bound
-from planner.connect import connect
 from planner.errors import PlannerError
+from planner.network import Network, ShortestPaths
 from planner.partition import partition
-from planner.postman import postman_tour
-from planner.refine import path_steps, refine, service_order
-from planner.tour import Tour, tour_from_steps
+from planner.refine import service_order
+from planner.route import route, route_paper
+from planner.tour import Tour
 
 __all__ = ["Plan", "route", "route_paper", "solve", "lower_bound", "improve"]
 
@@ -42,65 +45,9 @@ class Plan(msgspec.Struct, frozen=True):
     """Required edges no robot can reach from the depot (disconnected network): left out, reported."""
 
 
-def _idle(net, sp, start: int, end: int) -> Tour:
-    return tour_from_steps(net, start, end, path_steps(sp, start, end))
-
-
-def route_paper(net, sp, group: Sequence[int], start: int, end: int, *, clock: Callable[[], float] | None = None, timings: dict[str, float] | None = None) -> Tour:
-    """Steps 2-4 exactly as in the paper: connect -> postman tour -> refine."""
-    if not group:
-        return _idle(net, sp, start, end)
-    t0 = clock() if clock else 0.0
-    multiset = connect(net, sp, group, start)
-    t1 = clock() if clock else 0.0
-    tour = postman_tour(net, sp, multiset, start)
-    t2 = clock() if clock else 0.0
-    tour = refine(net, sp, tour, group, end)
-    t3 = clock() if clock else 0.0
-    if clock and timings is not None:
-        for key, dt in (("connect", t1 - t0), ("postman", t2 - t1), ("refine", t3 - t2)):
-            timings[key] = timings.get(key, 0.0) + dt * 1000.0
-    return tour
-
-
-def route(net, sp, group: Sequence[int], start: int, end: int, *, polish: bool = True) -> Tour:
-    """One robot's tour over ``group`` from ``start`` to ``end`` (Sections IV-A.2 - IV-A.4).
-
-    Parameters
-    ----------
-    net, sp : Network, ShortestPaths
-    group : sequence of int
-        The robot's required edge ids.  With ``polish`` the order of ``group`` is
-        also tried as a service order (``solve`` returns its groups so that
-        re-routing a planned group reproduces its tour exactly).
-    start, end : int
-    polish : bool
-        False: the paper's steps exactly.  True (default): also improve the
-        service order and orientations by local search and return the shorter.
-
-    Returns
-    -------
-    Tour
-        A walk ``start`` -> ``end`` traversing every edge of ``group``.
-    """
-    tour = route_paper(net, sp, group, start, end)
-    if not polish or len(group) == 0:
-        return tour
-    from planner.improve import polish_tour
-
-    return polish_tour(net, sp, tour, group, start, end)
-
-
-def improve(net, sp, groups, starts, end, **kwargs):
-    """Balance phase (see :func:`planner.improve.improve`)."""
-    from planner.improve import improve as _improve
-
-    return _improve(net, sp, groups, starts, end, **kwargs)
-
-
 def solve(
-    net,
-    sp,
+    net: Network,
+    sp: ShortestPaths,
     k: int,
     *,
     method: Method = "improved",
@@ -126,7 +73,7 @@ def solve(
         Seed of the balance phase's perturbations (deterministic given it).
     iterations : int, optional
         Budget of perturbation rounds of the balance phase (default: by size,
-        :func:`planner.improve.default_iterations`, with early stops when the
+        :func:`planner.balance.default_iterations`, with early stops when the
         lower bound is reached or nothing improved for a third of the rounds).
     time_budget : float, optional
         Seconds for the balance phase; needs ``clock``.  Alone (no
@@ -176,8 +123,8 @@ def solve(
     if method == "improved":
         t2 = clock() if clock else 0.0
         ordered = [service_order(t, g) for t, g in zip(tours, groups)]
-        groups, tours = _improve_from(net, sp, ordered, tours, depot, seed=seed, iterations=iterations,
-                                      time_budget=time_budget, clock=clock, target=lb)
+        groups, tours = improve_plan(net, sp, ordered, tours, depot, seed=seed, iterations=iterations,
+                                     time_budget=time_budget, clock=clock, target=lb)
         t3 = clock() if clock else 0.0
         if clock:
             timings["improve"] = (t3 - t2) * 1000.0
@@ -195,8 +142,3 @@ def solve(
         unreachable,
     )
 
-
-def _improve_from(net, sp, groups, tours, depot, **kwargs):
-    from planner.improve import improve_plan
-
-    return improve_plan(net, sp, groups, tours, depot, **kwargs)

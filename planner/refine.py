@@ -1,25 +1,35 @@
 """Step 4 of the kRPP heuristic, Section IV-A.4: refine a postman tour.
 
 Each required edge of the robot is served at its first traversal; every other
-traversal only moves the robot (deadheading).  A maximal run of deadheading
-steps between two services - which includes every retraced sequence of edges -
-is replaced by the shortest path between its ends when that path is shorter.
-Once the last required edge is served the robot goes to ``end`` (the depot,
-which may differ from the start vertex) by the shortest path.
+traversal only moves the robot (deadheading).  Once the last required edge is
+served the robot goes to ``end`` (the depot, which may differ from the start
+vertex) by the shortest path.  Two rules choose what else is shortcut:
+
+* ``runs="retraced"`` (the paper): a maximal sequence of retraced steps (edges
+  the walk has already driven) is replaced by the shortest path between its
+  ends when that path is shorter;
+* ``runs="deadhead"`` (beyond the paper, the default of ``improved``): every
+  maximal deadheading run between two services - a superset of the retraced
+  sequences - is shortcut, in passes until the length stops falling.
 """
 
 from __future__ import annotations
 
 from collections.abc import Collection, Sequence
+from typing import Literal
+
+from planner.network import Network, ShortestPaths
 
 from planner.tour import Step, Tour, tour_from_steps
 
 __all__ = ["refine", "served_order", "service_order", "path_steps"]
 
+Runs = Literal["retraced", "deadhead"]
+
 _EPS = 1e-9
 
 
-def path_steps(sp, a: int, b: int) -> list[Step]:
+def path_steps(sp: ShortestPaths, a: int, b: int) -> list[Step]:
     """The shortest path ``a`` -> ``b`` as Steps (empty when ``a == b``)."""
     return [Step(eid, x, y) for eid, x, y in sp.path_edges(a, b)]
 
@@ -42,7 +52,7 @@ def service_order(tour: Tour, group: Sequence[int]) -> list[int]:
     return served + [int(e) for e in group if e not in done]
 
 
-def refine(net, sp, tour: Tour, required: Collection[int], end: int) -> Tour:
+def refine(net: Network, sp: ShortestPaths, tour: Tour, required: Collection[int], end: int, *, runs: Runs = "deadhead") -> Tour:
     """Shortcut deadheading runs and finish at ``end`` (Section IV-A.4).
 
     Parameters
@@ -54,6 +64,8 @@ def refine(net, sp, tour: Tour, required: Collection[int], end: int) -> Tour:
         The edges this robot must serve; other traversals are deadheading.
     end : int
         Where the robot must finish.
+    runs : {"deadhead", "retraced"}
+        Which runs are shortcut (see the module docstring); "retraced" is the paper.
 
     Returns
     -------
@@ -65,6 +77,8 @@ def refine(net, sp, tour: Tour, required: Collection[int], end: int) -> Tour:
         serves it there; passes repeat until the length stops falling.
     """
     need = frozenset(int(e) for e in required)
+    if runs == "retraced":
+        return _refine_retraced(net, sp, tour, need, end)
     cur = tour
     # A shortcut may pass over required edges that the walk serves later; they
     # are served there and their later traversal turns into deadheading, which a
@@ -77,7 +91,7 @@ def refine(net, sp, tour: Tour, required: Collection[int], end: int) -> Tour:
     return cur
 
 
-def _refine_once(net, sp, tour: Tour, required: frozenset[int], end: int) -> Tour:
+def _refine_once(net: Network, sp: ShortestPaths, tour: Tour, required: frozenset[int], end: int) -> Tour:
     need = set(required)
     out: list[Step] = []
     cur = tour.start
@@ -102,5 +116,42 @@ def _refine_once(net, sp, tour: Tour, required: frozenset[int], end: int) -> Tou
         run.append(s)
         run_cost += net.edges[s.edge].cost
     # after the last service: shortest path to `end`
+    out.extend(path_steps(sp, cur, end))
+    return tour_from_steps(net, tour.start, end, out)
+
+
+def _refine_retraced(net: Network, sp: ShortestPaths, tour: Tour, required: frozenset[int], end: int) -> Tour:
+    """The paper's rule: shortcut each maximal run of retraced steps; after the last service go to ``end``."""
+    need = set(required)
+    last = -1  # index of the step serving the last required edge
+    for i, s in enumerate(tour.steps):
+        if s.edge in need:
+            need.discard(s.edge)
+            last = i
+    driven: set[int] = set()
+    out: list[Step] = []
+    run: list[Step] = []
+    run_cost = 0.0
+
+    def close() -> None:
+        if run and run_cost > sp.dist[run[0].start, run[-1].end] + _EPS:
+            short = path_steps(sp, run[0].start, run[-1].end)
+            driven.update(p.edge for p in short)
+            out.extend(short)
+        else:
+            out.extend(run)
+        run.clear()
+
+    for s in tour.steps[: last + 1]:
+        if s.edge in driven:
+            run.append(s)
+            run_cost += net.edges[s.edge].cost
+            continue
+        close()
+        run_cost = 0.0
+        driven.add(s.edge)
+        out.append(s)
+    close()
+    cur = out[-1].end if out else tour.start
     out.extend(path_steps(sp, cur, end))
     return tour_from_steps(net, tour.start, end, out)

@@ -216,7 +216,7 @@ def test_random_networks_improved_valid_and_never_worse(seed):
 
 
 def test_improve_groups_with_different_starts():
-    from planner.improve import improve
+    from planner.balance import improve
 
     net = _random_net(3, n=16, extra=20)
     sp = shortest_paths(net)
@@ -238,7 +238,7 @@ def test_shortest_paths_are_computed_once_and_reused(monkeypatch):
     import scipy.sparse.csgraph
 
     import planner.network
-    from planner.improve import improve
+    from planner.balance import improve
     from planner.revision import Changes, MissionState, Progress, initial_plan, revise
 
     net = _random_net(5, n=16, extra=16)

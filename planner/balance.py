@@ -1,0 +1,444 @@
+"""Balance phase of the min-max kRPP heuristic: beyond Section IV-A of the paper.
+
+Farthest-point clustering (Section IV-A.1) balances the groups only by
+geography, so the longest tour - the min-max objective - stays far from the
+lower bound.  This module improves a plan by local search over the robots'
+*service sequences* (:mod:`planner.polish`):
+
+* the descent moves a required edge from the longest tour to the tour where it
+  is cheapest to insert (zero when that tour already drives through it, so the
+  edge is then "served" where a robot passes anyway), or swaps two edges, and
+  keeps a change when the longest tour gets shorter (ties: fewer tours at the
+  maximum, then a shorter total);
+* a seeded ruin-and-recreate loop escapes local optima: it removes a cluster
+  of related edges and reinserts them greedily, keeping the best plan seen;
+* a second start splits the single-robot postman tour into k pieces optimally
+  (route first, cluster second, as Frederickson et al.).
+
+Everything is deterministic given ``seed``; a time budget needs a clock passed
+in by the caller (the planner reads no clock itself).
+"""
+
+from __future__ import annotations
+
+import random
+from collections.abc import Callable, Sequence
+
+import numpy as np
+
+from planner.network import Network, ShortestPaths
+from planner.partition import edge_distances
+from planner.polish import (EPS, SeqContext, codes_of_tour, insertion_costs, orient_seq, polish_seq, removal_gains,
+                            seq_cost, seq_gaps)
+from planner.refine import service_order
+from planner.route import route
+from planner.tour import Tour
+
+__all__ = ["improve_plan", "improve", "split_giant", "default_iterations"]
+
+
+class _State:
+    def __init__(self, ctx: SeqContext, seqs: list[list[int]], starts: list[int], end: int):
+        self.ctx = ctx
+        self.seqs = [list(x) for x in seqs]
+        self.starts = list(starts)
+        self.end = end
+        self.L = [seq_cost(ctx, q, s, end) for q, s in zip(self.seqs, self.starts)]
+
+    def key(self) -> tuple[float, float]:
+        return (max(self.L), sum(self.L))
+
+    def copy(self) -> "_State":
+        st = _State.__new__(_State)
+        st.ctx, st.end = self.ctx, self.end
+        st.seqs = [list(x) for x in self.seqs]
+        st.starts = list(self.starts)
+        st.L = list(self.L)
+        return st
+
+    def repolish(self, i: int, orient: bool = False) -> None:
+        self.seqs[i] = polish_seq(self.ctx, self.seqs[i], self.starts[i], self.end, orient=orient)
+        self.L[i] = seq_cost(self.ctx, self.seqs[i], self.starts[i], self.end)
+
+
+def _better(a: tuple[float, float], b: tuple[float, float]) -> bool:
+    return a[0] < b[0] - EPS or (a[0] <= b[0] + EPS and a[1] < b[1] - EPS)
+
+
+def _try_relocate(st: _State, m: int) -> bool:
+    ctx = st.ctx
+    seq = st.seqs[m]
+    if not seq:
+        return False
+    s_m = st.starts[m]
+    gains = removal_gains(ctx, seq, s_m, st.end)
+    edges = np.asarray(seq) >> 1
+    Lm = st.L[m]
+    others = [t for t in range(len(st.seqs)) if t != m]
+    if not others:
+        return False
+    gaps = [seq_gaps(ctx, st.seqs[t], st.starts[t], st.end) for t in others]
+    P = np.concatenate([g[0] for g in gaps])
+    Q = np.concatenate([g[1] for g in gaps])
+    owner = np.concatenate([np.full(len(g[0]), t) for t, g in zip(others, gaps)])
+    first = {t: int(o) for t, o in zip(others, np.cumsum([0] + [len(g[0]) for g in gaps])[:-1])}
+    cost, code = insertion_costs(ctx, P, Q, edges)  # (n_m, all gaps of the other tours)
+    Lt = np.asarray(st.L)[owner]
+    pair = np.maximum((Lm - gains)[:, None], Lt[None, :] + cost)
+    delta = cost - gains[:, None]
+    flat = int(np.lexsort((delta.ravel(), pair.ravel()))[0])
+    i, g = divmod(flat, len(P))
+    if pair[i, g] >= Lm - EPS:
+        return False
+    t = int(owner[g])
+    saved = (list(st.seqs[m]), list(st.seqs[t]), st.L[m], st.L[t])
+    st.seqs[t].insert(g - first[t], int(code[i, g]))
+    del st.seqs[m][i]
+    st.repolish(m)
+    st.repolish(t)
+    return _keep_or_revert(st, m, t, Lm, saved)
+
+
+def _swap_side(ctx: SeqContext, seq: list[int], s: int, t: int, L: float, incoming: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """New length of seq when element i leaves and edge j enters (best place): (len (n, ne), enc (n, ne)).
+
+    enc = code * (n + 1) + gap in the original sequence; gap == n + 1 + i
+    would be ambiguous, so the merged gap of i is encoded as gap i.
+    """
+    n = len(seq)
+    gain = removal_gains(ctx, seq, s, t)
+    P, Q = seq_gaps(ctx, seq, s, t)
+    cost, code = insertion_costs(ctx, P, Q, incoming)  # (ne, n+1)
+    ng = n + 1
+    # min over gaps excluding i and i+1: prefix min over [0, i-1], suffix min over [i+2, n]
+    pre = np.minimum.accumulate(cost, axis=1)
+    gidx = np.arange(ng)[None, :]
+    pre_arg = np.maximum.accumulate(np.where(cost <= pre, gidx, 0), axis=1)
+    suf = np.minimum.accumulate(cost[:, ::-1], axis=1)[:, ::-1]
+    rev = np.where(cost <= suf, gidx, ng - 1)[:, ::-1]
+    suf_arg = np.minimum.accumulate(rev, axis=1)[:, ::-1]
+    inf = np.full((len(incoming), 1), np.inf)
+    pre_s = np.concatenate((inf, pre[:, : ng - 1]), axis=1)[:, :n]  # min over gaps < i, for i in 0..n-1
+    pre_a = np.concatenate((np.zeros((len(incoming), 1), dtype=np.int64), pre_arg[:, : ng - 1]), axis=1)[:, :n]
+    suf_s = np.concatenate((suf[:, 2:], inf, inf), axis=1)[:, :n]  # min over gaps > i+1
+    suf_a = np.concatenate((suf_arg[:, 2:], np.zeros((len(incoming), 2), dtype=np.int64)), axis=1)[:, :n]
+    # merged gap: between the end before i and the start after i
+    a = ctx.A[seq]
+    b = ctx.B[seq]
+    Pi = np.concatenate(([s], b[:-1]))
+    Qi = np.concatenate((a[1:], [t]))
+    mc, mcode = insertion_costs(ctx, Pi, Qi, incoming)  # (ne, n)
+    stack = np.stack((pre_s, suf_s, mc))  # (3, ne, n)
+    which = np.argmin(stack, axis=0)
+    best = np.take_along_axis(stack, which[None], axis=0)[0]
+    gap = np.where(which == 0, pre_a, np.where(which == 1, suf_a, np.arange(n)[None, :]))
+    ins_code = np.where(which == 2, mcode, np.take_along_axis(code, gap, axis=1))
+    new_len = (L - gain)[:, None] + best.T  # (n, ne)
+    enc = (ins_code * ng + gap).T
+    return new_len, enc
+
+
+def _apply_swap_side(seq: list[int], i: int, enc: int) -> list[int]:
+    n = len(seq)
+    code, gap = divmod(enc, n + 1)
+    out = list(seq)
+    if gap == i:  # merged gap (or the gap before i): insert where i was
+        out[i] = code
+        return out
+    del out[i]
+    out.insert(gap if gap < i else gap - 1, code)
+    return out
+
+
+def _try_swap(st: _State, m: int) -> bool:
+    ctx = st.ctx
+    seq_m = st.seqs[m]
+    if not seq_m:
+        return False
+    end = st.end
+    Lm = st.L[m]
+    edges_m = np.asarray(seq_m) >> 1
+    best = None
+    for t in range(len(st.seqs)):
+        seq_t = st.seqs[t]
+        if t == m or not seq_t:
+            continue
+        edges_t = np.asarray(seq_t) >> 1
+        new_m, enc_m = _swap_side(ctx, seq_m, st.starts[m], end, Lm, edges_t)  # (nm, nt)
+        new_t, enc_t = _swap_side(ctx, seq_t, st.starts[t], end, st.L[t], edges_m)  # (nt, nm)
+        new_t = new_t.T
+        pair = np.maximum(new_m, new_t)
+        tot = new_m + new_t
+        flat = int(np.lexsort((tot.ravel(), pair.ravel()))[0])
+        i, j = divmod(flat, len(seq_t))
+        cand = (float(pair[i, j]), float(tot[i, j] - Lm - st.L[t]), t, i, j, int(enc_m[i, j]), int(enc_t[j, i]))
+        if best is None or cand[:2] < best[:2]:
+            best = cand
+    if best is None or best[0] >= Lm - EPS:
+        return False
+    _, _, t, i, j, em, et = best
+    saved = (st.seqs[m], st.seqs[t], st.L[m], st.L[t])
+    st.seqs[m] = _apply_swap_side(st.seqs[m], i, em)
+    st.seqs[t] = _apply_swap_side(st.seqs[t], j, et)
+    st.repolish(m)
+    st.repolish(t)
+    return _keep_or_revert(st, m, t, Lm, saved)
+
+
+def _keep_or_revert(st: _State, m: int, t: int, Lm: float, saved) -> bool:
+    """Keep a move only if both changed tours are now shorter than the old maximum."""
+    if max(st.L[m], st.L[t]) < Lm - EPS:
+        return True
+    st.seqs[m], st.seqs[t], st.L[m], st.L[t] = saved
+    return False
+
+
+def _descent(st: _State, max_moves: int = 10_000) -> None:
+    for _ in range(max_moves):
+        m = int(np.argmax(st.L))
+        if _try_relocate(st, m):
+            continue
+        if _try_swap(st, m):
+            continue
+        break
+
+
+def _ruin_recreate(st: _State, rng: random.Random, edist: np.ndarray, epos: dict[int, int], eids: np.ndarray) -> None:
+    ctx = st.ctx
+    n_req = sum(len(q) for q in st.seqs)
+    if n_req < 2:
+        return
+    r = rng.randint(2, max(2, min(n_req // 2, 4 + n_req // 8, 30)))
+    m = int(np.argmax(st.L))
+    if st.seqs[m] and rng.random() < 0.7:
+        seed_edge = st.seqs[m][rng.randrange(len(st.seqs[m]))] >> 1
+    else:
+        seed_edge = int(eids[rng.randrange(len(eids))])
+    order = np.argsort(edist[epos[seed_edge]], kind="stable")
+    removed = {int(eids[i]) for i in order[:r]}
+    changed = set()
+    for i, q in enumerate(st.seqs):
+        if any((x >> 1) in removed for x in q):
+            changed.add(i)
+            st.seqs[i] = [x for x in q if (x >> 1) not in removed]
+            st.L[i] = seq_cost(ctx, st.seqs[i], st.starts[i], st.end)
+    todo = list(removed)
+    rng.shuffle(todo)
+    if rng.random() < 0.5:  # far edges first: they are the hardest to place
+        todo.sort(key=lambda e: -float(min(ctx.D[st.starts[0], ctx.A[2 * e]], ctx.D[st.starts[0], ctx.B[2 * e]])))
+    gaps = [seq_gaps(ctx, q, s0, st.end) for q, s0 in zip(st.seqs, st.starts)]
+    for e in todo:
+        cur_max = max(st.L)
+        P = np.concatenate([g[0] for g in gaps])
+        Q = np.concatenate([g[1] for g in gaps])
+        owner = np.concatenate([np.full(len(g[0]), i) for i, g in enumerate(gaps)])
+        start_of = np.concatenate(([0], np.cumsum([len(g[0]) for g in gaps])[:-1]))
+        cost, code = insertion_costs(ctx, P, Q, np.array([e]))
+        cost, code = cost[0], code[0]
+        L = np.asarray(st.L)[owner]
+        noise = np.array([rng.random() for _ in range(len(cost))]) * 1e-6
+        key_max = np.maximum(cur_max, L + cost)
+        g = int(np.lexsort((cost + noise, key_max))[0])
+        t = int(owner[g])
+        st.seqs[t].insert(g - int(start_of[t]), int(code[g]))
+        st.L[t] = seq_cost(ctx, st.seqs[t], st.starts[t], st.end)
+        gaps[t] = seq_gaps(ctx, st.seqs[t], st.starts[t], st.end)
+        changed.add(t)
+    for i in sorted(changed):
+        st.repolish(i)
+
+
+def split_giant(ctx: SeqContext, giant: Sequence[int], k: int, s: int, t: int) -> list[list[int]]:
+    """Cut a single service sequence into at most k consecutive pieces minimising the longest tour."""
+    n = len(giant)
+    if n == 0:
+        return [[] for _ in range(k)]
+    D, A, B, C = ctx.D, ctx.A, ctx.B, ctx.C
+    g = np.asarray(giant, dtype=np.int64)
+    a, b, c = A[g], B[g], C[g]
+    dh = np.concatenate(([0.0], D[b[:-1], a[1:]]))
+    W = np.cumsum(c + dh)  # W[j]: serving 0..j from the start of 0
+    # cost[i, j] of a tour serving i..j
+    Wi = np.concatenate(([0.0], W[:-1]))
+    inner = W[None, :] - Wi[:, None] - dh[:, None]
+    cost = D[s, a][:, None] + inner + D[b, t][None, :]
+    cost = np.where(np.triu(np.ones((n, n), dtype=bool)), cost, np.inf)
+    # f[j]: best max over pieces covering 0..j-1
+    f = np.full(n + 1, np.inf)
+    f[0] = 0.0
+    cut = np.zeros((k + 1, n + 1), dtype=np.int64)
+    for level in range(1, k + 1):
+        nf = np.full(n + 1, np.inf)
+        nf[0] = 0.0
+        for j in range(1, n + 1):
+            vals = np.maximum(f[:j], cost[:j, j - 1])
+            i = int(np.argmin(vals))
+            nf[j] = vals[i]
+            cut[level, j] = i
+        f = nf
+    pieces = []
+    j = n
+    for level in range(k, 0, -1):
+        if j == 0:
+            pieces.append([])
+            continue
+        i = int(cut[level, j])
+        pieces.append(list(giant[i:j]))
+        j = i
+    pieces.reverse()
+    return pieces
+
+
+def default_iterations(n_required: int) -> int:
+    """Ruin-and-recreate rounds when the caller gives no budget.
+
+    A round costs roughly in proportion to the number of required edges, so the
+    default keeps the total work about constant (300 rounds for small instances,
+    fewer for large ones, at least 10).
+    """
+    return max(10, min(300, 12000 // max(1, n_required)))
+
+
+def _search(
+    ctx: SeqContext,
+    starts_states: Sequence[_State],
+    *,
+    seed: int,
+    iterations: int | None,
+    time_budget: float | None,
+    clock: Callable[[], float] | None,
+    target: float | None,
+    patience: int | None = None,
+) -> _State:
+    """Descent from every start state, then seeded ruin-and-recreate; the best state seen."""
+    best = None
+    for st in starts_states:  # polish every start, descend from the best one only
+        for i in range(len(st.seqs)):
+            st.repolish(i, orient=True)
+        if best is None or _better(st.key(), best.key()):
+            best = st
+    assert best is not None
+    _descent(best)
+    best = best.copy()
+    all_req = [x >> 1 for q in best.seqs for x in q]
+    k = len(best.seqs)
+    done = lambda: target is not None and best.key()[0] <= target + EPS  # noqa: E731
+    if k < 2 or len(all_req) < 2 or done():
+        return best
+    eids = np.array(sorted(all_req), dtype=np.int64)
+    edist = edge_distances(ctx.net, ctx.sp, eids, eids)
+    epos = {int(e): i for i, e in enumerate(eids)}
+    rng = random.Random(seed)
+    t_end = (clock() + time_budget) if (clock is not None and time_budget is not None) else None
+    if iterations is None and t_end is not None:  # a time budget alone: search until it is spent
+        n_iter, patience = 10**9, (patience if patience is not None else 10**9)
+    else:
+        n_iter = iterations if iterations is not None else default_iterations(len(all_req))
+        patience = patience if patience is not None else max(50, n_iter // 2)
+    cur = best.copy()
+    since_best = 0
+    for it in range(n_iter):
+        if t_end is not None and clock() > t_end:
+            break
+        cand = cur.copy()
+        _ruin_recreate(cand, rng, edist, epos, eids)
+        _descent(cand)
+        ck, bk = cand.key(), best.key()
+        since_best += 1
+        if _better(ck, bk):
+            best = cand.copy()
+            since_best = 0
+            if done():
+                break
+        if _better(ck, cur.key()) or ck[0] <= bk[0] * 1.02 + EPS:
+            cur = cand
+        if it % 50 == 49:
+            cur = best.copy()
+        if since_best >= patience:
+            break
+    return best
+
+
+def improve_plan(
+    net: Network,
+    sp: ShortestPaths,
+    groups: Sequence[Sequence[int]],
+    tours: Sequence[Tour],
+    depot: int,
+    *,
+    seed: int = 0,
+    iterations: int | None = None,
+    time_budget: float | None = None,
+    clock: Callable[[], float] | None = None,
+    target: float | None = None,
+) -> tuple[list[list[int]], list[Tour]]:
+    """Balance a plan whose robots all start and end at ``depot``; never worse than the input.
+
+    Parameters
+    ----------
+    groups, tours : the input plan (e.g. the paper heuristic's).
+    seed : seed of the perturbations (deterministic given it, unless a time budget cuts the search).
+    iterations : ruin-and-recreate rounds (default :func:`default_iterations`).
+    time_budget, clock : stop after ``time_budget`` seconds of ``clock``.
+    target : stop as soon as the longest tour reaches it (a lower bound).
+
+    Returns
+    -------
+    The groups and their tours: ``route(net, sp, group, depot, depot)`` of each.
+    ``groups`` should be in the service order of ``tours`` (``tours[i]`` then
+    bounds ``route`` of ``groups[i]``, so the result is never worse).
+    """
+    ctx = SeqContext(net, sp)
+    k = len(groups)
+    starts = [depot] * k
+    states = [_State(ctx, [codes_of_tour(tr, g, net) for tr, g in zip(tours, groups)], starts, depot)]
+    input_key = (max(t.length for t in tours), sum(t.length for t in tours))
+    all_req = [e for g in groups for e in g]
+    if k > 1 and len(all_req) > 1:
+        giant = polish_seq(ctx, orient_seq(ctx, all_req, depot, depot), depot, depot)
+        states.append(_State(ctx, split_giant(ctx, giant, k, depot, depot), starts, depot))
+    best = _search(ctx, states, seed=seed, iterations=iterations, time_budget=time_budget, clock=clock, target=target)
+    out_groups = [[x >> 1 for x in q] for q in best.seqs]
+    out_tours = [route(net, sp, g, depot, depot) for g in out_groups]
+    out_key = (max(t.length for t in out_tours), sum(t.length for t in out_tours))
+    if _better(input_key, out_key):  # never worse than the input plan
+        # route() of a group in its service order is never longer than the input tour
+        # (the polished service sequence is one of its candidates)
+        fb_groups = [list(g) for g in groups]
+        fb_tours = [route(net, sp, g, depot, depot) for g in fb_groups]
+        return fb_groups, fb_tours
+    return out_groups, out_tours
+
+
+def improve(
+    net: Network,
+    sp: ShortestPaths,
+    groups: Sequence[Sequence[int]],
+    starts: Sequence[int],
+    end: int,
+    *,
+    seed: int = 0,
+    iterations: int | None = None,
+    time_budget: float | None = None,
+    clock: Callable[[], float] | None = None,
+    target: float | None = None,
+) -> list[list[int]]:
+    """Balance phase on groups alone; robot i starts at ``starts[i]``, all end at ``end``.
+
+    Returns new groups, in service order, whose routed tours (``route(net, sp,
+    group, starts[i], end)``) have a maximum no longer than the input groups'.
+    Same search as :func:`improve_plan` (without the giant-tour start).
+    """
+    ctx = SeqContext(net, sp)
+    if not groups:
+        return []
+    tours = [route(net, sp, g, s, end) for g, s in zip(groups, starts)]
+    input_key = (max(t.length for t in tours), sum(t.length for t in tours))
+    st = _State(ctx, [codes_of_tour(tr, g, net) for tr, g in zip(tours, groups)], list(starts), end)
+    best = _search(ctx, [st], seed=seed, iterations=iterations, time_budget=time_budget, clock=clock, target=target)
+    out = [[x >> 1 for x in q] for q in best.seqs]
+    new_tours = [route(net, sp, g, s, end) for g, s in zip(out, starts)]
+    if _better(input_key, (max(t.length for t in new_tours), sum(t.length for t in new_tours))):
+        return [service_order(tr, g) for tr, g in zip(tours, groups)]
+    return out
+

@@ -1,0 +1,240 @@
+"""Polish one robot's tour: local search over its service sequence (beyond the
+paper; it changes the output of Sections IV-A.3/IV-A.4 for ``improved``).
+
+A tour is represented by its *service sequence*: the ordered required edges,
+each with a driving direction (code ``2e+d``: d=0 drives edge e u->v), joined
+by shortest paths (the deadheading that Section IV-A.4's refine shortcuts).
+On that representation :func:`polish_seq` applies optimal orientations for a
+fixed order (dynamic programming), segment reversal (2-opt) and relocation
+(or-opt), and never returns a longer sequence.  The balance phase
+(:mod:`planner.balance`) moves edges between these sequences.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+
+from planner.network import Network, ShortestPaths
+from planner.refine import path_steps
+from planner.tour import Step, Tour, tour_from_steps
+
+__all__ = ["SeqContext", "seq_cost", "orient_seq", "polish_seq", "seq_tour", "polish_tour", "codes_of_tour",
+           "seq_gaps", "insertion_costs", "removal_gains", "EPS"]
+
+EPS = 1e-9
+
+
+class SeqContext:
+    """Arrays shared by every move: code 2e+d drives edge e forwards (d=0: u->v) or backwards."""
+
+    def __init__(self, net: Network, sp: ShortestPaths):
+        u, v, c = net._arrays
+        self.A = np.empty(2 * len(u), dtype=np.int64)
+        self.B = np.empty(2 * len(u), dtype=np.int64)
+        self.A[0::2], self.A[1::2] = u, v
+        self.B[0::2], self.B[1::2] = v, u
+        self.C = np.repeat(c, 2)
+        self.D = sp.dist
+        self.net = net
+        self.sp = sp
+
+
+def seq_cost(ctx: SeqContext, seq: Sequence[int], s: int, t: int) -> float:
+    """Length of the walk s -> serve seq[0] -> ... -> serve seq[-1] -> t."""
+    D = ctx.D
+    if len(seq) == 0:
+        return float(D[s, t])
+    a = ctx.A[seq]
+    b = ctx.B[seq]
+    return float(D[s, a[0]] + ctx.C[seq].sum() + D[b[:-1], a[1:]].sum() + D[b[-1], t])
+
+
+def orient_seq(ctx: SeqContext, edges: Sequence[int], s: int, t: int) -> list[int]:
+    """Best directions for a fixed edge order (two-state dynamic programming)."""
+    if not edges:
+        return []
+    D, A, B, C = ctx.D, ctx.A, ctx.B, ctx.C
+    n = len(edges)
+    back = np.zeros((n, 2), dtype=np.int8)
+    c0, c1 = 2 * edges[0], 2 * edges[0] + 1
+    f = np.array([D[s, A[c0]] + C[c0], D[s, A[c1]] + C[c1]])
+    for i in range(1, n):
+        p0, p1 = 2 * edges[i - 1], 2 * edges[i - 1] + 1
+        q0, q1 = 2 * edges[i], 2 * edges[i] + 1
+        g = np.empty(2)
+        for d, q in ((0, q0), (1, q1)):
+            x0 = f[0] + D[B[p0], A[q]]
+            x1 = f[1] + D[B[p1], A[q]]
+            back[i, d] = 0 if x0 <= x1 else 1
+            g[d] = min(x0, x1) + C[q]
+        f = g
+    last0, last1 = 2 * edges[-1], 2 * edges[-1] + 1
+    d = 0 if f[0] + D[B[last0], t] <= f[1] + D[B[last1], t] else 1
+    out = [0] * n
+    for i in range(n - 1, -1, -1):
+        out[i] = 2 * edges[i] + d
+        d = int(back[i, d])
+    return out
+
+
+_WINDOW = 80
+"""Sequences longer than this use windowed moves (segments / relocations of at
+most this many positions), which keeps a move O(n * window) instead of O(n^2)."""
+
+
+def _two_opt(ctx: SeqContext, seq: list[int], s: int, t: int) -> bool:
+    """Apply the best segment reversal (which also flips orientations); True if one helped."""
+    n = len(seq)
+    if n == 0:
+        return False
+    D, A, B = ctx.D, ctx.A, ctx.B
+    a = A[seq]
+    b = B[seq]
+    P = np.concatenate(([s], b[:-1]))  # end before position i
+    Q = np.concatenate((a[1:], [t]))  # start after position j
+    if n <= _WINDOW:
+        delta = D[P[:, None], b[None, :]] + D[a[:, None], Q[None, :]] - D[P, a][:, None] - D[b, Q][None, :]
+        delta = np.where(np.triu(np.ones((n, n), dtype=bool)), delta, np.inf)
+        flat = int(np.argmin(delta))
+        i, j = divmod(flat, n)
+        best = delta[i, j]
+    else:
+        ii = np.arange(n)[:, None]
+        jj = ii + np.arange(_WINDOW)[None, :]
+        ok = jj < n
+        jj = np.where(ok, jj, n - 1)
+        delta = D[P[ii], b[jj]] + D[a[ii], Q[jj]] - D[P, a][ii] - D[b, Q][jj]
+        delta = np.where(ok, delta, np.inf)
+        flat = int(np.argmin(delta))
+        i, w = divmod(flat, _WINDOW)
+        j = i + w
+        best = delta[i, w]
+    if best < -EPS:
+        seg = [x ^ 1 for x in reversed(seq[i : j + 1])]
+        seq[i : j + 1] = seg
+        return True
+    return False
+
+
+def removal_gains(ctx: SeqContext, seq: Sequence[int], s: int, t: int) -> np.ndarray:
+    D = ctx.D
+    a = ctx.A[seq]
+    b = ctx.B[seq]
+    P = np.concatenate(([s], b[:-1]))
+    Q = np.concatenate((a[1:], [t]))
+    return D[P, a] + ctx.C[seq] + D[b, Q] - D[P, Q]
+
+
+def seq_gaps(ctx: SeqContext, seq: Sequence[int], s: int, t: int) -> tuple[np.ndarray, np.ndarray]:
+    """Ends before and starts after each of the len(seq)+1 gaps of seq."""
+    if len(seq):
+        return np.concatenate(([s], ctx.B[seq])), np.concatenate((ctx.A[seq], [t]))
+    return np.array([s]), np.array([t])
+
+
+def insertion_costs(ctx: SeqContext, P: np.ndarray, Q: np.ndarray, edges: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Cost of inserting each edge between P[g] and Q[g], best direction: (cost (ne, ng), code (ne, ng))."""
+    D = ctx.D
+    f, b = 2 * edges, 2 * edges + 1
+    base = D[P, Q][None, :]
+    cf = D[P[None, :], ctx.A[f][:, None]] + ctx.C[f][:, None] + D[ctx.B[f][:, None], Q[None, :]] - base
+    cb = D[P[None, :], ctx.A[b][:, None]] + ctx.C[b][:, None] + D[ctx.B[b][:, None], Q[None, :]] - base
+    use_b = cb < cf
+    return np.where(use_b, cb, cf), np.where(use_b, b[:, None], f[:, None])
+
+
+def _or_opt(ctx: SeqContext, seq: list[int], s: int, t: int, max_moves: int | None = None) -> bool:
+    """Relocate single elements to their best place (either direction); True if any moved.
+
+    Removing element i only merges gaps i and i+1, so the insertion costs at
+    every other gap of the unchanged sequence are exact.
+    """
+    moved = False
+    n = len(seq)
+    for _ in range(max_moves if max_moves is not None else 2 * n + 5):
+        n = len(seq)
+        if n < 2:
+            return moved
+        gain = removal_gains(ctx, seq, s, t)
+        P, Q = seq_gaps(ctx, seq, s, t)
+        cost, code = insertion_costs(ctx, P, Q, np.asarray(seq) >> 1)
+        idx = np.arange(n)
+        cost[idx, idx] = np.inf
+        cost[idx, idx + 1] = np.inf
+        delta = cost - gain[:, None]
+        flat = int(np.argmin(delta))
+        i, p = divmod(flat, n + 1)
+        if delta[i, p] >= -EPS:
+            return moved
+        c = int(code[i, p])
+        del seq[i]
+        seq.insert(p if p < i else p - 1, c)
+        moved = True
+    return moved
+
+
+def polish_seq(ctx: SeqContext, seq: Sequence[int], s: int, t: int, *, max_rounds: int = 50, orient: bool = True) -> list[int]:
+    """Local optimum of one tour under orientation DP, 2-opt and or-opt (never longer)."""
+    seq = list(seq)
+    if not seq:
+        return seq
+    if orient:
+        cur = orient_seq(ctx, [x >> 1 for x in seq], s, t)
+        if seq_cost(ctx, cur, s, t) <= seq_cost(ctx, seq, s, t) + EPS:
+            seq = cur
+    big = len(seq) > _WINDOW
+    for _ in range(max_rounds if not big else 8):
+        changed = False
+        guard = 4 * len(seq) + 10 if not big else 2 * _WINDOW
+        while guard > 0 and _two_opt(ctx, seq, s, t):
+            changed = True
+            guard -= 1
+        if _or_opt(ctx, seq, s, t, max_moves=None if not big else _WINDOW):
+            changed = True
+        if not changed:
+            break
+    return seq
+
+
+def codes_of_tour(tour: Tour, group: Sequence[int], net: Network) -> list[int]:
+    """Service sequence of ``tour``: the codes of ``group``'s edges at their first traversal."""
+    need = set(group)
+    out = []
+    for st in tour.steps:
+        if st.edge in need:
+            need.discard(st.edge)
+            e = net.edges[st.edge]
+            out.append(2 * st.edge + (0 if st.start == e.u else 1))
+    for eid in group:  # not driven by the tour (cannot happen for route output)
+        if eid in need:
+            out.append(2 * eid)
+    return out
+
+
+def seq_tour(ctx: SeqContext, seq: Sequence[int], s: int, t: int) -> Tour:
+    """The Tour serving ``seq`` in order, joined by shortest paths."""
+    sp = ctx.sp
+    steps: list[Step] = []
+    cur = s
+    for code in seq:
+        a, b = int(ctx.A[code]), int(ctx.B[code])
+        steps.extend(path_steps(sp, cur, a))
+        steps.append(Step(code >> 1, a, b))
+        cur = b
+    steps.extend(path_steps(sp, cur, t))
+    return tour_from_steps(ctx.net, s, t, steps)
+
+
+def polish_tour(net: Network, sp: ShortestPaths, tour: Tour, group: Sequence[int], start: int, end: int) -> Tour:
+    """The shorter of ``tour`` and polished tours from its service order and from ``group``'s order."""
+    ctx = SeqContext(net, sp)
+    best = tour
+    cands = [codes_of_tour(tour, group, net), orient_seq(ctx, [int(e) for e in group], start, end)]
+    for cand in cands:
+        seq = polish_seq(ctx, cand, start, end)
+        t = seq_tour(ctx, seq, start, end)
+        if t.length < best.length - EPS:
+            best = t
+    return best
