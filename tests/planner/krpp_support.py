@@ -20,15 +20,26 @@ def random_network(seed: int, n: int = 12, extra: int = 10, *, p_req: float = 1.
     return make_network(n, edges, rng.randrange(n) if depot is None else depot)
 
 
-def cpp_networkx(net) -> float:
-    """Chinese-postman optimum over every edge of ``net``, computed independently of the planner:
-    the edge sum plus networkx's exact minimum-weight matching of the odd vertices."""
+def postman_networkx(net, edges) -> float:
+    """Edmonds-Johnson length of the connected multiset ``edges`` (ids), computed independently of the
+    planner: its edge sum plus networkx's exact minimum-weight matching of its odd vertices, with
+    shortest paths through every edge of ``net``."""
     g = nx.MultiGraph()
     for e in net.edges:
         g.add_edge(e.u, e.v, weight=e.cost)
-    odd = [v for v, d in g.degree() if d % 2]
+    deg: dict[int, int] = {}
+    for eid in edges:
+        e = net.edges[eid]
+        for x in (e.u, e.v):
+            deg[x] = deg.get(x, 0) + 1
+    odd = sorted(v for v, d in deg.items() if d % 2)
     dist = dict(nx.all_pairs_dijkstra_path_length(g))
     h = nx.Graph()
     for a, b in itertools.combinations(odd, 2):
         h.add_edge(a, b, weight=dist[a][b])
-    return sum(e.cost for e in net.edges) + sum(dist[a][b] for a, b in nx.min_weight_matching(h))
+    return sum(net.edges[e].cost for e in edges) + sum(dist[a][b] for a, b in nx.min_weight_matching(h))
+
+
+def cpp_networkx(net) -> float:
+    """Chinese-postman optimum over every edge of ``net``, computed independently of the planner."""
+    return postman_networkx(net, range(len(net.edges)))

@@ -14,7 +14,7 @@ from planner.errors import PlannerError
 from planner.krpp import route, route_paper, solve
 from planner.network import make_network, shortest_paths
 from planner.tour import tour_problems
-from tests.planner.krpp_support import cpp_networkx, random_network
+from tests.planner.krpp_support import cpp_networkx, postman_networkx, random_network
 
 CARP = Path(__file__).resolve().parents[2] / ".." / "shared" / "benchmarks" / "carp"
 needs_carp = pytest.mark.skipif(not CARP.is_dir(), reason="shared CARP benchmarks not present")
@@ -90,6 +90,41 @@ def test_k1_equals_chinese_postman_optimum(name):
         check_plan(net, plan, 1)
         assert plan.max_length == pytest.approx(opt), method
         assert plan.lower_bound == pytest.approx(opt), method  # CPP / 1 is tight
+
+
+EGL_NETWORKS = ["e1", "e2", "e3", "e4", "s1", "s2", "s3", "s4"]
+
+
+@needs_carp
+def test_egl_capacity_variants_share_their_network():
+    """egl-X-A/B/C differ only in vehicle capacity, which the kRPP ignores: one check per network suffices."""
+    for name in EGL_NETWORKS:
+        a = load_carp(CARP / "egl" / f"egl-{name}-A.dat").network
+        for v in "BC":
+            assert load_carp(CARP / "egl" / f"egl-{name}-{v}.dat").network == a, (name, v)
+
+
+@needs_carp
+@pytest.mark.parametrize("name", EGL_NETWORKS)
+def test_k1_egl_is_postman_optimum(name):
+    """egl (77-140 vertices, 30-94 odd ones: beyond the old 60-vertex exact limit).  k = 1 is the
+    Edmonds-Johnson optimum of the connected group: the Chinese-postman optimum when every edge is
+    required (e4, s4); on the rural ones the postman step equals networkx's exact value."""
+    from planner.connect import connect
+    from planner.postman import postman_tour
+
+    net = load_carp(CARP / "egl" / f"egl-{name}-A.dat").network
+    sp = shortest_paths(net)
+    multiset = connect(net, sp, list(net.required), net.depot)
+    opt = postman_networkx(net, multiset)
+    assert postman_tour(net, sp, multiset, net.depot).length == pytest.approx(opt)
+    improved = solve(net, sp, 1, method="improved")
+    check_plan(net, improved, 1)
+    assert improved.max_length <= opt + 1e-9
+    if len(net.required) == len(net.edges):  # then the multiset is every edge once and opt is the CPP optimum
+        assert sorted(multiset) == list(range(len(net.edges)))
+        assert improved.max_length == pytest.approx(opt)
+        assert solve(net, sp, 1, method="paper").max_length == pytest.approx(opt)
 
 
 def test_all_mmkcpp_instances_found():

@@ -64,3 +64,24 @@ def test_deadheading_is_shortest_and_tail_goes_straight_to_end(seed):
             run += net.edges[s.edge].cost
     assert not need
     assert run == pytest.approx(sp.distance(cur, end)), "after the last required edge: shortest path to end"
+
+
+def test_paper_refine_replaces_retraced_sequences_only():
+    """Section IV-A.4 as written: a run over edges already driven is shortcut; a first traversal of a
+    non-required edge is kept even when a shorter path exists."""
+    # square 0-1-2-3 of unit sides plus a long non-required chord 0-2 of cost 5 and a cheap 0-2 edge
+    net = make_network(4, [(0, 1, 1, True), (1, 2, 1, False), (2, 3, 1, True), (3, 0, 1, False), (0, 2, 5, False)], 0)
+    sp = shortest_paths(net)
+    # 0 -1-> 1 -> 2 (serve e0, drive e1), then e4 back to 0 (first traversal: kept), then 0 -> 1 -> 2
+    # again (retraced), serve e2 2->3, then 3->0
+    steps = [Step(0, 0, 1), Step(1, 1, 2), Step(4, 2, 0), Step(0, 0, 1), Step(1, 1, 2), Step(2, 2, 3), Step(3, 3, 0)]
+    tour = tour_from_steps(net, 0, 0, steps)
+    paper = refine(net, sp, tour, [0, 2], 0, runs="retraced")
+    assert tour_problems(net, paper) == []
+    assert [s.edge for s in paper.steps] == [0, 1, 4, 0, 1, 2, 3]  # the retraced run 0-1-2 is already shortest
+    full = refine(net, sp, tour, [0, 2], 0)
+    assert tour_problems(net, full) == [] and full.length == 4  # deadhead 2 -> 0 -> 1 -> 2 shortcut away
+    # a retraced run that is longer than the shortest path is replaced
+    steps2 = [Step(0, 0, 1), Step(1, 1, 2), Step(1, 2, 1), Step(1, 1, 2), Step(2, 2, 3), Step(3, 3, 0)]
+    p2 = refine(net, sp, tour_from_steps(net, 0, 0, steps2), [0, 2], 0, runs="retraced")
+    assert [s.edge for s in p2.steps] == [0, 1, 2, 3]
