@@ -27,9 +27,8 @@ from collections.abc import Callable, Sequence
 import numpy as np
 
 from planner.network import Network, ShortestPaths
-from planner.partition import edge_distances
-from planner.polish import (EPS, SeqContext, codes_of_tour, insertion_costs, orient_seq, polish_seq, removal_gains,
-                            seq_cost, seq_gaps)
+from planner.polish import (EPS, SeqContext, codes_of_tour, insertion_costs, nearest_edges, orient_seq, polish_seq,
+                            removal_gains, seq_cost, seq_gaps)
 from planner.refine import service_order
 from planner.route import route
 from planner.tour import Tour
@@ -37,13 +36,79 @@ from planner.tour import Tour
 __all__ = ["improve_plan", "improve", "split_giant", "default_iterations"]
 
 
+NEAR = 16
+"""Each required edge's candidate places are next to its this many nearest required edges
+(granular neighbourhoods: a move costs O(n_m * NEAR), not O(n_m * |E_R|))."""
+
+FULL_NEAR = 200
+"""Up to this many required edges every edge is near every other (the full neighbourhood)."""
+
+
+class _Near:
+    """The NEAR nearest required edges of each required edge (computed once per search)."""
+
+    def __init__(self, ctx: SeqContext, edges: Sequence[int]):
+        e = np.asarray(sorted(set(int(x) for x in edges)), dtype=np.int64)
+        self.row = np.full(len(ctx.net.edges), -1, dtype=np.int64)
+        self.row[e] = np.arange(len(e))
+        k = len(e) - 1 if len(e) <= FULL_NEAR else NEAR  # small instances: every edge is near
+        self.lists = nearest_edges(ctx, e, k) if len(e) > 1 else np.zeros((len(e), 0), dtype=np.int64)
+
+    def cluster(self, seed: int, r: int) -> list[int]:
+        """``seed`` and about r-1 edges around it: its near list, nearest first, then breadth-first."""
+        out, seen, frontier = [seed], {seed}, [seed]
+        while frontier and len(out) < r:
+            nxt = []
+            for x in frontier:
+                for y in self.lists[self.row[x]]:
+                    y = int(y)
+                    if y not in seen:
+                        seen.add(y)
+                        out.append(y)
+                        nxt.append(y)
+                        if len(out) == r:
+                            return out
+            frontier = nxt
+        return out
+
+    def of(self, edges: np.ndarray) -> np.ndarray:
+        return self.lists[self.row[edges]]
+
+
 class _State:
+    """k service sequences, their lengths, and where each edge is (tour, position, neighbours' vertices)."""
+
     def __init__(self, ctx: SeqContext, seqs: list[list[int]], starts: list[int], end: int):
         self.ctx = ctx
         self.seqs = [list(x) for x in seqs]
         self.starts = list(starts)
         self.end = end
         self.L = [seq_cost(ctx, q, s, end) for q, s in zip(self.seqs, self.starts)]
+        m = len(ctx.net.edges)
+        self.tour_of = np.full(m, -1, dtype=np.int64)
+        self.pos_of = np.zeros(m, dtype=np.int64)
+        self.code_of = np.zeros(m, dtype=np.int64)
+        self.prev_b = np.zeros(m, dtype=np.int64)  # vertex the robot comes from before serving the edge
+        self.next_a = np.zeros(m, dtype=np.int64)  # vertex it goes to next
+        for i in range(len(self.seqs)):
+            self.index(i)
+
+    def index(self, i: int) -> None:
+        q = np.asarray(self.seqs[i], dtype=np.int64)
+        if not len(q):
+            return
+        e = q >> 1
+        P, Q = seq_gaps(self.ctx, self.seqs[i], self.starts[i], self.end)
+        self.tour_of[e] = i
+        self.pos_of[e] = np.arange(len(q))
+        self.code_of[e] = q
+        self.prev_b[e] = P[:-1]
+        self.next_a[e] = Q[1:]
+
+    def set(self, i: int, seq: list[int], length: float | None = None) -> None:
+        self.seqs[i] = seq
+        self.L[i] = seq_cost(self.ctx, seq, self.starts[i], self.end) if length is None else length
+        self.index(i)
 
     def key(self) -> tuple[float, float]:
         return (max(self.L), sum(self.L))
@@ -54,48 +119,69 @@ class _State:
         st.seqs = [list(x) for x in self.seqs]
         st.starts = list(self.starts)
         st.L = list(self.L)
+        for name in ("tour_of", "pos_of", "code_of", "prev_b", "next_a"):
+            setattr(st, name, getattr(self, name).copy())
         return st
 
-    def repolish(self, i: int, orient: bool = False) -> None:
-        self.seqs[i] = polish_seq(self.ctx, self.seqs[i], self.starts[i], self.end, orient=orient)
-        self.L[i] = seq_cost(self.ctx, self.seqs[i], self.starts[i], self.end)
+    def repolish(self, i: int, orient: bool = False, near: "_Near | None" = None) -> None:
+        self.set(i, polish_seq(self.ctx, self.seqs[i], self.starts[i], self.end, orient=orient,
+                               near=None if near is None else near.of))
 
 
 def _better(a: tuple[float, float], b: tuple[float, float]) -> bool:
     return a[0] < b[0] - EPS or (a[0] <= b[0] + EPS and a[1] < b[1] - EPS)
 
 
-def _try_relocate(st: _State, m: int) -> bool:
+def _try_relocate(st: _State, m: int, near: _Near) -> bool:
+    """Move one edge of the longest tour m next to one of its near edges in another tour (or into an idle tour)."""
     ctx = st.ctx
     seq = st.seqs[m]
-    if not seq:
+    if not seq or len(st.seqs) < 2:
         return False
-    s_m = st.starts[m]
-    gains = removal_gains(ctx, seq, s_m, st.end)
-    edges = np.asarray(seq) >> 1
+    gains = removal_gains(ctx, seq, st.starts[m], st.end)
+    edges = np.asarray(seq, dtype=np.int64) >> 1
     Lm = st.L[m]
-    others = [t for t in range(len(st.seqs)) if t != m]
-    if not others:
-        return False
-    gaps = [seq_gaps(ctx, st.seqs[t], st.starts[t], st.end) for t in others]
-    P = np.concatenate([g[0] for g in gaps])
-    Q = np.concatenate([g[1] for g in gaps])
-    owner = np.concatenate([np.full(len(g[0]), t) for t, g in zip(others, gaps)])
-    first = {t: int(o) for t, o in zip(others, np.cumsum([0] + [len(g[0]) for g in gaps])[:-1])}
-    cost, code = insertion_costs(ctx, P, Q, edges)  # (n_m, all gaps of the other tours)
-    Lt = np.asarray(st.L)[owner]
-    pair = np.maximum((Lm - gains)[:, None], Lt[None, :] + cost)
+    nb = near.of(edges)  # (n_m, NEAR)
+    # candidate gaps: before and after each near edge, in its own tour
+    tt = np.concatenate((st.tour_of[nb], st.tour_of[nb]), axis=1)
+    gg = np.concatenate((st.pos_of[nb], st.pos_of[nb] + 1), axis=1)
+    nc = st.code_of[nb]
+    P = np.concatenate((st.prev_b[nb], ctx.B[nc]), axis=1)
+    Q = np.concatenate((ctx.A[nc], st.next_a[nb]), axis=1)
+    idle = [t for t in range(len(st.seqs)) if not st.seqs[t] and t != m]
+    if idle:  # one idle robot is as good as any other (same start): offer the first
+        t0 = idle[0]
+        n_m = len(edges)
+        tt = np.concatenate((tt, np.full((n_m, 1), t0)), axis=1)
+        gg = np.concatenate((gg, np.zeros((n_m, 1), dtype=np.int64)), axis=1)
+        P = np.concatenate((P, np.full((n_m, 1), st.starts[t0])), axis=1)
+        Q = np.concatenate((Q, np.full((n_m, 1), st.end)), axis=1)
+    f, b = 2 * edges[:, None], 2 * edges[:, None] + 1
+    D, A, B, C = ctx.D, ctx.A, ctx.B, ctx.C
+    base = D[P, Q]
+    cf = D[P, A[f]] + C[f] + D[B[f], Q] - base
+    cb = D[P, A[b]] + C[b] + D[B[b], Q] - base
+    use_b = cb < cf
+    cost = np.where(use_b, cb, cf)
+    cost = np.where((tt == m) | (tt < 0), np.inf, cost)
+    Lt = np.asarray(st.L)[np.where(tt < 0, 0, tt)]
+    pair = np.maximum((Lm - gains)[:, None], Lt + cost)
     delta = cost - gains[:, None]
     flat = int(np.lexsort((delta.ravel(), pair.ravel()))[0])
-    i, g = divmod(flat, len(P))
-    if pair[i, g] >= Lm - EPS:
+    i, c = divmod(flat, pair.shape[1])
+    if not pair[i, c] < Lm - EPS:
         return False
-    t = int(owner[g])
+    t = int(tt[i, c])
+    code = int(b[i, 0] if use_b[i, c] else f[i, 0])
     saved = (list(st.seqs[m]), list(st.seqs[t]), st.L[m], st.L[t])
-    st.seqs[t].insert(g - first[t], int(code[i, g]))
-    del st.seqs[m][i]
-    st.repolish(m)
-    st.repolish(t)
+    new_t = list(st.seqs[t])
+    new_t.insert(int(gg[i, c]), code)
+    new_m = list(seq)
+    del new_m[i]
+    st.set(t, new_t)
+    st.set(m, new_m)
+    st.repolish(m, near=near)
+    st.repolish(t, near=near)
     return _keep_or_revert(st, m, t, Lm, saved)
 
 
@@ -150,7 +236,11 @@ def _apply_swap_side(seq: list[int], i: int, enc: int) -> list[int]:
     return out
 
 
-def _try_swap(st: _State, m: int) -> bool:
+SWAP_TOURS = 8
+"""A swap from the longest tour is tried with the tours holding most of its edges' near edges."""
+
+
+def _try_swap(st: _State, m: int, near: _Near) -> bool:
     ctx = st.ctx
     seq_m = st.seqs[m]
     if not seq_m:
@@ -158,10 +248,18 @@ def _try_swap(st: _State, m: int) -> bool:
     end = st.end
     Lm = st.L[m]
     edges_m = np.asarray(seq_m) >> 1
+    owners = st.tour_of[near.of(edges_m)].ravel()
+    owners = owners[(owners != m) & (owners >= 0)]
+    if not len(owners):
+        return False
+    counts = np.bincount(owners, minlength=len(st.seqs))
+    tours = [int(t) for t in np.argsort(-counts, kind="stable")[:SWAP_TOURS] if counts[t] > 0]
+    if len(st.seqs) <= 2 * SWAP_TOURS:  # few robots: try them all
+        tours = [t for t in range(len(st.seqs)) if t != m]
     best = None
-    for t in range(len(st.seqs)):
+    for t in tours:
         seq_t = st.seqs[t]
-        if t == m or not seq_t:
+        if not seq_t:
             continue
         edges_t = np.asarray(seq_t) >> 1
         new_m, enc_m = _swap_side(ctx, seq_m, st.starts[m], end, Lm, edges_t)  # (nm, nt)
@@ -178,10 +276,10 @@ def _try_swap(st: _State, m: int) -> bool:
         return False
     _, _, t, i, j, em, et = best
     saved = (st.seqs[m], st.seqs[t], st.L[m], st.L[t])
-    st.seqs[m] = _apply_swap_side(st.seqs[m], i, em)
-    st.seqs[t] = _apply_swap_side(st.seqs[t], j, et)
-    st.repolish(m)
-    st.repolish(t)
+    st.set(m, _apply_swap_side(st.seqs[m], i, em))
+    st.set(t, _apply_swap_side(st.seqs[t], j, et))
+    st.repolish(m, near=near)
+    st.repolish(t, near=near)
     return _keep_or_revert(st, m, t, Lm, saved)
 
 
@@ -189,21 +287,24 @@ def _keep_or_revert(st: _State, m: int, t: int, Lm: float, saved) -> bool:
     """Keep a move only if both changed tours are now shorter than the old maximum."""
     if max(st.L[m], st.L[t]) < Lm - EPS:
         return True
-    st.seqs[m], st.seqs[t], st.L[m], st.L[t] = saved
+    st.set(m, saved[0], saved[2])
+    st.set(t, saved[1], saved[3])
     return False
 
 
-def _descent(st: _State, max_moves: int = 10_000) -> None:
+def _descent(st: _State, near: _Near, expired: Callable[[], bool], max_moves: int = 10_000) -> None:
     for _ in range(max_moves):
+        if expired():
+            return
         m = int(np.argmax(st.L))
-        if _try_relocate(st, m):
+        if _try_relocate(st, m, near):
             continue
-        if _try_swap(st, m):
+        if _try_swap(st, m, near):
             continue
         break
 
 
-def _ruin_recreate(st: _State, rng: random.Random, edist: np.ndarray, epos: dict[int, int], eids: np.ndarray) -> None:
+def _ruin_recreate(st: _State, rng: random.Random, near: _Near, eids: np.ndarray) -> None:
     ctx = st.ctx
     n_req = sum(len(q) for q in st.seqs)
     if n_req < 2:
@@ -214,14 +315,12 @@ def _ruin_recreate(st: _State, rng: random.Random, edist: np.ndarray, epos: dict
         seed_edge = st.seqs[m][rng.randrange(len(st.seqs[m]))] >> 1
     else:
         seed_edge = int(eids[rng.randrange(len(eids))])
-    order = np.argsort(edist[epos[seed_edge]], kind="stable")
-    removed = {int(eids[i]) for i in order[:r]}
+    removed = set(near.cluster(int(seed_edge), r))
     changed = set()
-    for i, q in enumerate(st.seqs):
-        if any((x >> 1) in removed for x in q):
-            changed.add(i)
-            st.seqs[i] = [x for x in q if (x >> 1) not in removed]
-            st.L[i] = seq_cost(ctx, st.seqs[i], st.starts[i], st.end)
+    for i in sorted({int(st.tour_of[e]) for e in removed}):
+        changed.add(i)
+        st.seqs[i] = [x for x in st.seqs[i] if (x >> 1) not in removed]
+        st.L[i] = seq_cost(ctx, st.seqs[i], st.starts[i], st.end)
     todo = list(removed)
     rng.shuffle(todo)
     if rng.random() < 0.5:  # far edges first: they are the hardest to place
@@ -245,11 +344,17 @@ def _ruin_recreate(st: _State, rng: random.Random, edist: np.ndarray, epos: dict
         gaps[t] = seq_gaps(ctx, st.seqs[t], st.starts[t], st.end)
         changed.add(t)
     for i in sorted(changed):
-        st.repolish(i)
+        st.repolish(i, near=near)
 
 
 def split_giant(ctx: SeqContext, giant: Sequence[int], k: int, s: int, t: int) -> list[list[int]]:
-    """Cut a single service sequence into at most k consecutive pieces minimising the longest tour."""
+    """Cut a single service sequence into at most k consecutive pieces minimising the longest tour.
+
+    The cost of a piece i..j grows with j (triangle inequality), so for a
+    threshold L the greedy cut (each piece as long as it stays <= L) uses the
+    fewest pieces; bisection on L finds the smallest feasible threshold.
+    O(k log n) per test instead of the O(k n^2) dynamic program.
+    """
     n = len(giant)
     if n == 0:
         return [[] for _ in range(k)]
@@ -258,35 +363,39 @@ def split_giant(ctx: SeqContext, giant: Sequence[int], k: int, s: int, t: int) -
     a, b, c = A[g], B[g], C[g]
     dh = np.concatenate(([0.0], D[b[:-1], a[1:]]))
     W = np.cumsum(c + dh)  # W[j]: serving 0..j from the start of 0
-    # cost[i, j] of a tour serving i..j
     Wi = np.concatenate(([0.0], W[:-1]))
-    inner = W[None, :] - Wi[:, None] - dh[:, None]
-    cost = D[s, a][:, None] + inner + D[b, t][None, :]
-    cost = np.where(np.triu(np.ones((n, n), dtype=bool)), cost, np.inf)
-    # f[j]: best max over pieces covering 0..j-1
-    f = np.full(n + 1, np.inf)
-    f[0] = 0.0
-    cut = np.zeros((k + 1, n + 1), dtype=np.int64)
-    for level in range(1, k + 1):
-        nf = np.full(n + 1, np.inf)
-        nf[0] = 0.0
-        for j in range(1, n + 1):
-            vals = np.maximum(f[:j], cost[:j, j - 1])
-            i = int(np.argmin(vals))
-            nf[j] = vals[i]
-            cut[level, j] = i
-        f = nf
-    pieces = []
-    j = n
-    for level in range(k, 0, -1):
-        if j == 0:
-            pieces.append([])
-            continue
-        i = int(cut[level, j])
+    head = D[s, a] - Wi - dh  # cost(i, j) = head[i] + tail[j]
+    tail = np.maximum.accumulate(W + D[b, t])  # monotone (it is, up to rounding)
+
+    def cuts(L: float) -> list[int] | None:
+        out, i = [], 0
+        while i < n:
+            if len(out) == k:
+                return None
+            j = int(np.searchsorted(tail, L - head[i], side="right")) - 1
+            j = max(j, i)  # a single edge always forms a piece
+            out.append(j + 1)
+            i = j + 1
+        return out
+
+    lo = float(np.max(head + tail))  # every piece holds at least one edge
+    hi = float(head[0] + tail[-1])
+    best = cuts(hi)
+    for _ in range(60):
+        if hi - lo <= EPS * max(1.0, hi):
+            break
+        mid = 0.5 * (lo + hi)
+        got = cuts(mid)
+        if got is None:
+            lo = mid
+        else:
+            hi, best = mid, got
+    assert best is not None
+    pieces, i = [], 0
+    for j in best:
         pieces.append(list(giant[i:j]))
-        j = i
-    pieces.reverse()
-    return pieces
+        i = j
+    return pieces + [[] for _ in range(k - len(pieces))]
 
 
 def default_iterations(n_required: int) -> int:
@@ -310,26 +419,30 @@ def _search(
     target: float | None,
     patience: int | None = None,
 ) -> _State:
-    """Descent from every start state, then seeded ruin-and-recreate; the best state seen."""
+    """Descent from every start state, then seeded ruin-and-recreate; the best state seen.
+
+    Anytime: with ``clock`` and ``time_budget`` every phase stops once the
+    budget is spent, and the best state found so far is returned.
+    """
+    t_end = (clock() + time_budget) if (clock is not None and time_budget is not None) else None
+    expired = (lambda: clock() > t_end) if t_end is not None else (lambda: False)  # noqa: E731
+    all_req = [x >> 1 for q in starts_states[0].seqs for x in q]
+    near = _Near(ctx, all_req)
     best = None
     for st in starts_states:  # polish every start, descend from the best one only
         for i in range(len(st.seqs)):
-            st.repolish(i, orient=True)
+            st.repolish(i, orient=True, near=near)
         if best is None or _better(st.key(), best.key()):
             best = st
     assert best is not None
-    _descent(best)
+    _descent(best, near, expired)
     best = best.copy()
-    all_req = [x >> 1 for q in best.seqs for x in q]
     k = len(best.seqs)
     done = lambda: target is not None and best.key()[0] <= target + EPS  # noqa: E731
-    if k < 2 or len(all_req) < 2 or done():
+    if k < 2 or len(all_req) < 2 or done() or expired():
         return best
     eids = np.array(sorted(all_req), dtype=np.int64)
-    edist = edge_distances(ctx.net, ctx.sp, eids, eids)
-    epos = {int(e): i for i, e in enumerate(eids)}
     rng = random.Random(seed)
-    t_end = (clock() + time_budget) if (clock is not None and time_budget is not None) else None
     if iterations is None and t_end is not None:  # a time budget alone: search until it is spent
         n_iter, patience = 10**9, (patience if patience is not None else 10**9)
     else:
@@ -338,11 +451,11 @@ def _search(
     cur = best.copy()
     since_best = 0
     for it in range(n_iter):
-        if t_end is not None and clock() > t_end:
+        if expired():
             break
         cand = cur.copy()
-        _ruin_recreate(cand, rng, edist, epos, eids)
-        _descent(cand)
+        _ruin_recreate(cand, rng, near, eids)
+        _descent(cand, near, expired)
         ck, bk = cand.key(), best.key()
         since_best += 1
         if _better(ck, bk):

@@ -16,17 +16,18 @@ from collections.abc import Sequence
 import numpy as np
 
 from planner.errors import PlannerError
+from planner.network import Network, ShortestPaths
 
 __all__ = ["partition", "edge_distances", "depot_distances"]
 
 
-def _ends(net, edges: Sequence[int]) -> tuple[np.ndarray, np.ndarray]:
+def _ends(net: Network, edges: Sequence[int]) -> tuple[np.ndarray, np.ndarray]:
     u, v, _ = net._arrays
     idx = np.asarray(edges, dtype=np.int64)
     return u[idx], v[idx]
 
 
-def edge_distances(net, sp, a: Sequence[int], b: Sequence[int]) -> np.ndarray:
+def edge_distances(net: Network, sp: ShortestPaths, a: Sequence[int], b: Sequence[int]) -> np.ndarray:
     """``(len(a), len(b))`` matrix of nearest-endpoint shortest-path distances."""
     au, av = _ends(net, a)
     bu, bv = _ends(net, b)
@@ -37,7 +38,7 @@ def edge_distances(net, sp, a: Sequence[int], b: Sequence[int]) -> np.ndarray:
     )
 
 
-def depot_distances(net, sp, edges: Sequence[int], depot: int) -> np.ndarray:
+def depot_distances(net: Network, sp: ShortestPaths, edges: Sequence[int], depot: int) -> np.ndarray:
     """Distance from ``depot`` to the nearest endpoint of each edge."""
     u, v = _ends(net, edges)
     return np.minimum(sp.dist[depot, u], sp.dist[depot, v])
@@ -53,8 +54,8 @@ def _finite(x: np.ndarray) -> np.ndarray:
 
 
 def partition(
-    net,
-    sp,
+    net: Network,
+    sp: ShortestPaths,
     required: Sequence[int],
     k: int,
     *,
@@ -108,11 +109,18 @@ def partition(
     if not req:
         return groups
     pos = {e: i for i, e in enumerate(req)}
-    dmat = _finite(edge_distances(net, sp, req, req))
+    # one column of edge distances per representative: O(k |E_R|) time and memory, never |E_R|^2
+    cols: dict[int, np.ndarray] = {}
+
+    def col(j: int) -> np.ndarray:
+        if j not in cols:
+            cols[j] = edge_distances(net, sp, req, [req[j]])[:, 0]
+        return cols[j]
+
     chosen = [pos[r] for r in reps if r is not None]
     taken = np.zeros(len(req), dtype=bool)
     taken[chosen] = True
-    score = dmat[:, chosen].sum(axis=1) if chosen else None
+    score = np.sum([col(j) for j in chosen], axis=0) if chosen else None
     for i in range(k):
         if reps[i] is not None:
             continue
@@ -121,15 +129,15 @@ def partition(
         if score is None:
             cand = _finite(depot_distances(net, sp, req, depot))
         else:
-            cand = score
+            cand = _finite(score)
         cand = np.where(taken, -np.inf, cand)
         j = int(np.argmax(cand))  # first maximum: lowest position on ties
         reps[i] = req[j]
         taken[j] = True
-        score = dmat[:, j].copy() if score is None else score + dmat[:, j]
+        score = col(j).copy() if score is None else score + col(j)
     rep_groups = [i for i in range(k) if reps[i] is not None]
-    rep_pos = np.array([pos[reps[i]] for i in rep_groups], dtype=np.int64)
-    nearest = np.argmin(dmat[:, rep_pos], axis=1)  # lowest group on ties
+    near = _finite(np.stack([col(pos[reps[i]]) for i in rep_groups], axis=1))
+    nearest = np.argmin(near, axis=1)  # lowest group on ties
     for j, e in enumerate(req):
         groups[rep_groups[int(nearest[j])]].append(e)
     for i in rep_groups:

@@ -12,7 +12,7 @@ fixed order (dynamic programming), segment reversal (2-opt) and relocation
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 
 import numpy as np
 
@@ -21,7 +21,7 @@ from planner.refine import path_steps
 from planner.tour import Step, Tour, tour_from_steps
 
 __all__ = ["SeqContext", "seq_cost", "orient_seq", "polish_seq", "seq_tour", "polish_tour", "codes_of_tour",
-           "seq_gaps", "insertion_costs", "removal_gains", "EPS"]
+           "seq_gaps", "insertion_costs", "removal_gains", "nearest_edges", "EPS", "NEIGHBOURS"]
 
 EPS = 1e-9
 
@@ -107,15 +107,30 @@ def _two_opt(ctx: SeqContext, seq: list[int], s: int, t: int) -> bool:
         jj = np.where(ok, jj, n - 1)
         delta = D[P[ii], b[jj]] + D[a[ii], Q[jj]] - D[P, a][ii] - D[b, Q][jj]
         delta = np.where(ok, delta, np.inf)
-        flat = int(np.argmin(delta))
-        i, w = divmod(flat, _WINDOW)
-        j = i + w
-        best = delta[i, w]
+        return _apply_reversals(seq, delta)
     if best < -EPS:
         seg = [x ^ 1 for x in reversed(seq[i : j + 1])]
         seq[i : j + 1] = seg
         return True
     return False
+
+
+def _apply_reversals(seq: list[int], delta: np.ndarray) -> bool:
+    """Apply every improving windowed reversal (best first) whose span, widened by one position
+    on each side, meets no reversal applied before: their gains stay exact and add up."""
+    w = np.argmin(delta, axis=1)
+    gain = delta[np.arange(len(seq)), w]
+    cand = np.flatnonzero(gain < -EPS)
+    if len(cand) == 0:
+        return False
+    busy = np.zeros(len(seq) + 2, dtype=bool)  # position p -> busy[p + 1]
+    for i in cand[np.argsort(gain[cand], kind="stable")]:
+        j = int(i + w[i])
+        if busy[i : j + 3].any():
+            continue
+        busy[i : j + 3] = True
+        seq[i : j + 1] = [x ^ 1 for x in reversed(seq[i : j + 1])]
+    return True
 
 
 def removal_gains(ctx: SeqContext, seq: Sequence[int], s: int, t: int) -> np.ndarray:
@@ -175,8 +190,100 @@ def _or_opt(ctx: SeqContext, seq: list[int], s: int, t: int, max_moves: int | No
     return moved
 
 
-def polish_seq(ctx: SeqContext, seq: Sequence[int], s: int, t: int, *, max_rounds: int = 50, orient: bool = True) -> list[int]:
-    """Local optimum of one tour under orientation DP, 2-opt and or-opt (never longer)."""
+NEIGHBOURS = 12
+"""Long sequences relocate an element only next to one of its this many nearest edges."""
+
+
+def nearest_edges(ctx: SeqContext, edges: Sequence[int], k: int = NEIGHBOURS) -> np.ndarray:
+    """``(n, min(k, n-1))`` ids of the edges of ``edges`` nearest each one, nearest first (nearest endpoints, self excluded).
+
+    Computed in row blocks: O(n^2) time, O(n * block) memory.
+    """
+    e = np.asarray(edges, dtype=np.int64)
+    n = len(e)
+    k = min(k, n - 1)
+    if k <= 0:
+        return np.zeros((n, 0), dtype=np.int64)
+    u, v = ctx.A[2 * e], ctx.B[2 * e]
+    D = ctx.D
+    out = np.empty((n, k), dtype=np.int64)
+    block = max(1, 2_000_000 // max(1, n))
+    for r0 in range(0, n, block):
+        r = slice(r0, min(n, r0 + block))
+        d = np.minimum(np.minimum(D[np.ix_(u[r], u)], D[np.ix_(u[r], v)]), np.minimum(D[np.ix_(v[r], u)], D[np.ix_(v[r], v)]))
+        d[np.arange(d.shape[0]), np.arange(r0, r0 + d.shape[0])] = np.inf
+        part = np.argpartition(d, k - 1, axis=1)[:, :k]
+        order = np.argsort(np.take_along_axis(d, part, axis=1), axis=1, kind="stable")
+        out[r] = e[np.take_along_axis(part, order, axis=1)]
+    return out
+
+
+def _or_opt_near(ctx: SeqContext, seq: list[int], s: int, t: int, near: Callable[[np.ndarray], np.ndarray],
+                 max_rounds: int) -> bool:
+    """Relocations next to nearby edges, applied in batches.
+
+    Each round evaluates, for every element, the gaps on both sides of its
+    nearest edges (``near(edges)``: rows of edge ids) and applies the best moves first, skipping a
+    move that touches an element (or a neighbour of one) already moved this
+    round, so every applied gain is exact.
+    """
+    moved = False
+    for _ in range(max_rounds):
+        n = len(seq)
+        if n < 3:
+            return moved
+        codes = np.asarray(seq, dtype=np.int64)
+        edges = codes >> 1
+        order = np.argsort(edges, kind="stable")
+        sorted_e = edges[order]
+        lists = near(edges)  # (n, K) edge ids, some perhaps not in seq
+        at = np.searchsorted(sorted_e, lists).clip(max=n - 1)
+        nb = np.where(sorted_e[at] == lists, order[at], -1)  # their positions in seq, -1 if absent
+        g = np.concatenate((nb, nb + 1), axis=1)  # gaps before / after each near edge
+        row = np.repeat(np.arange(n)[:, None], g.shape[1], axis=1)
+        bad = np.concatenate((nb < 0, nb < 0), axis=1) | (g == row) | (g == row + 1)
+        g = np.where(bad, 0, g)
+        P, Q = seq_gaps(ctx, seq, s, t)
+        gain = removal_gains(ctx, seq, s, t)
+        f, bk = 2 * edges[:, None], 2 * edges[:, None] + 1
+        D, A, B, C = ctx.D, ctx.A, ctx.B, ctx.C
+        base = D[P[g], Q[g]]
+        cf = D[P[g], A[f]] + C[f] + D[B[f], Q[g]] - base
+        cb = D[P[g], A[bk]] + C[bk] + D[B[bk], Q[g]] - base
+        use_b = cb < cf
+        delta = np.where(use_b, cb, cf) - gain[:, None]
+        delta = np.where(bad, np.inf, delta)
+        col = np.argmin(delta, axis=1)
+        best = delta[np.arange(n), col]
+        cand = np.flatnonzero(best < -EPS)
+        if len(cand) == 0:
+            return moved
+        busy = np.zeros(n + 2, dtype=bool)  # element p -> busy[p + 1]
+        moves = []
+        for i in cand[np.argsort(best[cand], kind="stable")]:
+            p = int(g[i, col[i]])  # gap p lies between elements p-1 and p
+            if busy[i : i + 3].any() or busy[p : p + 2].any():
+                continue
+            busy[i : i + 3] = True
+            busy[p : p + 2] = True
+            code = int(bk[i, 0] if use_b[i, col[i]] else f[i, 0])
+            right = seq[p] if p < n else None  # insert before this element (None: at the end)
+            moves.append((seq[i], code, right))
+        for old, code, right in moves:
+            seq.remove(old)
+            seq.insert(len(seq) if right is None else seq.index(right), code)
+        moved = True
+    return moved
+
+
+def polish_seq(ctx: SeqContext, seq: Sequence[int], s: int, t: int, *, max_rounds: int = 50, orient: bool = True,
+               near: Callable[[np.ndarray], np.ndarray] | None = None) -> list[int]:
+    """Local optimum of one tour under orientation DP, 2-opt and or-opt (never longer).
+
+    Sequences longer than the window relocate elements only next to near
+    edges: ``near(edges)`` gives rows of nearby edge ids (default: the
+    NEIGHBOURS nearest within the sequence, computed here).
+    """
     seq = list(seq)
     if not seq:
         return seq
@@ -184,14 +291,31 @@ def polish_seq(ctx: SeqContext, seq: Sequence[int], s: int, t: int, *, max_round
         cur = orient_seq(ctx, [x >> 1 for x in seq], s, t)
         if seq_cost(ctx, cur, s, t) <= seq_cost(ctx, seq, s, t) + EPS:
             seq = cur
-    big = len(seq) > _WINDOW
-    for _ in range(max_rounds if not big else 8):
+    if len(seq) > _WINDOW:
+        if near is None:
+            own = np.asarray(seq, dtype=np.int64) >> 1
+            table = np.full(int(own.max()) + 1, -1, dtype=np.int64)
+            table[own] = np.arange(len(own))
+            lists = nearest_edges(ctx, own)
+            near = lambda e: lists[table[e]]  # noqa: E731
+        for _ in range(8):
+            changed = False
+            guard = 2 * _WINDOW
+            while guard > 0 and _two_opt(ctx, seq, s, t):
+                changed = True
+                guard -= 1
+            if _or_opt_near(ctx, seq, s, t, near, 2 * _WINDOW):
+                changed = True
+            if not changed:
+                break
+        return seq
+    for _ in range(max_rounds):
         changed = False
-        guard = 4 * len(seq) + 10 if not big else 2 * _WINDOW
+        guard = 4 * len(seq) + 10
         while guard > 0 and _two_opt(ctx, seq, s, t):
             changed = True
             guard -= 1
-        if _or_opt(ctx, seq, s, t, max_moves=None if not big else _WINDOW):
+        if _or_opt(ctx, seq, s, t):
             changed = True
         if not changed:
             break

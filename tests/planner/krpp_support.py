@@ -43,3 +43,18 @@ def postman_networkx(net, edges) -> float:
 def cpp_networkx(net) -> float:
     """Chinese-postman optimum over every edge of ``net``, computed independently of the planner."""
     return postman_networkx(net, range(len(net.edges)))
+
+
+def grid_network(side: int, seed: int = 0, p_req: float = 0.5, depot: int = 0):
+    """A side x side street grid with random integer costs; each street required with probability p_req
+    (CARP-like, for the granular neighbourhoods and the giant-tour split beyond 200 required edges)."""
+    rng = random.Random(seed)
+    edges = []
+    for y in range(side):
+        for x in range(side):
+            v = y * side + x
+            if x + 1 < side:
+                edges.append((v, v + 1, rng.randint(1, 9), rng.random() < p_req))
+            if y + 1 < side:
+                edges.append((v, v + side, rng.randint(1, 9), rng.random() < p_req))
+    return make_network(side * side, edges, depot)

@@ -14,7 +14,7 @@ from planner.errors import PlannerError
 from planner.krpp import route, route_paper, solve
 from planner.network import make_network, shortest_paths
 from planner.tour import tour_problems
-from tests.planner.krpp_support import cpp_networkx, postman_networkx, random_network
+from tests.planner.krpp_support import cpp_networkx, grid_network, postman_networkx, random_network
 
 CARP = Path(__file__).resolve().parents[2] / ".." / "shared" / "benchmarks" / "carp"
 needs_carp = pytest.mark.skipif(not CARP.is_dir(), reason="shared CARP benchmarks not present")
@@ -355,3 +355,67 @@ def test_lower_bound_and_plans_against_the_exact_optimum(seed):
         improved = solve(net, sp, k, method="improved", iterations=20)
         assert paper.lower_bound <= opt + 1e-9, k
         assert opt <= improved.max_length + 1e-9 <= paper.max_length + 2e-9, k
+
+
+def _dp_split_max(ctx, giant, k, s, t):
+    """Exact min-max split of a service sequence into <= k consecutive pieces (O(k n^2) reference)."""
+    from planner.polish import seq_cost
+
+    n = len(giant)
+    cost = [[seq_cost(ctx, giant[i : j + 1], s, t) if j >= i else 0.0 for j in range(n)] for i in range(n)]
+    f = [0.0] + [float("inf")] * n
+    for _ in range(k):
+        f = [0.0] + [min(max(f[i], cost[i][j - 1]) for i in range(j)) for j in range(1, n + 1)]
+    return f[n]
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_giant_split_is_the_exact_min_max_split(seed):
+    """The bisection split equals the dynamic program it replaced (route first, cluster second)."""
+    from planner.balance import split_giant
+    from planner.polish import SeqContext, orient_seq, seq_cost
+
+    net = grid_network(6, seed, p_req=0.8)
+    sp = shortest_paths(net)
+    ctx = SeqContext(net, sp)
+    giant = orient_seq(ctx, list(net.required), net.depot, net.depot)
+    for k in (1, 2, 4, 7):
+        pieces = split_giant(ctx, giant, k, net.depot, net.depot)
+        assert len(pieces) == k and [c for p in pieces for c in p] == giant
+        got = max(seq_cost(ctx, p, net.depot, net.depot) for p in pieces if p)
+        assert got == pytest.approx(_dp_split_max(ctx, giant, k, net.depot, net.depot), rel=1e-9)
+
+
+def test_long_sequence_polish_keeps_edges_and_never_lengthens():
+    """Beyond the 80-edge window, relocations are restricted to near edges and batched."""
+    import random
+
+    from planner.polish import SeqContext, orient_seq, polish_seq, seq_cost
+
+    net = grid_network(16, 1, p_req=0.6)
+    sp = shortest_paths(net)
+    ctx = SeqContext(net, sp)
+    req = list(net.required)
+    random.Random(0).shuffle(req)
+    seq = orient_seq(ctx, req, net.depot, net.depot)
+    assert len(seq) > 200
+    out = polish_seq(ctx, seq, net.depot, net.depot)
+    assert sorted(c >> 1 for c in out) == sorted(req)
+    assert seq_cost(ctx, out, net.depot, net.depot) < 0.7 * seq_cost(ctx, seq, net.depot, net.depot)
+
+
+def test_large_plan_valid_never_worse_than_paper_and_anytime():
+    """Hundreds of required edges, k = 12 (granular neighbourhoods); a spent budget still returns a
+    valid plan no longer than the paper's (the planner reads time only from the clock given)."""
+    net = grid_network(16, 2, p_req=0.6)
+    sp = shortest_paths(net)
+    assert len(net.required) > 200
+    paper = solve(net, sp, 12, method="paper")
+    improved = solve(net, sp, 12, iterations=3)
+    check_plan(net, paper, 12)
+    check_plan(net, improved, 12)
+    assert improved.max_length <= paper.max_length + 1e-9
+    ticks = iter(range(10**9))
+    rushed = solve(net, sp, 12, time_budget=0.5, clock=lambda: float(next(ticks)))  # spent at the first look
+    check_plan(net, rushed, 12)
+    assert rushed.max_length <= paper.max_length + 1e-9
