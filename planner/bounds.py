@@ -10,8 +10,11 @@ Two bounds, the larger is returned:
   required length plus the cheapest deadheading such a walk needs.  That
   deadheading contains a T-join of the odd vertices (at least the minimum
   matching of the odd vertices on shortest-path distances) and connects the
-  components of the required edges and the depot (at least half the MST over the
-  components, by the Steiner ratio).  For the all-required case (k-CPP) this is
+  components of the required edges and the depot.  For closed walks every cut
+  between components is crossed at least twice, so that deadheading is a
+  solution of the Held-Karp cut relaxation on the contracted components and
+  costs at least its MST (the parsimonious property, Goemans & Bertsimas
+  1993); for open walks (start != end, in revision) half the MST.  For the all-required case (k-CPP) this is
   the Chinese-postman length, so the bound is CPP / k.  With integral costs the
   maximum is integral and the bound is rounded up.
 """
@@ -79,7 +82,10 @@ def total_bound(net, sp, required: Sequence[int], start: int, end: int, k: int) 
     dead_match = _matching_lb(sp, sorted(odd))
     comps = components(net, req, extra=[start, end])
     if len(comps) > 1:
-        dead_conn = _mst_weight(component_distances(sp, comps)) / 2.0
+        mst = _mst_weight(component_distances(sp, comps))
+        # closed walks cross every cut between components at least twice: Held-Karp >= MST.
+        # Open walks may cross a start-end cut only once: half the MST (Steiner ratio).
+        dead_conn = mst if start == end else mst / 2.0
     else:
         dead_conn = 0.0
     return length + max(dead_match, dead_conn)

@@ -419,3 +419,32 @@ def test_large_plan_valid_never_worse_than_paper_and_anytime():
     rushed = solve(net, sp, 12, time_budget=0.5, clock=lambda: float(next(ticks)))  # spent at the first look
     check_plan(net, rushed, 12)
     assert rushed.max_length <= paper.max_length + 1e-9
+
+
+@pytest.mark.parametrize("seed", range(12))
+def test_connection_bound_below_exact_rural_optimum(seed):
+    """The deadheading bound counts the full MST over the required components (closed walks cross
+    every cut twice): still <= the exact optimum on scattered rural instances, and open walks too."""
+    from planner.bounds import total_bound
+    from planner.connect import components
+
+    net = next(n for s in range(200) if 4 <= len((n := random_network(7000 + 100 * seed + s, 10, 6, p_req=0.35,
+                                                                      max_cost=12, depot=None)).required) <= 6
+               and len(components(n, n.required, extra=[n.depot])) >= 3)
+    sp = shortest_paths(net)
+    for k in (1, 2):
+        assert lower_bound(net, sp, k) <= _exact_minmax(net, sp, k) + 1e-9
+    other = (net.depot + 1) % net.n_vertices
+    assert total_bound(net, sp, list(net.required), net.depot, other, 1) <= route(
+        net, sp, list(net.required), net.depot, other).length + 1e-9
+
+
+def test_connection_bound_on_a_ring_of_required_loops():
+    """Eight unit required loops on a ring of cost-5 streets: the optimum drives the ring (48);
+    the bound is 8 + MST 35 = 43 (half the MST, the old bound, gave 26; 1.2 x MST would exceed 48)."""
+    n = 8
+    edges = [(i, (i + 1) % n, 5, False) for i in range(n)] + [(i, i, 1, True) for i in range(n)]
+    net = make_network(n, edges, 0)
+    sp = shortest_paths(net)
+    assert solve(net, sp, 1).max_length == 48
+    assert lower_bound(net, sp, 1) == 43
