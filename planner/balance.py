@@ -51,7 +51,8 @@ class _Near:
         e = np.asarray(sorted(set(int(x) for x in edges)), dtype=np.int64)
         self.row = np.full(len(ctx.net.edges), -1, dtype=np.int64)
         self.row[e] = np.arange(len(e))
-        k = len(e) - 1 if len(e) <= FULL_NEAR else NEAR  # small instances: every edge is near
+        self.full = len(e) <= FULL_NEAR  # small instances: every edge is near every other
+        k = len(e) - 1 if self.full else NEAR
         self.lists = nearest_edges(ctx, e, k) if len(e) > 1 else np.zeros((len(e), 0), dtype=np.int64)
 
     def cluster(self, seed: int, r: int) -> list[int]:
@@ -90,10 +91,15 @@ class _State:
         self.code_of = np.zeros(m, dtype=np.int64)
         self.prev_b = np.zeros(m, dtype=np.int64)  # vertex the robot comes from before serving the edge
         self.next_a = np.zeros(m, dtype=np.int64)  # vertex it goes to next
-        for i in range(len(self.seqs)):
-            self.index(i)
+        self.dirty = set(range(len(self.seqs)))
 
-    def index(self, i: int) -> None:
+    def locate(self) -> None:
+        """Bring the edge locations up to date (they are refreshed lazily, only when a move needs them)."""
+        for i in sorted(self.dirty):
+            self._index(i)
+        self.dirty.clear()
+
+    def _index(self, i: int) -> None:
         q = np.asarray(self.seqs[i], dtype=np.int64)
         if not len(q):
             return
@@ -108,7 +114,7 @@ class _State:
     def set(self, i: int, seq: list[int], length: float | None = None) -> None:
         self.seqs[i] = seq
         self.L[i] = seq_cost(self.ctx, seq, self.starts[i], self.end) if length is None else length
-        self.index(i)
+        self.dirty.add(i)
 
     def key(self) -> tuple[float, float]:
         return (max(self.L), sum(self.L))
@@ -119,6 +125,7 @@ class _State:
         st.seqs = [list(x) for x in self.seqs]
         st.starts = list(self.starts)
         st.L = list(self.L)
+        st.dirty = set(self.dirty)
         for name in ("tour_of", "pos_of", "code_of", "prev_b", "next_a"):
             setattr(st, name, getattr(self, name).copy())
         return st
@@ -132,12 +139,54 @@ def _better(a: tuple[float, float], b: tuple[float, float]) -> bool:
     return a[0] < b[0] - EPS or (a[0] <= b[0] + EPS and a[1] < b[1] - EPS)
 
 
+def _relocate_dense(st: _State, m: int) -> bool:
+    """Small instances: every gap of every other tour is a candidate (the full neighbourhood)."""
+    ctx = st.ctx
+    seq = st.seqs[m]
+    if not seq:
+        return False
+    s_m = st.starts[m]
+    gains = removal_gains(ctx, seq, s_m, st.end)
+    edges = np.asarray(seq) >> 1
+    Lm = st.L[m]
+    others = [t for t in range(len(st.seqs)) if t != m]
+    if not others:
+        return False
+    gaps = [seq_gaps(ctx, st.seqs[t], st.starts[t], st.end) for t in others]
+    P = np.concatenate([g[0] for g in gaps])
+    Q = np.concatenate([g[1] for g in gaps])
+    owner = np.concatenate([np.full(len(g[0]), t) for t, g in zip(others, gaps)])
+    first = {t: int(o) for t, o in zip(others, np.cumsum([0] + [len(g[0]) for g in gaps])[:-1])}
+    cost, code = insertion_costs(ctx, P, Q, edges)  # (n_m, all gaps of the other tours)
+    Lt = np.asarray(st.L)[owner]
+    pair = np.maximum((Lm - gains)[:, None], Lt[None, :] + cost)
+    delta = cost - gains[:, None]
+    flat = int(np.lexsort((delta.ravel(), pair.ravel()))[0])
+    i, g = divmod(flat, len(P))
+    if pair[i, g] >= Lm - EPS:
+        return False
+    t = int(owner[g])
+    saved = (list(st.seqs[m]), list(st.seqs[t]), st.L[m], st.L[t])
+    new_t = list(st.seqs[t])
+    new_t.insert(g - first[t], int(code[i, g]))
+    new_m = list(seq)
+    del new_m[i]
+    st.set(t, new_t)
+    st.set(m, new_m)
+    st.repolish(m)
+    st.repolish(t)
+    return _keep_or_revert(st, m, t, Lm, saved)
+
+
 def _try_relocate(st: _State, m: int, near: _Near) -> bool:
     """Move one edge of the longest tour m next to one of its near edges in another tour (or into an idle tour)."""
+    if near.full:
+        return _relocate_dense(st, m)
     ctx = st.ctx
     seq = st.seqs[m]
     if not seq or len(st.seqs) < 2:
         return False
+    st.locate()
     gains = removal_gains(ctx, seq, st.starts[m], st.end)
     edges = np.asarray(seq, dtype=np.int64) >> 1
     Lm = st.L[m]
@@ -248,14 +297,14 @@ def _try_swap(st: _State, m: int, near: _Near) -> bool:
     end = st.end
     Lm = st.L[m]
     edges_m = np.asarray(seq_m) >> 1
-    owners = st.tour_of[near.of(edges_m)].ravel()
-    owners = owners[(owners != m) & (owners >= 0)]
-    if not len(owners):
-        return False
-    counts = np.bincount(owners, minlength=len(st.seqs))
-    tours = [int(t) for t in np.argsort(-counts, kind="stable")[:SWAP_TOURS] if counts[t] > 0]
     if len(st.seqs) <= 2 * SWAP_TOURS:  # few robots: try them all
         tours = [t for t in range(len(st.seqs)) if t != m]
+    else:
+        st.locate()
+        owners = st.tour_of[near.of(edges_m)].ravel()
+        owners = owners[(owners != m) & (owners >= 0)]
+        counts = np.bincount(owners, minlength=len(st.seqs))
+        tours = [int(t) for t in np.argsort(-counts, kind="stable")[:SWAP_TOURS] if counts[t] > 0]
     best = None
     for t in tours:
         seq_t = st.seqs[t]
@@ -316,6 +365,7 @@ def _ruin_recreate(st: _State, rng: random.Random, near: _Near, eids: np.ndarray
     else:
         seed_edge = int(eids[rng.randrange(len(eids))])
     removed = set(near.cluster(int(seed_edge), r))
+    st.locate()
     changed = set()
     for i in sorted({int(st.tour_of[e]) for e in removed}):
         changed.add(i)
