@@ -27,12 +27,13 @@ from collections.abc import Sequence
 import numpy as np
 
 from planner.connect import component_distances, components
+from planner.network import Network, ShortestPaths
 from planner.postman import EXACT_BOUND_LIMIT, matching_lower_bound, min_weight_perfect_matching, odd_vertices
 
 __all__ = ["lower_bound", "round_trip_bound", "total_bound"]
 
 
-def round_trip_bound(net, sp, required: Sequence[int], start: int, end: int) -> float:
+def round_trip_bound(net: Network, sp: ShortestPaths, required: Sequence[int], start: int, end: int) -> float:
     """Largest start -> edge -> end trip over the (reachable) required edges."""
     if not required:
         return 0.0
@@ -45,7 +46,7 @@ def round_trip_bound(net, sp, required: Sequence[int], start: int, end: int) -> 
     return float(trip.max()) if len(trip) else 0.0
 
 
-def _matching_lb(sp, odd: list[int]) -> float:
+def _matching_lb(sp: ShortestPaths, odd: list[int]) -> float:
     if not odd:
         return 0.0
     if len(odd) <= EXACT_BOUND_LIMIT:
@@ -70,7 +71,7 @@ def _mst_weight(w: np.ndarray) -> float:
     return total
 
 
-def total_bound(net, sp, required: Sequence[int], start: int, end: int, k: int) -> float:
+def total_bound(net: Network, sp: ShortestPaths, required: Sequence[int], start: int, end: int, k: int) -> float:
     """Lower bound on the total length of the k walks together."""
     req = [e for e in required if np.isfinite(sp.dist[start, net.edges[e].u])]
     if not req:
@@ -91,7 +92,7 @@ def total_bound(net, sp, required: Sequence[int], start: int, end: int, k: int) 
     return length + max(dead_match, dead_conn)
 
 
-def lower_bound(net, sp, k: int, required: Sequence[int] | None = None, start: int | None = None, end: int | None = None) -> float:
+def lower_bound(net: Network, sp: ShortestPaths, k: int, required: Sequence[int] | None = None, start: int | None = None, end: int | None = None) -> float:
     """A valid lower bound on the longest of ``k`` tours serving ``required``.
 
     Parameters

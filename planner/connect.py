@@ -13,11 +13,12 @@ from collections.abc import Sequence
 import numpy as np
 
 from planner.errors import PlannerError
+from planner.network import Network, ShortestPaths
 
 __all__ = ["connect", "components", "component_distances"]
 
 
-def components(net, edges: Sequence[int], extra: Sequence[int] = ()) -> list[list[int]]:
+def components(net: Network, edges: Sequence[int], extra: Sequence[int] = ()) -> list[list[int]]:
     """Vertex sets of the connected components of ``edges`` (plus isolated ``extra`` vertices)."""
     parent: dict[int, int] = {}
 
@@ -44,7 +45,7 @@ def components(net, edges: Sequence[int], extra: Sequence[int] = ()) -> list[lis
     return list(comps.values())
 
 
-def component_distances(sp, comps: Sequence[Sequence[int]]) -> np.ndarray:
+def component_distances(sp: ShortestPaths, comps: Sequence[Sequence[int]]) -> np.ndarray:
     """``(c, c)`` shortest-path distances between vertex sets (nearest members)."""
     arrs = [np.asarray(cv, dtype=np.int64) for cv in comps]
     verts = np.concatenate(arrs)
@@ -53,7 +54,7 @@ def component_distances(sp, comps: Sequence[Sequence[int]]) -> np.ndarray:
     return np.minimum.reduceat(np.minimum.reduceat(sub, offsets, axis=0), offsets, axis=1)
 
 
-def connect(net, sp, group: Sequence[int], start: int) -> list[int]:
+def connect(net: Network, sp: ShortestPaths, group: Sequence[int], start: int) -> list[int]:
     """The group's edges plus the MST connection to ``start`` (Section IV-A.2).
 
     Parameters

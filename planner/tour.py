@@ -5,8 +5,12 @@ traversals from a start vertex to an end vertex.
 from __future__ import annotations
 
 from collections.abc import Sequence
+from typing import TYPE_CHECKING
 
 import msgspec
+
+if TYPE_CHECKING:  # pragma: no cover
+    from planner.network import Network
 
 __all__ = ["Step", "Tour", "tour_from_steps", "tour_vertices", "tour_problems", "tour_waypoints"]
 
@@ -29,7 +33,7 @@ class Tour(msgspec.Struct, frozen=True):
     length: float
 
 
-def tour_from_steps(net, start: int, end: int, steps: Sequence[Step]) -> Tour:
+def tour_from_steps(net: Network, start: int, end: int, steps: Sequence[Step]) -> Tour:
     """A Tour over ``steps`` with its length summed from the network's costs."""
     length = float(sum(net.edges[s.edge].cost for s in steps))
     return Tour(start, end, tuple(steps), length)
@@ -40,7 +44,7 @@ def tour_vertices(tour: Tour) -> list[int]:
     return [tour.start] + [s.end for s in tour.steps]
 
 
-def tour_problems(net, tour: Tour, *, tol: float = 1e-6) -> list[str]:
+def tour_problems(net: Network, tour: Tour, *, tol: float = 1e-6) -> list[str]:
     """What is wrong with ``tour`` as a walk in ``net`` (empty list: a valid walk).
 
     Checks that every step drives an existing edge between its endpoints, that
