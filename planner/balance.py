@@ -305,20 +305,32 @@ def _try_swap(st: _State, m: int, near: _Near) -> bool:
         owners = owners[(owners != m) & (owners >= 0)]
         counts = np.bincount(owners, minlength=len(st.seqs))
         tours = [int(t) for t in np.argsort(-counts, kind="stable")[:SWAP_TOURS] if counts[t] > 0]
+    if not near.full:
+        st.locate()
+        own_m = st.tour_of[near.of(edges_m)]  # (n_m, NEAR): tours of each edge's near edges
     best = None
     for t in tours:
         seq_t = st.seqs[t]
         if not seq_t:
             continue
         edges_t = np.asarray(seq_t) >> 1
-        new_m, enc_m = _swap_side(ctx, seq_m, st.starts[m], end, Lm, edges_t)  # (nm, nt)
-        new_t, enc_t = _swap_side(ctx, seq_t, st.starts[t], end, st.L[t], edges_m)  # (nt, nm)
-        new_t = new_t.T
-        pair = np.maximum(new_m, new_t)
-        tot = new_m + new_t
+        if near.full:  # every pair of elements
+            pos_m, pos_t = np.arange(len(seq_m)), np.arange(len(seq_t))
+        else:  # granular: only the elements near the other tour
+            pos_m = np.flatnonzero((own_m == t).any(axis=1))
+            pos_t = np.flatnonzero((st.tour_of[near.of(edges_t)] == m).any(axis=1))
+            if not len(pos_m) or not len(pos_t):
+                continue
+        new_m, enc_m = _swap_side(ctx, seq_m, st.starts[m], end, Lm, edges_t[pos_t])  # (nm, |pos_t|)
+        new_t, enc_t = _swap_side(ctx, seq_t, st.starts[t], end, st.L[t], edges_m[pos_m])  # (nt, |pos_m|)
+        a_m = new_m[pos_m, :]  # m without its element pos_m[a], with t's element pos_t[b]
+        a_t = new_t[pos_t, :].T  # t without pos_t[b], with m's pos_m[a]
+        pair = np.maximum(a_m, a_t)
+        tot = a_m + a_t
         flat = int(np.lexsort((tot.ravel(), pair.ravel()))[0])
-        i, j = divmod(flat, len(seq_t))
-        cand = (float(pair[i, j]), float(tot[i, j] - Lm - st.L[t]), t, i, j, int(enc_m[i, j]), int(enc_t[j, i]))
+        a, b = divmod(flat, len(pos_t))
+        i, j = int(pos_m[a]), int(pos_t[b])
+        cand = (float(pair[a, b]), float(tot[a, b] - Lm - st.L[t]), t, i, j, int(enc_m[i, b]), int(enc_t[j, a]))
         if best is None or cand[:2] < best[:2]:
             best = cand
     if best is None or best[0] >= Lm - EPS:

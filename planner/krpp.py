@@ -76,9 +76,13 @@ def solve(
         :func:`planner.balance.default_iterations`, with early stops when the
         lower bound is reached or nothing improved for a third of the rounds).
     time_budget : float, optional
-        Seconds for the balance phase; needs ``clock``.  Alone (no
-        ``iterations``) the search runs until the budget is spent or the
-        lower bound is reached.
+        Seconds for the balance phase's search; needs ``clock``.  Anytime:
+        every phase of the search looks at the clock and, once the budget
+        is spent, the best plan found so far is routed and returned (the
+        final routing of each group follows the budget: about 3 s at 1,000
+        objects x 100 robots).  Alone (no ``iterations``) the search runs
+        until the budget is spent or the lower bound is reached.  Without
+        a budget the default is deterministic: rounds by size, early stops.
     clock : callable, optional
         ``time.perf_counter``-like clock; when given ``timings_ms`` is filled.
     required : sequence of int, optional
