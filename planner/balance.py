@@ -12,8 +12,15 @@ lower bound.  This module improves a plan by local search over the robots'
   maximum, then a shorter total);
 * a seeded ruin-and-recreate loop escapes local optima: it removes a cluster
   of related edges and reinserts them greedily, keeping the best plan seen;
-* a second start splits the single-robot postman tour into k pieces optimally
-  (route first, cluster second, as Frederickson et al.).
+* a second start splits one giant service sequence over all required edges
+  into k consecutive pieces with the least longest piece (route first,
+  cluster second, as Frederickson et al.), by bisection.
+
+At site scale (more than FULL_NEAR required edges) every move is granular:
+an edge is only offered the places next to its NEAR nearest required edges,
+swaps only pair elements that are near the other tour, and ruin removes a
+cluster grown along the same lists, so a move costs O(n_m * NEAR) and no
+|E_R| x |E_R| matrix is ever built.
 
 Everything is deterministic given ``seed``; a time budget needs a clock passed
 in by the caller (the planner reads no clock itself).
