@@ -298,6 +298,7 @@ def polish_seq(ctx: SeqContext, seq: Sequence[int], s: int, t: int, *, max_round
             table[own] = np.arange(len(own))
             lists = nearest_edges(ctx, own)
             near = lambda e: lists[table[e]]  # noqa: E731
+        before = list(seq)
         for _ in range(8):
             changed = False
             guard = 2 * _WINDOW
@@ -308,7 +309,8 @@ def polish_seq(ctx: SeqContext, seq: Sequence[int], s: int, t: int, *, max_round
                 changed = True
             if not changed:
                 break
-        return seq
+        # the batched moves' gains are exact; this guard only absorbs rounding
+        return seq if seq_cost(ctx, seq, s, t) <= seq_cost(ctx, before, s, t) else before
     for _ in range(max_rounds):
         changed = False
         guard = 4 * len(seq) + 10

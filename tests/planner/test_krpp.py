@@ -402,6 +402,22 @@ def test_long_sequence_polish_keeps_edges_and_never_lengthens():
     out = polish_seq(ctx, seq, net.depot, net.depot)
     assert sorted(c >> 1 for c in out) == sorted(req)
     assert seq_cost(ctx, out, net.depot, net.depot) < 0.7 * seq_cost(ctx, seq, net.depot, net.depot)
+    # each batched round applies exact gains: the length falls by at least the best single move's gain
+    from planner.polish import _or_opt_near, _two_opt, nearest_edges
+
+    lists = nearest_edges(ctx, req)
+    table = {e: i for i, e in enumerate(req)}
+    near = lambda es: lists[[table[int(e)] for e in es]]  # noqa: E731
+    cur = list(seq)
+    for _ in range(6):
+        before = seq_cost(ctx, cur, net.depot, net.depot)
+        moved = _two_opt(ctx, cur, net.depot, net.depot)
+        mid = seq_cost(ctx, cur, net.depot, net.depot)
+        assert mid < before - 1e-9 if moved else mid == pytest.approx(before)
+        moved = _or_opt_near(ctx, cur, net.depot, net.depot, near, 1)
+        after = seq_cost(ctx, cur, net.depot, net.depot)
+        assert after < mid - 1e-9 if moved else after == pytest.approx(mid)
+    assert sorted(c >> 1 for c in cur) == sorted(req)
 
 
 def test_large_plan_valid_never_worse_than_paper_and_anytime():
