@@ -315,7 +315,7 @@ def _try_swap(st: _State, m: int, near: _Near) -> bool:
     if not near.full:
         st.locate()
         own_m = st.tour_of[near.of(edges_m)]  # (n_m, NEAR): tours of each edge's near edges
-    best = None
+    cands = []  # (t, edges_t, positions in m near t, positions in t near m)
     for t in tours:
         seq_t = st.seqs[t]
         if not seq_t:
@@ -328,16 +328,25 @@ def _try_swap(st: _State, m: int, near: _Near) -> bool:
             pos_t = np.flatnonzero((st.tour_of[near.of(edges_t)] == m).any(axis=1))
             if not len(pos_m) or not len(pos_t):
                 continue
-        new_m, enc_m = _swap_side(ctx, seq_m, st.starts[m], end, Lm, edges_t[pos_t])  # (nm, |pos_t|)
-        new_t, enc_t = _swap_side(ctx, seq_t, st.starts[t], end, st.L[t], edges_m[pos_m])  # (nt, |pos_m|)
-        a_m = new_m[pos_m, :]  # m without its element pos_m[a], with t's element pos_t[b]
+        cands.append((t, edges_t, pos_m, pos_t))
+    if not cands:
+        return False
+    # m's side for every candidate tour at once: m without element i, with the incoming edge
+    new_m_all, enc_m_all = _swap_side(ctx, seq_m, st.starts[m], end, Lm, np.concatenate([c[1][c[3]] for c in cands]))
+    best = None
+    off = 0
+    for t, edges_t, pos_m, pos_t in cands:
+        cols = slice(off, off + len(pos_t))
+        off += len(pos_t)
+        new_t, enc_t = _swap_side(ctx, st.seqs[t], st.starts[t], end, st.L[t], edges_m[pos_m])  # (nt, |pos_m|)
+        a_m = new_m_all[pos_m, cols]  # m without its element pos_m[a], with t's element pos_t[b]
         a_t = new_t[pos_t, :].T  # t without pos_t[b], with m's pos_m[a]
         pair = np.maximum(a_m, a_t)
         tot = a_m + a_t
         flat = int(np.lexsort((tot.ravel(), pair.ravel()))[0])
         a, b = divmod(flat, len(pos_t))
         i, j = int(pos_m[a]), int(pos_t[b])
-        cand = (float(pair[a, b]), float(tot[a, b] - Lm - st.L[t]), t, i, j, int(enc_m[i, b]), int(enc_t[j, a]))
+        cand = (float(pair[a, b]), float(tot[a, b] - Lm - st.L[t]), t, i, j, int(enc_m_all[i, cols][b]), int(enc_t[j, a]))
         if best is None or cand[:2] < best[:2]:
             best = cand
     if best is None or best[0] >= Lm - EPS:
