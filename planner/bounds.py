@@ -10,8 +10,11 @@ Two bounds, the larger is returned:
   required length plus the cheapest deadheading such a walk needs.  That
   deadheading contains a T-join of the odd vertices (at least the minimum
   matching of the odd vertices on shortest-path distances) and connects the
-  components of the required edges and the depot (at least half the MST over the
-  components, by the Steiner ratio).  For the all-required case (k-CPP) this is
+  components of the required edges and the depot.  For closed walks every cut
+  between components is crossed at least twice, so that deadheading is a
+  solution of the Held-Karp cut relaxation on the contracted components and
+  costs at least its MST (the parsimonious property, Goemans & Bertsimas
+  1993); for open walks (start != end, in revision) half the MST.  For the all-required case (k-CPP) this is
   the Chinese-postman length, so the bound is CPP / k.  With integral costs the
   maximum is integral and the bound is rounded up.
 """
@@ -24,12 +27,13 @@ from collections.abc import Sequence
 import numpy as np
 
 from planner.connect import component_distances, components
-from planner.postman import EXACT_MATCHING_LIMIT, matching_lower_bound, min_weight_perfect_matching, odd_vertices
+from planner.network import Network, ShortestPaths
+from planner.postman import EXACT_BOUND_LIMIT, matching_lower_bound, min_weight_perfect_matching, odd_vertices
 
 __all__ = ["lower_bound", "round_trip_bound", "total_bound"]
 
 
-def round_trip_bound(net, sp, required: Sequence[int], start: int, end: int) -> float:
+def round_trip_bound(net: Network, sp: ShortestPaths, required: Sequence[int], start: int, end: int) -> float:
     """Largest start -> edge -> end trip over the (reachable) required edges."""
     if not required:
         return 0.0
@@ -42,10 +46,10 @@ def round_trip_bound(net, sp, required: Sequence[int], start: int, end: int) -> 
     return float(trip.max()) if len(trip) else 0.0
 
 
-def _matching_lb(sp, odd: list[int]) -> float:
+def _matching_lb(sp: ShortestPaths, odd: list[int]) -> float:
     if not odd:
         return 0.0
-    if len(odd) <= EXACT_MATCHING_LIMIT:
+    if len(odd) <= EXACT_BOUND_LIMIT:
         return float(sum(sp.dist[a, b] for a, b in min_weight_perfect_matching(sp, odd)))
     return matching_lower_bound(sp, odd)  # half the optimal cycle cover
 
@@ -67,7 +71,7 @@ def _mst_weight(w: np.ndarray) -> float:
     return total
 
 
-def total_bound(net, sp, required: Sequence[int], start: int, end: int, k: int) -> float:
+def total_bound(net: Network, sp: ShortestPaths, required: Sequence[int], start: int, end: int, k: int) -> float:
     """Lower bound on the total length of the k walks together."""
     req = [e for e in required if np.isfinite(sp.dist[start, net.edges[e].u])]
     if not req:
@@ -79,13 +83,16 @@ def total_bound(net, sp, required: Sequence[int], start: int, end: int, k: int) 
     dead_match = _matching_lb(sp, sorted(odd))
     comps = components(net, req, extra=[start, end])
     if len(comps) > 1:
-        dead_conn = _mst_weight(component_distances(sp, comps)) / 2.0
+        mst = _mst_weight(component_distances(sp, comps))
+        # closed walks cross every cut between components at least twice: Held-Karp >= MST.
+        # Open walks may cross a start-end cut only once: half the MST (Steiner ratio).
+        dead_conn = mst if start == end else mst / 2.0
     else:
         dead_conn = 0.0
     return length + max(dead_match, dead_conn)
 
 
-def lower_bound(net, sp, k: int, required: Sequence[int] | None = None, start: int | None = None, end: int | None = None) -> float:
+def lower_bound(net: Network, sp: ShortestPaths, k: int, required: Sequence[int] | None = None, start: int | None = None, end: int | None = None) -> float:
     """A valid lower bound on the longest of ``k`` tours serving ``required``.
 
     Parameters

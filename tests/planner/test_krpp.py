@@ -14,7 +14,7 @@ from planner.krpp import route, route_paper, solve
 from planner.network import make_network, shortest_paths
 from planner.tour import tour_problems
 from tests.common import SHARED, needs_shared
-from tests.planner.krpp_support import cpp_networkx, random_network
+from tests.planner.krpp_support import cpp_networkx, grid_network, postman_networkx, random_network
 
 CARP = SHARED / "benchmarks" / "carp"
 needs_carp = needs_shared("benchmarks/carp")
@@ -90,6 +90,41 @@ def test_k1_equals_chinese_postman_optimum(name):
         check_plan(net, plan, 1)
         assert plan.max_length == pytest.approx(opt), method
         assert plan.lower_bound == pytest.approx(opt), method  # CPP / 1 is tight
+
+
+EGL_NETWORKS = ["e1", "e2", "e3", "e4", "s1", "s2", "s3", "s4"]
+
+
+@needs_carp
+def test_egl_capacity_variants_share_their_network():
+    """egl-X-A/B/C differ only in vehicle capacity, which the kRPP ignores: one check per network suffices."""
+    for name in EGL_NETWORKS:
+        a = load_carp(CARP / "egl" / f"egl-{name}-A.dat").network
+        for v in "BC":
+            assert load_carp(CARP / "egl" / f"egl-{name}-{v}.dat").network == a, (name, v)
+
+
+@needs_carp
+@pytest.mark.parametrize("name", EGL_NETWORKS)
+def test_k1_egl_is_postman_optimum(name):
+    """egl (77-140 vertices, 30-94 odd ones: beyond the old 60-vertex exact limit).  k = 1 is the
+    Edmonds-Johnson optimum of the connected group: the Chinese-postman optimum when every edge is
+    required (e4, s4); on the rural ones the postman step equals networkx's exact value."""
+    from planner.connect import connect
+    from planner.postman import postman_tour
+
+    net = load_carp(CARP / "egl" / f"egl-{name}-A.dat").network
+    sp = shortest_paths(net)
+    multiset = connect(net, sp, list(net.required), net.depot)
+    opt = postman_networkx(net, multiset)
+    assert postman_tour(net, sp, multiset, net.depot).length == pytest.approx(opt)
+    improved = solve(net, sp, 1, method="improved")
+    check_plan(net, improved, 1)
+    assert improved.max_length <= opt + 1e-9
+    if len(net.required) == len(net.edges):  # then the multiset is every edge once and opt is the CPP optimum
+        assert sorted(multiset) == list(range(len(net.edges)))
+        assert improved.max_length == pytest.approx(opt)
+        assert solve(net, sp, 1, method="paper").max_length == pytest.approx(opt)
 
 
 def test_all_mmkcpp_instances_found():
@@ -216,7 +251,7 @@ def test_random_networks_improved_valid_and_never_worse(seed):
 
 
 def test_improve_groups_with_different_starts():
-    from planner.improve import improve
+    from planner.balance import improve
 
     net = _random_net(3, n=16, extra=20)
     sp = shortest_paths(net)
@@ -238,7 +273,7 @@ def test_shortest_paths_are_computed_once_and_reused(monkeypatch):
     import scipy.sparse.csgraph
 
     import planner.network
-    from planner.improve import improve
+    from planner.balance import improve
     from planner.revision import Changes, MissionState, Progress, initial_plan, revise
 
     net = _random_net(5, n=16, extra=16)
@@ -320,3 +355,112 @@ def test_lower_bound_and_plans_against_the_exact_optimum(seed):
         improved = solve(net, sp, k, method="improved", iterations=20)
         assert paper.lower_bound <= opt + 1e-9, k
         assert opt <= improved.max_length + 1e-9 <= paper.max_length + 2e-9, k
+
+
+def _dp_split_max(ctx, giant, k, s, t):
+    """Exact min-max split of a service sequence into <= k consecutive pieces (O(k n^2) reference)."""
+    from planner.polish import seq_cost
+
+    n = len(giant)
+    cost = [[seq_cost(ctx, giant[i : j + 1], s, t) if j >= i else 0.0 for j in range(n)] for i in range(n)]
+    f = [0.0] + [float("inf")] * n
+    for _ in range(k):
+        f = [0.0] + [min(max(f[i], cost[i][j - 1]) for i in range(j)) for j in range(1, n + 1)]
+    return f[n]
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_giant_split_is_the_exact_min_max_split(seed):
+    """The bisection split equals the dynamic program it replaced (route first, cluster second)."""
+    from planner.balance import split_giant
+    from planner.polish import SeqContext, orient_seq, seq_cost
+
+    net = grid_network(6, seed, p_req=0.8)
+    sp = shortest_paths(net)
+    ctx = SeqContext(net, sp)
+    giant = orient_seq(ctx, list(net.required), net.depot, net.depot)
+    for k in (1, 2, 4, 7):
+        pieces = split_giant(ctx, giant, k, net.depot, net.depot)
+        assert len(pieces) == k and [c for p in pieces for c in p] == giant
+        got = max(seq_cost(ctx, p, net.depot, net.depot) for p in pieces if p)
+        assert got == pytest.approx(_dp_split_max(ctx, giant, k, net.depot, net.depot), rel=1e-9)
+
+
+def test_long_sequence_polish_keeps_edges_and_never_lengthens():
+    """Beyond the 80-edge window, relocations are restricted to near edges and batched."""
+    import random
+
+    from planner.polish import SeqContext, orient_seq, polish_seq, seq_cost
+
+    net = grid_network(16, 1, p_req=0.6)
+    sp = shortest_paths(net)
+    ctx = SeqContext(net, sp)
+    req = list(net.required)
+    random.Random(0).shuffle(req)
+    seq = orient_seq(ctx, req, net.depot, net.depot)
+    assert len(seq) > 200
+    out = polish_seq(ctx, seq, net.depot, net.depot)
+    assert sorted(c >> 1 for c in out) == sorted(req)
+    assert seq_cost(ctx, out, net.depot, net.depot) < 0.7 * seq_cost(ctx, seq, net.depot, net.depot)
+    # each batched round applies exact gains: the length falls by at least the best single move's gain
+    from planner.polish import _or_opt_near, _two_opt, nearest_edges
+
+    lists = nearest_edges(ctx, req)
+    table = {e: i for i, e in enumerate(req)}
+    near = lambda es: lists[[table[int(e)] for e in es]]  # noqa: E731
+    cur = list(seq)
+    for _ in range(6):
+        before = seq_cost(ctx, cur, net.depot, net.depot)
+        moved = _two_opt(ctx, cur, net.depot, net.depot)
+        mid = seq_cost(ctx, cur, net.depot, net.depot)
+        assert mid < before - 1e-9 if moved else mid == pytest.approx(before)
+        moved = _or_opt_near(ctx, cur, net.depot, net.depot, near, 1)
+        after = seq_cost(ctx, cur, net.depot, net.depot)
+        assert after < mid - 1e-9 if moved else after == pytest.approx(mid)
+    assert sorted(c >> 1 for c in cur) == sorted(req)
+
+
+def test_large_plan_valid_never_worse_than_paper_and_anytime():
+    """Hundreds of required edges, k = 12 (granular neighbourhoods); a spent budget still returns a
+    valid plan no longer than the paper's (the planner reads time only from the clock given)."""
+    net = grid_network(16, 2, p_req=0.6)
+    sp = shortest_paths(net)
+    assert len(net.required) > 200
+    paper = solve(net, sp, 12, method="paper")
+    improved = solve(net, sp, 12, iterations=3)
+    check_plan(net, paper, 12)
+    check_plan(net, improved, 12)
+    assert improved.max_length <= paper.max_length + 1e-9
+    ticks = iter(range(10**9))
+    rushed = solve(net, sp, 12, time_budget=0.5, clock=lambda: float(next(ticks)))  # spent at the first look
+    check_plan(net, rushed, 12)
+    assert rushed.max_length <= paper.max_length + 1e-9
+
+
+@pytest.mark.parametrize("seed", range(12))
+def test_connection_bound_below_exact_rural_optimum(seed):
+    """The deadheading bound counts the full MST over the required components (closed walks cross
+    every cut twice): still <= the exact optimum on scattered rural instances, and open walks too."""
+    from planner.bounds import total_bound
+    from planner.connect import components
+
+    net = next(n for s in range(200) if 4 <= len((n := random_network(7000 + 100 * seed + s, 10, 6, p_req=0.35,
+                                                                      max_cost=12, depot=None)).required) <= 6
+               and len(components(n, n.required, extra=[n.depot])) >= 3)
+    sp = shortest_paths(net)
+    for k in (1, 2):
+        assert lower_bound(net, sp, k) <= _exact_minmax(net, sp, k) + 1e-9
+    other = (net.depot + 1) % net.n_vertices
+    assert total_bound(net, sp, list(net.required), net.depot, other, 1) <= route(
+        net, sp, list(net.required), net.depot, other).length + 1e-9
+
+
+def test_connection_bound_on_a_ring_of_required_loops():
+    """Eight unit required loops on a ring of cost-5 streets: the optimum drives the ring (48);
+    the bound is 8 + MST 35 = 43 (half the MST, the old bound, gave 26; 1.2 x MST would exceed 48)."""
+    n = 8
+    edges = [(i, (i + 1) % n, 5, False) for i in range(n)] + [(i, i, 1, True) for i in range(n)]
+    net = make_network(n, edges, 0)
+    sp = shortest_paths(net)
+    assert solve(net, sp, 1).max_length == 48
+    assert lower_bound(net, sp, 1) == 43

@@ -1,0 +1,635 @@
+"""Balance phase of the min-max kRPP heuristic: beyond Section IV-A of the paper.
+
+Farthest-point clustering (Section IV-A.1) balances the groups only by
+geography, so the longest tour - the min-max objective - stays far from the
+lower bound.  This module improves a plan by local search over the robots'
+*service sequences* (:mod:`planner.polish`):
+
+* the descent moves a required edge from the longest tour to the tour where it
+  is cheapest to insert (zero when that tour already drives through it, so the
+  edge is then "served" where a robot passes anyway), or swaps two edges, and
+  keeps a change when the longest tour gets shorter (ties: fewer tours at the
+  maximum, then a shorter total);
+* a seeded ruin-and-recreate loop escapes local optima: it removes a cluster
+  of related edges and reinserts them greedily, keeping the best plan seen;
+* a second start splits one giant service sequence over all required edges
+  into k consecutive pieces with the least longest piece (route first,
+  cluster second, as Frederickson et al.), by bisection.
+
+At site scale (more than FULL_NEAR required edges) every move is granular:
+an edge is only offered the places next to its NEAR nearest required edges,
+swaps only pair elements that are near the other tour, and ruin removes a
+cluster grown along the same lists, so a move costs O(n_m * NEAR) and no
+|E_R| x |E_R| matrix is ever built.
+
+Everything is deterministic given ``seed``; a time budget needs a clock passed
+in by the caller (the planner reads no clock itself).
+"""
+
+from __future__ import annotations
+
+import random
+from collections.abc import Callable, Sequence
+
+import numpy as np
+
+from planner.network import Network, ShortestPaths
+from planner.polish import (EPS, SeqContext, codes_of_tour, insertion_costs, nearest_edges, orient_seq, polish_seq,
+                            removal_gains, seq_cost, seq_gaps)
+from planner.refine import service_order
+from planner.route import route
+from planner.tour import Tour
+
+__all__ = ["improve_plan", "improve", "split_giant", "default_iterations"]
+
+
+NEAR = 16
+"""Each required edge's candidate places are next to its this many nearest required edges
+(granular neighbourhoods: a move costs O(n_m * NEAR), not O(n_m * |E_R|))."""
+
+FULL_NEAR = 200
+"""Up to this many required edges every edge is near every other (the full neighbourhood)."""
+
+
+class _Near:
+    """The NEAR nearest required edges of each required edge (computed once per search)."""
+
+    def __init__(self, ctx: SeqContext, edges: Sequence[int]):
+        e = np.asarray(sorted(set(int(x) for x in edges)), dtype=np.int64)
+        self.row = np.full(len(ctx.net.edges), -1, dtype=np.int64)
+        self.row[e] = np.arange(len(e))
+        self.full = len(e) <= FULL_NEAR  # small instances: every edge is near every other
+        k = len(e) - 1 if self.full else NEAR
+        self.lists = nearest_edges(ctx, e, k) if len(e) > 1 else np.zeros((len(e), 0), dtype=np.int64)
+
+    def cluster(self, seed: int, r: int) -> list[int]:
+        """``seed`` and about r-1 edges around it: its near list, nearest first, then breadth-first."""
+        out, seen, frontier = [seed], {seed}, [seed]
+        while frontier and len(out) < r:
+            nxt = []
+            for x in frontier:
+                for y in self.lists[self.row[x]]:
+                    y = int(y)
+                    if y not in seen:
+                        seen.add(y)
+                        out.append(y)
+                        nxt.append(y)
+                        if len(out) == r:
+                            return out
+            frontier = nxt
+        return out
+
+    def of(self, edges: np.ndarray) -> np.ndarray:
+        return self.lists[self.row[edges]]
+
+
+class _State:
+    """k service sequences, their lengths, and where each edge is (tour, position, neighbours' vertices)."""
+
+    def __init__(self, ctx: SeqContext, seqs: list[list[int]], starts: list[int], end: int):
+        self.ctx = ctx
+        self.seqs = [list(x) for x in seqs]
+        self.starts = list(starts)
+        self.end = end
+        self.L = [seq_cost(ctx, q, s, end) for q, s in zip(self.seqs, self.starts)]
+        m = len(ctx.net.edges)
+        self.tour_of = np.full(m, -1, dtype=np.int64)
+        self.pos_of = np.zeros(m, dtype=np.int64)
+        self.code_of = np.zeros(m, dtype=np.int64)
+        self.prev_b = np.zeros(m, dtype=np.int64)  # vertex the robot comes from before serving the edge
+        self.next_a = np.zeros(m, dtype=np.int64)  # vertex it goes to next
+        self.dirty = set(range(len(self.seqs)))
+
+    def locate(self) -> None:
+        """Bring the edge locations up to date (they are refreshed lazily, only when a move needs them)."""
+        for i in sorted(self.dirty):
+            self._index(i)
+        self.dirty.clear()
+
+    def _index(self, i: int) -> None:
+        q = np.asarray(self.seqs[i], dtype=np.int64)
+        if not len(q):
+            return
+        e = q >> 1
+        P, Q = seq_gaps(self.ctx, self.seqs[i], self.starts[i], self.end)
+        self.tour_of[e] = i
+        self.pos_of[e] = np.arange(len(q))
+        self.code_of[e] = q
+        self.prev_b[e] = P[:-1]
+        self.next_a[e] = Q[1:]
+
+    def set(self, i: int, seq: list[int], length: float | None = None) -> None:
+        self.seqs[i] = seq
+        self.L[i] = seq_cost(self.ctx, seq, self.starts[i], self.end) if length is None else length
+        self.dirty.add(i)
+
+    def key(self) -> tuple[float, float]:
+        return (max(self.L), sum(self.L))
+
+    def copy(self) -> "_State":
+        st = _State.__new__(_State)
+        st.ctx, st.end = self.ctx, self.end
+        st.seqs = [list(x) for x in self.seqs]
+        st.starts = list(self.starts)
+        st.L = list(self.L)
+        st.dirty = set(self.dirty)
+        for name in ("tour_of", "pos_of", "code_of", "prev_b", "next_a"):
+            setattr(st, name, getattr(self, name).copy())
+        return st
+
+    def repolish(self, i: int, orient: bool = False, near: "_Near | None" = None) -> None:
+        self.set(i, polish_seq(self.ctx, self.seqs[i], self.starts[i], self.end, orient=orient,
+                               near=None if near is None else near.of))
+
+
+def _better(a: tuple[float, float], b: tuple[float, float]) -> bool:
+    return a[0] < b[0] - EPS or (a[0] <= b[0] + EPS and a[1] < b[1] - EPS)
+
+
+def _relocate_dense(st: _State, m: int) -> bool:
+    """Small instances: every gap of every other tour is a candidate (the full neighbourhood)."""
+    ctx = st.ctx
+    seq = st.seqs[m]
+    if not seq:
+        return False
+    s_m = st.starts[m]
+    gains = removal_gains(ctx, seq, s_m, st.end)
+    edges = np.asarray(seq) >> 1
+    Lm = st.L[m]
+    others = [t for t in range(len(st.seqs)) if t != m]
+    if not others:
+        return False
+    gaps = [seq_gaps(ctx, st.seqs[t], st.starts[t], st.end) for t in others]
+    P = np.concatenate([g[0] for g in gaps])
+    Q = np.concatenate([g[1] for g in gaps])
+    owner = np.concatenate([np.full(len(g[0]), t) for t, g in zip(others, gaps)])
+    first = {t: int(o) for t, o in zip(others, np.cumsum([0] + [len(g[0]) for g in gaps])[:-1])}
+    cost, code = insertion_costs(ctx, P, Q, edges)  # (n_m, all gaps of the other tours)
+    Lt = np.asarray(st.L)[owner]
+    pair = np.maximum((Lm - gains)[:, None], Lt[None, :] + cost)
+    delta = cost - gains[:, None]
+    flat = int(np.lexsort((delta.ravel(), pair.ravel()))[0])
+    i, g = divmod(flat, len(P))
+    if pair[i, g] >= Lm - EPS:
+        return False
+    t = int(owner[g])
+    saved = (list(st.seqs[m]), list(st.seqs[t]), st.L[m], st.L[t])
+    new_t = list(st.seqs[t])
+    new_t.insert(g - first[t], int(code[i, g]))
+    new_m = list(seq)
+    del new_m[i]
+    st.set(t, new_t)
+    st.set(m, new_m)
+    st.repolish(m)
+    st.repolish(t)
+    return _keep_or_revert(st, m, t, Lm, saved)
+
+
+def _try_relocate(st: _State, m: int, near: _Near) -> bool:
+    """Move one edge of the longest tour m next to one of its near edges in another tour (or into an idle tour)."""
+    if near.full:
+        return _relocate_dense(st, m)
+    ctx = st.ctx
+    seq = st.seqs[m]
+    if not seq or len(st.seqs) < 2:
+        return False
+    st.locate()
+    gains = removal_gains(ctx, seq, st.starts[m], st.end)
+    edges = np.asarray(seq, dtype=np.int64) >> 1
+    Lm = st.L[m]
+    nb = near.of(edges)  # (n_m, NEAR)
+    # candidate gaps: before and after each near edge, in its own tour
+    tt = np.concatenate((st.tour_of[nb], st.tour_of[nb]), axis=1)
+    gg = np.concatenate((st.pos_of[nb], st.pos_of[nb] + 1), axis=1)
+    nc = st.code_of[nb]
+    P = np.concatenate((st.prev_b[nb], ctx.B[nc]), axis=1)
+    Q = np.concatenate((ctx.A[nc], st.next_a[nb]), axis=1)
+    idle = [t for t in range(len(st.seqs)) if not st.seqs[t] and t != m]
+    if idle:  # one idle robot is as good as any other (same start): offer the first
+        t0 = idle[0]
+        n_m = len(edges)
+        tt = np.concatenate((tt, np.full((n_m, 1), t0)), axis=1)
+        gg = np.concatenate((gg, np.zeros((n_m, 1), dtype=np.int64)), axis=1)
+        P = np.concatenate((P, np.full((n_m, 1), st.starts[t0])), axis=1)
+        Q = np.concatenate((Q, np.full((n_m, 1), st.end)), axis=1)
+    f, b = 2 * edges[:, None], 2 * edges[:, None] + 1
+    D, A, B, C = ctx.D, ctx.A, ctx.B, ctx.C
+    base = D[P, Q]
+    cf = D[P, A[f]] + C[f] + D[B[f], Q] - base
+    cb = D[P, A[b]] + C[b] + D[B[b], Q] - base
+    use_b = cb < cf
+    cost = np.where(use_b, cb, cf)
+    cost = np.where((tt == m) | (tt < 0), np.inf, cost)
+    Lt = np.asarray(st.L)[np.where(tt < 0, 0, tt)]
+    pair = np.maximum((Lm - gains)[:, None], Lt + cost)
+    delta = cost - gains[:, None]
+    flat = int(np.lexsort((delta.ravel(), pair.ravel()))[0])
+    i, c = divmod(flat, pair.shape[1])
+    if not pair[i, c] < Lm - EPS:
+        return False
+    t = int(tt[i, c])
+    code = int(b[i, 0] if use_b[i, c] else f[i, 0])
+    saved = (list(st.seqs[m]), list(st.seqs[t]), st.L[m], st.L[t])
+    new_t = list(st.seqs[t])
+    new_t.insert(int(gg[i, c]), code)
+    new_m = list(seq)
+    del new_m[i]
+    st.set(t, new_t)
+    st.set(m, new_m)
+    st.repolish(m, near=near)
+    st.repolish(t, near=near)
+    return _keep_or_revert(st, m, t, Lm, saved)
+
+
+def _swap_side(ctx: SeqContext, seq: list[int], s: int, t: int, L: float, incoming: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """New length of seq when element i leaves and edge j enters (best place): (len (n, ne), enc (n, ne)).
+
+    enc = code * (n + 1) + gap in the original sequence; gap == n + 1 + i
+    would be ambiguous, so the merged gap of i is encoded as gap i.
+    """
+    n = len(seq)
+    gain = removal_gains(ctx, seq, s, t)
+    P, Q = seq_gaps(ctx, seq, s, t)
+    cost, code = insertion_costs(ctx, P, Q, incoming)  # (ne, n+1)
+    ng = n + 1
+    # min over gaps excluding i and i+1: prefix min over [0, i-1], suffix min over [i+2, n]
+    pre = np.minimum.accumulate(cost, axis=1)
+    gidx = np.arange(ng)[None, :]
+    pre_arg = np.maximum.accumulate(np.where(cost <= pre, gidx, 0), axis=1)
+    suf = np.minimum.accumulate(cost[:, ::-1], axis=1)[:, ::-1]
+    rev = np.where(cost <= suf, gidx, ng - 1)[:, ::-1]
+    suf_arg = np.minimum.accumulate(rev, axis=1)[:, ::-1]
+    inf = np.full((len(incoming), 1), np.inf)
+    pre_s = np.concatenate((inf, pre[:, : ng - 1]), axis=1)[:, :n]  # min over gaps < i, for i in 0..n-1
+    pre_a = np.concatenate((np.zeros((len(incoming), 1), dtype=np.int64), pre_arg[:, : ng - 1]), axis=1)[:, :n]
+    suf_s = np.concatenate((suf[:, 2:], inf, inf), axis=1)[:, :n]  # min over gaps > i+1
+    suf_a = np.concatenate((suf_arg[:, 2:], np.zeros((len(incoming), 2), dtype=np.int64)), axis=1)[:, :n]
+    # merged gap: between the end before i and the start after i
+    a = ctx.A[seq]
+    b = ctx.B[seq]
+    Pi = np.concatenate(([s], b[:-1]))
+    Qi = np.concatenate((a[1:], [t]))
+    mc, mcode = insertion_costs(ctx, Pi, Qi, incoming)  # (ne, n)
+    stack = np.stack((pre_s, suf_s, mc))  # (3, ne, n)
+    which = np.argmin(stack, axis=0)
+    best = np.take_along_axis(stack, which[None], axis=0)[0]
+    gap = np.where(which == 0, pre_a, np.where(which == 1, suf_a, np.arange(n)[None, :]))
+    ins_code = np.where(which == 2, mcode, np.take_along_axis(code, gap, axis=1))
+    new_len = (L - gain)[:, None] + best.T  # (n, ne)
+    enc = (ins_code * ng + gap).T
+    return new_len, enc
+
+
+def _apply_swap_side(seq: list[int], i: int, enc: int) -> list[int]:
+    n = len(seq)
+    code, gap = divmod(enc, n + 1)
+    out = list(seq)
+    if gap == i:  # merged gap (or the gap before i): insert where i was
+        out[i] = code
+        return out
+    del out[i]
+    out.insert(gap if gap < i else gap - 1, code)
+    return out
+
+
+SWAP_TOURS = 8
+"""A swap from the longest tour is tried with the tours holding most of its edges' near edges."""
+
+
+def _try_swap(st: _State, m: int, near: _Near) -> bool:
+    ctx = st.ctx
+    seq_m = st.seqs[m]
+    if not seq_m:
+        return False
+    end = st.end
+    Lm = st.L[m]
+    edges_m = np.asarray(seq_m) >> 1
+    if len(st.seqs) <= 2 * SWAP_TOURS:  # few robots: try them all
+        tours = [t for t in range(len(st.seqs)) if t != m]
+    else:
+        st.locate()
+        owners = st.tour_of[near.of(edges_m)].ravel()
+        owners = owners[(owners != m) & (owners >= 0)]
+        counts = np.bincount(owners, minlength=len(st.seqs))
+        tours = [int(t) for t in np.argsort(-counts, kind="stable")[:SWAP_TOURS] if counts[t] > 0]
+    if not near.full:
+        st.locate()
+        own_m = st.tour_of[near.of(edges_m)]  # (n_m, NEAR): tours of each edge's near edges
+    cands = []  # (t, edges_t, positions in m near t, positions in t near m)
+    for t in tours:
+        seq_t = st.seqs[t]
+        if not seq_t:
+            continue
+        edges_t = np.asarray(seq_t) >> 1
+        if near.full:  # every pair of elements
+            pos_m, pos_t = np.arange(len(seq_m)), np.arange(len(seq_t))
+        else:  # granular: only the elements near the other tour
+            pos_m = np.flatnonzero((own_m == t).any(axis=1))
+            pos_t = np.flatnonzero((st.tour_of[near.of(edges_t)] == m).any(axis=1))
+            if not len(pos_m) or not len(pos_t):
+                continue
+        cands.append((t, edges_t, pos_m, pos_t))
+    if not cands:
+        return False
+    # m's side for every candidate tour at once: m without element i, with the incoming edge
+    new_m_all, enc_m_all = _swap_side(ctx, seq_m, st.starts[m], end, Lm, np.concatenate([c[1][c[3]] for c in cands]))
+    best = None
+    off = 0
+    for t, edges_t, pos_m, pos_t in cands:
+        cols = slice(off, off + len(pos_t))
+        off += len(pos_t)
+        new_t, enc_t = _swap_side(ctx, st.seqs[t], st.starts[t], end, st.L[t], edges_m[pos_m])  # (nt, |pos_m|)
+        a_m = new_m_all[pos_m, cols]  # m without its element pos_m[a], with t's element pos_t[b]
+        a_t = new_t[pos_t, :].T  # t without pos_t[b], with m's pos_m[a]
+        pair = np.maximum(a_m, a_t)
+        tot = a_m + a_t
+        flat = int(np.lexsort((tot.ravel(), pair.ravel()))[0])
+        a, b = divmod(flat, len(pos_t))
+        i, j = int(pos_m[a]), int(pos_t[b])
+        cand = (float(pair[a, b]), float(tot[a, b] - Lm - st.L[t]), t, i, j, int(enc_m_all[i, cols][b]), int(enc_t[j, a]))
+        if best is None or cand[:2] < best[:2]:
+            best = cand
+    if best is None or best[0] >= Lm - EPS:
+        return False
+    _, _, t, i, j, em, et = best
+    saved = (st.seqs[m], st.seqs[t], st.L[m], st.L[t])
+    st.set(m, _apply_swap_side(st.seqs[m], i, em))
+    st.set(t, _apply_swap_side(st.seqs[t], j, et))
+    st.repolish(m, near=near)
+    st.repolish(t, near=near)
+    return _keep_or_revert(st, m, t, Lm, saved)
+
+
+def _keep_or_revert(st: _State, m: int, t: int, Lm: float, saved) -> bool:
+    """Keep a move only if both changed tours are now shorter than the old maximum."""
+    if max(st.L[m], st.L[t]) < Lm - EPS:
+        return True
+    st.set(m, saved[0], saved[2])
+    st.set(t, saved[1], saved[3])
+    return False
+
+
+def _descent(st: _State, near: _Near, expired: Callable[[], bool], max_moves: int = 10_000) -> None:
+    for _ in range(max_moves):
+        if expired():
+            return
+        m = int(np.argmax(st.L))
+        if _try_relocate(st, m, near):
+            continue
+        if _try_swap(st, m, near):
+            continue
+        break
+
+
+def _ruin_recreate(st: _State, rng: random.Random, near: _Near, eids: np.ndarray) -> None:
+    ctx = st.ctx
+    n_req = sum(len(q) for q in st.seqs)
+    if n_req < 2:
+        return
+    r = rng.randint(2, max(2, min(n_req // 2, 4 + n_req // 8, 30)))
+    m = int(np.argmax(st.L))
+    if st.seqs[m] and rng.random() < 0.7:
+        seed_edge = st.seqs[m][rng.randrange(len(st.seqs[m]))] >> 1
+    else:
+        seed_edge = int(eids[rng.randrange(len(eids))])
+    removed = set(near.cluster(int(seed_edge), r))
+    st.locate()
+    changed = set()
+    for i in sorted({int(st.tour_of[e]) for e in removed}):
+        changed.add(i)
+        st.seqs[i] = [x for x in st.seqs[i] if (x >> 1) not in removed]
+        st.L[i] = seq_cost(ctx, st.seqs[i], st.starts[i], st.end)
+    todo = list(removed)
+    rng.shuffle(todo)
+    if rng.random() < 0.5:  # far edges first: they are the hardest to place
+        todo.sort(key=lambda e: -float(min(ctx.D[st.starts[0], ctx.A[2 * e]], ctx.D[st.starts[0], ctx.B[2 * e]])))
+    gaps = [seq_gaps(ctx, q, s0, st.end) for q, s0 in zip(st.seqs, st.starts)]
+    for e in todo:
+        cur_max = max(st.L)
+        P = np.concatenate([g[0] for g in gaps])
+        Q = np.concatenate([g[1] for g in gaps])
+        owner = np.concatenate([np.full(len(g[0]), i) for i, g in enumerate(gaps)])
+        start_of = np.concatenate(([0], np.cumsum([len(g[0]) for g in gaps])[:-1]))
+        cost, code = insertion_costs(ctx, P, Q, np.array([e]))
+        cost, code = cost[0], code[0]
+        L = np.asarray(st.L)[owner]
+        noise = np.array([rng.random() for _ in range(len(cost))]) * 1e-6
+        key_max = np.maximum(cur_max, L + cost)
+        g = int(np.lexsort((cost + noise, key_max))[0])
+        t = int(owner[g])
+        st.seqs[t].insert(g - int(start_of[t]), int(code[g]))
+        st.L[t] = seq_cost(ctx, st.seqs[t], st.starts[t], st.end)
+        gaps[t] = seq_gaps(ctx, st.seqs[t], st.starts[t], st.end)
+        changed.add(t)
+    for i in sorted(changed):
+        st.repolish(i, near=near)
+
+
+def split_giant(ctx: SeqContext, giant: Sequence[int], k: int, s: int, t: int) -> list[list[int]]:
+    """Cut a single service sequence into at most k consecutive pieces minimising the longest tour.
+
+    The cost of a piece i..j grows with j (triangle inequality), so for a
+    threshold L the greedy cut (each piece as long as it stays <= L) uses the
+    fewest pieces; bisection on L finds the smallest feasible threshold.
+    O(k log n) per test instead of the O(k n^2) dynamic program.
+    """
+    n = len(giant)
+    if n == 0:
+        return [[] for _ in range(k)]
+    D, A, B, C = ctx.D, ctx.A, ctx.B, ctx.C
+    g = np.asarray(giant, dtype=np.int64)
+    a, b, c = A[g], B[g], C[g]
+    dh = np.concatenate(([0.0], D[b[:-1], a[1:]]))
+    W = np.cumsum(c + dh)  # W[j]: serving 0..j from the start of 0
+    Wi = np.concatenate(([0.0], W[:-1]))
+    head = D[s, a] - Wi - dh  # cost(i, j) = head[i] + tail[j]
+    tail = np.maximum.accumulate(W + D[b, t])  # monotone (it is, up to rounding)
+
+    def cuts(L: float) -> list[int] | None:
+        out, i = [], 0
+        while i < n:
+            if len(out) == k:
+                return None
+            j = int(np.searchsorted(tail, L - head[i], side="right")) - 1
+            j = max(j, i)  # a single edge always forms a piece
+            out.append(j + 1)
+            i = j + 1
+        return out
+
+    lo = float(np.max(head + tail))  # every piece holds at least one edge
+    hi = float(head[0] + tail[-1])
+    best = cuts(hi)
+    for _ in range(60):
+        if hi - lo <= EPS * max(1.0, hi):
+            break
+        mid = 0.5 * (lo + hi)
+        got = cuts(mid)
+        if got is None:
+            lo = mid
+        else:
+            hi, best = mid, got
+    assert best is not None
+    pieces, i = [], 0
+    for j in best:
+        pieces.append(list(giant[i:j]))
+        i = j
+    return pieces + [[] for _ in range(k - len(pieces))]
+
+
+def default_iterations(n_required: int) -> int:
+    """Ruin-and-recreate rounds when the caller gives no budget.
+
+    A round costs roughly in proportion to the number of required edges, so the
+    default keeps the total work about constant (300 rounds for small instances,
+    fewer for large ones, at least 10).
+    """
+    return max(10, min(300, 12000 // max(1, n_required)))
+
+
+def _search(
+    ctx: SeqContext,
+    starts_states: Sequence[_State],
+    *,
+    seed: int,
+    iterations: int | None,
+    time_budget: float | None,
+    clock: Callable[[], float] | None,
+    target: float | None,
+    patience: int | None = None,
+) -> _State:
+    """Descent from every start state, then seeded ruin-and-recreate; the best state seen.
+
+    Anytime: with ``clock`` and ``time_budget`` every phase stops once the
+    budget is spent, and the best state found so far is returned.
+    """
+    t_end = (clock() + time_budget) if (clock is not None and time_budget is not None) else None
+    expired = (lambda: clock() > t_end) if t_end is not None else (lambda: False)  # noqa: E731
+    all_req = [x >> 1 for q in starts_states[0].seqs for x in q]
+    near = _Near(ctx, all_req)
+    best = None
+    for st in starts_states:  # polish every start, descend from the best one only
+        for i in range(len(st.seqs)):
+            st.repolish(i, orient=True, near=near)
+        if best is None or _better(st.key(), best.key()):
+            best = st
+    assert best is not None
+    _descent(best, near, expired)
+    best = best.copy()
+    k = len(best.seqs)
+    done = lambda: target is not None and best.key()[0] <= target + EPS  # noqa: E731
+    if k < 2 or len(all_req) < 2 or done() or expired():
+        return best
+    eids = np.array(sorted(all_req), dtype=np.int64)
+    rng = random.Random(seed)
+    if iterations is None and t_end is not None:  # a time budget alone: search until it is spent
+        n_iter, patience = 10**9, (patience if patience is not None else 10**9)
+    else:
+        n_iter = iterations if iterations is not None else default_iterations(len(all_req))
+        patience = patience if patience is not None else max(50, n_iter // 2)
+    cur = best.copy()
+    since_best = 0
+    for it in range(n_iter):
+        if expired():
+            break
+        cand = cur.copy()
+        _ruin_recreate(cand, rng, near, eids)
+        _descent(cand, near, expired)
+        ck, bk = cand.key(), best.key()
+        since_best += 1
+        if _better(ck, bk):
+            best = cand.copy()
+            since_best = 0
+            if done():
+                break
+        if _better(ck, cur.key()) or ck[0] <= bk[0] * 1.02 + EPS:
+            cur = cand
+        if it % 50 == 49:
+            cur = best.copy()
+        if since_best >= patience:
+            break
+    return best
+
+
+def improve_plan(
+    net: Network,
+    sp: ShortestPaths,
+    groups: Sequence[Sequence[int]],
+    tours: Sequence[Tour],
+    depot: int,
+    *,
+    seed: int = 0,
+    iterations: int | None = None,
+    time_budget: float | None = None,
+    clock: Callable[[], float] | None = None,
+    target: float | None = None,
+) -> tuple[list[list[int]], list[Tour]]:
+    """Balance a plan whose robots all start and end at ``depot``; never worse than the input.
+
+    Parameters
+    ----------
+    groups, tours : the input plan (e.g. the paper heuristic's).
+    seed : seed of the perturbations (deterministic given it, unless a time budget cuts the search).
+    iterations : ruin-and-recreate rounds (default :func:`default_iterations`).
+    time_budget, clock : stop after ``time_budget`` seconds of ``clock``.
+    target : stop as soon as the longest tour reaches it (a lower bound).
+
+    Returns
+    -------
+    The groups and their tours: ``route(net, sp, group, depot, depot)`` of each.
+    ``groups`` should be in the service order of ``tours`` (``tours[i]`` then
+    bounds ``route`` of ``groups[i]``, so the result is never worse).
+    """
+    ctx = SeqContext(net, sp)
+    k = len(groups)
+    starts = [depot] * k
+    states = [_State(ctx, [codes_of_tour(tr, g, net) for tr, g in zip(tours, groups)], starts, depot)]
+    input_key = (max(t.length for t in tours), sum(t.length for t in tours))
+    all_req = [e for g in groups for e in g]
+    if k > 1 and len(all_req) > 1:
+        giant = polish_seq(ctx, orient_seq(ctx, all_req, depot, depot), depot, depot)
+        states.append(_State(ctx, split_giant(ctx, giant, k, depot, depot), starts, depot))
+    best = _search(ctx, states, seed=seed, iterations=iterations, time_budget=time_budget, clock=clock, target=target)
+    out_groups = [[x >> 1 for x in q] for q in best.seqs]
+    out_tours = [route(net, sp, g, depot, depot) for g in out_groups]
+    out_key = (max(t.length for t in out_tours), sum(t.length for t in out_tours))
+    if _better(input_key, out_key):  # never worse than the input plan
+        # route() of a group in its service order is never longer than the input tour
+        # (the polished service sequence is one of its candidates)
+        fb_groups = [list(g) for g in groups]
+        fb_tours = [route(net, sp, g, depot, depot) for g in fb_groups]
+        return fb_groups, fb_tours
+    return out_groups, out_tours
+
+
+def improve(
+    net: Network,
+    sp: ShortestPaths,
+    groups: Sequence[Sequence[int]],
+    starts: Sequence[int],
+    end: int,
+    *,
+    seed: int = 0,
+    iterations: int | None = None,
+    time_budget: float | None = None,
+    clock: Callable[[], float] | None = None,
+    target: float | None = None,
+) -> list[list[int]]:
+    """Balance phase on groups alone; robot i starts at ``starts[i]``, all end at ``end``.
+
+    Returns new groups, in service order, whose routed tours (``route(net, sp,
+    group, starts[i], end)``) have a maximum no longer than the input groups'.
+    Same search as :func:`improve_plan` (without the giant-tour start).
+    """
+    ctx = SeqContext(net, sp)
+    if not groups:
+        return []
+    tours = [route(net, sp, g, s, end) for g, s in zip(groups, starts)]
+    input_key = (max(t.length for t in tours), sum(t.length for t in tours))
+    st = _State(ctx, [codes_of_tour(tr, g, net) for tr, g in zip(tours, groups)], list(starts), end)
+    best = _search(ctx, [st], seed=seed, iterations=iterations, time_budget=time_budget, clock=clock, target=target)
+    out = [[x >> 1 for x in q] for q in best.seqs]
+    new_tours = [route(net, sp, g, s, end) for g, s in zip(out, starts)]
+    if _better(input_key, (max(t.length for t in new_tours), sum(t.length for t in new_tours))):
+        return [service_order(tr, g) for tr, g in zip(tours, groups)]
+    return out
+
