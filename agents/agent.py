@@ -15,6 +15,7 @@ an :class:`AgentStatus`, ``shutdown()`` releases everything.
 
 from __future__ import annotations
 
+import contextlib
 import enum
 import math
 import queue
@@ -26,7 +27,7 @@ from typing import Any
 
 import msgspec
 
-from agents.robot import SimRobot
+from agents.robot import Robot, SimRobot
 from executive import bus as busmod
 from executive.messages import (
     AgentState,
@@ -93,6 +94,18 @@ class Leg(msgspec.Struct):
     """Index in the current tour (-1: the edge being finished from the previous plan)."""
 
 
+class _Adoption:
+    """What adopting an assignment will change (built by ``Agent._route``, applied by ``Agent._commit``)."""
+
+    def __init__(self) -> None:
+        self.tour = None
+        self.legs: list[Leg] = []
+        self.n_keep = 0
+        self.restart_leg = False
+        self.stop = False
+        self.reset_done = False
+
+
 def _polyline_length(pts: list[tuple[float, float]]) -> float:
     return sum(math.hypot(b[0] - a[0], b[1] - a[1]) for a, b in zip(pts, pts[1:]))
 
@@ -100,7 +113,8 @@ def _polyline_length(pts: list[tuple[float, float]]) -> float:
 class Agent:
     """The agent of robot ``config.robot``; tests may inject ``graph`` to skip the bus."""
 
-    def __init__(self, config: AgentConfig) -> None:
+    def __init__(self, config: AgentConfig, robot: Robot | None = None) -> None:
+        """``robot``: the robot seam (``agents.robot.Robot``); None: a ``SimRobot`` at the depot of the graph."""
         self.config = config
         self.robot_id = config.robot
         self.drops = DropCounter()
@@ -114,7 +128,7 @@ class Agent:
         self.digest = ""
         self.speed = 1.0
         self.proximity = config.proximity if config.proximity is not None else 0.0
-        self.robot: SimRobot | None = None
+        self.robot: Robot | None = robot
         self.vertex = -1
         self.legs: list[Leg] = []
         self.leg_i = 0
@@ -137,8 +151,7 @@ class Agent:
         self._session = None
         self._ks: busmod.KeySpace | None = None
         self._pubs: dict[str, Any] = {}
-        self._decls: list[Any] = []
-        self._token = None
+        self._stack = contextlib.ExitStack()
         self._last_tick: float | None = None
         self._next_pub = 0.0
         self._hb_seq = 0
@@ -166,28 +179,28 @@ class Agent:
         except Exception as exc:  # zenoh raises ZError
             raise AgentSetupError(f"bad Zenoh config {cfg.zenoh_config}: {redact(str(exc))}") from None
         try:
-            self._session = zenoh.open(zconf)
+            self._session = self._stack.enter_context(zenoh.open(zconf))
         except Exception as exc:  # zenoh raises ZError
             raise AgentSetupError(explain_open_failure(zconf, exc)) from None
         deadline = time.monotonic() + cfg.setup_timeout
         mission = cfg.mission or self._discover_mission(deadline)
         self._ks = ks = busmod.KeySpace(mission)
-        s = self._session
+        s, st = self._session, self._stack
         for ch in ("heartbeat", "pose"):
-            self._pubs[ch] = busmod.lossy_publisher(s, ks.robot(self.robot_id, ch))
+            self._pubs[ch] = st.enter_context(busmod.lossy_publisher(s, ks.robot(self.robot_id, ch)))
         for ch in ("progress", "tour"):
-            self._pubs[ch] = busmod.reliable_publisher(s, ks.robot(self.robot_id, ch))
-        self._decls.append(s.declare_subscriber(ks.assign(self.robot_id), self._on_assign_sample))
-        self._decls.append(s.declare_subscriber(ks.control, self._on_control_sample))
-        self._decls.append(s.declare_subscriber(ks.status, self._on_status_sample))
-        self._decls.append(s.declare_subscriber(ks.robots("pose"), self._on_pose_sample))
-        self._decls.append(s.declare_queryable(ks.state(self.robot_id), self._on_state_query))
+            self._pubs[ch] = st.enter_context(busmod.reliable_publisher(s, ks.robot(self.robot_id, ch)))
+        st.enter_context(s.declare_subscriber(ks.assign(self.robot_id), self._on_assign_sample))
+        st.enter_context(s.declare_subscriber(ks.control, self._on_control_sample))
+        st.enter_context(s.declare_subscriber(ks.status, self._on_status_sample))
+        st.enter_context(s.declare_subscriber(ks.robots("pose"), self._on_pose_sample))
+        st.enter_context(s.declare_queryable(ks.state(self.robot_id), self._on_state_query))
         while not self._fetch_graph():
             if time.monotonic() > deadline:
                 raise AgentSetupError(f"no valid graph from the supervisor on {ks.graph}")
             time.sleep(0.1)
         # Presence last: from here on the agent heartbeats at once (step() publishes on its first tick).
-        self._token = s.liveliness().declare_token(ks.alive(self.robot_id))
+        st.enter_context(s.liveliness().declare_token(ks.alive(self.robot_id)))
         self._fetch_assignment()
 
     def _discover_mission(self, deadline: float) -> str:
@@ -233,9 +246,10 @@ class Agent:
         if self.robot is None:
             d = msg.graph.vertices[msg.graph.depot]
             self.robot = SimRobot((d.x, d.y), self.speed)
-            self.vertex = msg.graph.depot
-        else:
+        elif isinstance(self.robot, SimRobot):
             self.robot.speed = self.speed
+        if self.vertex < 0:
+            self.vertex = msg.graph.depot
         return True
 
     # ------------------------------------------------------------- callbacks
@@ -290,7 +304,10 @@ class Agent:
             self.mission_over_at = time.monotonic()
 
     def on_assignment(self, a: Assignment) -> bool:
-        """Adopt ``a`` if it is newer than the held plan; returns True when adopted."""
+        """Adopt ``a`` if it is newer than the held plan; returns True when adopted.
+
+        Transactional: the route is built first; only when it succeeds are the plan_seq and the
+        legs committed (a route that fails leaves the held plan as it was: a ``bad_assignment`` drop)."""
         if a.robot != self.robot_id:
             self.drops.drop("wrong_key")
             return False
@@ -303,100 +320,125 @@ class Agent:
                 return False
         self._pending = None
         graph_changed = self.assignment is not None and self.assignment.graph_digest != a.graph_digest
+        try:
+            adopt = self._route(a, graph_changed)
+        except Exception as exc:  # noqa: BLE001 - a bad order must never stop the robot or half-replace its plan
+            self.drops.drop("bad_assignment")
+            print(f"[agent {self.robot_id}] cannot route plan_seq {a.plan_seq} ({type(exc).__name__}: {exc}); keeping plan_seq {self.plan_seq}",
+                  file=sys.stderr, flush=True)
+            return False
         self.plan_seq = a.plan_seq
         self.assignment = a
         self.active = a.active
         self.ignored = list(a.ignored)
-        self._replan(a, graph_changed)
+        self._commit(a, adopt)
         return True
 
-    def _replan(self, a: Assignment, graph_changed: bool) -> None:
-        from planner.krpp import route
+    def _route(self, a: Assignment, graph_changed: bool) -> "_Adoption":
+        """The walk for ``a`` (the routing contract, ``planner.mission_core.assigned_tour``); changes nothing."""
+        from planner.mission_core import assigned_tour
+        from planner.refine import path_steps
 
         keep: list[Leg] = []
+        ad = _Adoption()
+        here = tuple(self.robot.position())
         if self.on_leg and self.leg_i < len(self.legs):
             cur = self.legs[self.leg_i]
-            cur.tour_index = -1
-            keep.append(cur)
-            free = cur.end
+            if a.turn_back and cur.edge == a.finishing and cur.edge >= 0 and not graph_changed:
+                # drive back along the edge to where it began (the supervisor's prediction)
+                back = [here] + [tuple(p) for p in reversed(cur.points[: self.wp_i])]
+                keep.append(Leg(cur.edge, cur.end, cur.start, back, _polyline_length(back), False, -1))
+                ad.restart_leg = True
+                free = cur.start
+            else:
+                keep.append(msgspec.structs.replace(cur, tour_index=-1))
+                free = cur.end
         else:
             free = self.vertex
         start_vertex = a.start_vertex
         if graph_changed:
             # Another graph (add-object): the old edge ids mean nothing now; the supervisor
             # remapped what was inspected.  Never drive into a new object (as planner.simulate).
-            self.edges_done = set()
-            self.inspected_before = list(a.inspected)
-            keep, start_vertex = self._clear_of_objects(keep, a.start_vertex)
+            ad.reset_done = True
+            keep, ad.restart_leg, ad.stop = self._clear_of_objects(keep)
             free = -1
         if graph_changed or free < 0 or free >= self.net.n_vertices:
             # The old graph's vertices mean nothing now: bridge straight to the assigned start.
-            here = tuple(keep[-1].points[-1] if keep else self.robot.position())
-            free = start_vertex = self._free_start(here, start_vertex)
+            at = tuple(keep[-1].points[-1] if keep else here)
+            free = start_vertex = self._free_start(at, start_vertex)
             sv = self.graph.vertices[free]
-            pts = [here, (sv.x, sv.y)]
+            pts = [at, (sv.x, sv.y)]
             if math.hypot(pts[1][0] - pts[0][0], pts[1][1] - pts[0][1]) > 1e-9 or not keep:
                 keep.append(Leg(-1, -1, free, pts, _polyline_length(pts), False, -1))
-        edges = [e for e in a.edges if 0 <= e < len(self.net.edges)] if a.active else []
-        tour = route(self.net, self.sp, edges, free, a.end_vertex)
-        legs = keep + [self._leg(s.edge, s.start, s.end, i) for i, s in enumerate(tour.steps)]
+        if not a.active:
+            start_vertex = free  # standing down: the way home from where it is
+        elif free != start_vertex:
+            # its reports were in flight: reach the start the supervisor predicted first
+            keep.extend(self._leg(st.edge, st.start, st.end, -1) for st in path_steps(self.sp, free, start_vertex))
+        edges = list(a.edges) if a.active else []
+        ad.tour = assigned_tour(self.net, self.sp, edges, start_vertex, a.end_vertex, polish=a.polish,
+                                given=a.given if a.active else None)
+        ad.legs = keep + [self._leg(st.edge, st.start, st.end, i) for i, st in enumerate(ad.tour.steps)]
+        ad.n_keep = len(keep)
+        return ad
+
+    def _commit(self, a: Assignment, ad: "_Adoption") -> None:
+        tour, legs = ad.tour, ad.legs
+        if ad.reset_done:
+            self.edges_done = set()
+            self.inspected_before = list(a.inspected)
+        if ad.stop:
+            self.on_leg = False
+            self.robot.stop()
+        elif ad.restart_leg and legs:
+            self.wp_i = 0
+            self.robot.navigate(legs[0].points[0])
         self.legs = legs
         self.leg_i = 0
         self._suffix = [0.0] * (len(legs) + 1)
         for i in range(len(legs) - 1, -1, -1):
             self._suffix[i] = self._suffix[i + 1] + legs[i].cost
-        self.tour_edges = [s.edge for s in tour.steps]
-        self.tour_vertices = [tour.start] + [s.end for s in tour.steps]
-        if not keep:
+        self.tour_edges = [st.edge for st in tour.steps]
+        self.tour_vertices = [tour.start] + [st.end for st in tour.steps]
+        if ad.n_keep == 0 or not self.on_leg:
             self.on_leg = False
         self.state = ("driving" if a.active else "returning") if legs else "home"
+        if ad.restart_leg and self.on_leg and legs and legs[0].edge >= 0:
+            self._progress(legs[0], "start", 0.0)  # the supervisor learns it turned back
         wps: list[tuple[float, float]] = []
-        for leg in legs[len(keep) :]:
+        for leg in legs[ad.n_keep:]:
             wps.extend(leg.points if not wps else leg.points[1:])
         self._publish(
             "tour",
-            TourReport(
-                robot=self.robot_id,
-                plan_seq=a.plan_seq,
-                start=tour.start,
-                end=tour.end,
-                edges=self.tour_edges,
-                waypoints=wps,
-                length=tour.length,
-                vertices=self.tour_vertices,
-            ),
+            TourReport(robot=self.robot_id, plan_seq=a.plan_seq, start=tour.start, end=tour.end, edges=self.tour_edges,
+                       waypoints=wps, length=tour.length, vertices=self.tour_vertices),
         )
 
-    def _clear_of_objects(self, keep: list[Leg], start_vertex: int) -> tuple[list[Leg], int]:
-        """The committed walk and start vertex after a graph change, never entering an object.
+    def _clear_of_objects(self, keep: list[Leg]) -> tuple[list[Leg], bool, bool]:
+        """The committed walk after a graph change, never entering an object: ``(legs, restart, stop)``.
 
         The edge being driven is finished if the rest of it is clear; otherwise the robot
         turns back along what it drove, or (if that is blocked too) stops where it is.  It
         then heads for the nearest vertex joined by a clear straight segment."""
         shapes = self._object_shapes()
         here = tuple(self.robot.position())
-        out: list[Leg] = []
-        if keep:
-            cur = keep[0]
-            rest = [here] + [tuple(p) for p in cur.points[self.wp_i :]]
-            back = [here] + [tuple(p) for p in reversed(cur.points[: self.wp_i])]
-            if not _enters(rest, shapes):
-                pts = rest
-            elif len(back) >= 2 and not _enters(back, shapes):
-                pts = back
-                print(f"[agent {self.robot_id}] a new object blocks edge {cur.edge}: turning back", file=sys.stderr, flush=True)
-            else:
-                pts = []
-                print(f"[agent {self.robot_id}] a new object blocks edge {cur.edge} both ways: stopping here", file=sys.stderr, flush=True)
-            if len(pts) >= 2:
-                # an old-graph walk: no edge id, no vertex ids, nothing credited
-                out.append(Leg(-1, -1, -1, pts, _polyline_length(pts), False, -1))
-                self.wp_i = 0
-                self.robot.navigate(pts[0])
-            else:
-                self.on_leg = False
-                self.robot.stop()
-        return out, start_vertex
+        if not keep:
+            return [], False, False
+        cur = keep[0]
+        rest = [here] + [tuple(p) for p in cur.points[self.wp_i :]]
+        back = [here] + [tuple(p) for p in reversed(cur.points[: self.wp_i])]
+        if not _enters(rest, shapes):
+            pts = rest
+        elif len(back) >= 2 and not _enters(back, shapes):
+            pts = back
+            print(f"[agent {self.robot_id}] a new object blocks edge {cur.edge}: turning back", file=sys.stderr, flush=True)
+        else:
+            print(f"[agent {self.robot_id}] a new object blocks edge {cur.edge} both ways: stopping here", file=sys.stderr, flush=True)
+            return [], False, True
+        if len(pts) < 2:
+            return [], False, True
+        # an old-graph walk: no edge id, no vertex ids, nothing credited
+        return [Leg(-1, -1, -1, pts, _polyline_length(pts), False, -1)], True, False
 
     def _free_start(self, point: tuple[float, float], start_vertex: int) -> int:
         """``start_vertex`` if the straight bridge to it is clear of every object, else the nearest vertex that is."""
@@ -644,26 +686,12 @@ class Agent:
 
     # ---------------------------------------------------------------- shutdown
     def shutdown(self) -> None:
+        """Stop the robot and release every Zenoh declaration and the session (in reverse order)."""
         if self.robot is not None:
             self.robot.stop()
-        for d in self._decls:
-            try:
-                d.undeclare()
-            except Exception:
-                pass
-        self._decls.clear()
-        if self._token is not None:
-            try:
-                self._token.undeclare()
-            except Exception:
-                pass
-            self._token = None
-        if self._session is not None:
-            try:
-                self._session.close()
-            except Exception:
-                pass
-            self._session = None
+        self._stack.close()
+        self._pubs.clear()
+        self._session = None
 
 
 def _enters(points: list, shapes) -> bool:

@@ -1,8 +1,8 @@
 """The robot seam: what an agent needs from a robot (navigate, stop, position).
 
 ``SimRobot`` drives straight at ``speed`` towards the waypoint it was given,
-advanced by ``update(dt)``.  A real driver implements the same three calls
-(plus ``update``, which it may ignore) and replaces it.  Distance left over
+advanced by ``update(dt)``.  A real driver implements the same calls (it may
+ignore ``update`` and ``end_tick``) and is given to ``Agent(config, robot)``.  Distance left over
 when a waypoint is reached within a tick is credited to the next ``navigate``,
 so dense waypoint polylines are driven at full speed at any time scale.
 """
@@ -35,6 +35,9 @@ class Robot(Protocol):
 
     def update(self, dt: float) -> None:
         """Advance ``dt`` seconds (simulation only; a real robot moves by itself)."""
+
+    def end_tick(self) -> None:
+        """The agent's control tick is over (the simulation forgets unused distance; a driver may ignore it)."""
 
 
 class SimRobot:

@@ -19,6 +19,16 @@ _CONNECT = typer.Option(busmod.DEFAULT_ENDPOINT, "--connect", help="Zenoh endpoi
 _MISSION = typer.Option(None, "--mission", help="Mission name or file (default: the one supervisor found on the bus).")
 _ZCONF = typer.Option(None, "--zenoh-config", help="Zenoh JSON5 config file (replaces the built-in loopback config).")
 _CREDS = typer.Option(None, "--credentials", help="Credentials directory (`bcov-mission credentials`): use this role's config.")
+_METHOD = typer.Option("improved", "--method", help="Planner: improved (default) or paper (Sections IV-A and V exactly).")
+_KEEP = typer.Option(None, "--keep-or-revise/--no-keep-or-revise",
+                     help="Keep a robot's original remainder when it still serves its revised group (beyond the paper); "
+                          "default: on for improved, off for paper.")
+
+
+def _method(method: str) -> str:
+    if method not in ("improved", "paper"):
+        fail(f"--method must be improved or paper (got {method!r})")
+    return method
 
 
 def _stop_on_signals() -> threading.Event:
@@ -71,7 +81,8 @@ def register(app: typer.Typer) -> None:
         heartbeat_timeout: float = typer.Option(1.0, "--heartbeat-timeout", help="Seconds without a heartbeat before a robot is lost."),
         robots: Optional[int] = typer.Option(None, "--robots", help="Team size (default: the mission's team.robots)."),
         resume: bool = typer.Option(False, "--resume", help="Rebuild the state from the running agents and finish the mission."),
-        method: str = typer.Option("improved", "--method", help="Planner: improved or paper."),
+        method: str = _METHOD,
+        keep_or_revise: Optional[bool] = _KEEP,
         proximity: Optional[float] = typer.Option(None, "--proximity", help="Proximity radius suggested to agents (default 0.5 r_min)."),
     ) -> None:
         """Run the mission supervisor (embedded Zenoh router)."""
@@ -82,7 +93,8 @@ def register(app: typer.Typer) -> None:
         stop = _stop_on_signals()
         cfg = SupervisorConfig(
             mission=str(mission), listen=list(listen), zenoh_config=zconf,
-            heartbeat_timeout=heartbeat_timeout, robots=robots, resume=resume, method=method, proximity=proximity,
+            heartbeat_timeout=heartbeat_timeout, robots=robots, resume=resume, method=_method(method), keep_or_revise=keep_or_revise,
+            proximity=proximity,
         )
         raise typer.Exit(main(cfg, stop))
 
@@ -123,6 +135,8 @@ def register(app: typer.Typer) -> None:
         proximity: Optional[float] = typer.Option(None, "--proximity", help="Proximity radius (0 disables)."),
         plain: bool = typer.Option(False, "--plain", help="Plain event lines instead of the live view."),
         secure: bool = typer.Option(False, "--secure", help="Fresh per-run credentials: user/password auth and per-robot access control on the router."),
+        method: str = _METHOD,
+        keep_or_revise: Optional[bool] = _KEEP,
     ) -> None:
         """Run a whole mission on this machine: supervisor, agents (and recorder) as child processes."""
         from executive.start import StartConfig, run_start
@@ -132,6 +146,7 @@ def register(app: typer.Typer) -> None:
         cfg = StartConfig(
             mission=str(mission), robots=robots, time_scale=time_scale, listen=listen, log=str(log) if log else None,
             heartbeat_timeout=heartbeat_timeout, proximity=proximity, live=False if plain else None, secure=secure,
+            method=_method(method), keep_or_revise=keep_or_revise,
         )
         raise typer.Exit(run_start(cfg))
 

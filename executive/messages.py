@@ -25,6 +25,8 @@ import msgspec
 
 from planner.graph import InspectionGraph
 from planner.mission import SiteObject
+from planner.mission_core import CoreEvent
+from planner.mission_core import graph_digest as graph_digest
 
 __all__ = [
     "RobotState",
@@ -53,6 +55,7 @@ __all__ = [
     "MissionStatus",
     "MissionEvent",
     "CommandRecord",
+    "CoreRecord",
     "DECODERS",
     "DropCounter",
     "DropReason",
@@ -72,7 +75,8 @@ RobotState = Literal[
     "home",  # tour finished, at its end vertex
 ]
 
-DropReason = Literal["garbage", "wrong_type", "unknown_robot", "stale_plan_seq", "wrong_key", "bad_graph"]
+DropReason = Literal["garbage", "wrong_type", "unknown_robot", "stale_plan_seq", "wrong_key", "bad_graph", "bad_assignment"]
+"""Why a bus message was dropped (``bad_assignment``: an agent could not route it; it keeps its plan)."""
 
 
 def _now() -> float:
@@ -201,6 +205,16 @@ class Assignment(Message):
     inspected: list[int] = []
     """With a new graph (add-object): its edges already inspected (remapped from the driven paths),
     kept by agents for ``supervisor --resume``."""
+    polish: bool = True
+    """Route with ``polish`` (the routing contract, ``planner.mission_core.assigned_tour``): False under ``--method paper``."""
+    finishing: int = -1
+    """The edge the supervisor believes the robot is on (-1: at a vertex); the tour starts where it leaves it."""
+    turn_back: bool = False
+    """Drive back along ``finishing`` to ``start_vertex`` instead of finishing it."""
+    given: list[tuple[int, int, int]] | None = None
+    """The walk itself, (edge, from, to) steps, when it is not a routing result (keep-or-revise)."""
+    length: float = 0.0
+    """Length of the tour the supervisor predicts; the agent's TourReport must match it exactly."""
 
 
 class GraphMessage(Message):
@@ -347,6 +361,15 @@ class CommandRecord(Message):
     stamp: float = msgspec.field(default_factory=_now)
 
 
+class CoreRecord(Message):
+    """``bcov/M/supervisor/core``: each event the mission core applied, in order (event sourcing:
+    ``bcov-mission log check`` replays them through ``planner.mission_core.step``)."""
+
+    seq: int
+    event: CoreEvent
+    stamp: float = msgspec.field(default_factory=_now)
+
+
 # --- channels ------------------------------------------------------------------
 
 # Channel name (last key segment(s)) -> message type.
@@ -364,6 +387,7 @@ _CHANNEL_TYPES: dict[str, Any] = {
     "status": MissionStatus,
     "events": MissionEvent,
     "commands": CommandRecord,
+    "core": CoreRecord,
 }
 
 DECODERS: dict[str, msgspec.json.Decoder] = {name: msgspec.json.Decoder(tp) for name, tp in _CHANNEL_TYPES.items()}
@@ -404,17 +428,10 @@ def message_type(key: str) -> Any | None:
     if len(parts) == 4 and parts[2] == "supervisor":
         return (
             _CHANNEL_TYPES.get(parts[3])
-            if parts[3] in ("graph", "control", "command", "status", "events", "commands")
+            if parts[3] in ("graph", "control", "command", "status", "events", "commands", "core")
             else None
         )
     return None
-
-
-def graph_digest(graph: InspectionGraph) -> str:
-    """sha256 of the graph's canonical JSON (agents recompute it to verify the graph they fetched)."""
-    import hashlib
-
-    return hashlib.sha256(_ENCODER.encode(graph)).hexdigest()
 
 
 class DropCounter:

@@ -33,6 +33,10 @@ class StartConfig:
     """None: the rich live view when stdout is a TTY, plain event lines otherwise."""
     extra_supervisor_args: list[str] = field(default_factory=list)
     startup_timeout: float = 30.0
+    method: str = "improved"
+    """Planner of the supervisor: improved or paper."""
+    keep_or_revise: bool | None = None
+    """Keep-or-revise in revisions; None: the method's default."""
     secure: bool = False
     """Fresh credentials for this run (a private temp dir, deleted at the end):
     auth and per-robot access control on the supervisor's router."""
@@ -130,6 +134,9 @@ def run_start(cfg: StartConfig, stop: threading.Event | None = None) -> int:
         sup_args = ["supervisor", cfg.mission, "--listen", cfg.listen, "--robots", str(k), "--heartbeat-timeout", str(cfg.heartbeat_timeout), *cred_args]
         if cfg.proximity is not None:
             sup_args += ["--proximity", str(cfg.proximity)]
+        sup_args += ["--method", cfg.method]
+        if cfg.keep_or_revise is not None:
+            sup_args.append("--keep-or-revise" if cfg.keep_or_revise else "--no-keep-or-revise")
         sup = kids.spawn("supervisor", child_command(*sup_args, *cfg.extra_supervisor_args))
         deadline = time.monotonic() + cfg.startup_timeout
         while session is None:

@@ -154,6 +154,9 @@ class RobotRevision(msgspec.Struct, frozen=True):
     """True: the robot drives back along its current edge (a deadhead, or an
     edge no longer needing inspection) to ``start`` instead of finishing it;
     ``finish_length`` is then the distance back."""
+    routed: bool = True
+    """True: ``tour`` is ``planner.krpp.route(net, sp, group, start, end, polish=...)`` (an agent
+    reproduces it from its order); False: a kept or refined remainder (keep-or-revise), sent as is."""
 
     @property
     def remaining_length(self) -> float:
@@ -388,7 +391,7 @@ def revise(
                 if back[1] + tour_b.length < left + tour.length - _EPS:
                     out.append(RobotRevision(name, group, back[0], tour_b, False, reps[i], finishing, back[1], False, True))
                     continue
-            out.append(RobotRevision(name, group, start, tour, kept, reps[i], finishing, left, False))
+            out.append(RobotRevision(name, group, start, tour, kept, reps[i], finishing, left, False, routed=not kept))
         else:
             name = changes.added[i - len(live)]
             out.append(RobotRevision(name, group, start, tour, False, None, None, 0.0, True))
@@ -450,7 +453,7 @@ def _keep_all(net, sp, live, remaining_set, required, depot, reps) -> list[Robot
         kept = tour.steps == rest.steps
         if tour.length > rest.length + _EPS:  # pragma: no cover - refine never lengthens a tour ending at `end`
             tour, kept = rest, True
-        held.append(RobotRevision(rp.robot, group, rest.start, tour, kept, rep if rep in group else (group[0] if group else None), finishing, left, False))
+        held.append(RobotRevision(rp.robot, group, rest.start, tour, kept, rep if rep in group else (group[0] if group else None), finishing, left, False, routed=False))
     return held
 
 

@@ -85,7 +85,7 @@ def test_new_plan_mid_edge_finishes_the_current_edge_first(graph):
     t = _drive(a, until=lambda ag: ag.on_leg and ag.leg_i >= 1 and ag._fraction() > 0.1)
     cur = a.legs[a.leg_i]
     a.on_assignment(_assign(graph, 2, req[:1], start=cur.end))
-    assert a.legs[0] is cur and cur.tour_index == -1
+    assert (a.legs[0].edge, a.legs[0].points, a.legs[0].tour_index) == (cur.edge, cur.points, -1)
     report = [m for ch, m in a.outbox if ch == "tour"][-1]
     assert report.plan_seq == 2 and report.start == cur.end
     _drive(a, t)

@@ -1,58 +1,20 @@
-"""Supervisor decisions in-process (one real router session, no agents): who is lost and who left."""
+"""The supervisor shell in-process (one real router session, no agents): add-object and --resume through the core."""
 
 from __future__ import annotations
-
-import time
-
-import pytest
 
 from executive import bus
 from executive.supervisor import Supervisor, SupervisorConfig
 from tests.executive.procs import MISSIONS
 
 
-@pytest.fixture
-def sup():
-    s = Supervisor(SupervisorConfig(mission=str(MISSIONS / "lone.toml"), listen=[f"tcp/127.0.0.1:{bus.free_port()}"], robots=2))
-    s.load()
-    s.open()
-    s.initial_plan()
-    try:
-        yield s
-    finally:
-        s.close()
+def _member(s, name, state="driving"):
+    """Make ``name`` a joined member through the core's own events (token, heartbeat)."""
+    from planner import mission_core as core
 
-
-def _member(s, name, state):
-    r = s.robots[name]
-    r.status, r.token, r.seen, r.state, r.hb_plan_seq, r.last_hb = "active", True, True, state, s.plan_seq, time.monotonic()
-    return r
-
-
-def test_token_drop_of_a_robot_home_with_nothing_left_is_left_not_lost(sup):
-    r1 = _member(sup, "r1", "home")
-    r2 = _member(sup, "r2", "driving")
-    sup.inspected |= set(r1.group)  # r1 has done all its edges, r2 has not
-    assert set(r2.group) - sup.inspected
-    sup._liveliness("r1", False, time.monotonic())
-    assert r1.status == "left" and "r1" not in sup._pending_lost
-    sup._liveliness("r2", False, time.monotonic())
-    assert "r2" in sup._pending_lost  # a robot with work left is lost: replanned
-    sup._flush_changes()
-    assert sup.phase == "failed"  # nobody is left to do r2's edges
-
-
-def test_token_drops_after_the_mission_finished_are_left(sup):
-    for name in ("r1", "r2"):
-        _member(sup, name, "home")
-    sup.inspected |= set(sup.required)
-    sup._check_end()
-    assert sup.phase == "finished"
-    seq = sup.plan_seq
-    for name in ("r1", "r2"):
-        sup._liveliness(name, False, time.monotonic())
-    assert not sup._pending_lost and sup.plan_seq == seq
-    assert all(r.status == "active" for r in sup.robots.values())  # members to the end, not lost
+    t = s.now()
+    s.apply(core.Joined(t=t, robot=name))
+    s.apply(core.Beat(t=t, robot=name, state=state, plan_seq=s.plan_seq))
+    return s.core.robots[name]
 
 
 def test_add_object_on_the_edge_a_robot_drives_replans_it_from_where_it_turns_back():
@@ -63,7 +25,8 @@ def test_add_object_on_the_edge_a_robot_drives_replans_it_from_where_it_turns_ba
 
     from shapely.geometry import Point
 
-    from executive.messages import decode
+    from executive.messages import AddObject, decode
+    from planner import mission_core as core
     from planner.mission import Circle, SiteObject, check_new_objects
     from planner.revision import nearest_free_vertex
     from planner.shapes import shapes_of
@@ -73,30 +36,31 @@ def test_add_object_on_the_edge_a_robot_drives_replans_it_from_where_it_turns_ba
     s.open()
     try:
         s.initial_plan()
-        r1 = _member(s, "r1", "driving")
+        _member(s, "r1", "driving")
         shapes = shapes_of(s.mission.objects)
         depot = s.mission.depot.position
         # a long connectivity edge whose middle is far from every object and the depot
         far = 2 * s.mission.sensor.r_min + 4.0
         candidates = []
-        for e in s.graph.edges:
+        for e in s.core.graph.edges:
             if e.required or len(e.waypoints) < 2:
                 continue
             mid = e.waypoints[len(e.waypoints) // 2] if len(e.waypoints) > 2 else tuple((a + b) / 2 for a, b in zip(*e.waypoints[:2]))
             clear = min(sh.distance(Point(mid)) for sh in shapes)
             if clear > far and math.dist(mid, depot) > far:
                 candidates.append((e, mid))
-        e, mid = max(candidates, key=lambda c: s.graph.edges[c[0].id].cost)
+        e, mid = max(candidates, key=lambda c: s.core.graph.edges[c[0].id].cost)
         blocker = SiteObject(id="blocker", circle=Circle(tuple(mid), 2.0))
         check_new_objects(s.mission, [blocker], "test")
-        r1.on_leg = (e.id, e.u, e.v, s.plan_seq, 0)
-        u = s.graph.vertices[e.u]
-        ok, message = s._add_objects([blocker])
-        assert ok, message
+        s.apply(core.Moved(t=s.now(), robot="r1", plan_seq=s.plan_seq, tour_index=0, edge=e.id, event="start", edges_done=(),
+                           from_vertex=e.u, to_vertex=e.v))
+        u = s.core.graph.vertices[e.u]
+        reply = s.handle_command(AddObject(objects=[blocker]))
+        assert reply.ok, reply.message
         a, _ = decode("assign", s.assignments["r1"])
-        expected = nearest_free_vertex(s.graph, (u.x, u.y), shapes_of(s.mission.objects))
-        assert a.start_vertex == expected and a.graph_digest == s.digest
-        assert s.graph_seq == s.plan_seq  # progress of older plans (old edge ids) is dropped from now on
+        expected = nearest_free_vertex(s.core.graph, (u.x, u.y), shapes_of(s.core.mission.objects))
+        assert a.start_vertex == expected and a.graph_digest == s.core.digest
+        assert s.core.graph_seq == s.plan_seq  # progress of older plans (old edge ids) is dropped from now on
     finally:
         s.close()
 
@@ -133,9 +97,10 @@ def test_resume_rebuilds_the_edited_graph_from_the_agents(monkeypatch):
     try:
         monkeypatch.setattr("executive.supervisor.busmod.query", lambda *a, **k: [encode(st) for st in states])
         s.resume_state()
-        assert s.digest == digest and s.ignored == ["east-2"]
-        assert set(hint) | set(done) <= s.inspected
-        assert {r.status for r in s.robots.values()} == {"active"}
-        assert set(s.required) == required
+        c = s.core
+        assert c.digest == digest and c.ignored == ("east-2",)
+        assert set(hint) | set(done) <= c.inspected
+        assert {r.status.value for r in c.robots.values()} == {"active"}
+        assert set(c.required) == required
     finally:
         s.close()

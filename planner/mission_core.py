@@ -1,0 +1,1112 @@
+"""The mission core: one deterministic state machine for a running mission
+(Williams & Burdick ICRA 2006, Sections IV-A.1 and V).
+
+Modelled on etcd-io/raft: the core keeps only the algorithm and leaves IO to
+its user.  Events go in (robot joined / gone, heartbeat, progress, tour report,
+operator commands, object added, timer tick), actions come out (publish an
+order, re-send one, set the fleet-wide hold, emit a mission event, reply to a
+command, end the mission), together with the next state::
+
+    state, actions = step(state, event)
+
+Time is what the events carry (``t``, seconds on the supervisor's monotonic
+clock); the core reads no clock, so the same state and event always give the
+same next state and actions.  The supervisor is the loop that turns Zenoh
+samples into events and actions into messages, and records every event it
+applies; ``bcov-mission log check`` replays that record through :func:`step`.
+
+The routing contract: every :class:`Order` carries what an agent needs to route
+exactly as the core predicted (:func:`assigned_tour`): the start vertex, the
+edge it finishes first (or turns back on), whether to polish, and the walk
+itself when it is not a routing result (keep-or-revise).  A tour report that
+differs from the prediction is a ``tour_mismatch`` mission event.
+
+Revision is ``planner.revision.revise`` (Section V); a planner exception is a
+value here: the robot whose report broke it is replanned from its vertex and
+named in a ``planner_error`` event; if revision still fails the mission fails
+with the error as its message (never a silent retry loop).
+"""
+
+from __future__ import annotations
+
+import copy
+import enum
+import hashlib
+import math
+from collections.abc import Sequence
+from typing import Literal, Union
+
+import msgspec
+
+from planner.mission import Mission, SiteObject
+from planner.tour import Step, Tour
+
+__all__ = [
+    "TERMINAL_PHASES",
+    "Member",
+    "CoreConfig",
+    "RobotRecord",
+    "CoreState",
+    "Started",
+    "Joined",
+    "Gone",
+    "Beat",
+    "Moved",
+    "Routed",
+    "RemoveRobot",
+    "AddRobots",
+    "IgnoreObjects",
+    "AddObjects",
+    "Pause",
+    "Resume",
+    "Abort",
+    "Replan",
+    "AgentReport",
+    "Resumed",
+    "Tick",
+    "CoreEvent",
+    "Order",
+    "Publish",
+    "Republish",
+    "SetControl",
+    "Emit",
+    "CommandReply",
+    "GraphChanged",
+    "End",
+    "Action",
+    "graph_digest",
+    "assigned_tour",
+    "order_tour",
+    "start",
+    "step",
+    "replay",
+]
+
+TERMINAL_PHASES = frozenset({"finished", "aborted", "failed"})
+"""Mission phases after which nothing is replanned."""
+
+_ENC = msgspec.json.Encoder()
+
+
+class Member(str, enum.Enum):
+    """What a robot is to the mission."""
+
+    REQUESTED = "requested"  # named by `robot add`, no agent seen yet
+    JOINING = "joining"  # token seen, no heartbeat yet
+    PENDING = "pending"  # in the plan (initial team) or about to join it
+    ACTIVE = "active"
+    LOST = "lost"
+    REMOVED = "removed"
+    STOOD_DOWN = "stood_down"
+    LEFT = "left"
+
+
+_IN_PLAN = (Member.ACTIVE, Member.PENDING)
+
+
+class CoreConfig(msgspec.Struct, frozen=True):
+    """What a mission is run with (recorded in :class:`Started`)."""
+
+    robots: int
+    method: Literal["improved", "paper"] = "improved"
+    keep_or_revise: bool | None = None
+    """Keep-or-revise in revisions (beyond the paper); None: on for "improved", off for "paper"."""
+    heartbeat_timeout: float = 1.0
+    join_timeout: float = 30.0
+
+    @property
+    def keep(self) -> bool:
+        return self.method == "improved" if self.keep_or_revise is None else bool(self.keep_or_revise)
+
+    @property
+    def polish(self) -> bool:
+        return self.method == "improved"
+
+
+# --------------------------------------------------------------------- events
+
+
+class _Ev(msgspec.Struct, frozen=True, tag_field="kind", tag=True, kw_only=True):
+    t: float
+
+
+class Started(_Ev):
+    """The mission starts (first record of the event log): plan it, or wait for ``Resumed``."""
+
+    config: CoreConfig
+    mission: Mission
+    resume: bool = False
+
+
+class Joined(_Ev):
+    """A robot's liveliness token appeared."""
+
+    robot: str
+
+
+class Gone(_Ev):
+    """A robot's liveliness token was dropped."""
+
+    robot: str
+
+
+class Beat(_Ev):
+    """A heartbeat."""
+
+    robot: str
+    state: str
+    plan_seq: int
+    dropped: int = 0
+
+
+class Moved(_Ev):
+    """A progress report: an edge started or finished."""
+
+    robot: str
+    plan_seq: int
+    tour_index: int
+    edge: int
+    event: Literal["start", "finish"]
+    edges_done: tuple[int, ...]
+    from_vertex: int
+    to_vertex: int
+    x: float = 0.0
+    y: float = 0.0
+
+
+class Routed(_Ev):
+    """A tour report: the route an agent computed for its order."""
+
+    robot: str
+    plan_seq: int
+    start: int
+    end: int
+    edges: tuple[int, ...]
+    vertices: tuple[int, ...]
+    length: float
+
+
+class RemoveRobot(_Ev):
+    robot: str
+
+
+class AddRobots(_Ev):
+    count: int = 1
+
+
+class IgnoreObjects(_Ev):
+    ids: tuple[str, ...]
+
+
+class AddObjects(_Ev):
+    objects: tuple[SiteObject, ...]
+
+
+class Pause(_Ev):
+    pass
+
+
+class Resume(_Ev):
+    pass
+
+
+class Abort(_Ev):
+    pass
+
+
+class Replan(_Ev):
+    pass
+
+
+class AgentReport(msgspec.Struct, frozen=True, kw_only=True):
+    """What an agent says of itself on ``--resume`` (the fields of its AgentState)."""
+
+    robot: str
+    plan_seq: int
+    state: str
+    assigned: tuple[int, ...] = ()
+    edges_done: tuple[int, ...] = ()
+    to_vertex: int = -1
+    x: float = 0.0
+    y: float = 0.0
+    graph_digest: str = ""
+    active: bool = True
+    steps: tuple[tuple[int, int, int], ...] = ()
+    on_edge: bool = False
+    end_vertex: int = -1
+    objects: tuple[SiteObject, ...] = ()
+    ignored: tuple[str, ...] = ()
+    inspected: tuple[int, ...] = ()
+
+
+class Resumed(_Ev):
+    """``--resume``: the agents' own states, gathered by the shell."""
+
+    agents: tuple[AgentReport, ...]
+
+
+class Tick(_Ev):
+    """Timer: losses by heartbeat timeout, queued joins and losses revised, end of mission."""
+
+
+CoreEvent = Union[Started, Joined, Gone, Beat, Moved, Routed, RemoveRobot, AddRobots, IgnoreObjects, AddObjects,
+                  Pause, Resume, Abort, Replan, Resumed, Tick]
+_COMMANDS = (RemoveRobot, AddRobots, IgnoreObjects, AddObjects, Pause, Resume, Abort, Replan)
+
+
+# -------------------------------------------------------------------- actions
+
+
+class Order(msgspec.Struct, frozen=True, kw_only=True):
+    """One robot's assignment under ``plan_seq`` (the routing contract, see :func:`assigned_tour`).
+
+    ``active`` False (no edges) stands the robot down: it drives to ``end_vertex``.
+    ``finishing`` is the edge the core believes the robot is on (-1: at a vertex);
+    ``turn_back`` True: drive back along it to ``start_vertex`` instead of finishing it.
+    ``given`` is the walk itself when it is not a routing result (keep-or-revise)."""
+
+    plan_seq: int
+    robot: str
+    edges: tuple[int, ...]
+    start_vertex: int
+    end_vertex: int
+    graph_digest: str
+    active: bool = True
+    reason: str = ""
+    ignored: tuple[str, ...] = ()
+    inspected: tuple[int, ...] = ()
+    polish: bool = True
+    finishing: int = -1
+    turn_back: bool = False
+    given: tuple[tuple[int, int, int], ...] | None = None
+    length: float = 0.0
+    """Length of the predicted tour (from ``start_vertex``)."""
+
+
+class _Act(msgspec.Struct, frozen=True, tag_field="action", tag=True):
+    pass
+
+
+class Publish(_Act):
+    order: Order
+
+
+class Republish(_Act):
+    """Send ``robot``'s held order again (a frozen robot came back)."""
+
+    robot: str
+
+
+class SetControl(_Act):
+    seq: int
+    paused: bool
+
+
+class Emit(_Act):
+    kind: str
+    robot: str = ""
+    detail: str = ""
+    plan_seq: int = 0
+    robots: tuple[str, ...] = ()
+
+
+class CommandReply(_Act):
+    ok: bool
+    command: str
+    message: str
+
+
+class GraphChanged(_Act):
+    """The graph was rebuilt (add-object): serve the new one."""
+
+    digest: str
+
+
+class End(_Act):
+    phase: str
+    message: str
+
+
+Action = Union[Publish, Republish, SetControl, Emit, CommandReply, GraphChanged, End]
+
+
+# ---------------------------------------------------------------------- state
+
+
+class RobotRecord:
+    """What the core knows about one robot (copied on every step)."""
+
+    __slots__ = ("name", "status", "token", "last_hb", "seen", "created", "state", "hb_plan_seq", "assigned_seq", "tour",
+                 "group", "next_step", "on_leg", "vertex", "x", "y", "edges_done", "last_republish", "dropped", "predicted")
+
+    def __init__(self, name: str, t: float, status: Member = Member.PENDING) -> None:
+        self.name = name
+        self.status = status
+        self.token = False
+        self.last_hb = t
+        self.seen = False
+        self.created = t
+        self.state = "starting"
+        self.hb_plan_seq = -1
+        self.assigned_seq = -1
+        self.tour: Tour | None = None
+        self.group: tuple[int, ...] = ()
+        self.next_step = 0
+        self.on_leg: tuple[int, int, int, int, int] | None = None  # (edge, from, to, plan_seq, tour_index)
+        self.vertex = -1
+        self.x = 0.0
+        self.y = 0.0
+        self.edges_done: frozenset[int] = frozenset()
+        self.last_republish = -math.inf
+        self.dropped = 0
+        self.predicted: Tour | None = None
+        """The tour the core predicts for the order under ``assigned_seq`` (None: stand-down)."""
+
+    def copy(self) -> "RobotRecord":
+        return copy.copy(self)
+
+    def fresh(self, now: float, timeout: float) -> bool:
+        return self.token and now - self.last_hb <= timeout
+
+
+class CoreState:
+    """The whole mission state; :func:`step` returns a new one and never changes its input."""
+
+    def __init__(self, config: CoreConfig, mission: Mission, graph, net, sp, t: float) -> None:
+        self.config = config
+        self.mission = mission
+        self.graph = graph
+        self.net = net
+        self.sp = sp
+        self.digest = graph_digest(graph)
+        self.required: frozenset[int] = frozenset(net.required)
+        self.inspected: frozenset[int] = frozenset()
+        self.ignored: tuple[str, ...] = ()
+        self.plan_seq = 0
+        self.graph_seq = 0
+        """plan_seq from which the current graph holds (add-object): older edge ids mean another graph."""
+        self.phase = "running"
+        self.message = ""
+        self.paused = False
+        self.control_seq = 0
+        self.pending_lost: frozenset[str] = frozenset()
+        self.pending_join: tuple[str, ...] = ()
+        self.robots: dict[str, RobotRecord] = {}
+        self.orders: dict[str, Order] = {}
+        self.k = config.robots
+        self.now = t
+        self.started = t
+
+    def copy(self) -> "CoreState":
+        s = copy.copy(self)
+        s.robots = {n: r.copy() for n, r in self.robots.items()}
+        s.orders = dict(self.orders)
+        return s
+
+    # read-only views used by the shell
+    def uninspected_objects(self) -> list[str]:
+        objs: set[str] = set()
+        for e in self.required - self.inspected:
+            objs.update(self.graph.edges[e].objects)
+        return sorted(objs - set(self.ignored))
+
+    def members(self) -> list[RobotRecord]:
+        return [r for r in self.robots.values() if r.status in _IN_PLAN]
+
+    def fingerprint(self) -> dict:
+        """A comparable summary of the state (``log check``, a standby following the stream)."""
+        return {
+            "phase": self.phase, "plan_seq": self.plan_seq, "digest": self.digest, "required": sorted(self.required),
+            "inspected": sorted(self.inspected), "ignored": list(self.ignored),
+            "robots": {n: (r.status.value, r.assigned_seq, r.group) for n, r in sorted(self.robots.items())},
+        }
+
+
+def graph_digest(graph) -> str:
+    """sha256 of the graph's canonical JSON (agents recompute it to verify the graph they fetched)."""
+    return hashlib.sha256(_ENC.encode(graph)).hexdigest()
+
+
+# -------------------------------------------------------------------- routing
+
+
+def assigned_tour(net, sp, edges: Sequence[int], start_vertex: int, end_vertex: int, *, polish: bool,
+                  given: Sequence[Sequence[int]] | None = None) -> Tour:
+    """The tour an order means (Sections IV-A.2 - IV-A.4): the one routing function the core's
+    prediction, ``simulate`` and the agents share.
+
+    ``given``: the walk itself, as (edge, from, to) steps (keep-or-revise); otherwise
+    ``planner.krpp.route`` of ``edges`` from ``start_vertex`` to ``end_vertex``.
+    """
+    from planner.krpp import route
+    from planner.tour import tour_from_steps
+
+    if given is not None:
+        return tour_from_steps(net, start_vertex, end_vertex, [Step(int(e), int(a), int(b)) for e, a, b in given])
+    return route(net, sp, [int(e) for e in edges], start_vertex, end_vertex, polish=polish)
+
+
+def order_tour(net, sp, order: Order) -> Tour:
+    """:func:`assigned_tour` of an order (a stand-down is the shortest way to its end)."""
+    edges = order.edges if order.active else ()
+    return assigned_tour(net, sp, edges, order.start_vertex, order.end_vertex, polish=order.polish, given=order.given)
+
+
+# ---------------------------------------------------------------- transitions
+
+
+class _Ctx:
+    """One step's working copy and the actions it produces."""
+
+    def __init__(self, state: CoreState, t: float) -> None:
+        self.s = state.copy()
+        self.s.now = max(state.now, t)
+        self.out: list = []
+
+    def emit(self, kind: str, robot: str = "", detail: str = "", robots: Sequence[str] = ()) -> None:
+        self.out.append(Emit(kind, robot, detail, self.s.plan_seq, tuple(robots)))
+
+    def publish(self, o: Order) -> None:
+        o = msgspec.structs.replace(o, ignored=tuple(self.s.ignored))
+        self.s.orders[o.robot] = o
+        self.out.append(Publish(o))
+
+    def control(self, paused: bool) -> None:
+        s = self.s
+        s.paused = paused
+        s.control_seq += 1
+        self.out.append(SetControl(s.control_seq, paused))
+        if s.phase in ("running", "paused"):
+            s.phase = "paused" if paused else "running"
+
+    def fail(self, why: str) -> None:
+        s = self.s
+        s.phase = "failed"
+        s.message = why
+        self.emit("failed", detail=f"{why}; uninspected objects: {', '.join(s.uninspected_objects()) or 'none'}")
+        self.out.append(End("failed", why))
+
+
+def start(event: Started, *, graph=None, net=None, sp=None) -> tuple[CoreState, list]:
+    """The state after ``Started``: the initial plan (Section IV-A) and its orders, or (resume)
+    an empty team waiting for :class:`Resumed`.  ``graph``/``net``/``sp`` may be given to reuse them."""
+    from planner.network import network_from_graph, shortest_paths
+
+    if graph is None:
+        from planner.graph import build_graph
+
+        graph = build_graph(event.mission)
+    if net is None:
+        net = network_from_graph(graph)
+    if sp is None:
+        sp = shortest_paths(net)
+    state = CoreState(event.config, event.mission, graph, net, sp, event.t)
+    if event.resume:
+        return state, []
+    cx = _Ctx(state, event.t)
+    _initial_plan(cx)
+    return cx.s, cx.out
+
+
+def step(state: CoreState, event) -> tuple[CoreState, list]:
+    """Apply one event: ``(next state, actions)``.  ``state`` is not changed."""
+    cx = _Ctx(state, event.t)
+    match event:
+        case Tick():
+            _tick(cx)
+        case Joined(robot=name):
+            _liveliness(cx, name, True)
+        case Gone(robot=name):
+            _liveliness(cx, name, False)
+        case Beat():
+            _beat(cx, event)
+        case Moved():
+            _moved(cx, event)
+        case Routed():
+            _routed(cx, event)
+        case Resumed():
+            _resumed(cx, event)
+        case Started():
+            raise ValueError("Started begins a mission: use start()")
+        case _ if isinstance(event, _COMMANDS):
+            _command(cx, event)
+        case _:
+            raise ValueError(f"not a core event: {type(event).__name__}")
+    return cx.s, cx.out
+
+
+def replay(events: Sequence, *, graph=None, net=None, sp=None):
+    """Run a recorded event stream (``Started`` first) through the core, yielding
+    ``(event, state, actions)`` after each event."""
+    it = iter(events)
+    first = next(it, None)
+    if not isinstance(first, Started):
+        raise ValueError("an event log starts with Started")
+    state, actions = start(first, graph=graph, net=net, sp=sp)
+    yield first, state, actions
+    for ev in it:
+        state, actions = step(state, ev)
+        yield ev, state, actions
+
+
+# -- plan ----------------------------------------------------------------------
+
+
+def _initial_plan(cx: _Ctx) -> None:
+    from planner.krpp import solve
+
+    s = cx.s
+    cfg = s.config
+    plan = solve(s.net, s.sp, s.k, method=cfg.method)
+    names = [f"r{i + 1}" for i in range(s.k)]
+    s.plan_seq = 1
+    depot = s.graph.depot
+    d = s.graph.vertices[depot]
+    for name, tour, group in zip(names, plan.tours, plan.groups):
+        r = s.robots.setdefault(name, RobotRecord(name, s.now))
+        r.tour, r.group, r.assigned_seq, r.vertex = tour, tuple(group), 1, depot
+        r.predicted = tour
+        r.x, r.y = d.x, d.y
+        cx.publish(Order(plan_seq=1, robot=name, edges=tuple(group), start_vertex=depot, end_vertex=depot,
+                         graph_digest=s.digest, reason="initial", polish=cfg.polish, length=tour.length))
+    cx.emit("planned", detail=f"{s.k} robots, {len(s.required)} required edges, max tour {plan.max_length:.1f}", robots=names)
+
+
+def _robot_plan_input(s: CoreState, r: RobotRecord):
+    """(Tour, Progress) of robot ``r`` for the revision, the edge it is finishing prepended."""
+    from planner.revision import Progress
+
+    tour = r.tour
+    if r.on_leg is not None:
+        edge, fr, to, seq, idx = r.on_leg
+        if seq == r.assigned_seq and 0 <= idx < len(tour.steps) and tour.steps[idx].edge == edge:
+            return tour, Progress(idx, 0.5)
+        if 0 <= edge < len(s.net.edges):
+            # finishing an edge of an older plan (or a bridge) before the current tour starts
+            steps = tuple(tour.steps[r.next_step:])
+            if not steps or steps[0].start == to:
+                length = s.net.edges[edge].cost + sum(s.net.edges[x.edge].cost for x in steps)
+                return Tour(fr, tour.end, (Step(edge, fr, to),) + steps, length), Progress(0, 0.5)
+    return tour, Progress(min(r.next_step, len(tour.steps)), 0.0)
+
+
+def _input_problem(s: CoreState, tour: Tour, prog) -> str | None:
+    from planner.tour import tour_problems
+
+    probs = tour_problems(s.net, tour)
+    if probs:
+        return probs[0]
+    if not 0 <= prog.step <= len(tour.steps):
+        return f"progress step {prog.step} outside the tour (0..{len(tour.steps)})"
+    return None
+
+
+def _orders_from(cx: _Ctx, result, reason: str, inspected: tuple[int, ...] = ()) -> None:
+    s = cx.s
+    for rr in result.robots:
+        r = s.robots[rr.robot]
+        if r.status is Member.PENDING and rr.added:
+            r.status = Member.ACTIVE if r.seen else Member.PENDING
+        r.tour = rr.tour
+        r.predicted = rr.tour
+        r.group = tuple(rr.group)
+        r.next_step = 0
+        r.assigned_seq = s.plan_seq
+        given = None if rr.routed else tuple((x.edge, x.start, x.end) for x in rr.tour.steps)
+        cx.publish(Order(plan_seq=s.plan_seq, robot=r.name, edges=tuple(rr.group), start_vertex=rr.start,
+                         end_vertex=s.graph.depot, graph_digest=s.digest, reason=reason, inspected=inspected,
+                         polish=s.config.polish, finishing=-1 if rr.finishing is None else rr.finishing,
+                         turn_back=rr.turned_back, given=given, length=rr.tour.length))
+
+
+def _stand_down(cx: _Ctx, r: RobotRecord, reason: str) -> None:
+    s = cx.s
+    r.assigned_seq = s.plan_seq
+    r.predicted = None
+    cx.publish(Order(plan_seq=s.plan_seq, robot=r.name, edges=(), start_vertex=max(r.vertex, 0), end_vertex=s.graph.depot,
+                     graph_digest=s.digest, active=False, reason=reason, polish=s.config.polish))
+
+
+def _revise(cx: _Ctx, *, lost: frozenset[str] = frozenset(), added: tuple[str, ...] = (), dropped: frozenset[int] = frozenset(),
+            reason: str = "") -> bool:
+    """Section V's revision and orders under plan_seq+1; False when the mission failed."""
+    from planner.revision import AllLost, Changes, CurrentPlan, MissionState, Progress, RobotPlan, revise
+
+    s = cx.s
+    members = [r for r in s.members() if r.tour is not None]
+    robots, progress = [], {}
+    for r in members:
+        tour, prog = _robot_plan_input(s, r)
+        problem = _input_problem(s, tour, prog)
+        if problem is not None:
+            # the robot's reports do not make a walk: replan it from where it is free, and say so
+            v = r.on_leg[2] if r.on_leg is not None else (r.vertex if r.vertex >= 0 else s.graph.depot)
+            tour, prog = Tour(v, v, (), 0.0), Progress(0, 0.0)
+            cx.emit("planner_error", robot=r.name, detail=f"inconsistent reports ({problem}); replanned from vertex {v}")
+        robots.append(RobotPlan(r.name, tour, r.group))
+        progress[r.name] = prog
+    names = {r.name for r in members}
+    changes = Changes(lost=frozenset(lost) & names, added=tuple(a for a in added if a not in names), dropped=frozenset(dropped))
+    try:
+        result = revise(s.net, s.sp, CurrentPlan(tuple(robots), s.required), MissionState(progress, s.inspected & s.required),
+                        changes, method=s.config.method, keep=s.config.keep)
+    except Exception as exc:  # noqa: BLE001 - a planner bug is reported, never retried in a loop
+        s.plan_seq += 1
+        for name in lost:
+            r = s.robots[name]
+            r.status = Member.REMOVED if r.status is Member.REMOVED else Member.LOST
+            _stand_down(cx, r, r.status.value)
+        cx.emit("planner_error", detail=f"revision failed ({reason}): {type(exc).__name__}: {exc}")
+        cx.fail(f"planner error: {type(exc).__name__}: {exc}")
+        return False
+    s.plan_seq += 1
+    s.required = result.required
+    if isinstance(result, AllLost):
+        for name in lost:
+            r = s.robots[name]
+            r.status = Member.REMOVED if r.status is Member.REMOVED else Member.LOST
+        cx.fail(f"no robot left ({reason})")
+        return False
+    for name in sorted(lost):
+        r = s.robots[name]
+        if r.status is not Member.REMOVED:
+            r.status = Member.LOST
+        _stand_down(cx, r, r.status.value)
+    _orders_from(cx, result, reason)
+    cx.emit("replanned", detail=f"{reason}; plan_seq {s.plan_seq}; {len(result.remaining)} edges left",
+            robots=[r.robot for r in result.robots])
+    return True
+
+
+def _revise_now(cx: _Ctx, **kwargs) -> bool:
+    """Revise now, with the losses and joins already observed in the same revision."""
+    s = cx.s
+    lost = frozenset(kwargs.pop("lost", frozenset())) | s.pending_lost
+    joins = tuple(s.pending_join)
+    s.pending_lost, s.pending_join = frozenset(), ()
+    ok = _revise(cx, lost=lost, added=joins, **kwargs)
+    if ok:
+        for n in joins:
+            s.robots[n].status = Member.ACTIVE
+    return ok
+
+
+# -- registry ------------------------------------------------------------------
+
+
+def _liveliness(cx: _Ctx, name: str, alive: bool) -> None:
+    s = cx.s
+    r = s.robots.get(name)
+    if alive:
+        if r is None or r.status is Member.REQUESTED:
+            if s.phase in TERMINAL_PHASES or s.phase == "aborting":
+                return
+            # a new robot becomes a member once it also heartbeats (a bare token is not an agent)
+            r = s.robots[name] = RobotRecord(name, s.now, Member.JOINING)
+            r.token = True
+            return
+        r.token = True  # a member counts as joined at its first heartbeat
+        return
+    if r is None:
+        return
+    r.token = False
+    if s.phase in TERMINAL_PHASES:
+        cx.emit("left", robot=name, detail=f"mission {s.phase}")  # agents exit on the final status: no loss
+        return
+    if r.status is Member.ACTIVE and _done_and_home(s, r):
+        r.status = Member.LEFT
+        cx.emit("left", robot=name, detail="home with nothing left")
+        return
+    if r.status in _IN_PLAN and name not in s.pending_lost:
+        s.pending_lost = s.pending_lost | {name}
+        cx.emit("lost", robot=name, detail="liveliness token dropped")
+
+
+def _done_and_home(s: CoreState, r: RobotRecord) -> bool:
+    """True when ``r`` holds the current plan, is home and none of its required edges is left."""
+    return (r.state == "home" and r.hb_plan_seq >= r.assigned_seq and r.assigned_seq == s.plan_seq
+            and not (set(r.group) & (s.required - s.inspected)))
+
+
+def _beat(cx: _Ctx, ev: Beat) -> None:
+    s = cx.s
+    r = s.robots.get(ev.robot)
+    if r is None or r.status is Member.REQUESTED:
+        return
+    r.last_hb = ev.t
+    r.seen = True
+    r.state = ev.state
+    r.hb_plan_seq = ev.plan_seq
+    r.dropped = ev.dropped
+    if r.status is Member.JOINING and r.token and s.phase in ("running", "paused"):
+        r.status = Member.PENDING
+        s.pending_join = s.pending_join + (ev.robot,)
+        _hold_if_paused(cx)
+    elif r.status is Member.PENDING and r.token:
+        r.status = Member.ACTIVE
+        cx.emit("joined", robot=ev.robot)
+        _hold_if_paused(cx)
+    if r.status in (Member.LOST, Member.REMOVED, Member.STOOD_DOWN) and ev.plan_seq < r.assigned_seq and ev.t - r.last_republish > 1.0:
+        r.last_republish = ev.t  # a frozen robot came back: tell it again to stand down
+        if ev.robot in s.orders:
+            cx.out.append(Republish(ev.robot))
+
+
+def _hold_if_paused(cx: _Ctx) -> None:
+    """A robot joining during a pause must hold too: the hold is sent again (agents take any newer seq)."""
+    s = cx.s
+    if s.paused:
+        cx.out.append(SetControl(s.control_seq, True))
+
+
+def _moved(cx: _Ctx, ev: Moved) -> None:
+    s = cx.s
+    r = s.robots.get(ev.robot)
+    if r is None or ev.plan_seq < s.graph_seq:
+        return  # edge ids of the graph before add-object
+    new = {e for e in ev.edges_done if 0 <= e < len(s.net.edges) and s.net.edges[e].required}
+    r.edges_done = r.edges_done | new
+    s.inspected = s.inspected | new
+    r.x, r.y = ev.x, ev.y
+    if ev.plan_seq < r.assigned_seq:
+        return
+    if ev.event == "start":
+        r.on_leg = (ev.edge, ev.from_vertex, ev.to_vertex, ev.plan_seq, ev.tour_index)
+    else:
+        r.on_leg = None
+        r.vertex = ev.to_vertex
+        if ev.tour_index >= 0:
+            r.next_step = ev.tour_index + 1
+
+
+def _routed(cx: _Ctx, ev: Routed) -> None:
+    s = cx.s
+    r = s.robots.get(ev.robot)
+    if r is None or ev.plan_seq != r.assigned_seq or r.status is not Member.ACTIVE and r.status is not Member.PENDING:
+        return
+    vs = ev.vertices
+    if len(vs) != len(ev.edges) + 1 or any(not 0 <= e < len(s.net.edges) for e in ev.edges):
+        cx.emit("tour_mismatch", robot=ev.robot, detail=f"plan_seq {ev.plan_seq}: the reported tour is not a walk")
+        return
+    steps = tuple(Step(e, vs[i], vs[i + 1]) for i, e in enumerate(ev.edges))
+    reported = Tour(ev.start, ev.end, steps, ev.length)
+    p = r.predicted
+    if p is not None and (p.start, p.end, p.steps, p.length) != (reported.start, reported.end, reported.steps, reported.length):
+        cx.emit("tour_mismatch", robot=ev.robot,
+                detail=f"plan_seq {ev.plan_seq}: drives {ev.length!r} from {ev.start} over {len(steps)} steps, "
+                       f"predicted {p.length!r} from {p.start} over {len(p.steps)}")
+    r.tour = reported
+    r.next_step = 0
+
+
+# -- tick ----------------------------------------------------------------------
+
+
+def _tick(cx: _Ctx) -> None:
+    s = cx.s
+    now = s.now
+    if s.phase in TERMINAL_PHASES:
+        s.pending_lost, s.pending_join = frozenset(), ()
+        return
+    to = s.config.heartbeat_timeout
+    for r in s.robots.values():
+        if r.status is Member.ACTIVE and r.name not in s.pending_lost and now - r.last_hb > to:
+            s.pending_lost = s.pending_lost | {r.name}
+            cx.emit("lost", robot=r.name, detail=f"no heartbeat for {now - r.last_hb:.2f} s")
+        elif r.status is Member.PENDING and not r.seen and now - r.created > s.config.join_timeout:
+            s.pending_lost = s.pending_lost | {r.name}
+            cx.emit("lost", robot=r.name, detail="never joined")
+    _flush_changes(cx)
+    if s.phase not in TERMINAL_PHASES:
+        _check_end(cx)
+
+
+def _flush_changes(cx: _Ctx) -> None:
+    s = cx.s
+    if not s.pending_lost and not s.pending_join:
+        return
+    lost = set(s.pending_lost)
+    joins = [n for n in s.pending_join if n not in lost]
+    s.pending_lost, s.pending_join = frozenset(), ()
+    for n in joins:
+        cx.emit("joined", robot=n, detail="new member")
+    if s.phase == "aborting":
+        for n in lost:
+            s.robots[n].status = Member.LOST
+        return
+    why = ("lost " + ", ".join(sorted(lost)) if lost else "") + ("; " if lost and joins else "") + ("joined " + ", ".join(joins) if joins else "")
+    if _revise(cx, lost=frozenset(lost), added=tuple(joins), reason=why):
+        for n in joins:
+            s.robots[n].status = Member.ACTIVE
+
+
+def _check_end(cx: _Ctx) -> None:
+    s = cx.s
+    if s.phase not in ("running", "aborting", "paused"):
+        return
+    to = s.config.heartbeat_timeout
+    alive = [r for r in s.robots.values() if r.fresh(s.now, to)]
+    home = all(r.state == "home" and r.hb_plan_seq >= r.assigned_seq for r in alive)
+    if s.phase == "aborting":
+        if home:
+            s.phase, s.message = "aborted", "aborted by the operator"
+            cx.emit("aborted", detail=f"uninspected objects: {', '.join(s.uninspected_objects()) or 'none'}")
+            cx.out.append(End("aborted", s.message))
+        return
+    members = [r for r in s.robots.values() if r.status is Member.ACTIVE]
+    if (s.phase == "running" and s.required <= s.inspected and home
+            and (members or any(r.status is Member.LEFT for r in s.robots.values()))):
+        s.phase, s.message = "finished", "every required edge inspected, every robot home"
+        cx.emit("finished", detail=f"{len(s.required)} required edges inspected")
+        cx.out.append(End("finished", s.message))
+
+
+# -- commands ------------------------------------------------------------------
+
+
+def _command(cx: _Ctx, ev) -> None:
+    s = cx.s
+    name = type(ev).__name__
+    names = {"RemoveRobot": "RobotRemove", "AddRobots": "RobotAdd", "IgnoreObjects": "Ignore", "AddObjects": "AddObject"}
+    wire = names.get(name, name)
+    if s.phase in TERMINAL_PHASES:
+        ok, message = False, f"the mission is over ({s.phase})"
+    else:
+        ok, message = _handle(cx, ev)
+    cx.out.append(CommandReply(ok, wire, message))
+    cx.emit("command", detail=f"{wire}: {message}")
+
+
+def _handle(cx: _Ctx, ev) -> tuple[bool, str]:
+    s = cx.s
+    match ev:
+        case RemoveRobot(robot=robot):
+            r = s.robots.get(robot)
+            if r is None or r.status not in _IN_PLAN:
+                members = ", ".join(sorted((x.name for x in s.members()), key=_robot_key))
+                return False, f"robot {robot!r} is not in the plan (members: {members or 'none'})"
+            r.status = Member.REMOVED
+            ok = _revise_now(cx, lost=frozenset({robot}), reason=f"removed {robot}")
+            return ok, f"{robot} retasked home; plan_seq {s.plan_seq}"
+        case AddRobots(count=count):
+            if count < 1 or count > 100:
+                return False, f"count must be 1..100 (got {count})"
+            names, i = [], 1
+            while len(names) < count:
+                n = f"r{i}"
+                if n not in s.robots:
+                    names.append(n)
+                    # reserved: the next `robot add` must not name it again before its agent is up
+                    s.robots[n] = RobotRecord(n, s.now, Member.REQUESTED)
+                i += 1
+            cx.emit("spawn", detail=f"{count} new agents requested", robots=names)
+            return True, f"accepting {', '.join(names)}; under `start` they are spawned, otherwise run `bcov-mission agent NAME --connect ...`"
+        case IgnoreObjects(ids=ids):
+            known = {o.id for o in s.mission.objects}
+            bad = [i for i in ids if i not in known]
+            if bad:
+                return False, f"unknown object id(s): {', '.join(bad)}"
+            s.ignored = s.ignored + tuple(i for i in dict.fromkeys(ids) if i not in s.ignored)
+            ign = set(s.ignored)
+            dropped = frozenset(e.id for e in s.graph.edges
+                                if e.required and e.id in s.required and e.objects and set(e.objects) <= ign)
+            ok = _revise_now(cx, dropped=dropped, reason=f"ignore {', '.join(ids)}")
+            return ok, f"ignoring {', '.join(ids)}: {len(dropped)} required edges dropped; plan_seq {s.plan_seq}"
+        case AddObjects(objects=objects):
+            return _add_objects(cx, list(objects))
+        case Pause():
+            cx.control(True)
+            return True, "paused: robots hold position"
+        case Resume():
+            cx.control(False)
+            return True, "resumed"
+        case Abort():
+            s.phase = "aborting"
+            s.plan_seq += 1
+            for r in s.members():
+                r.assigned_seq = s.plan_seq
+                r.predicted = None
+                cx.publish(Order(plan_seq=s.plan_seq, robot=r.name, edges=(), start_vertex=max(r.vertex, 0),
+                                 end_vertex=s.graph.depot, graph_digest=s.digest, reason="abort", polish=s.config.polish))
+            if s.paused:
+                cx.control(False)
+            s.phase = "aborting"
+            return True, f"aborting: every robot returns to the depot; plan_seq {s.plan_seq}"
+        case Replan():
+            ok = _revise_now(cx, reason="operator replan")
+            return ok, f"replanned; plan_seq {s.plan_seq}"
+    return False, "unknown command"  # pragma: no cover - _COMMANDS is matched above
+
+
+def _add_objects(cx: _Ctx, objects: list) -> tuple[bool, str]:
+    """Beyond the paper: rebuild the graph with new objects and revise from the robots' positions."""
+    from planner.errors import PlannerError
+    from planner.graph import build_graph
+    from planner.mission import check_new_objects
+    from planner.network import network_from_graph, shortest_paths
+    from planner.revision import AllLost, CurrentPlan, MissionState, Progress, RobotPlan, nearest_free_vertex, remap_state, revise
+    from planner.shapes import shapes_of
+
+    s = cx.s
+    try:
+        check_new_objects(s.mission, objects, "add-object")
+    except PlannerError as exc:
+        return False, str(exc)
+    old_graph = s.graph
+    mission = msgspec.structs.replace(s.mission, objects=list(s.mission.objects) + objects)
+    graph = build_graph(mission)
+    # what has been driven: every inspected edge, plus the edges live robots are finishing
+    paths = [list(old_graph.edges[e].waypoints) for e in sorted(s.inspected)]
+    ends: dict[str, tuple[float, float]] = {}
+    new_shapes = shapes_of(objects)
+    for r in s.robots.values():
+        if r.status is not Member.ACTIVE:
+            continue
+        if r.on_leg is not None and 0 <= r.on_leg[0] < len(old_graph.edges):
+            e = old_graph.edges[r.on_leg[0]]
+            if _enters(list(e.waypoints), new_shapes):
+                # the agent turns back (or stops) rather than drive into the new object: not driven
+                v = old_graph.vertices[r.on_leg[1]]
+            else:
+                paths.append(list(e.waypoints))
+                v = old_graph.vertices[r.on_leg[2]]
+        else:
+            v = old_graph.vertices[r.vertex if r.vertex >= 0 else old_graph.depot]
+        ends[r.name] = (v.x, v.y)
+    s.mission = mission
+    s.graph = graph
+    s.net = network_from_graph(graph)
+    s.sp = shortest_paths(s.net)
+    s.digest = graph_digest(graph)
+    cx.out.append(GraphChanged(s.digest))
+    ign = set(s.ignored)
+    live_objs = [o for o in mission.objects if o.id not in ign]
+    inspected = frozenset(remap_state(graph, live_objs, mission.sensor, paths))
+    shapes = shapes_of(mission.objects)
+    s.required = frozenset(e.id for e in graph.edges if e.required and not (e.objects and set(e.objects) <= ign))
+    s.inspected = inspected
+    robots, progress = [], {}
+    for name, pt in ends.items():
+        v = nearest_free_vertex(graph, pt, shapes)
+        v = graph.depot if v is None else v
+        r = s.robots[name]
+        r.vertex, r.on_leg, r.next_step = v, None, 0
+        r.tour = Tour(v, v, (), 0.0)
+        robots.append(RobotPlan(name, r.tour, None))
+        progress[name] = Progress(0, 0.0)
+    s.plan_seq += 1
+    s.graph_seq = s.plan_seq
+    try:
+        result = revise(s.net, s.sp, CurrentPlan(tuple(robots), s.required), MissionState(progress, inspected & s.required),
+                        method=s.config.method, keep=s.config.keep)
+    except Exception as exc:  # noqa: BLE001 - reported, never retried
+        cx.emit("planner_error", detail=f"revision after add-object failed: {type(exc).__name__}: {exc}")
+        cx.fail(f"planner error: {type(exc).__name__}: {exc}")
+        return False, f"planner error: {exc}"
+    if isinstance(result, AllLost):
+        cx.fail("no robot left")
+        return False, "no robot left"
+    _orders_from(cx, result, "add-object", inspected=tuple(sorted(inspected)))
+    for r in s.robots.values():
+        if r.status in (Member.LOST, Member.REMOVED, Member.STOOD_DOWN):
+            r.status = Member.STOOD_DOWN
+    ids = ", ".join(o.id for o in objects)
+    cx.emit("replanned", detail=f"added {ids}; new graph {len(graph.vertices)} vertices; plan_seq {s.plan_seq}",
+            robots=[rr.robot for rr in result.robots])
+    return True, (f"added {ids}: graph rebuilt ({len(graph.edges)} edges), {len(s.required - s.inspected)} required edges left; "
+                  f"plan_seq {s.plan_seq}")
+
+
+# -- resume --------------------------------------------------------------------
+
+
+def _resumed(cx: _Ctx, ev: Resumed) -> None:
+    """``--resume``: the state rebuilt from the agents' reports, then revised."""
+    s = cx.s
+    states = {a.robot: a for a in ev.agents}
+    _recover_changes(cx, states)
+    now = s.now
+    m = len(s.net.edges)
+    for st in states.values():
+        r = s.robots.setdefault(st.robot, RobotRecord(st.robot, now))
+        r.seen, r.token, r.last_hb, r.state = True, True, now, st.state
+        r.x, r.y, r.edges_done = st.x, st.y, frozenset(st.edges_done)
+        s.inspected = s.inspected | {e for e in st.edges_done if 0 <= e < m}
+        if st.graph_digest == s.digest:
+            s.inspected = s.inspected | {e for e in st.inspected if 0 <= e < m}
+        s.plan_seq = max(s.plan_seq, st.plan_seq)
+        r.assigned_seq = st.plan_seq
+        r.vertex = st.to_vertex
+        if st.graph_digest != s.digest:
+            r.status = Member.STOOD_DOWN
+            continue
+        steps = tuple(Step(e, a, b) for e, a, b in st.steps if 0 <= e < m)
+        first = steps[0].start if steps else st.to_vertex
+        end = st.end_vertex if st.end_vertex >= 0 else s.graph.depot
+        if not steps:
+            end = first
+        r.tour = Tour(first, end, steps, sum(s.net.edges[x.edge].cost for x in steps))
+        r.group = tuple(st.assigned)
+        r.next_step = 0
+        r.on_leg = (steps[0].edge, steps[0].start, steps[0].end, st.plan_seq, 0) if (st.on_edge and steps) else None
+        r.status = Member.ACTIVE if st.active else Member.STOOD_DOWN
+    s.k = len(s.robots)
+    cx.emit("resumed", detail=f"{len(states)} agents, plan_seq {s.plan_seq}, {len(s.inspected & s.required)}/{len(s.required)} edges inspected",
+            robots=sorted(states))
+    if not any(r.status is Member.ACTIVE for r in s.robots.values()):
+        if s.required <= s.inspected:
+            s.phase = "finished"
+            cx.out.append(End("finished", "nothing left on resume"))
+        else:
+            cx.fail("no active robot found on resume")
+        return
+    _revise(cx, reason="resume")
+
+
+def _recover_changes(cx: _Ctx, states: dict[str, AgentReport]) -> None:
+    """Objects added and ignored by the operator, as the agent holding the newest plan knows them."""
+    from planner.network import network_from_graph, shortest_paths
+
+    s = cx.s
+    if not states:
+        return
+    best = max(states.values(), key=lambda st: (st.plan_seq, st.robot))
+    if best.graph_digest != s.digest and best.objects:
+        from planner.graph import build_graph
+
+        mission = msgspec.structs.replace(s.mission, objects=list(best.objects))
+        try:
+            graph = build_graph(mission)
+        except Exception as exc:  # noqa: BLE001 - a bad report must not stop the resume
+            graph = None
+            cx.emit("planner_error", detail=f"resume: cannot rebuild the graph the agents hold ({exc!r})")
+        if graph is not None and graph_digest(graph) == best.graph_digest:
+            s.mission, s.graph = mission, graph
+            s.net = network_from_graph(graph)
+            s.sp = shortest_paths(s.net)
+            s.digest = best.graph_digest
+            cx.out.append(GraphChanged(s.digest))
+            s.graph_seq = min(st.plan_seq for st in states.values() if st.graph_digest == best.graph_digest)
+        elif graph is not None:
+            cx.emit("planner_error", detail="resume: the agents' objects do not rebuild their graph (digest differs); keeping the mission file's")
+    known = {o.id for o in s.mission.objects}
+    s.ignored = tuple(i for i in best.ignored if i in known)
+    ign = set(s.ignored)
+    s.required = frozenset(e.id for e in s.graph.edges if e.required and not (e.objects and set(e.objects) <= ign))
+
+
+# -- helpers -------------------------------------------------------------------
+
+
+def _robot_key(name: str):
+    return (len(name), name)
+
+
+def _enters(points: list, shapes) -> bool:
+    """True when the polyline meets the interior of one of ``shapes`` (touching a boundary is allowed)."""
+    from shapely.geometry import LineString, Point
+
+    if not points or not shapes:
+        return False
+    geom = LineString(points) if len(points) >= 2 else Point(points[0])
+    return any(geom.intersects(sh) and not geom.touches(sh) for sh in shapes)
