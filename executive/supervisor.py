@@ -8,6 +8,7 @@ check`` and a standby replay that stream), and turn the actions into messages:
 assignments, the fleet-wide hold, mission events, command replies.  A timer
 tick carries the time (losses by heartbeat timeout, queued joins, the end).
 Status is read from the core's state, with poses overlaid for display.
+The mission is planned when the first agent's token (or a command) arrives.
 
 State is owned by the main loop thread; Zenoh callbacks only enqueue.
 """
@@ -314,6 +315,11 @@ class Supervisor:
         while not stop.is_set():
             now = time.monotonic()
             self._drain()
+            if self.core is None:
+                if now - self.t0 <= self.config.join_timeout:
+                    stop.wait(period)
+                    continue
+                self.initial_plan()  # nobody came: plan anyway (the team is lost by join timeout)
             self.apply(core.Tick(t=now - self.t0))
             if now >= self._next_status:
                 self._next_status = now + 1.0 / self.config.status_hz
@@ -334,6 +340,8 @@ class Supervisor:
                 kind, key, payload, t = self.inbox.get_nowait()
             except queue.Empty:
                 return
+            if self.core is None and kind in ("alive", "command"):
+                self.initial_plan()
             self._dispatch(kind, key, payload, t - self.t0)
 
     def _dispatch(self, kind: str, key, payload, t: float) -> None:
@@ -448,6 +456,6 @@ def main(config: SupervisorConfig, stop: threading.Event | None = None) -> int:
         sup.open()
         if config.resume:
             sup.resume_state()
-        else:
-            sup.initial_plan()
+        # otherwise the mission is planned when the first agent (or command) shows up, so that a
+        # recorder started before the agents (`start --log`) holds the whole event log from Started
         return sup.run(stop)
