@@ -46,6 +46,20 @@ def record(
     raise typer.Exit(code)
 
 
+@log_app.command("check")
+@handles_errors
+def check(file: Path = typer.Argument(..., help="Recorder log (.mcap).")) -> None:
+    """Replay the recorded event log through the mission core and confirm every recorded assignment (exit 1 at the first difference)."""
+    from executive.log_tools import check_log, read_log
+
+    res = check_log(read_log(str(file)))
+    if not res.ok:
+        typer.echo(f"difference: {res.difference}")
+        raise typer.Exit(1)
+    typer.echo(f"ok: {res.events} events replayed through the mission core, {res.assignments} assignments confirmed, "
+               f"{res.revisions} revisions")
+
+
 @log_app.command("info")
 @handles_errors
 def info(file: Path = typer.Argument(..., help="Recorder log (.mcap)."),

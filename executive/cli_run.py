@@ -84,6 +84,7 @@ def register(app: typer.Typer) -> None:
         method: str = _METHOD,
         keep_or_revise: Optional[bool] = _KEEP,
         proximity: Optional[float] = typer.Option(None, "--proximity", help="Proximity radius suggested to agents (default 0.5 r_min)."),
+        plan_on_join: bool = typer.Option(False, "--plan-on-join", help="Plan when the first agent shows up (a recorder started before it logs the whole event stream)."),
     ) -> None:
         """Run the mission supervisor (embedded Zenoh router)."""
         from executive.security import ROLE_SUPERVISOR, resolve_zenoh_config
@@ -94,7 +95,7 @@ def register(app: typer.Typer) -> None:
         cfg = SupervisorConfig(
             mission=str(mission), listen=list(listen), zenoh_config=zconf,
             heartbeat_timeout=heartbeat_timeout, robots=robots, resume=resume, method=_method(method), keep_or_revise=keep_or_revise,
-            proximity=proximity,
+            proximity=proximity, plan_on_join=plan_on_join,
         )
         raise typer.Exit(main(cfg, stop))
 

@@ -45,6 +45,8 @@ __all__ = [
     "log_graph",
     "site_objects",
     "typed_messages",
+    "CheckResult",
+    "check_log",
 ]
 
 _MAGIC = b"\x89MCAP0\r\n"
@@ -549,3 +551,65 @@ def replay(log: Log, session: Any, *, speed: float = 1.0, wait: float = 0.0,
         if linger > 0:
             sleep(linger)
     return sent
+
+
+# --- log check: replay the event log through the mission core ------------------------
+
+
+@dataclass(frozen=True)
+class CheckResult:
+    """What ``log check`` found: ``difference`` is "" when every recorded assignment was re-derived."""
+
+    events: int
+    assignments: int
+    revisions: int
+    difference: str = ""
+
+    @property
+    def ok(self) -> bool:
+        return not self.difference
+
+
+def check_log(log: Log) -> CheckResult:
+    """Re-derive every order of a recorded mission from its event log (``bcov/M/supervisor/core``)
+    through ``planner.mission_core`` and confirm each recorded Assignment; stop at the first difference."""
+    from planner import mission_core as core
+
+    recs = sorted((r for _, r in typed_messages(log, m.CoreRecord)), key=lambda r: r.seq)
+    if not recs:
+        return CheckResult(0, 0, 0, "the log holds no mission core events (bcov/M/supervisor/core)")
+    for i, r in enumerate(recs):
+        if r.seq != i + 1:
+            return CheckResult(i, 0, 0, f"core event {i + 1} is missing from the log (the next recorded is {r.seq})")
+    if not isinstance(recs[0].event, core.Started):
+        return CheckResult(0, 0, 0, f"the event log starts with {type(recs[0].event).__name__}, not Started (recorder started late?)")
+    recorded: dict[tuple[str, int], Any] = {}
+    for _, a in typed_messages(log, m.Assignment):
+        recorded.setdefault((a.robot, a.plan_seq), a)
+    fields = [f for f in m.Assignment.__struct_fields__ if f != "stamp"]
+    derived: set[tuple[str, int]] = set()
+    confirmed = revisions = 0
+    n = 0
+    for ev, _state, actions in core.replay([r.event for r in recs]):
+        n += 1
+        for act in actions:
+            if isinstance(act, core.Emit) and act.kind == "replanned":
+                revisions += 1
+            if not isinstance(act, core.Publish):
+                continue
+            want = m.assignment_message(act.order)
+            key = (want.robot, want.plan_seq)
+            derived.add(key)
+            got = recorded.get(key)
+            where = f"event {n} ({type(ev).__name__} at t = {ev.t:.3f} s)"
+            if got is None:
+                return CheckResult(n, confirmed, revisions, f"{where}: the core derives an assignment for {key[0]} plan_seq {key[1]} that the log does not hold")
+            for f in fields:
+                if getattr(got, f) != getattr(want, f):
+                    return CheckResult(n, confirmed, revisions, f"{where}: {key[0]} plan_seq {key[1]}: {f} recorded {getattr(got, f)!r}, re-derived {getattr(want, f)!r}")
+            confirmed += 1
+    extra = sorted(set(recorded) - derived, key=lambda k: (k[1], _natural(k[0])))
+    if extra:
+        robot, seq = extra[0]
+        return CheckResult(n, confirmed, revisions, f"the log holds an assignment for {robot} plan_seq {seq} that the core does not derive")
+    return CheckResult(n, confirmed, revisions)

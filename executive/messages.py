@@ -63,6 +63,7 @@ __all__ = [
     "encode",
     "message_type",
     "graph_digest",
+    "assignment_message",
 ]
 
 RobotState = Literal[
@@ -432,6 +433,16 @@ def message_type(key: str) -> Any | None:
             else None
         )
     return None
+
+
+def assignment_message(o) -> Assignment:
+    """The wire form of a ``planner.mission_core.Order``."""
+    return Assignment(
+        plan_seq=o.plan_seq, robot=o.robot, edges=list(o.edges), start_vertex=o.start_vertex, end_vertex=o.end_vertex,
+        graph_digest=o.graph_digest, active=o.active, reason=o.reason, ignored=list(o.ignored), inspected=list(o.inspected),
+        polish=o.polish, finishing=o.finishing, turn_back=o.turn_back,
+        given=[tuple(x) for x in o.given] if o.given is not None else None, length=o.length,
+    )
 
 
 class DropCounter:

@@ -134,7 +134,7 @@ def run_start(cfg: StartConfig, stop: threading.Event | None = None) -> int:
         sup_args = ["supervisor", cfg.mission, "--listen", cfg.listen, "--robots", str(k), "--heartbeat-timeout", str(cfg.heartbeat_timeout), *cred_args]
         if cfg.proximity is not None:
             sup_args += ["--proximity", str(cfg.proximity)]
-        sup_args += ["--method", cfg.method]
+        sup_args += ["--method", cfg.method, "--plan-on-join"]  # the recorder starts before the agents: it logs Started
         if cfg.keep_or_revise is not None:
             sup_args.append("--keep-or-revise" if cfg.keep_or_revise else "--no-keep-or-revise")
         sup = kids.spawn("supervisor", child_command(*sup_args, *cfg.extra_supervisor_args))

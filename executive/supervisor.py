@@ -8,7 +8,7 @@ check`` and a standby replay that stream), and turn the actions into messages:
 assignments, the fleet-wide hold, mission events, command replies.  A timer
 tick carries the time (losses by heartbeat timeout, queued joins, the end).
 Status is read from the core's state, with poses overlaid for display.
-The mission is planned when the first agent's token (or a command) arrives.
+With ``plan_on_join`` the mission is planned when the first agent's token (or a command) arrives.
 
 State is owned by the main loop thread; Zenoh callbacks only enqueue.
 """
@@ -46,12 +46,13 @@ from executive.messages import (
     RobotRemove,
     RobotStatus,
     Status,
+    assignment_message,
     decode,
     encode,
 )
 from planner import mission_core as core
 
-__all__ = ["SupervisorConfig", "Supervisor", "main", "assignment_message"]
+__all__ = ["SupervisorConfig", "Supervisor", "main"]
 
 
 @dataclass
@@ -76,16 +77,9 @@ class SupervisorConfig:
     """Proximity radius suggested to agents (default 0.5 * r_min)."""
     status_hz: float = 2.0
     rate: float = 100.0
-
-
-def assignment_message(o: core.Order) -> Assignment:
-    """The wire form of a core order."""
-    return Assignment(
-        plan_seq=o.plan_seq, robot=o.robot, edges=list(o.edges), start_vertex=o.start_vertex, end_vertex=o.end_vertex,
-        graph_digest=o.graph_digest, active=o.active, reason=o.reason, ignored=list(o.ignored), inspected=list(o.inspected),
-        polish=o.polish, finishing=o.finishing, turn_back=o.turn_back,
-        given=[tuple(x) for x in o.given] if o.given is not None else None, length=o.length,
-    )
+    plan_on_join: bool = False
+    """Plan when the first agent (or command) shows up, not at once: ``start`` launches its recorder
+    before the agents, so the log then holds the whole event stream from ``Started``."""
 
 
 _COMMAND_EVENTS = {
@@ -456,6 +450,6 @@ def main(config: SupervisorConfig, stop: threading.Event | None = None) -> int:
         sup.open()
         if config.resume:
             sup.resume_state()
-        # otherwise the mission is planned when the first agent (or command) shows up, so that a
-        # recorder started before the agents (`start --log`) holds the whole event log from Started
+        elif not config.plan_on_join:
+            sup.initial_plan()
         return sup.run(stop)

@@ -8,8 +8,7 @@ import pytest
 
 from agents.agent import Agent, AgentConfig
 from executive.cli_plan import plan_mission
-from executive.messages import GraphMessage, decode, encode
-from executive.supervisor import assignment_message
+from executive.messages import GraphMessage, assignment_message, decode, encode
 from planner import mission_core as core
 from planner.mission import load
 from tests.executive.procs import MISSIONS

@@ -1,0 +1,98 @@
+"""`bcov-mission log check` (issue 11, replay check): a recorded mission with an ignore, an
+add-object and a killed agent is re-derived from its event log through the mission core."""
+
+from __future__ import annotations
+
+import dataclasses
+import signal
+import subprocess
+
+import pytest
+from typer.testing import CliRunner
+
+from executive import bus
+from executive.cli import app
+from executive.log_tools import check_log, read_log
+from executive.messages import AddObject, Ignore
+from executive.operator import send_command
+from planner.mission import Circle, SiteObject, load
+from tests.executive.procs import MISSIONS, ROOT, Observer, cli, kill_all
+
+runner = CliRunner()
+
+
+def _finished(obs, n):
+    return sum(1 for p in obs.progress if p.event == "finish") >= n
+
+
+@pytest.fixture(scope="module")
+def eventful_log(tmp_path_factory):
+    """`start --log` on sparse: ignore east-2, add an object, SIGKILL r3, to the end."""
+    import re
+
+    tmp = tmp_path_factory.mktemp("log_check")
+    log = tmp / "run.mcap"
+    mission = load(MISSIONS / "sparse.toml")
+    ep = f"tcp/127.0.0.1:{bus.free_port()}"
+    p = subprocess.Popen(cli("start", str(MISSIONS / "sparse.toml"), "--time-scale", "20", "--listen", ep, "--log", str(log), "--plain"),
+                         stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, cwd=ROOT, start_new_session=True)
+    obs = Observer(ep, mission.name)
+    try:
+        obs.wait_for(lambda: _finished(obs, 3), 90, "robots driving")
+        rep = send_command(Ignore(ids=["east-2"]), connect=[ep], mission=mission.name, timeout=20)
+        assert rep.ok, rep.message
+        obs.wait_for(lambda: _finished(obs, 6), 60, "driving after the ignore")
+        new = SiteObject(id="new-tank", circle=Circle((120.0, 10.0), 6.0))
+        rep = send_command(AddObject(objects=[new]), connect=[ep], mission=mission.name, timeout=30)
+        assert rep.ok, rep.message
+        seq = obs.status.plan_seq if obs.status else 0
+        obs.wait_for(lambda: any(t.robot == "r3" and t.plan_seq >= seq for t in obs.tours), 30, "r3 on the new graph")
+        pids = re.search(r"pids ([\d, ]+);", obs_first_line := p.stdout.readline())
+        assert pids, obs_first_line
+        r3 = [int(x) for x in pids.group(1).split(",")][3]
+        import os
+
+        os.kill(r3, signal.SIGKILL)
+        obs.wait_for(lambda: obs.event("lost", "r3"), 20, "r3 lost")
+        out, _ = p.communicate(timeout=120)
+        assert p.returncode == 0, out
+    finally:
+        obs.close()
+        kill_all([p])
+    return log
+
+
+def test_log_check_confirms_every_assignment_of_an_eventful_mission(eventful_log):
+    log = read_log(str(eventful_log))
+    res = check_log(log)
+    assert res.ok, res.difference
+    assert res.revisions >= 3 and res.assignments >= 3 + 3 * 3  # initial, ignore, add-object, loss (3 robots each but the lost)
+    out = runner.invoke(app, ["log", "check", str(eventful_log)])
+    assert out.exit_code == 0, out.output
+    assert out.output.startswith("ok: ")
+
+
+def test_log_check_exits_1_at_the_first_difference(eventful_log):
+    """A recorded assignment that the core does not re-derive is reported, first difference only."""
+    import msgspec
+
+    from executive.messages import Assignment, decode, encode
+
+    log = read_log(str(eventful_log))
+    i, a = next((i, a) for i, lm in enumerate(log.messages) if lm.schema == "bcov.Assignment"
+                and (a := decode("assign", lm.data)[0]).plan_seq == 2 and a.active)
+    tampered = msgspec.structs.replace(a, start_vertex=a.start_vertex + 1)
+    log.messages[i] = dataclasses.replace(log.messages[i], data=encode(tampered))
+    res = check_log(log)
+    assert not res.ok
+    assert f"{a.robot} plan_seq 2: start_vertex recorded {a.start_vertex + 1}, re-derived {a.start_vertex}" in res.difference
+    del Assignment
+
+
+def test_log_check_without_an_event_log_exits_1(tmp_path):
+    from tests.executive.recorder_support import record_fixture
+
+    path = tmp_path / "old.mcap"
+    record_fixture(path)
+    out = runner.invoke(app, ["log", "check", str(path)])
+    assert out.exit_code == 1 and "no mission core events" in out.output
