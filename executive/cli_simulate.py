@@ -116,6 +116,8 @@ def simulate_cmd(
     ignore: list[str] = typer.Option([], "--ignore", help="Objects no longer need inspection: ID,ID,...@T.", metavar="IDS@T"),
     add_object: list[str] = typer.Option([], "--add-object", help="The objects of FILE (TOML with objects tables, checked like a mission's) appear at T: FILE@T.", metavar="FILE@T"),
     method: str = typer.Option("improved", "--method", help="Revision method: improved or paper (Section V exactly).", metavar="METHOD"),
+    keep_or_revise: bool = typer.Option(None, "--keep-or-revise/--no-keep-or-revise",
+                                        help="Keep-or-revise in revisions (beyond the paper); default: on for improved, off for paper."),
     as_json: bool = typer.Option(False, "--json", help="Print the result as JSON."),
     plot: Path = typer.Option(None, "--plot", help="Save a figure like Fig. 3(b)-(d) to FILE (.png or .svg).", metavar="FILE"),
 ) -> None:
@@ -140,7 +142,7 @@ def simulate_cmd(
     plan = solve(net, sp, k, method=method)
     planned = plan.max_length / m.team.speed
     events = parse_events(planned, fails=fail_, retasks=retask, add_robots=add_robot, ignores=ignore, add_objects=add_object, load_objects=load_objects)
-    result = simulate(m, graph, net, sp, plan, events, method=method, clock=time.perf_counter)
+    result = simulate(m, graph, net, sp, plan, events, method=method, clock=time.perf_counter, keep=keep_or_revise)
     if plot is not None:
         from planner.sim_plot import simulation_figure
 

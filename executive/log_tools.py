@@ -242,21 +242,43 @@ def _lost_robots(log: Log) -> set[str]:
     return lost
 
 
+def _graphs_by_plan_seq(log: Log) -> Callable[[int], Any]:
+    """``edges(plan_seq)``: the edges of the graph a plan was made on (Assignment.graph_digest ->
+    the GraphMessage of that digest); () when that graph is not in the log."""
+    graphs = {g.digest: g.graph.edges for _, g in typed_messages(log, m.GraphMessage)}
+    last = typed_messages(log, m.GraphMessage)[-1][1].graph.edges if graphs else ()
+    seqs: dict[int, str] = {}
+    for _, a in typed_messages(log, m.Assignment):
+        seqs.setdefault(a.plan_seq, a.graph_digest)
+    order = sorted(seqs)
+
+    def edges(plan_seq: int):
+        if not order:
+            return last  # no assignment recorded: one graph
+        import bisect
+
+        i = bisect.bisect_right(order, plan_seq) - 1
+        return graphs.get(seqs[order[max(i, 0)]], ())
+
+    return edges
+
+
 def driven_paths(log: Log, *, use_progress: bool = True) -> list[RobotPath]:
     """Each robot's driven path, from its recorded poses in log_time order.
 
     With ``use_progress`` and a recorded graph, the poses between an edge's
     Progress ``start`` and ``finish`` are replaced by that edge's waypoints (in the
-    driven direction): poses are samples, the edge polyline is what was driven.
+    driven direction), taken from the graph of the progress' plan_seq (after
+    add-object edge ids name another graph): poses are samples, the edge
+    polyline is what was driven.
     ``partial`` is True for a robot the supervisor declared lost."""
     lost = _lost_robots(log)
-    gm = log_graph(log) if use_progress else None
-    edges = gm.graph.edges if gm is not None else ()
+    edges_of = _graphs_by_plan_seq(log) if use_progress else (lambda seq: ())
     poses: dict[str, list[tuple[int, float, float]]] = defaultdict(list)
     for lm, p in typed_messages(log, m.Pose):
         poses[p.robot].append((lm.log_time, p.x, p.y))
     windows: dict[str, list[tuple[int, int, list[tuple[float, float]]]]] = defaultdict(list)
-    if edges:
+    if use_progress:
         open_: dict[str, tuple[int, Any]] = {}
         for lm, pr in typed_messages(log, m.Progress):
             if pr.event == "start":
@@ -265,7 +287,8 @@ def driven_paths(log: Log, *, use_progress: bool = True) -> list[RobotPath]:
                 st = open_.pop(pr.robot, None)
                 if st is None or st[1].edge != pr.edge:  # a revision may renumber the tour mid-edge
                     continue
-                if not 0 <= pr.edge < len(edges):
+                edges = edges_of(pr.plan_seq)  # the graph of that plan (add-object renumbers the edges)
+                if not 0 <= pr.edge < len(edges) or edges is not edges_of(st[1].plan_seq):
                     continue
                 e = edges[pr.edge]
                 pts = [(float(x), float(y)) for x, y in e.waypoints]

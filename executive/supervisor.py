@@ -334,7 +334,7 @@ class Supervisor:
                 kind, key, payload, t = self.inbox.get_nowait()
             except queue.Empty:
                 return
-            if self.core is None and kind in ("alive", "command"):
+            if self.core is None and kind != "badcmd":  # plan_on_join: the first agent (or command) is here
                 self.initial_plan()
             self._dispatch(kind, key, payload, t - self.t0)
 

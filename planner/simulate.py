@@ -230,6 +230,7 @@ def simulate(
     robots: Sequence[str] | None = None,
     coverage_fn: Callable | None = None,
     views_fn: Callable | None = None,
+    keep: bool | None = None,
 ) -> SimResult:
     """Simulate a mission with events and plan revision (Sections V, VI-B, VI-C).
 
@@ -257,6 +258,9 @@ def simulate(
         ``views_fn(graph, objects, sensor)``, what each required edge of a
         rebuilt graph inspects (default ``planner.revision.edge_views``);
         inject a memoising one to share work between runs.
+    keep : bool, optional
+        Keep-or-revise in each revision (beyond the paper); default: on for
+        "improved", off for "paper" (``planner.mission_core.CoreConfig.keep``).
 
     Returns
     -------
@@ -270,6 +274,7 @@ def simulate(
     """
     from planner.mission import check_new_objects
 
+    keep = (method == "improved") if keep is None else bool(keep)
     speed = float(mission.team.speed)
     k = len(plan.tours)
     names = list(robots) if robots is not None else [f"r{i + 1}" for i in range(k)]
@@ -634,7 +639,7 @@ def simulate(
             inspected_in = (inspected | (pre & required))
             cplan = CurrentPlan(tuple(plan_robots), required)
             state = MissionState({n: p for n, p in prog_in.items()}, frozenset(inspected_in))
-            res = revise(net, sp, cplan, state, Changes(lost=frozenset(lost & {p.robot for p in plan_robots}), added=tuple(added)), method=method)
+            res = revise(net, sp, cplan, state, Changes(lost=frozenset(lost & {p.robot for p in plan_robots}), added=tuple(added)), method=method, keep=keep)
             ms = (clock() - t0) * 1000.0 if clock else None
             if isinstance(res, Revision):
                 groups_out: dict[str, tuple[int, ...]] = {}

@@ -34,7 +34,8 @@ def eventful_log(tmp_path_factory):
     log = tmp / "run.mcap"
     mission = load(MISSIONS / "sparse.toml")
     ep = f"tcp/127.0.0.1:{bus.free_port()}"
-    p = subprocess.Popen(cli("start", str(MISSIONS / "sparse.toml"), "--time-scale", "20", "--listen", ep, "--log", str(log), "--plain"),
+    p = subprocess.Popen(cli("start", str(MISSIONS / "sparse.toml"), "--time-scale", "20", "--listen", ep, "--log", str(log), "--plain",
+                             "--heartbeat-timeout", "10"),  # agents block their heartbeat while they route (issue 12)
                          stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, cwd=ROOT, start_new_session=True)
     obs = Observer(ep, mission.name)
     try:
@@ -96,3 +97,22 @@ def test_log_check_without_an_event_log_exits_1(tmp_path):
     record_fixture(path)
     out = runner.invoke(app, ["log", "check", str(path)])
     assert out.exit_code == 1 and "no mission core events" in out.output
+
+
+def test_log_paths_after_add_object_follow_the_poses(eventful_log):
+    """Bug: `log paths`/`log plot` drew each edge from the last graph, so after add-object a robot's
+    path was far from its poses (r2 1366.0 long against 731.6 from its raw poses)."""
+    import math
+
+    from executive.log_tools import driven_paths
+
+    log = read_log(str(eventful_log))
+
+    def length(p):
+        return sum(math.dist(a, b) for a, b in zip(p.waypoints, p.waypoints[1:]))
+
+    raw = {p.robot: p for p in driven_paths(log, use_progress=False)}
+    for p in driven_paths(log):
+        pts = raw[p.robot]
+        # the poses are 10 Hz samples of the same walk: they cut corners a little, never by much
+        assert 0.9 * length(pts) <= length(p) <= 1.1 * length(pts) + 1.0, (p.robot, length(p), length(pts))

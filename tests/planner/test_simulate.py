@@ -126,7 +126,10 @@ def test_ignoring_objects_mid_task_vi_c(sparse, which, at, method):
     res = simulate(mission, graph, net, sp, plan, events, method=method)
     check_result(mission, res, events)
     assert set(res.ignored) == set(ids) and not set(ids) & set(res.required_objects)
-    assert res.makespan <= base.makespan + 1e-6
+    if method == "improved":
+        # keep-or-revise (on for improved) never lengthens the mission; the paper's revision
+        # (keep-or-revise off) may: ignoring the centre at 0.5 T gives 490.6 s against 452.0 s
+        assert res.makespan <= base.makespan + 1e-6
     assert base.makespan == pytest.approx(base.planned_makespan)
 
 
