@@ -5,6 +5,8 @@ from __future__ import annotations
 
 import math
 
+import msgspec
+
 import pytest
 
 from agents.agent import Agent, AgentConfig, _goes_first
@@ -268,3 +270,50 @@ def test_new_object_on_the_current_edge_is_never_entered(graph, where):
     assert a.edges_done == set()
     st = a.agent_state()
     assert st.objects == objects and st.ignored == ["x"] and st.inspected == [1, 2]
+
+
+def test_an_assignment_that_cannot_be_routed_leaves_the_held_plan(graph):
+    """Bug: the agent committed the new plan_seq before its route succeeded, so a failing route left it
+    reporting the new plan while driving the old legs. Adoption is transactional now."""
+    a = _agent(graph)
+    req = _required(graph)
+    assert a.on_assignment(_assign(graph, 1, req))
+    t = _drive(a, until=lambda ag: ag.leg_i >= 1)
+    legs, seq, tours = list(a.legs), a.plan_seq, len([m for ch, m in a.outbox if ch == "tour"])
+    bad = msgspec.structs.replace(_assign(graph, 2, req[:1]), end_vertex=len(graph.vertices) + 5)
+    assert not a.on_assignment(bad)
+    assert a.plan_seq == seq == 1 and a.legs == legs and a.assignment.plan_seq == 1
+    assert len([m for ch, m in a.outbox if ch == "tour"]) == tours and a.drops.counts["bad_assignment"] == 1
+    assert all(hb.plan_seq == 1 for ch, hb in a.outbox if ch == "heartbeat")
+    _drive(a, t)  # and it finishes the plan it holds
+    assert set(req) <= a.edges_done
+
+
+def test_turn_back_order_drives_back_to_the_predicted_start(graph):
+    """The routing contract mid-edge: ``turn_back`` drives back along the current edge to its start,
+    and the tour then starts there, as the supervisor predicted."""
+    a = _agent(graph)
+    req = _required(graph)
+    a.on_assignment(_assign(graph, 1, req))
+    t = _drive(a, until=lambda ag: ag.on_leg and ag.leg_i >= 1 and ag._fraction() > 0.3)
+    cur = a.legs[a.leg_i]
+    order = msgspec.structs.replace(_assign(graph, 2, req[:1], start=cur.start), finishing=cur.edge, turn_back=True)
+    assert a.on_assignment(order)
+    back = a.legs[0]
+    assert (back.start, back.end, back.tour_index) == (cur.end, cur.start, -1)
+    report = [m for ch, m in a.outbox if ch == "tour"][-1]
+    assert report.start == cur.start and report.plan_seq == 2
+    _drive(a, t)
+    assert req[0] in a.edges_done and a.vertex == graph.depot
+
+
+def test_agent_drives_through_an_injected_robot_seam(graph):
+    """The robot seam is given to the constructor (a real driver replaces SimRobot)."""
+    d = graph.vertices[graph.depot]
+    robot = SimRobot((d.x, d.y), 100.0)
+    a = Agent(AgentConfig(robot="r1", time_scale=50.0), robot=robot)
+    assert a.set_graph(GraphMessage(mission="test", digest=graph_digest(graph), speed=2.0, graph=graph, proximity=0.0))
+    assert a.robot is robot
+    a.on_assignment(_assign(graph, 1, _required(graph)))
+    _drive(a)
+    assert robot.odometer > 0 and a.state == "home"
