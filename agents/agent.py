@@ -3,10 +3,12 @@
 The supervisor only partitions; the agent computes its own tour from its
 assignment (connect -> postman -> refine, ``planner.krpp.route``) starting at
 the vertex where it is free again (the end of the edge it is driving, V-3), and
-drives it behind the robot seam of ``agents.robot``.  Proximity (IV-B) is
-decided among agents from each other's poses: within the radius the robot with
-the larger remaining distance goes first (ties: the smaller robot id), the
-others wait, still heartbeating.
+drives it behind the robot seam of ``agents.robot`` (given to the constructor).
+The routing contract (``planner.mission_core.assigned_tour``): its TourReport is
+the supervisor's prediction.  The parts: ``agents.legs`` (the leg follower),
+``agents.proximity`` (Section IV-B: within the radius the robot with the larger
+remaining distance goes first, the others wait, still heartbeating) and
+``agents.avoidance`` (never drive into an added object).
 
 Lifecycle (py_trees ``Behaviour`` style): the constructor does no IO,
 ``setup()`` connects and fails fast, ``step()`` advances one tick and returns
@@ -27,6 +29,11 @@ from typing import Any
 
 import msgspec
 
+from agents.avoidance import clear_of_objects, free_start
+from agents.legs import Leg, LegFollower, edge_leg, polyline_length
+from agents.proximity import MOVING as _MOVING
+from agents.proximity import ProximityPolicy
+from agents.proximity import goes_first as _goes_first  # noqa: F401 - the priority rule, as tests name it
 from agents.robot import Robot, SimRobot
 from executive import bus as busmod
 from executive.messages import (
@@ -46,9 +53,6 @@ from executive.messages import (
 )
 
 __all__ = ["AgentConfig", "AgentStatus", "Agent", "AgentSetupError", "Leg", "main"]
-
-_MOVING = ("driving", "returning", "waiting")
-
 
 class AgentSetupError(Exception):
     """The agent could not connect, find its mission or fetch a valid graph."""
@@ -81,19 +85,6 @@ class AgentConfig:
     """A tick gap longer than this (s) means the process was frozen: re-fetch the assignment first."""
 
 
-class Leg(msgspec.Struct):
-    """One step of the driven walk: an edge (or a bridge, edge -1) with its polyline."""
-
-    edge: int
-    start: int
-    end: int
-    points: list[tuple[float, float]]
-    cost: float
-    required: bool
-    tour_index: int
-    """Index in the current tour (-1: the edge being finished from the previous plan)."""
-
-
 class _Adoption:
     """What adopting an assignment will change (built by ``Agent._route``, applied by ``Agent._commit``)."""
 
@@ -104,10 +95,6 @@ class _Adoption:
         self.restart_leg = False
         self.stop = False
         self.reset_done = False
-
-
-def _polyline_length(pts: list[tuple[float, float]]) -> float:
-    return sum(math.hypot(b[0] - a[0], b[1] - a[1]) for a, b in zip(pts, pts[1:]))
 
 
 class Agent:
@@ -130,10 +117,7 @@ class Agent:
         self.proximity = config.proximity if config.proximity is not None else 0.0
         self.robot: Robot | None = robot
         self.vertex = -1
-        self.legs: list[Leg] = []
-        self.leg_i = 0
-        self.on_leg = False
-        self.wp_i = 0
+        self.follower = LegFollower()
         self.edges_done: set[int] = set()
         self.tour_vertices: list[int] = []
         self.tour_edges: list[int] = []
@@ -141,10 +125,7 @@ class Agent:
         self.control_seq = -1
         self.mission_over = False
         self.mission_over_at = 0.0
-        self.yielding_to: str | None = None
-        self.yield_since = 0.0
-        self.ignored_peer: str | None = None
-        self.peers: dict[str, tuple[Pose, float]] = {}
+        self.policy = ProximityPolicy(self.robot_id)
         self.outbox: list[tuple[str, Any]] = []
         """(channel, message) published when no session is open (unit tests)."""
         self._inbox: queue.SimpleQueue = queue.SimpleQueue()
@@ -155,7 +136,6 @@ class Agent:
         self._last_tick: float | None = None
         self._next_pub = 0.0
         self._hb_seq = 0
-        self._suffix: list[float] = []
         self._lock = threading.Lock()
         self._pending: Assignment | None = None
         self.objects: list = []
@@ -165,6 +145,13 @@ class Agent:
         self._shapes = None
         self.inspected_before: list[int] = []
         """Edges of the held graph inspected before it replaced the previous one (Assignment.inspected)."""
+
+    # the leg follower's position in the walk, and the proximity policy's peers
+    legs = property(lambda self: self.follower.legs)
+    leg_i = property(lambda self: self.follower.leg_i)
+    on_leg = property(lambda self: self.follower.on_leg)
+    wp_i = property(lambda self: self.follower.wp_i)
+    peers = property(lambda self: self.policy.peers)
 
     # ------------------------------------------------------------------ setup
     def setup(self) -> None:
@@ -347,7 +334,7 @@ class Agent:
             if a.turn_back and cur.edge == a.finishing and cur.edge >= 0 and not graph_changed:
                 # drive back along the edge to where it began (the supervisor's prediction)
                 back = [here] + [tuple(p) for p in reversed(cur.points[: self.wp_i])]
-                keep.append(Leg(cur.edge, cur.end, cur.start, back, _polyline_length(back), False, -1))
+                keep.append(Leg(cur.edge, cur.end, cur.start, back, polyline_length(back), False, -1))
                 ad.restart_leg = True
                 free = cur.start
             else:
@@ -360,25 +347,31 @@ class Agent:
             # Another graph (add-object): the old edge ids mean nothing now; the supervisor
             # remapped what was inspected.  Never drive into a new object (as planner.simulate).
             ad.reset_done = True
-            keep, ad.restart_leg, ad.stop = self._clear_of_objects(keep)
+            keep, note = clear_of_objects(here, keep[0] if keep else None, self.wp_i, self._object_shapes())
+            if note:
+                print(f"[agent {self.robot_id}] {note}", file=sys.stderr, flush=True)
+            ad.restart_leg, ad.stop = bool(keep), not keep and self.on_leg
             free = -1
         if graph_changed or free < 0 or free >= self.net.n_vertices:
             # The old graph's vertices mean nothing now: bridge straight to the assigned start.
             at = tuple(keep[-1].points[-1] if keep else here)
-            free = start_vertex = self._free_start(at, start_vertex)
+            free, note = free_start(self.graph, at, start_vertex, self._object_shapes())
+            start_vertex = free
+            if note:
+                print(f"[agent {self.robot_id}] {note}", file=sys.stderr, flush=True)
             sv = self.graph.vertices[free]
             pts = [at, (sv.x, sv.y)]
             if math.hypot(pts[1][0] - pts[0][0], pts[1][1] - pts[0][1]) > 1e-9 or not keep:
-                keep.append(Leg(-1, -1, free, pts, _polyline_length(pts), False, -1))
+                keep.append(Leg(-1, -1, free, pts, polyline_length(pts), False, -1))
         if not a.active:
             start_vertex = free  # standing down: the way home from where it is
         elif free != start_vertex:
             # its reports were in flight: reach the start the supervisor predicted first
-            keep.extend(self._leg(st.edge, st.start, st.end, -1) for st in path_steps(self.sp, free, start_vertex))
+            keep.extend(edge_leg(self.graph, st.edge, st.start, st.end, -1) for st in path_steps(self.sp, free, start_vertex))
         edges = list(a.edges) if a.active else []
         ad.tour = assigned_tour(self.net, self.sp, edges, start_vertex, a.end_vertex, polish=a.polish,
                                 given=a.given if a.active else None)
-        ad.legs = keep + [self._leg(st.edge, st.start, st.end, i) for i, st in enumerate(ad.tour.steps)]
+        ad.legs = keep + [edge_leg(self.graph, st.edge, st.start, st.end, i) for i, st in enumerate(ad.tour.steps)]
         ad.n_keep = len(keep)
         return ad
 
@@ -387,21 +380,18 @@ class Agent:
         if ad.reset_done:
             self.edges_done = set()
             self.inspected_before = list(a.inspected)
+        f = self.follower
         if ad.stop:
-            self.on_leg = False
+            f.on_leg = False
             self.robot.stop()
         elif ad.restart_leg and legs:
-            self.wp_i = 0
+            f.wp_i = 0
             self.robot.navigate(legs[0].points[0])
-        self.legs = legs
-        self.leg_i = 0
-        self._suffix = [0.0] * (len(legs) + 1)
-        for i in range(len(legs) - 1, -1, -1):
-            self._suffix[i] = self._suffix[i + 1] + legs[i].cost
+        f.load(legs)
         self.tour_edges = [st.edge for st in tour.steps]
         self.tour_vertices = [tour.start] + [st.end for st in tour.steps]
-        if ad.n_keep == 0 or not self.on_leg:
-            self.on_leg = False
+        if ad.n_keep == 0:
+            f.on_leg = False
         self.state = ("driving" if a.active else "returning") if legs else "home"
         if ad.restart_leg and self.on_leg and legs and legs[0].edge >= 0:
             self._progress(legs[0], "start", 0.0)  # the supervisor learns it turned back
@@ -414,62 +404,12 @@ class Agent:
                        waypoints=wps, length=tour.length, vertices=self.tour_vertices),
         )
 
-    def _clear_of_objects(self, keep: list[Leg]) -> tuple[list[Leg], bool, bool]:
-        """The committed walk after a graph change, never entering an object: ``(legs, restart, stop)``.
-
-        The edge being driven is finished if the rest of it is clear; otherwise the robot
-        turns back along what it drove, or (if that is blocked too) stops where it is.  It
-        then heads for the nearest vertex joined by a clear straight segment."""
-        shapes = self._object_shapes()
-        here = tuple(self.robot.position())
-        if not keep:
-            return [], False, False
-        cur = keep[0]
-        rest = [here] + [tuple(p) for p in cur.points[self.wp_i :]]
-        back = [here] + [tuple(p) for p in reversed(cur.points[: self.wp_i])]
-        if not _enters(rest, shapes):
-            pts = rest
-        elif len(back) >= 2 and not _enters(back, shapes):
-            pts = back
-            print(f"[agent {self.robot_id}] a new object blocks edge {cur.edge}: turning back", file=sys.stderr, flush=True)
-        else:
-            print(f"[agent {self.robot_id}] a new object blocks edge {cur.edge} both ways: stopping here", file=sys.stderr, flush=True)
-            return [], False, True
-        if len(pts) < 2:
-            return [], False, True
-        # an old-graph walk: no edge id, no vertex ids, nothing credited
-        return [Leg(-1, -1, -1, pts, _polyline_length(pts), False, -1)], True, False
-
-    def _free_start(self, point: tuple[float, float], start_vertex: int) -> int:
-        """``start_vertex`` if the straight bridge to it is clear of every object, else the nearest vertex that is."""
-        from planner.revision import nearest_free_vertex
-
-        shapes = self._object_shapes()
-        sv = self.graph.vertices[start_vertex]
-        if shapes and _enters([point, (sv.x, sv.y)], shapes):
-            v = nearest_free_vertex(self.graph, point, shapes)
-            if v is not None:
-                return v
-            print(f"[agent {self.robot_id}] no vertex reachable in a straight line from {point}", file=sys.stderr, flush=True)
-        return start_vertex
-
     def _object_shapes(self) -> list:
         if self._shapes is None:
             from planner.shapes import shapes_of
 
             self._shapes = shapes_of(self.objects) if self.objects else []
         return self._shapes
-
-    def _leg(self, edge: int, start: int, end: int, index: int) -> Leg:
-        e = self.graph.edges[edge]
-        pts = [tuple(p) for p in e.waypoints]
-        if start != e.u or (e.u == e.v):
-            if start == e.v and e.u != e.v:
-                pts.reverse()
-        if not pts:
-            a, b = self.graph.vertices[start], self.graph.vertices[end]
-            pts = [(a.x, a.y), (b.x, b.y)]
-        return Leg(edge, start, end, pts, e.cost, e.required, index)
 
     # ----------------------------------------------------------------- ticks
     def step(self, now: float | None = None) -> AgentStatus:
@@ -489,7 +429,7 @@ class Agent:
             try:
                 self.handle(channel, payload)
             except Exception as exc:  # a bad message must never stop the robot
-                self.drops.drop("error")
+                self.drops.drop("bad_assignment" if channel == "assign" else "wrong_type")
                 print(f"[agent {self.robot_id}] error handling {channel}: {exc!r}", file=sys.stderr, flush=True)
         if self._pending is not None:
             self.on_assignment(self._pending)
@@ -511,7 +451,8 @@ class Agent:
         return None
 
     def _drive(self, now: float, dt: float) -> None:
-        if self.leg_i >= len(self.legs):
+        f = self.follower
+        if f.done:
             self.state = "home"
             return
         hold = self._hold_reason(now)
@@ -520,98 +461,35 @@ class Agent:
                 self.robot.stop()
                 self.state = hold
             return
-        if self.state in ("waiting", "holding") or self.robot.arrived() and self.on_leg:
+        if self.state in ("waiting", "holding") or self.robot.arrived() and f.on_leg:
             # resume towards the current waypoint
             self.state = "driving" if self.active else "returning"
-            if self.on_leg:
-                self.robot.navigate(self.legs[self.leg_i].points[self.wp_i])
+            f.resume(self.robot)
         self.robot.update(dt)
-        while self.leg_i < len(self.legs):
-            leg = self.legs[self.leg_i]
-            if not self.on_leg:
-                self.on_leg = True
-                self.wp_i = 0
-                self._progress(leg, "start", 0.0)
-                self.robot.navigate(leg.points[0])
-                continue
-            if not self.robot.arrived():
-                break
-            if self.wp_i + 1 < len(leg.points):
-                self.wp_i += 1
-                self.robot.navigate(leg.points[self.wp_i])
-                continue
-            # leg finished
-            if leg.required and leg.edge >= 0:
-                self.edges_done.add(leg.edge)
-            self.vertex = leg.end
-            self.on_leg = False
-            self.leg_i += 1
-            self._progress(leg, "finish", 1.0)
+        f.advance(self.robot, lambda leg: self._progress(leg, "start", 0.0), self._finished)
         self.robot.end_tick()
-        if self.leg_i >= len(self.legs):
+        if f.done:
             self.robot.stop()
             self.state = "home"
 
+    def _finished(self, leg: Leg) -> None:
+        if leg.required and leg.edge >= 0:
+            self.edges_done.add(leg.edge)
+        self.vertex = leg.end
+        self._progress(leg, "finish", 1.0)
+
     def remaining(self) -> float:
-        if self.leg_i >= len(self.legs):
-            return 0.0
-        rest = self._suffix[self.leg_i + 1]
-        if not self.on_leg:
-            return rest + self.legs[self.leg_i].cost
-        leg = self.legs[self.leg_i]
-        x, y = self.robot.position()
-        tx, ty = leg.points[self.wp_i]
-        on = math.hypot(tx - x, ty - y) + _polyline_length(leg.points[self.wp_i :])
-        return rest + min(on, max(leg.cost, on))
+        return self.follower.remaining(self.robot)
 
     def _fraction(self) -> float:
-        if not self.on_leg or self.leg_i >= len(self.legs):
-            return 0.0
-        leg = self.legs[self.leg_i]
-        total = _polyline_length(leg.points)
-        if total <= 0:
-            return 1.0
-        x, y = self.robot.position()
-        tx, ty = leg.points[self.wp_i]
-        left = math.hypot(tx - x, ty - y) + _polyline_length(leg.points[self.wp_i :])
-        return max(0.0, min(1.0, 1.0 - left / total))
+        return self.follower.fraction(self.robot)
 
-    # -------------------------------------------------------------- proximity
     def _must_yield(self, now: float) -> bool:
-        """Section IV-B: wait for a nearby robot with a larger remaining distance (ties: smaller id)."""
-        r = self.proximity
-        if r <= 0 or self.robot is None or not self.peers:
-            self.yielding_to = None
+        """Section IV-B (``agents.proximity``)."""
+        if self.robot is None:
             return False
-        x, y = self.robot.position()
-        mine = self.remaining()
         max_wait = self.config.max_wait / max(self.config.time_scale, 1e-9)
-        near: dict[str, Pose] = {}
-        for rid, (p, t) in list(self.peers.items()):
-            if now - t > 0.5 or p.state not in _MOVING:
-                continue
-            if math.hypot(p.x - x, p.y - y) < r * (1.2 if rid == self.yielding_to else 1.0):
-                near[rid] = p
-        if self.ignored_peer is not None and self.ignored_peer not in near:
-            self.ignored_peer = None
-        if self.yielding_to is not None:
-            p = near.get(self.yielding_to)
-            if p is None or now - self.yield_since > max_wait:
-                if p is not None:
-                    self.ignored_peer = self.yielding_to  # waited long enough: go (liveness)
-                self.yielding_to = None
-            elif p.state == "waiting" and not _goes_first(p.remaining, p.robot, mine, self.robot_id):
-                self.yielding_to = None  # both waiting: the one that goes first goes
-            else:
-                return True
-        for rid, p in sorted(near.items()):
-            if rid == self.ignored_peer or p.state == "waiting":
-                continue
-            if _goes_first(p.remaining, p.robot, mine, self.robot_id):
-                self.yielding_to = rid
-                self.yield_since = now
-                return True
-        return False
+        return self.policy.must_yield(now, self.proximity, self.robot.position(), self.remaining(), max_wait)
 
     # -------------------------------------------------------------- publishing
     def _publish(self, channel: str, msg: Any) -> None:
@@ -692,23 +570,6 @@ class Agent:
         self._stack.close()
         self._pubs.clear()
         self._session = None
-
-
-def _enters(points: list, shapes) -> bool:
-    """True when the polyline meets the interior of one of ``shapes`` (touching a boundary is allowed)."""
-    if len(points) < 2 or not shapes:
-        return False
-    from shapely.geometry import LineString
-
-    line = LineString(points)
-    return any(line.intersects(sh) and not line.touches(sh) for sh in shapes)
-
-
-def _goes_first(rem_a: float, id_a: str, rem_b: float, id_b: str) -> bool:
-    """True when robot a (remaining rem_a) has priority over robot b."""
-    if abs(rem_a - rem_b) > 1e-6:
-        return rem_a > rem_b
-    return id_a < id_b
 
 
 def main(config: AgentConfig, stop: threading.Event | None = None) -> int:

@@ -29,7 +29,6 @@ from executive import bus as busmod
 from executive.messages import (
     Abort,
     AddObject,
-    Assignment,
     CommandRecord,
     Control,
     CoreRecord,

@@ -75,6 +75,7 @@ __all__ = [
     "End",
     "Action",
     "graph_digest",
+    "enters",
     "assigned_tour",
     "order_tour",
     "start",
@@ -964,7 +965,7 @@ def _add_objects(cx: _Ctx, objects: list) -> tuple[bool, str]:
             continue
         if r.on_leg is not None and 0 <= r.on_leg[0] < len(old_graph.edges):
             e = old_graph.edges[r.on_leg[0]]
-            if _enters(list(e.waypoints), new_shapes):
+            if enters(list(e.waypoints), new_shapes):
                 # the agent turns back (or stops) rather than drive into the new object: not driven
                 v = old_graph.vertices[r.on_leg[1]]
             else:
@@ -1102,8 +1103,8 @@ def _robot_key(name: str):
     return (len(name), name)
 
 
-def _enters(points: list, shapes) -> bool:
-    """True when the polyline meets the interior of one of ``shapes`` (touching a boundary is allowed)."""
+def enters(points, shapes) -> bool:
+    """True when the polyline (or point) meets the interior of one of ``shapes`` (touching a boundary is allowed)."""
     from shapely.geometry import LineString, Point
 
     if not points or not shapes:

@@ -34,6 +34,7 @@ import msgspec
 
 from planner.errors import EventError, MissionError
 from planner.events import Event
+from planner.mission_core import enters
 from planner.revision import (
     AllLost,
     Changes,
@@ -561,11 +562,11 @@ def simulate(
                         continue
                     keep = committed_legs(r)
                     keep_pts = [r.point] + [p for leg in keep for p in leg.pts]
-                    if len(keep_pts) >= 2 and _enters(keep_pts, new_shapes):
+                    if len(keep_pts) >= 2 and enters(keep_pts, new_shapes):
                         # turn back along the current leg to where it began
                         if r.legs and r.pos > _EPS:
                             back = [r.point] + [p for p, c in reversed(list(zip(r.legs[0].pts, r.legs[0].cum))) if c < r.pos - _EPS]
-                            keep = [_Leg(back, None, gen, None)] if not _enters(back, new_shapes) else None
+                            keep = [_Leg(back, None, gen, None)] if not enters(back, new_shapes) else None
                         else:
                             keep = None
                     if keep is None:
@@ -751,14 +752,3 @@ def _match_edge(old_graph, new_graph, eid: int | None, tol: float) -> int | None
 
 def _robot_key(name: str):
     return (len(name), name)
-
-
-def _enters(pts: Sequence[Point], shapes) -> bool:
-    """Does the polyline meet the interior of any shape (touching is allowed)?"""
-    from shapely.geometry import LineString, Point as SPoint
-
-    geom = LineString(pts) if len(pts) >= 2 else SPoint(pts[0])
-    for s in shapes:
-        if s.intersects(geom) and not s.touches(geom):
-            return True
-    return False
