@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import os
 import queue
 import signal
@@ -110,6 +111,7 @@ def run_start(cfg: StartConfig, stop: threading.Event | None = None) -> int:
     old = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)} if threading.current_thread() is threading.main_thread() else {}
     console = Console()
     inbox: queue.SimpleQueue = queue.SimpleQueue()
+    scope = contextlib.ExitStack()  # the operator session and its declarations, closed in reverse order
     session = None
     final = None
     agents: list[str] = []
@@ -134,7 +136,9 @@ def run_start(cfg: StartConfig, stop: threading.Event | None = None) -> int:
         sup_args = ["supervisor", cfg.mission, "--listen", cfg.listen, "--robots", str(k), "--heartbeat-timeout", str(cfg.heartbeat_timeout), *cred_args]
         if cfg.proximity is not None:
             sup_args += ["--proximity", str(cfg.proximity)]
-        sup_args += ["--method", cfg.method, "--plan-on-join"]  # the recorder starts before the agents: it logs Started
+        sup_args += ["--method", cfg.method]
+        if cfg.log:
+            sup_args.append("--plan-on-join")  # planned once the recorder is up: the log holds the event stream from Started
         if cfg.keep_or_revise is not None:
             sup_args.append("--keep-or-revise" if cfg.keep_or_revise else "--no-keep-or-revise")
         sup = kids.spawn("supervisor", child_command(*sup_args, *cfg.extra_supervisor_args))
@@ -143,22 +147,27 @@ def run_start(cfg: StartConfig, stop: threading.Event | None = None) -> int:
             if sup.poll() is not None or time.monotonic() > deadline or stop.is_set():
                 raise RuntimeError("the supervisor did not start")
             try:
-                session = zenoh.open(security.config_for(security.ROLE_OPERATOR, creds) if creds else busmod.client_config([cfg.listen]))
+                session = scope.enter_context(
+                    zenoh.open(security.config_for(security.ROLE_OPERATOR, creds) if creds else busmod.client_config([cfg.listen])))
             except Exception:
                 stop.wait(0.2)
         up = threading.Event()
-        tok_sub = session.liveliness().declare_subscriber(ks.supervisor_alive, lambda s: up.set(), history=True)
-        session.declare_subscriber(ks.status, lambda s: inbox.put(("status", s.payload.to_bytes())))
-        session.declare_subscriber(ks.events, lambda s: inbox.put(("events", s.payload.to_bytes())))
-        while not up.wait(0.1):
-            if sup.poll() is not None or time.monotonic() > deadline or stop.is_set():
-                raise RuntimeError("the supervisor did not come up")
-        tok_sub.undeclare()
+        scope.enter_context(session.declare_subscriber(ks.status, lambda s: inbox.put(("status", s.payload.to_bytes()))))
+        scope.enter_context(session.declare_subscriber(ks.events, lambda s: inbox.put(("events", s.payload.to_bytes()))))
+        with session.liveliness().declare_subscriber(ks.supervisor_alive, lambda s: up.set(), history=True):
+            while not up.wait(0.1):
+                if sup.poll() is not None or time.monotonic() > deadline or stop.is_set():
+                    raise RuntimeError("the supervisor did not come up")
         rec_note = ""
         if cfg.log:
             rec = kids.spawn("recorder", child_command("record", "--connect", cfg.listen, "-o", cfg.log, "--mission", cfg.mission, *cred_args))
             _wait_recorder_ready(rec, os.path.join(logdir, "recorder.log"), time.monotonic() + cfg.startup_timeout, stop)
             rec_note = f"; recorder (pid {rec.pid}) ready, writing {cfg.log}"
+            # the supervisor plans on the first command (--plan-on-join); the agents start on a made plan
+            from executive.messages import Status, encode
+
+            if not busmod.query(session, ks.command, payload=encode(Status()), timeout=max(cfg.startup_timeout, 300.0)):
+                raise RuntimeError("the supervisor did not plan the mission in time")
         for i in range(k):
             spawn_agent(f"r{i + 1}")
         emit(f"[   0.00s] started supervisor and {k} agents (pids {', '.join(str(kids.procs[n].pid) for n in ['supervisor', *agents])}; logs in {logdir}){rec_note}")
@@ -204,11 +213,7 @@ def run_start(cfg: StartConfig, stop: threading.Event | None = None) -> int:
         print(f"error: {exc} (logs in {logdir})", file=sys.stderr)
         return 2
     finally:
-        if session is not None:
-            try:
-                session.close()
-            except Exception:
-                pass
+        scope.close()
         kids.stop(agents)
         kids.stop(["supervisor"])
         kids.stop(["recorder"], signal.SIGINT, timeout=10.0)

@@ -223,7 +223,13 @@ class Supervisor:
         """Step the core with ``event``, record it, perform the actions; returns them."""
         before = self.core
         t0 = time.perf_counter()
-        state, actions = core.step(before, event)
+        try:
+            state, actions = core.step(before, event)
+        except Exception as exc:  # noqa: BLE001 - a core bug on one input: not applied, not recorded, told once
+            detail = f"{type(event).__name__} not applied: {type(exc).__name__}: {exc}"
+            self._put("events", MissionEvent(kind="core_error", robot=getattr(event, "robot", ""), detail=detail, plan_seq=before.plan_seq))
+            print(f"[supervisor] core_error {detail}", file=sys.stderr, flush=True)
+            return []
         dt = (time.perf_counter() - t0) * 1000.0
         if isinstance(event, core.Tick) and not actions and not before.pending_lost and not before.pending_join:
             self.core = state  # a tick that changed nothing is not recorded
