@@ -34,7 +34,7 @@ def eventful_log(tmp_path_factory):
     log = tmp / "run.mcap"
     mission = load(MISSIONS / "sparse.toml")
     ep = f"tcp/127.0.0.1:{bus.free_port()}"
-    p = subprocess.Popen(cli("start", str(MISSIONS / "sparse.toml"), "--time-scale", "20", "--listen", ep, "--log", str(log), "--plain",
+    p = subprocess.Popen(cli("start", str(MISSIONS / "sparse.toml"), "--time-scale", "40", "--listen", ep, "--log", str(log), "--plain",
                              "--heartbeat-timeout", "10"),  # agents block their heartbeat while they route (issue 12)
                          stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, cwd=ROOT, start_new_session=True)
     obs = Observer(ep, mission.name)
