@@ -613,7 +613,8 @@ def check_log(log: Log) -> CheckResult:
     derived: set[tuple[str, int]] = set()
     confirmed = revisions = 0
     n = 0
-    for ev, _state, actions in core.replay([r.event for r in recs]):
+    state = None
+    for ev, state, actions in core.replay([r.event for r in recs]):
         n += 1
         for act in actions:
             if isinstance(act, core.Emit) and act.kind == "replanned":
@@ -635,4 +636,14 @@ def check_log(log: Log) -> CheckResult:
     if extra:
         robot, seq = extra[0]
         return CheckResult(n, confirmed, revisions, f"the log holds an assignment for {robot} plan_seq {seq} that the core does not derive")
+    statuses = typed_messages(log, m.MissionStatus)
+    if statuses and state is not None:
+        # the replayed state is the state the supervisor reported last (a standby following the stream holds it)
+        last = statuses[-1][1]
+        mine = (state.phase, state.plan_seq, len(state.required), len(state.inspected & state.required), state.digest)
+        theirs = (last.phase, last.plan_seq, last.required, last.inspected, last.graph_digest)
+        if last.phase in core.TERMINAL_PHASES and mine != theirs:
+            return CheckResult(n, confirmed, revisions, f"replayed to (phase, plan_seq, required, inspected, digest) = {mine[:4]}, "
+                                                        f"the supervisor's final status says {theirs[:4]}"
+                                                        + (" (another graph)" if mine[4] != theirs[4] else ""))
     return CheckResult(n, confirmed, revisions)

@@ -364,14 +364,18 @@ class RobotRecord:
         """The tour the core predicts for the order under ``assigned_seq`` (None: stand-down)."""
 
     def copy(self) -> "RobotRecord":
-        return copy.copy(self)
+        new = RobotRecord.__new__(RobotRecord)
+        for k in RobotRecord.__slots__:
+            setattr(new, k, getattr(self, k))
+        return new
 
     def fresh(self, now: float, timeout: float) -> bool:
         return self.token and now - self.last_hb <= timeout
 
 
 class CoreState:
-    """The whole mission state; :func:`step` returns a new one and never changes its input."""
+    """The whole mission state; :func:`step` returns a new one and never changes its input
+    (robot records are shared between states until a step writes one: it copies it first)."""
 
     def __init__(self, config: CoreConfig, mission: Mission, graph, net, sp, t: float) -> None:
         self.config = config
@@ -400,7 +404,7 @@ class CoreState:
 
     def copy(self) -> "CoreState":
         s = copy.copy(self)
-        s.robots = {n: r.copy() for n, r in self.robots.items()}
+        s.robots = dict(self.robots)  # records are copied on write (_Ctx.w)
         s.orders = dict(self.orders)
         return s
 
@@ -463,6 +467,19 @@ class _Ctx:
         self.s = state.copy()
         self.s.now = max(state.now, t)
         self.out: list = []
+        self._owned: set[str] = set()
+
+    def w(self, name: str) -> RobotRecord:
+        """Robot ``name``'s record, writable in this step (copied from the input state on first write)."""
+        if name not in self._owned:
+            self.s.robots[name] = self.s.robots[name].copy()
+            self._owned.add(name)
+        return self.s.robots[name]
+
+    def new(self, rec: RobotRecord) -> RobotRecord:
+        self.s.robots[rec.name] = rec
+        self._owned.add(rec.name)
+        return rec
 
     def emit(self, kind: str, robot: str = "", detail: str = "", robots: Sequence[str] = ()) -> None:
         self.out.append(Emit(kind, robot, detail, self.s.plan_seq, tuple(robots)))
@@ -564,7 +581,7 @@ def _initial_plan(cx: _Ctx) -> None:
     depot = s.graph.depot
     d = s.graph.vertices[depot]
     for name, tour, group in zip(names, plan.tours, plan.groups):
-        r = s.robots.setdefault(name, RobotRecord(name, s.now))
+        r = cx.w(name) if name in s.robots else cx.new(RobotRecord(name, s.now))
         r.tour, r.group, r.assigned_seq, r.vertex = tour, tuple(group), 1, depot
         r.predicted = tour
         r.x, r.y = d.x, d.y
@@ -605,7 +622,7 @@ def _input_problem(s: CoreState, tour: Tour, prog) -> str | None:
 def _orders_from(cx: _Ctx, result, reason: str, inspected: tuple[int, ...] = ()) -> None:
     s = cx.s
     for rr in result.robots:
-        r = s.robots[rr.robot]
+        r = cx.w(rr.robot)
         if r.status is Member.PENDING and rr.added:
             r.status = Member.ACTIVE if r.seen else Member.PENDING
         r.tour = rr.tour
@@ -654,7 +671,7 @@ def _revise(cx: _Ctx, *, lost: frozenset[str] = frozenset(), added: tuple[str, .
     except Exception as exc:  # noqa: BLE001 - a planner bug is reported, never retried in a loop
         s.plan_seq += 1
         for name in lost:
-            r = s.robots[name]
+            r = cx.w(name)
             r.status = Member.REMOVED if r.status is Member.REMOVED else Member.LOST
             _stand_down(cx, r, r.status.value)
         cx.emit("planner_error", detail=f"revision failed ({reason}): {type(exc).__name__}: {exc}")
@@ -664,12 +681,12 @@ def _revise(cx: _Ctx, *, lost: frozenset[str] = frozenset(), added: tuple[str, .
     s.required = result.required
     if isinstance(result, AllLost):
         for name in lost:
-            r = s.robots[name]
+            r = cx.w(name)
             r.status = Member.REMOVED if r.status is Member.REMOVED else Member.LOST
         cx.fail(f"no robot left ({reason})")
         return False
     for name in sorted(lost):
-        r = s.robots[name]
+        r = cx.w(name)
         if r.status is not Member.REMOVED:
             r.status = Member.LOST
         _stand_down(cx, r, r.status.value)
@@ -688,7 +705,7 @@ def _revise_now(cx: _Ctx, **kwargs) -> bool:
     ok = _revise(cx, lost=lost, added=joins, **kwargs)
     if ok:
         for n in joins:
-            s.robots[n].status = Member.ACTIVE
+            cx.w(n).status = Member.ACTIVE
     return ok
 
 
@@ -703,13 +720,14 @@ def _liveliness(cx: _Ctx, name: str, alive: bool) -> None:
             if s.phase in TERMINAL_PHASES or s.phase == "aborting":
                 return
             # a new robot becomes a member once it also heartbeats (a bare token is not an agent)
-            r = s.robots[name] = RobotRecord(name, s.now, Member.JOINING)
+            r = cx.new(RobotRecord(name, s.now, Member.JOINING))
             r.token = True
             return
-        r.token = True  # a member counts as joined at its first heartbeat
+        cx.w(name).token = True  # a member counts as joined at its first heartbeat
         return
     if r is None:
         return
+    r = cx.w(name)
     r.token = False
     if s.phase in TERMINAL_PHASES:
         cx.emit("left", robot=name, detail=f"mission {s.phase}")  # agents exit on the final status: no loss
@@ -734,6 +752,7 @@ def _beat(cx: _Ctx, ev: Beat) -> None:
     r = s.robots.get(ev.robot)
     if r is None or r.status is Member.REQUESTED:
         return
+    r = cx.w(ev.robot)
     r.last_hb = ev.t
     r.seen = True
     r.state = ev.state
@@ -765,6 +784,7 @@ def _moved(cx: _Ctx, ev: Moved) -> None:
     r = s.robots.get(ev.robot)
     if r is None or ev.plan_seq < s.graph_seq:
         return  # edge ids of the graph before add-object
+    r = cx.w(ev.robot)
     new = {e for e in ev.edges_done if 0 <= e < len(s.net.edges) and s.net.edges[e].required}
     r.edges_done = r.edges_done | new
     s.inspected = s.inspected | new
@@ -796,6 +816,7 @@ def _routed(cx: _Ctx, ev: Routed) -> None:
         cx.emit("tour_mismatch", robot=ev.robot,
                 detail=f"plan_seq {ev.plan_seq}: drives {ev.length!r} from {ev.start} over {len(steps)} steps, "
                        f"predicted {p.length!r} from {p.start} over {len(p.steps)}")
+    r = cx.w(ev.robot)
     r.tour = reported
     r.next_step = 0
 
@@ -833,12 +854,12 @@ def _flush_changes(cx: _Ctx) -> None:
         cx.emit("joined", robot=n, detail="new member")
     if s.phase == "aborting":
         for n in lost:
-            s.robots[n].status = Member.LOST
+            cx.w(n).status = Member.LOST
         return
     why = ("lost " + ", ".join(sorted(lost)) if lost else "") + ("; " if lost and joins else "") + ("joined " + ", ".join(joins) if joins else "")
     if _revise(cx, lost=frozenset(lost), added=tuple(joins), reason=why):
         for n in joins:
-            s.robots[n].status = Member.ACTIVE
+            cx.w(n).status = Member.ACTIVE
 
 
 def _check_end(cx: _Ctx) -> None:
@@ -886,7 +907,7 @@ def _handle(cx: _Ctx, ev) -> tuple[bool, str]:
             if r is None or r.status not in _IN_PLAN:
                 members = ", ".join(sorted((x.name for x in s.members()), key=_robot_key))
                 return False, f"robot {robot!r} is not in the plan (members: {members or 'none'})"
-            r.status = Member.REMOVED
+            cx.w(robot).status = Member.REMOVED
             ok = _revise_now(cx, lost=frozenset({robot}), reason=f"removed {robot}")
             return ok, f"{robot} retasked home; plan_seq {s.plan_seq}"
         case AddRobots(count=count):
@@ -898,7 +919,7 @@ def _handle(cx: _Ctx, ev) -> tuple[bool, str]:
                 if n not in s.robots:
                     names.append(n)
                     # reserved: the next `robot add` must not name it again before its agent is up
-                    s.robots[n] = RobotRecord(n, s.now, Member.REQUESTED)
+                    cx.new(RobotRecord(n, s.now, Member.REQUESTED))
                 i += 1
             cx.emit("spawn", detail=f"{count} new agents requested", robots=names)
             return True, f"accepting {', '.join(names)}; under `start` they are spawned, otherwise run `bcov-mission agent NAME --connect ...`"
@@ -924,7 +945,7 @@ def _handle(cx: _Ctx, ev) -> tuple[bool, str]:
         case Abort():
             s.phase = "aborting"
             s.plan_seq += 1
-            for r in s.members():
+            for r in [cx.w(x.name) for x in s.members()]:
                 r.assigned_seq = s.plan_seq
                 r.predicted = None
                 cx.publish(Order(plan_seq=s.plan_seq, robot=r.name, edges=(), start_vertex=max(r.vertex, 0),
@@ -990,7 +1011,7 @@ def _add_objects(cx: _Ctx, objects: list) -> tuple[bool, str]:
     for name, pt in ends.items():
         v = nearest_free_vertex(graph, pt, shapes)
         v = graph.depot if v is None else v
-        r = s.robots[name]
+        r = cx.w(name)
         r.vertex, r.on_leg, r.next_step = v, None, 0
         r.tour = Tour(v, v, (), 0.0)
         robots.append(RobotPlan(name, r.tour, None))
@@ -1008,9 +1029,8 @@ def _add_objects(cx: _Ctx, objects: list) -> tuple[bool, str]:
         cx.fail("no robot left")
         return False, "no robot left"
     _orders_from(cx, result, "add-object", inspected=tuple(sorted(inspected)))
-    for r in s.robots.values():
-        if r.status in (Member.LOST, Member.REMOVED, Member.STOOD_DOWN):
-            r.status = Member.STOOD_DOWN
+    for name in [n for n, r in s.robots.items() if r.status in (Member.LOST, Member.REMOVED)]:
+        cx.w(name).status = Member.STOOD_DOWN
     ids = ", ".join(o.id for o in objects)
     cx.emit("replanned", detail=f"added {ids}; new graph {len(graph.vertices)} vertices; plan_seq {s.plan_seq}",
             robots=[rr.robot for rr in result.robots])
@@ -1029,7 +1049,7 @@ def _resumed(cx: _Ctx, ev: Resumed) -> None:
     now = s.now
     m = len(s.net.edges)
     for st in states.values():
-        r = s.robots.setdefault(st.robot, RobotRecord(st.robot, now))
+        r = cx.w(st.robot) if st.robot in s.robots else cx.new(RobotRecord(st.robot, now))
         r.seen, r.token, r.last_hb, r.state = True, True, now, st.state
         r.x, r.y, r.edges_done = st.x, st.y, frozenset(st.edges_done)
         s.inspected = s.inspected | {e for e in st.edges_done if 0 <= e < m}

@@ -182,3 +182,18 @@ def test_replaying_the_recorded_events_reaches_the_same_state_and_orders(lone):
         runs.append((orders, last.fingerprint()))
     assert runs[0] == runs[1]
     assert runs[0][1]["phase"] == "failed"  # r1, r2 silent from 0.1 s to 9 s: lost by heartbeat timeout
+
+
+def test_step_never_changes_its_input_state(lone):
+    s0, _ = _start(lone)
+    s1, _ = _join(s0, ["r1", "r2"])
+
+    def snap(s):
+        return s.fingerprint(), {n: {k: getattr(r, k) for k in core.RobotRecord.__slots__} for n, r in s.robots.items()}, dict(s.orders)
+
+    before = snap(s1)
+    st = next(x for x in s1.robots["r1"].tour.steps if s1.net.edges[x.edge].required)
+    s2, _ = _run(s1, [core.Moved(t=0.5, robot="r1", plan_seq=1, tour_index=0, edge=st.edge, event="finish", edges_done=(st.edge,),
+                                 from_vertex=st.start, to_vertex=st.end),
+                      core.Beat(t=0.6, robot="r2", state="driving", plan_seq=1), core.Gone(t=0.7, robot="r2"), core.Tick(t=0.8)])
+    assert snap(s1) == before and s2.plan_seq == 2 and st.edge in s2.inspected and st.edge not in s1.inspected
