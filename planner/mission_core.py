@@ -773,9 +773,11 @@ def _beat(cx: _Ctx, ev: Beat) -> None:
 
 
 def _hold_if_paused(cx: _Ctx) -> None:
-    """A robot joining during a pause must hold too: the hold is sent again (agents take any newer seq)."""
+    """A robot joining during a pause must hold too: the hold is sent again, under a new seq so that
+    robots already holding take it as news, not as a stale duplicate."""
     s = cx.s
     if s.paused:
+        s.control_seq += 1
         cx.out.append(SetControl(s.control_seq, True))
 
 

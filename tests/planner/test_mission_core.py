@@ -84,7 +84,7 @@ def test_a_robot_joining_during_a_pause_is_told_to_hold(lone):
     s, acts = core.step(s, core.Tick(t=2.1))  # the join is revised: r3 gets work, still under the hold
     assert "r3" in [a.order.robot for a in acts if isinstance(a, core.Publish)] and s.paused and s.phase == "paused"
     s, acts = core.step(s, core.Resume(t=3.0))
-    assert [a for a in acts if isinstance(a, core.SetControl)] == [core.SetControl(2, False)]
+    assert [a for a in acts if isinstance(a, core.SetControl)] == [core.SetControl(holds[-1].seq + 1, False)]
 
 
 def test_robot_add_twice_names_new_robots_each_time(lone):
