@@ -355,8 +355,9 @@ class Agent:
         if graph_changed or free < 0 or free >= self.net.n_vertices:
             # The old graph's vertices mean nothing now: bridge straight to the assigned start.
             at = tuple(keep[-1].points[-1] if keep else here)
+            # straight to the assigned start if that is clear, else to the nearest vertex that is, and
+            # from there along the new graph (below): the tour still starts where the supervisor predicted
             free, note = free_start(self.graph, at, start_vertex, self._object_shapes())
-            start_vertex = free
             if note:
                 print(f"[agent {self.robot_id}] {note}", file=sys.stderr, flush=True)
             sv = self.graph.vertices[free]

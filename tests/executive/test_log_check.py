@@ -68,6 +68,12 @@ def test_log_check_confirms_every_assignment_of_an_eventful_mission(eventful_log
     res = check_log(log)
     assert res.ok, res.difference
     assert res.revisions >= 3 and res.assignments >= 3 + 3 * 3  # initial, ignore, add-object, loss (3 robots each but the lost)
+    # the routing contract held through the ignore, the add-object and the loss: every agent drove the
+    # tour the supervisor predicted (an agent ahead of the supervisor's knowledge bridges to the start)
+    from executive.log_tools import typed_messages
+    from executive.messages import MissionEvent
+
+    assert not [e.detail for _, e in typed_messages(log, MissionEvent) if e.kind == "tour_mismatch"]
     out = runner.invoke(app, ["log", "check", str(eventful_log)])
     assert out.exit_code == 0, out.output
     assert out.output.startswith("ok: ")
