@@ -23,8 +23,9 @@ differs from the prediction is a ``tour_mismatch`` mission event.
 
 Revision is ``planner.revision.revise`` (Section V); a planner exception is a
 value here: the robot whose report broke it is replanned from its vertex and
-named in a ``planner_error`` event; if revision still fails the mission fails
-with the error as its message (never a silent retry loop).
+named in a ``planner_error`` event; a revision that still raises is told and
+retried once with every robot at its vertex; if that fails too the mission
+fails with the error as its message (never a silent retry loop).
 """
 
 from __future__ import annotations
@@ -608,6 +609,12 @@ def _robot_plan_input(s: CoreState, r: RobotRecord):
     return tour, Progress(min(r.next_step, len(tour.steps)), 0.0)
 
 
+def _at_vertex(s: CoreState, r: RobotRecord) -> Tour:
+    """An empty tour at the vertex where ``r`` is free (the end of the edge it is on)."""
+    v = r.on_leg[2] if r.on_leg is not None else (r.vertex if r.vertex >= 0 else s.graph.depot)
+    return Tour(v, v, (), 0.0)
+
+
 def _input_problem(s: CoreState, tour: Tour, prog) -> str | None:
     from planner.tour import tour_problems
 
@@ -658,17 +665,25 @@ def _revise(cx: _Ctx, *, lost: frozenset[str] = frozenset(), added: tuple[str, .
         problem = _input_problem(s, tour, prog)
         if problem is not None:
             # the robot's reports do not make a walk: replan it from where it is free, and say so
-            v = r.on_leg[2] if r.on_leg is not None else (r.vertex if r.vertex >= 0 else s.graph.depot)
-            tour, prog = Tour(v, v, (), 0.0), Progress(0, 0.0)
-            cx.emit("planner_error", robot=r.name, detail=f"inconsistent reports ({problem}); replanned from vertex {v}")
+            tour, prog = _at_vertex(s, r), Progress(0, 0.0)
+            cx.emit("planner_error", robot=r.name, detail=f"inconsistent reports ({problem}); replanned from vertex {tour.start}")
         robots.append(RobotPlan(r.name, tour, r.group))
         progress[r.name] = prog
     names = {r.name for r in members}
     changes = Changes(lost=frozenset(lost) & names, added=tuple(a for a in added if a not in names), dropped=frozenset(dropped))
+    def attempt(robots, progress):
+        return revise(s.net, s.sp, CurrentPlan(tuple(robots), s.required), MissionState(progress, s.inspected & s.required),
+                      changes, method=s.config.method, keep=s.config.keep)
+
     try:
-        result = revise(s.net, s.sp, CurrentPlan(tuple(robots), s.required), MissionState(progress, s.inspected & s.required),
-                        changes, method=s.config.method, keep=s.config.keep)
-    except Exception as exc:  # noqa: BLE001 - a planner bug is reported, never retried in a loop
+        try:
+            result = attempt(robots, progress)
+        except Exception as exc:  # noqa: BLE001 - told, then one retry from the robots' vertices (not a loop)
+            cx.emit("planner_error", detail=f"revision from the tours failed ({reason}): {type(exc).__name__}: {exc}; "
+                                            "replanning every robot from its vertex")
+            robots = [RobotPlan(rp.robot, _at_vertex(s, s.robots[rp.robot]), None) for rp in robots]
+            result = attempt(robots, {rp.robot: Progress(0, 0.0) for rp in robots})
+    except Exception as exc:  # noqa: BLE001 - a planner bug is reported and ends the mission, never retried in a loop
         s.plan_seq += 1
         for name in lost:
             r = cx.w(name)

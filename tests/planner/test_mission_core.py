@@ -133,6 +133,25 @@ def test_a_planner_exception_fails_the_mission_once_and_tells_the_operator(lone,
     assert not later  # no retry loop
 
 
+def test_a_planner_exception_is_told_and_retried_once_from_the_vertices(lone, monkeypatch):
+    import planner.revision
+
+    s, _ = _start(lone)
+    s, _ = _join(s, ["r1", "r2"])
+    real, calls = planner.revision.revise, []
+
+    def flaky(*a, **k):
+        calls.append(1)
+        if len(calls) == 1:
+            raise RuntimeError("solver bug")
+        return real(*a, **k)
+
+    monkeypatch.setattr("planner.revision.revise", flaky)
+    s, acts = _run(s, [core.Gone(t=0.5, robot="r2"), core.Tick(t=0.6)])
+    assert _kinds(acts).count("planner_error") == 1 and "replanned" in _kinds(acts) and len(calls) == 2
+    assert s.phase == "running" and [a.order.robot for a in acts if isinstance(a, core.Publish) and a.order.active] == ["r1"]
+
+
 @pytest.mark.parametrize("method", ["paper", "improved"])
 def test_every_order_routes_to_the_predicted_tour(sparse, method):
     """The routing contract: an order routed by ``assigned_tour`` is the core's prediction bit for bit,
