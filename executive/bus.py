@@ -102,6 +102,7 @@ CHANNELS: tuple[Channel, ...] = (
     Channel("events", "supervisor", "MissionEvent"),
     Channel("commands", "supervisor", "CommandRecord"),
     Channel("control", "supervisor", "Control", robots_read="all"),
+    Channel("core", "supervisor", "CoreRecord"),  # the mission core's event log (log check, a standby)
     Channel("alive", "supervisor", None, discoverable=True),
 )
 _BY_AREA: dict[tuple[str, str], Channel] = {(c.area, c.name): c for c in CHANNELS}

@@ -48,6 +48,8 @@ __all__ = [
     "log_graph",
     "site_objects",
     "typed_messages",
+    "CheckResult",
+    "check_log",
 ]
 
 _MAGIC = b"\x89MCAP0\r\n"
@@ -227,21 +229,43 @@ def _lost_robots(log: Log) -> set[str]:
     return lost
 
 
+def _graphs_by_plan_seq(log: Log) -> Callable[[int], Any]:
+    """``edges(plan_seq)``: the edges of the graph a plan was made on (Assignment.graph_digest ->
+    the GraphMessage of that digest); () when that graph is not in the log."""
+    graphs = {g.digest: g.graph.edges for _, g in typed_messages(log, m.GraphMessage)}
+    last = typed_messages(log, m.GraphMessage)[-1][1].graph.edges if graphs else ()
+    seqs: dict[int, str] = {}
+    for _, a in typed_messages(log, m.Assignment):
+        seqs.setdefault(a.plan_seq, a.graph_digest)
+    order = sorted(seqs)
+
+    def edges(plan_seq: int):
+        if not order:
+            return last  # no assignment recorded: one graph
+        import bisect
+
+        i = bisect.bisect_right(order, plan_seq) - 1
+        return graphs.get(seqs[order[max(i, 0)]], ())
+
+    return edges
+
+
 def driven_paths(log: Log, *, use_progress: bool = True) -> list[RobotPath]:
     """Each robot's driven path, from its recorded poses in log_time order.
 
     With ``use_progress`` and a recorded graph, the poses between an edge's
     Progress ``start`` and ``finish`` are replaced by that edge's waypoints (in the
-    driven direction): poses are samples, the edge polyline is what was driven.
+    driven direction), taken from the graph of the progress' plan_seq (after
+    add-object edge ids name another graph): poses are samples, the edge
+    polyline is what was driven.
     ``partial`` is True for a robot the supervisor declared lost."""
     lost = _lost_robots(log)
-    gm = log_graph(log) if use_progress else None
-    edges = gm.graph.edges if gm is not None else ()
+    edges_of = _graphs_by_plan_seq(log) if use_progress else (lambda seq: ())
     poses: dict[str, list[tuple[int, float, float]]] = defaultdict(list)
     for lm, p in typed_messages(log, m.Pose):
         poses[p.robot].append((lm.log_time, p.x, p.y))
     windows: dict[str, list[tuple[int, int, list[tuple[float, float]]]]] = defaultdict(list)
-    if edges:
+    if use_progress:
         open_: dict[str, tuple[int, Any]] = {}
         for lm, pr in typed_messages(log, m.Progress):
             if pr.event == "start":
@@ -250,7 +274,8 @@ def driven_paths(log: Log, *, use_progress: bool = True) -> list[RobotPath]:
                 st = open_.pop(pr.robot, None)
                 if st is None or st[1].edge != pr.edge:  # a revision may renumber the tour mid-edge
                     continue
-                if not 0 <= pr.edge < len(edges):
+                edges = edges_of(pr.plan_seq)  # the graph of that plan (add-object renumbers the edges)
+                if not 0 <= pr.edge < len(edges) or edges is not edges_of(st[1].plan_seq):
                     continue
                 e = edges[pr.edge]
                 frm = st[1].from_vertex if st[1].from_vertex >= 0 else pr.from_vertex
@@ -538,3 +563,76 @@ def replay(log: Log, session: Any, *, speed: float = 1.0, wait: float = 0.0,
             if on_message is not None:
                 on_message(lm)
     return sent
+
+
+# --- log check: replay the event log through the mission core ------------------------
+
+
+@dataclass(frozen=True)
+class CheckResult:
+    """What ``log check`` found: ``difference`` is "" when every recorded assignment was re-derived."""
+
+    events: int
+    assignments: int
+    revisions: int
+    difference: str = ""
+
+    @property
+    def ok(self) -> bool:
+        return not self.difference
+
+
+def check_log(log: Log) -> CheckResult:
+    """Re-derive every order of a recorded mission from its event log (``bcov/M/supervisor/core``)
+    through ``planner.mission_core`` and confirm each recorded Assignment; stop at the first difference."""
+    from planner import mission_core as core
+
+    recs = sorted((r for _, r in typed_messages(log, m.CoreRecord)), key=lambda r: r.seq)
+    if not recs:
+        return CheckResult(0, 0, 0, "the log holds no mission core events (bcov/M/supervisor/core)")
+    for i, r in enumerate(recs):
+        if r.seq != i + 1:
+            return CheckResult(i, 0, 0, f"core event {i + 1} is missing from the log (the next recorded is {r.seq})")
+    if not isinstance(recs[0].event, core.Started):
+        return CheckResult(0, 0, 0, f"the event log starts with {type(recs[0].event).__name__}, not Started (recorder started late?)")
+    recorded: dict[tuple[str, int], Any] = {}
+    for _, a in typed_messages(log, m.Assignment):
+        recorded.setdefault((a.robot, a.plan_seq), a)
+    fields = [f for f in m.Assignment.__struct_fields__ if f != "stamp"]
+    derived: set[tuple[str, int]] = set()
+    confirmed = revisions = 0
+    n = 0
+    state = None
+    for ev, state, actions in core.replay([r.event for r in recs]):
+        n += 1
+        for act in actions:
+            if isinstance(act, core.Emit) and act.kind == "replanned":
+                revisions += 1
+            if not isinstance(act, core.Publish):
+                continue
+            want = m.assignment_message(act.order)
+            key = (want.robot, want.plan_seq)
+            derived.add(key)
+            got = recorded.get(key)
+            where = f"event {n} ({type(ev).__name__} at t = {ev.t:.3f} s)"
+            if got is None:
+                return CheckResult(n, confirmed, revisions, f"{where}: the core derives an assignment for {key[0]} plan_seq {key[1]} that the log does not hold")
+            for f in fields:
+                if getattr(got, f) != getattr(want, f):
+                    return CheckResult(n, confirmed, revisions, f"{where}: {key[0]} plan_seq {key[1]}: {f} recorded {getattr(got, f)!r}, re-derived {getattr(want, f)!r}")
+            confirmed += 1
+    extra = sorted(set(recorded) - derived, key=lambda k: (k[1], _natural(k[0])))
+    if extra:
+        robot, seq = extra[0]
+        return CheckResult(n, confirmed, revisions, f"the log holds an assignment for {robot} plan_seq {seq} that the core does not derive")
+    statuses = typed_messages(log, m.MissionStatus)
+    if statuses and state is not None:
+        # the replayed state is the state the supervisor reported last (a standby following the stream holds it)
+        last = statuses[-1][1]
+        mine = (state.phase, state.plan_seq, len(state.required), len(state.inspected & state.required), state.digest)
+        theirs = (last.phase, last.plan_seq, last.required, last.inspected, last.graph_digest)
+        if last.phase in core.TERMINAL_PHASES and mine != theirs:
+            return CheckResult(n, confirmed, revisions, f"replayed to (phase, plan_seq, required, inspected, digest) = {mine[:4]}, "
+                                                        f"the supervisor's final status says {theirs[:4]}"
+                                                        + (" (another graph)" if mine[4] != theirs[4] else ""))
+    return CheckResult(n, confirmed, revisions)

@@ -34,6 +34,7 @@ import msgspec
 
 from planner.errors import EventError, MissionError
 from planner.events import Event
+from planner.mission_core import enters
 from planner.revision import (
     AllLost,
     Changes,
@@ -230,6 +231,7 @@ def simulate(
     robots: Sequence[str] | None = None,
     coverage_fn: Callable | None = None,
     views_fn: Callable | None = None,
+    keep: bool | None = None,
 ) -> SimResult:
     """Simulate a mission with events and plan revision (Sections V, VI-B, VI-C).
 
@@ -257,6 +259,9 @@ def simulate(
         ``views_fn(graph, objects, sensor)``, what each required edge of a
         rebuilt graph inspects (default ``planner.revision.edge_views``);
         inject a memoising one to share work between runs.
+    keep : bool, optional
+        Keep-or-revise in each revision (beyond the paper); default: on for
+        "improved", off for "paper" (``planner.mission_core.CoreConfig.keep``).
 
     Returns
     -------
@@ -270,6 +275,7 @@ def simulate(
     """
     from planner.mission import check_new_objects
 
+    keep = (method == "improved") if keep is None else bool(keep)
     speed = float(mission.team.speed)
     k = len(plan.tours)
     names = list(robots) if robots is not None else [f"r{i + 1}" for i in range(k)]
@@ -556,11 +562,11 @@ def simulate(
                         continue
                     keep = committed_legs(r)
                     keep_pts = [r.point] + [p for leg in keep for p in leg.pts]
-                    if len(keep_pts) >= 2 and _enters(keep_pts, new_shapes):
+                    if len(keep_pts) >= 2 and enters(keep_pts, new_shapes):
                         # turn back along the current leg to where it began
                         if r.legs and r.pos > _EPS:
                             back = [r.point] + [p for p, c in reversed(list(zip(r.legs[0].pts, r.legs[0].cum))) if c < r.pos - _EPS]
-                            keep = [_Leg(back, None, gen, None)] if not _enters(back, new_shapes) else None
+                            keep = [_Leg(back, None, gen, None)] if not enters(back, new_shapes) else None
                         else:
                             keep = None
                     if keep is None:
@@ -634,7 +640,7 @@ def simulate(
             inspected_in = (inspected | (pre & required))
             cplan = CurrentPlan(tuple(plan_robots), required)
             state = MissionState({n: p for n, p in prog_in.items()}, frozenset(inspected_in))
-            res = revise(net, sp, cplan, state, Changes(lost=frozenset(lost & {p.robot for p in plan_robots}), added=tuple(added)), method=method)
+            res = revise(net, sp, cplan, state, Changes(lost=frozenset(lost & {p.robot for p in plan_robots}), added=tuple(added)), method=method, keep=keep)
             ms = (clock() - t0) * 1000.0 if clock else None
             if isinstance(res, Revision):
                 groups_out: dict[str, tuple[int, ...]] = {}
@@ -746,14 +752,3 @@ def _match_edge(old_graph, new_graph, eid: int | None, tol: float) -> int | None
 
 def _robot_key(name: str):
     return (len(name), name)
-
-
-def _enters(pts: Sequence[Point], shapes) -> bool:
-    """Does the polyline meet the interior of any shape (touching is allowed)?"""
-    from shapely.geometry import LineString, Point as SPoint
-
-    geom = LineString(pts) if len(pts) >= 2 else SPoint(pts[0])
-    for s in shapes:
-        if s.intersects(geom) and not s.touches(geom):
-            return True
-    return False
