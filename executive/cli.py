@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import typer
 
-from executive import cli_convert, cli_graph, cli_log, cli_mission, cli_plan, cli_run, cli_security, cli_simulate
+from executive import cli_convert, cli_graph, cli_log, cli_mission, cli_plan, cli_run, cli_security, cli_simulate, cli_view
 
 __all__ = ["app", "main"]
 
@@ -17,7 +17,7 @@ app = typer.Typer(
     pretty_exceptions_enable=False,
 )
 
-for _module in (cli_mission, cli_graph, cli_plan, cli_simulate, cli_run, cli_log, cli_security, cli_convert):
+for _module in (cli_mission, cli_graph, cli_plan, cli_simulate, cli_run, cli_log, cli_security, cli_convert, cli_view):
     _module.register(app)
 
 
