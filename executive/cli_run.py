@@ -123,15 +123,24 @@ def register(app: typer.Typer) -> None:
         proximity: Optional[float] = typer.Option(None, "--proximity", help="Proximity radius (0 disables)."),
         plain: bool = typer.Option(False, "--plain", help="Plain event lines instead of the live view."),
         secure: bool = typer.Option(False, "--secure", help="Fresh per-run credentials: user/password auth and per-robot access control on the router."),
+        foxglove: Optional[str] = typer.Option(None, "--foxglove", help="[HOST:]PORT: serve the mission live to Foxglove (ws://, loopback unless HOST given; see `view`)."),
     ) -> None:
         """Run a whole mission on this machine: supervisor, agents (and recorder) as child processes."""
         from executive.start import StartConfig, run_start
 
         if time_scale <= 0:
             fail("--time-scale must be positive")
+        if foxglove is not None:
+            from executive.foxglove_live import parse_listen
+
+            try:
+                parse_listen(foxglove)
+            except ValueError as exc:
+                fail(str(exc))
         cfg = StartConfig(
             mission=str(mission), robots=robots, time_scale=time_scale, listen=listen, log=str(log) if log else None,
             heartbeat_timeout=heartbeat_timeout, proximity=proximity, live=False if plain else None, secure=secure,
+            foxglove=foxglove,
         )
         raise typer.Exit(run_start(cfg))
 

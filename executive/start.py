@@ -36,6 +36,8 @@ class StartConfig:
     secure: bool = False
     """Fresh credentials for this run (a private temp dir, deleted at the end):
     auth and per-robot access control on the supervisor's router."""
+    foxglove: str | None = None
+    """``[HOST:]PORT``: also run ``bcov-mission view`` (live Foxglove WebSocket server) there."""
 
 
 def child_command(*args: str) -> list[str]:
@@ -152,6 +154,12 @@ def run_start(cfg: StartConfig, stop: threading.Event | None = None) -> int:
             rec = kids.spawn("recorder", child_command("record", "--connect", cfg.listen, "-o", cfg.log, "--mission", cfg.mission, *cred_args))
             _wait_recorder_ready(rec, os.path.join(logdir, "recorder.log"), time.monotonic() + cfg.startup_timeout, stop)
             rec_note = f"; recorder (pid {rec.pid}) ready, writing {cfg.log}"
+        if cfg.foxglove:
+            from executive.foxglove_live import VIEW_READY, parse_listen
+
+            fox = kids.spawn("view", child_command("view", "--connect", cfg.listen, "--foxglove", cfg.foxglove, "--mission", cfg.mission, *cred_args))
+            _wait_recorder_ready(fox, os.path.join(logdir, "view.log"), time.monotonic() + cfg.startup_timeout, stop, VIEW_READY.encode(), "view")
+            rec_note += f"; Foxglove view (pid {fox.pid}) on ws://{':'.join(map(str, parse_listen(cfg.foxglove)))}"
         for i in range(k):
             spawn_agent(f"r{i + 1}")
         emit(f"[   0.00s] started supervisor and {k} agents (pids {', '.join(str(kids.procs[n].pid) for n in ['supervisor', *agents])}; logs in {logdir}){rec_note}")
@@ -205,6 +213,7 @@ def run_start(cfg: StartConfig, stop: threading.Event | None = None) -> int:
         kids.stop(agents)
         kids.stop(["supervisor"])
         kids.stop(["recorder"], signal.SIGINT, timeout=10.0)
+        kids.stop(["view"])
         if creds is not None:
             security.remove_credentials(creds)
         for s, h in old.items():
@@ -227,23 +236,24 @@ RECORDER_READY = b"recorder: ready"
 """The line ``bcov-mission record`` prints once its subscribers are declared (executive/recorder.py main)."""
 
 
-def _wait_recorder_ready(proc: subprocess.Popen, log_path: str, deadline: float, stop: threading.Event) -> None:
-    """Block until the recorder has said it is ready, so that it sees every agent's first message."""
+def _wait_recorder_ready(proc: subprocess.Popen, log_path: str, deadline: float, stop: threading.Event,
+                         ready: bytes = RECORDER_READY, name: str = "recorder") -> None:
+    """Block until the recorder (or ``name``) has said it is ready, so that it sees every agent's first message."""
     while True:
         try:
             with open(log_path, "rb") as f:
                 text = f.read()
         except OSError:
             text = b""
-        if RECORDER_READY in text:
+        if ready in text:
             return
         if proc.poll() is not None:
             last = text.decode("utf-8", "replace").strip().splitlines()[-1:] or ["no output"]
-            raise RuntimeError(f"the recorder exited (code {proc.returncode}) before it was ready: {last[0]}")
+            raise RuntimeError(f"the {name} exited (code {proc.returncode}) before it was ready: {last[0]}")
         if time.monotonic() > deadline:
-            raise RuntimeError("the recorder did not become ready in time (no 'recorder: ready' line)")
+            raise RuntimeError(f"the {name} did not become ready in time (no '{ready.decode()}' line)")
         if stop.is_set():
-            raise RuntimeError("interrupted while waiting for the recorder")
+            raise RuntimeError(f"interrupted while waiting for the {name}")
         stop.wait(0.05)
 
 
