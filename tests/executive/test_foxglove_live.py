@@ -284,3 +284,21 @@ def test_live_viewer_on_start(tmp_path):
                   "bcov/lone/supervisor/status", "bcov/lone/robot/r1/pose", "bcov/lone/assign/r1"):
         assert per_topic.get(topic, 0) >= 1, (topic, sorted(per_topic))
     assert set(SERVICES) == {"status", "pause", "resume", "replan", "ignore", "robot_add", "robot_remove", "abort"}
+
+
+def test_view_bad_input_is_one_line_and_exit_2(tmp_path):
+    from typer.testing import CliRunner
+
+    from executive.cli import app
+
+    runner = CliRunner()
+    r = runner.invoke(app, ["view", "--foxglove", "abc"])
+    assert r.exit_code == 2 and "--foxglove 'abc'" in r.output and "Traceback" not in r.output
+    r = runner.invoke(app, ["view", "--mission", str(tmp_path / "none.toml")])
+    assert r.exit_code == 2 and "none.toml" in r.output
+    with socket.socket() as busy:
+        busy.bind(("127.0.0.1", 0))
+        busy.listen()
+        port = busy.getsockname()[1]
+        r = runner.invoke(app, ["view", "--foxglove", f"127.0.0.1:{port}", "--connect", f"tcp/127.0.0.1:{bus.free_port()}"])
+    assert r.exit_code == 2 and f"cannot serve Foxglove on 127.0.0.1:{port}" in r.output, r.output
