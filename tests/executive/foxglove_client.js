@@ -45,6 +45,27 @@ b.on("message", () => { bState.messages += 1; });
 b.on("close", () => { bState.closed = true; });
 b.on("error", () => {});
 
+// --- client C: joins mid-mission, must get the site, the whole plan and the robots at once ----------
+function lateJoiner() {
+  const late = { joined_at: now(), got: {} };
+  summary.late = late;
+  const c = new FoxgloveClient({ ws: new WebSocket(url, PROTOCOLS) });
+  const topics = new Map();
+  c.on("advertise", (chans) => {
+    for (const ch of chans) {
+      if (["/scene/site", "/scene/plan", "/scene/robots"].includes(ch.topic)) topics.set(c.subscribe(ch.id), ch.topic);
+    }
+  });
+  c.on("message", (m) => {
+    const topic = topics.get(m.subscriptionId);
+    if (!topic || late.got[topic]) return;
+    const msg = JSON.parse(new TextDecoder().decode(m.data));
+    late.got[topic] = { after_s: now() - late.joined_at, entities: msg.entities.map((e) => e.id) };
+    if (Object.keys(late.got).length === 3) c.close();
+  });
+  c.on("error", () => {});
+}
+
 // --- client A --------------------------------------------------------------------------------------
 const a = new FoxgloveClient({ ws: new WebSocket(url, PROTOCOLS) });
 const subs = new Map(); // subscription id -> channel
@@ -164,6 +185,7 @@ function onRobots(t) {
     if (moved.length) {
       phase = "status";
       step(`moving on: ${moved.join(",")}`);
+      lateJoiner();
       call("status", {}, (err, reply) => {
         if (err || !reply.ok) return finish(1, `status failed: ${err || reply.message}`);
         summary.status_phase = reply.status && reply.status.phase;

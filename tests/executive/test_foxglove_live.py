@@ -223,7 +223,7 @@ def test_live_viewer_on_start(tmp_path):
     fox_port = bus.free_port()
     ep = f"tcp/127.0.0.1:{bus.free_port()}"
     start = subprocess.Popen([sys.executable, "-m", "executive", "start", str(ROOT / "missions" / "lone.toml"),
-                              "--time-scale", "10", "--listen", ep, "--plain", "--heartbeat-timeout", "5",
+                              "--time-scale", "10", "--listen", ep, "--plain", "--heartbeat-timeout", "5", "--secure",
                               "--foxglove", f"127.0.0.1:{fox_port}"],
                              stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, cwd=ROOT, start_new_session=True)
     lines: queue.Queue[str] = queue.Queue()
@@ -273,6 +273,12 @@ def test_live_viewer_on_start(tmp_path):
     lat = sorted(s["latencies_ms"])
     assert lat and lat[int(0.95 * (len(lat) - 1))] < 500, f"p95 latency {lat[int(0.95 * (len(lat) - 1))]} ms"
     assert s["robot_gaps_s"] and max(s["robot_gaps_s"]) < 1.0, max(s["robot_gaps_s"])
+    # a client joining mid-mission gets the site, every robot's tour and the robots at once
+    got = s["late"]["got"]
+    assert set(got) == {"/scene/site", "/scene/plan", "/scene/robots"}, s["late"]
+    assert {"tour/r1", "tour/r2"} <= set(got["/scene/plan"]["entities"]), got["/scene/plan"]
+    assert any(e.startswith("object/") for e in got["/scene/site"]["entities"]), got["/scene/site"]
+    assert all(g["after_s"] < 3.0 for g in got.values()), got
     a_robots = s["per_channel"]["/scene/robots"]
     assert sum(stalled_counts.values()) > 0, "the stalled client never subscribed"
     print(f"live viewer: /scene/robots p95 latency {lat[int(0.95 * (len(lat) - 1))]} ms, max gap "
@@ -281,7 +287,7 @@ def test_live_viewer_on_start(tmp_path):
     # channels and schemas: the scene layers, /events and the raw bus channels, each valid
     per_topic = _validate(tmp_path / "messages.jsonl")
     for topic in ("/scene/site", "/scene/plan", "/scene/robots", "/events", "/tf",
-                  "bcov/lone/supervisor/status", "bcov/lone/robot/r1/pose", "bcov/lone/assign/r1"):
+                  "bcov/lone/supervisor/status", "bcov/lone/robot/r1/pose", "bcov/lone/robot/r1/tour"):
         assert per_topic.get(topic, 0) >= 1, (topic, sorted(per_topic))
     assert set(SERVICES) == {"status", "pause", "resume", "replan", "ignore", "robot_add", "robot_remove", "abort"}
 
