@@ -40,7 +40,7 @@ from executive import messages as m
 from executive.mcap_schema import schema_bytes, schema_for
 from executive.recorder import EVENTS_TOPIC, SCENE_PLAN, SCENE_ROBOTS, Recorder, RecorderConfig
 
-__all__ = ["ViewConfig", "LiveView", "FoxgloveWriter", "SERVICES", "VIEW_READY", "parse_listen", "main"]
+__all__ = ["ViewConfig", "LiveView", "FoxgloveWriter", "SERVICES", "VIEW_READY", "parse_listen", "ws_url", "served_url", "main"]
 
 VIEW_READY = "view: ready"
 """The line ``bcov-mission view`` prints once it serves and its subscribers are declared."""
@@ -70,6 +70,20 @@ def parse_listen(text: str, default_host: str = "127.0.0.1") -> tuple[str, int]:
     if not 0 <= p <= 65535 or not host:
         raise ValueError(f"--foxglove {text!r}: expected [HOST:]PORT with a port in 0..65535")
     return host, p
+
+
+def ws_url(host: str, port: int) -> str:
+    """The address a Foxglove client opens (IPv6 hosts in brackets)."""
+    return f"ws://[{host}]:{port}" if ":" in host else f"ws://{host}:{port}"
+
+
+def served_url(log_path: str) -> str:
+    """The ``ws://`` address in the ready line of a view's output (the port actually bound)."""
+    import re
+
+    with open(log_path, "rb") as f:
+        found = re.search(rb"serving (ws://\S+)", f.read())
+    return found.group(1).decode() if found else "(address not printed)"
 
 
 @dataclass
@@ -305,7 +319,7 @@ def main(config: ViewConfig, stop: threading.Event | None = None) -> int:
     try:
         view.setup()
         if not config.quiet:
-            print(f"{VIEW_READY}, serving ws://{config.host}:{view.server.port} (Foxglove: Open connection, "
+            print(f"{VIEW_READY}, serving {ws_url(config.host, view.server.port)} (Foxglove: Open connection, "
                   f"Foxglove WebSocket) for {config.key} from {', '.join(config.connect)}", file=sys.stderr, flush=True)
         view.run(stop)
     finally:

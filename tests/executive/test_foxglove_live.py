@@ -12,6 +12,7 @@ import importlib.util
 import json
 import os
 import queue
+import re
 import shutil
 import socket
 import struct
@@ -24,7 +25,7 @@ from pathlib import Path
 import pytest
 
 from executive import bus
-from executive.foxglove_live import SERVICES, parse_listen
+from executive.foxglove_live import SERVICES, parse_listen, ws_url
 
 ROOT = Path(__file__).resolve().parents[2]
 CLIENT = Path(__file__).with_name("foxglove_client.js")
@@ -212,6 +213,7 @@ def test_parse_listen():
     assert parse_listen("8765") == ("127.0.0.1", 8765)
     assert parse_listen("0.0.0.0:9000") == ("0.0.0.0", 9000)
     assert parse_listen("[::1]:9000") == ("::1", 9000)
+    assert ws_url(*parse_listen("[::1]:9000")) == "ws://[::1]:9000" and ws_url("127.0.0.1", 1) == "ws://127.0.0.1:1"
     for bad in ("", "host:", "x:99999", "abc"):
         with pytest.raises(ValueError, match="--foxglove"):
             parse_listen(bad)
@@ -220,11 +222,10 @@ def test_parse_listen():
 @pytest.mark.timeout(120)
 def test_live_viewer_on_start(tmp_path):
     node, mods = _node_modules()
-    fox_port = bus.free_port()
     ep = f"tcp/127.0.0.1:{bus.free_port()}"
     start = subprocess.Popen([sys.executable, "-m", "executive", "start", str(ROOT / "missions" / "lone.toml"),
                               "--time-scale", "10", "--listen", ep, "--plain", "--heartbeat-timeout", "5", "--secure",
-                              "--foxglove", f"127.0.0.1:{fox_port}"],
+                              "--foxglove", "127.0.0.1:0"],
                              stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, cwd=ROOT, start_new_session=True)
     lines: queue.Queue[str] = queue.Queue()
     seen: list[str] = []
@@ -239,7 +240,9 @@ def test_live_viewer_on_start(tmp_path):
                 seen.append(lines.get(timeout=0.5))
             except queue.Empty:
                 pass
-        assert f"ws://127.0.0.1:{fox_port}" in seen[-1]
+        found = re.search(r"Foxglove view \(pid \d+\) on ws://127\.0\.0\.1:(\d+)", seen[-1])
+        assert found, seen[-1]  # port 0: the port the view bound, from its ready line
+        fox_port = int(found.group(1))
         client = subprocess.Popen([node, str(CLIENT), f"ws://127.0.0.1:{fox_port}", str(tmp_path / "messages.jsonl"), "60"],
                                   stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=ROOT,
                                   env={**os.environ, "NODE_PATH": str(mods)}, start_new_session=True)
