@@ -155,11 +155,11 @@ def run_start(cfg: StartConfig, stop: threading.Event | None = None) -> int:
             _wait_recorder_ready(rec, os.path.join(logdir, "recorder.log"), time.monotonic() + cfg.startup_timeout, stop)
             rec_note = f"; recorder (pid {rec.pid}) ready, writing {cfg.log}"
         if cfg.foxglove:
-            from executive.foxglove_live import VIEW_READY, parse_listen
+            from executive.foxglove_live import VIEW_READY, served_url
 
             fox = kids.spawn("view", child_command("view", "--connect", cfg.listen, "--foxglove", cfg.foxglove, "--mission", cfg.mission, *cred_args))
             _wait_recorder_ready(fox, os.path.join(logdir, "view.log"), time.monotonic() + cfg.startup_timeout, stop, VIEW_READY.encode(), "view")
-            rec_note += f"; Foxglove view (pid {fox.pid}) on ws://{':'.join(map(str, parse_listen(cfg.foxglove)))}"
+            rec_note += f"; Foxglove view (pid {fox.pid}) on {served_url(os.path.join(logdir, 'view.log'))}"
         for i in range(k):
             spawn_agent(f"r{i + 1}")
         emit(f"[   0.00s] started supervisor and {k} agents (pids {', '.join(str(kids.procs[n].pid) for n in ['supervisor', *agents])}; logs in {logdir}){rec_note}")
