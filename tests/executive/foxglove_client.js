@@ -162,11 +162,12 @@ function onRobots(t) {
       });
     }
   } else if (phase === "wait-hold") {
-    if (names.every((r) => robots[r].state === "holding" || robots[r].state === "home")) {
+    // a robot that joined after the pause may still be starting or planning: not moving either
+    if (names.every((r) => !MOVING.has(robots[r].state)) && names.some((r) => robots[r].state === "holding")) {
       hold = JSON.parse(JSON.stringify(robots));
       holdSince = t;
       phase = "hold";
-      step(`every robot holding: ${names.map((r) => robots[r].state).join(",")}`);
+      step(`no robot moving: ${names.map((r) => robots[r].state).join(",")}`);
     }
   } else if (phase === "hold") {
     summary.hold_updates += 1;
