@@ -41,6 +41,8 @@ class StartConfig:
     secure: bool = False
     """Fresh credentials for this run (a private temp dir, deleted at the end):
     auth and per-robot access control on the supervisor's router."""
+    foxglove: str | None = None
+    """``[HOST:]PORT``: also run ``bcov-mission view`` (live Foxglove WebSocket server) there."""
 
 
 def child_command(*args: str) -> list[str]:
@@ -168,6 +170,12 @@ def run_start(cfg: StartConfig, stop: threading.Event | None = None) -> int:
 
             if not busmod.query(session, ks.command, payload=encode(Status()), timeout=max(cfg.startup_timeout, 300.0)):
                 raise RuntimeError("the supervisor did not plan the mission in time")
+        if cfg.foxglove:
+            from executive.foxglove_live import VIEW_READY, served_url
+
+            fox = kids.spawn("view", child_command("view", "--connect", cfg.listen, "--foxglove", cfg.foxglove, "--mission", cfg.mission, *cred_args))
+            _wait_recorder_ready(fox, os.path.join(logdir, "view.log"), time.monotonic() + cfg.startup_timeout, stop, VIEW_READY.encode(), "view")
+            rec_note += f"; Foxglove view (pid {fox.pid}) on {served_url(os.path.join(logdir, 'view.log'))}"
         for i in range(k):
             spawn_agent(f"r{i + 1}")
         emit(f"[   0.00s] started supervisor and {k} agents (pids {', '.join(str(kids.procs[n].pid) for n in ['supervisor', *agents])}; logs in {logdir}){rec_note}")
@@ -217,6 +225,7 @@ def run_start(cfg: StartConfig, stop: threading.Event | None = None) -> int:
         kids.stop(agents)
         kids.stop(["supervisor"])
         kids.stop(["recorder"], signal.SIGINT, timeout=10.0)
+        kids.stop(["view"])
         if creds is not None:
             security.remove_credentials(creds)
         for s, h in old.items():
@@ -239,23 +248,24 @@ RECORDER_READY = b"recorder: ready"
 """The line ``bcov-mission record`` prints once its subscribers are declared (executive/recorder.py main)."""
 
 
-def _wait_recorder_ready(proc: subprocess.Popen, log_path: str, deadline: float, stop: threading.Event) -> None:
-    """Block until the recorder has said it is ready, so that it sees every agent's first message."""
+def _wait_recorder_ready(proc: subprocess.Popen, log_path: str, deadline: float, stop: threading.Event,
+                         ready: bytes = RECORDER_READY, name: str = "recorder") -> None:
+    """Block until the recorder (or ``name``) has said it is ready, so that it sees every agent's first message."""
     while True:
         try:
             with open(log_path, "rb") as f:
                 text = f.read()
         except OSError:
             text = b""
-        if RECORDER_READY in text:
+        if ready in text:
             return
         if proc.poll() is not None:
             last = text.decode("utf-8", "replace").strip().splitlines()[-1:] or ["no output"]
-            raise RuntimeError(f"the recorder exited (code {proc.returncode}) before it was ready: {last[0]}")
+            raise RuntimeError(f"the {name} exited (code {proc.returncode}) before it was ready: {last[0]}")
         if time.monotonic() > deadline:
-            raise RuntimeError("the recorder did not become ready in time (no 'recorder: ready' line)")
+            raise RuntimeError(f"the {name} did not become ready in time (no '{ready.decode()}' line)")
         if stop.is_set():
-            raise RuntimeError("interrupted while waiting for the recorder")
+            raise RuntimeError(f"interrupted while waiting for the {name}")
         stop.wait(0.05)
 
 
