@@ -52,16 +52,12 @@ def register(app: typer.Typer) -> None:
             hosts=host, days=days, force=force,
         )
         typer.echo(f"credentials for mission '{creds.mission}' (keys {creds.prefix}/**) in {creds.directory}")
-        typer.echo(f"  router/supervisor: {creds.configs[security.ROLE_SUPERVISOR].name} (+ {creds.dictionary.name})")
-        robots_line = ", ".join(creds.configs[r].name for r in creds.robots)
-        typer.echo(f"  robots: {robots_line}")
-        typer.echo(
-            f"  recorder: {creds.configs[security.ROLE_RECORDER].name}, "
-            f"operator: {creds.configs[security.ROLE_OPERATOR].name}"
-        )
-        if creds.tls:
-            typer.echo("  TLS: ca.pem, router.pem/.key, <role>.pem/.key (ca.key stays with the operator)")
-        typer.echo("files are mode 0600: copy each robot's .json5 (and with --tls its .pem/.key and ca.pem) to that robot only")
+        typer.echo("copy to each machine exactly these files (mode 0600; paths inside are relative to their folder):")
+        for role in (security.ROLE_SUPERVISOR, *creds.robots):
+            where = "supervisor host" if role == security.ROLE_SUPERVISOR else f"robot {role}"
+            typer.echo(f"  {where}: {' '.join(security.machine_files(role, tls=creds.tls))}")
+        keeps = f"; {security.CA_KEY} stays here with the operator, needed by no running process" if creds.tls else ""
+        typer.echo(f"  operator: keeps this whole folder (status/record use --credentials {creds.directory}){keeps}")
 
     @app.command("connect-check")
     @handles_errors

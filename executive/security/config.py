@@ -27,6 +27,7 @@ __all__ = [
     "config_for",
     "role_user",
     "zenoh_config_file",
+    "loadable_config_file",
     "resolve_zenoh_config",
     "open_session",
     "explain_open_failure",
@@ -57,17 +58,22 @@ def _parse_config_text(text: str, path: Path) -> dict:
 
 
 def _relocate(config: dict, directory: Path) -> dict:
-    """Point file paths at ``directory`` when the recorded absolute path is gone
-    (the credentials were copied to another machine or path)."""
+    """Make the config's file paths absolute: a relative path (what ``generate``
+    writes) is relative to ``directory``, the config file's own folder, so a
+    copied folder works anywhere; a recorded absolute path that is gone is looked
+    for by name in ``directory`` (credentials from before relative paths)."""
     for keys in _PATH_KEYS:
         node: Any = config
         for k in keys[:-1]:
             node = node.get(k) if isinstance(node, dict) else None
         if not isinstance(node, dict) or not isinstance(node.get(keys[-1]), str):
             continue
-        recorded = Path(node[keys[-1]])
-        if not recorded.exists() and (directory / recorded.name).exists():
-            node[keys[-1]] = str((directory / recorded.name).resolve())
+        recorded = Path(node[keys[-1]]).expanduser()
+        if not recorded.is_absolute():
+            recorded = directory / recorded
+        elif not recorded.exists() and (directory / recorded.name).exists():
+            recorded = directory / recorded.name
+        node[keys[-1]] = str(recorded.resolve())
         check_readable(Path(node[keys[-1]]), f"file {keys[-1]} of the config")
     return config
 
@@ -140,16 +146,21 @@ def zenoh_config_file(
     connect: Iterable[str] | None = None,
 ) -> str:
     """A config file path for ``role`` that the executive's ``--zenoh-config``
-    plumbing (``zenoh.Config.from_file``) can load as is.
-
-    That is the role's own file when it needs no change; with endpoint overrides,
-    or when the credentials were copied elsewhere (recorded paths gone), it is a
-    private copy (0600 in a 0700 temp directory, removed when the process exits).
-    """
+    plumbing (``zenoh.Config.from_file``) can load as is: :func:`loadable_config_file`
+    of the role's file with the endpoint overrides."""
     path = config_path(role, directory)
-    config = config_dict_for(role, directory, listen=listen, connect=connect)
+    return loadable_config_file(path, config_dict_for(role, directory, listen=listen, connect=connect), role)
+
+
+def loadable_config_file(path: Path | str, config: dict | None = None, role: str = "zenoh") -> str:
+    """``path`` when ``zenoh.Config.from_file`` gives ``config`` from it as is, else a
+    private copy holding ``config`` (0600 in a 0700 temp directory, removed when the
+    process exits).  Zenoh reads relative file paths from the working directory, so
+    a config with paths relative to its folder (``generate``'s) always gets the copy
+    with absolute paths.  ``config`` defaults to :func:`load_config_file` of ``path``."""
     import zenoh
 
+    config = load_config_file(path) if config is None else config
     original = json.loads(str(zenoh.Config.from_file(str(path))))
     if config == original:
         return str(path)
@@ -179,8 +190,7 @@ def resolve_zenoh_config(
     if credentials is None:
         if zenoh_config is None:
             return None
-        check_readable(Path(zenoh_config), "Zenoh config")
-        return str(zenoh_config)
+        return loadable_config_file(zenoh_config)
     if zenoh_config is not None:
         raise CredentialsError("--credentials and --zenoh-config exclude each other")
     defaults = list(default_endpoints)

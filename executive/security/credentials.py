@@ -42,6 +42,8 @@ __all__ = [
     "load_manifest",
     "secure_configs",
     "config_path",
+    "machine_files",
+    "CA_KEY",
     "start_credentials",
     "remove_credentials",
     "secrets_in",
@@ -104,6 +106,7 @@ def json5_text(role: str, config: dict) -> str:
     header = (
         f"// Zenoh config for role '{role}' (bcov-mission credentials). SECRET: keep mode 0600.\n"
         "// Endpoints default to loopback; edit listen/connect for real interfaces.\n"
+        "// File paths are relative to this file's folder (bcov-mission --credentials/--zenoh-config resolve them).\n"
     )
     return header + json.dumps(config, indent=2) + "\n"
 
@@ -167,7 +170,7 @@ def generate(
             "usrpwd": {
                 "user": ROLE_SUPERVISOR,
                 "password": passwords[ROLE_SUPERVISOR],
-                "dictionary_file": str(dictionary),
+                "dictionary_file": dictionary.name,
             }
         }
     }
@@ -175,13 +178,13 @@ def generate(
         router["transport"]["link"] = {
             "protocols": ["tls"],
             "tls": {
-                "root_ca_certificate": str(out / CA_CERT),
-                "listen_certificate": str(out / ROUTER_CERT),
-                "listen_private_key": str(out / ROUTER_KEY),
+                "root_ca_certificate": CA_CERT,
+                "listen_certificate": ROUTER_CERT,
+                "listen_private_key": ROUTER_KEY,
                 "enable_mtls": True,
                 # The supervisor's own client certificate, for when it connects onwards.
-                "connect_certificate": str(tls_files[ROLE_SUPERVISOR][0]),
-                "connect_private_key": str(tls_files[ROLE_SUPERVISOR][1]),
+                "connect_certificate": tls_files[ROLE_SUPERVISOR][0].name,
+                "connect_private_key": tls_files[ROLE_SUPERVISOR][1].name,
                 "verify_name_on_connect": True,
             },
         }
@@ -198,9 +201,9 @@ def generate(
             client["transport"]["link"] = {
                 "protocols": ["tls"],
                 "tls": {
-                    "root_ca_certificate": str(out / CA_CERT),
-                    "connect_certificate": str(cert),
-                    "connect_private_key": str(key),
+                    "root_ca_certificate": CA_CERT,
+                    "connect_certificate": cert.name,
+                    "connect_private_key": key.name,
                     # Without enable_mtls a client does not present its certificate.
                     "enable_mtls": True,
                     "verify_name_on_connect": True,
@@ -347,7 +350,21 @@ def secure_configs(directory: Path | str) -> dict[str, Path]:
 
 
 def config_path(role: str, directory: Path | str) -> Path:
-    """The config file of ``role`` in ``directory``; a clear error if it has none."""
+    """The config file of ``role`` in ``directory``; a clear error if it has none.
+
+    A full credentials directory names it in its manifest; a machine's copy
+    (:func:`machine_files`: a robot gets only its own files, no manifest) has
+    it as ``<role>.json5``."""
+    directory = Path(directory).expanduser()
+    if directory.is_dir() and not (directory / MANIFEST).exists():
+        own = directory / f"{role}.json5"
+        if not own.exists():
+            raise CredentialsError(
+                f"credentials {directory} hold neither {own.name} nor the manifest {MANIFEST} "
+                "(run `bcov-mission credentials` first, or copy this machine's files there)"
+            )
+        check_readable(own, f"config of role {role!r}")
+        return own
     configs = secure_configs(directory)
     if role not in configs:
         known = ", ".join(sorted(configs))
@@ -356,6 +373,25 @@ def config_path(role: str, directory: Path | str) -> Path:
     check_readable(path, f"config of role {role!r}")
     return path
 
+
+def machine_files(role: str, *, tls: bool) -> list[str]:
+    """The files of a credentials directory that the machine running ``role``
+    needs, and nothing more (the README's secure section lists the same).
+
+    Every config names its other files relative to its own folder, so a folder
+    holding exactly these works anywhere.  The supervisor (the router) needs the
+    users' dictionary; nobody else sees a password but their own.  :data:`CA_KEY`
+    is needed by no running process: it stays with the operator, in the folder
+    ``credentials`` wrote, which the operator keeps whole (its manifest, the
+    operator's and recorder's configs)."""
+    files = [f"{role}.json5"]
+    if role == ROLE_SUPERVISOR:
+        files.append(DICTIONARY)
+    if tls:
+        files += [f"{role}.pem", f"{role}.key", CA_CERT]
+        if role == ROLE_SUPERVISOR:
+            files += [ROUTER_CERT, ROUTER_KEY]
+    return files
 
 
 def start_credentials(

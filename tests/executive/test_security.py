@@ -452,7 +452,7 @@ def test_mtls_password_and_certificate_must_name_the_same_role(tls_bus):
 def test_missing_credentials_are_clear_errors(tmp_path, creds):
     with pytest.raises(sec.CredentialsError, match="does not exist"):
         sec.config_for("r1", tmp_path / "nowhere")
-    with pytest.raises(sec.CredentialsError, match="credentials manifest .* does not exist"):
+    with pytest.raises(sec.CredentialsError, match="hold neither r1.json5 nor the manifest credentials.json"):
         sec.config_for("r1", tmp_path)
     with pytest.raises(sec.CredentialsError, match=r"no role 'r7' \(known: "):
         sec.config_for("r7", creds)
@@ -489,6 +489,53 @@ def test_copied_credentials_find_their_files(tmp_path):
     assert Path(tls["root_ca_certificate"]) == (moved / "ca.pem").resolve()
     router = sec.config_dict_for("supervisor", moved)
     assert Path(router["transport"]["auth"]["usrpwd"]["dictionary_file"]) == (moved / sec.DICTIONARY).resolve()
+
+
+_PATH_FIELDS = ("dictionary_file", "root_ca_certificate", "listen_certificate", "listen_private_key",
+                "connect_certificate", "connect_private_key")
+
+
+def _path_fields(config: dict) -> dict[str, str]:
+    usrpwd = config["transport"]["auth"]["usrpwd"]
+    tls = config["transport"].get("link", {}).get("tls", {})
+    return {k: v for k, v in {**usrpwd, **tls}.items() if k in _PATH_FIELDS and v is not None}
+
+
+def test_generated_configs_name_their_files_relative_to_their_folder(tmp_path):
+    out = tmp_path / "creds"
+    made = sec.generate("Demo", 2, out, tls=True)
+    for role, path in made.configs.items():
+        text = path.read_text()
+        assert str(tmp_path) not in text  # no absolute path recorded anywhere
+        fields = _path_fields(json.loads(str(zenoh.Config.from_file(str(path)))))
+        assert fields and all(not Path(v).is_absolute() and (out / v).exists() for v in fields.values()), role
+        # exactly the files machine_files lists for that role are named (plus the config itself)
+        assert {path.name, *fields.values()} == set(sec.machine_files(role, tls=True))
+
+
+@pytest.mark.parametrize("tls", [False, True])
+def test_a_machine_folder_of_exactly_its_files_resolves_wherever_it_is(tmp_path, monkeypatch, tls):
+    out = tmp_path / "creds"
+    sec.generate("Demo", 2, out, tls=tls)
+    for role in ("supervisor", "r2"):
+        copy = tmp_path / f"{role}-files"
+        copy.mkdir()
+        for name in sec.machine_files(role, tls=tls):
+            shutil.copy2(out / name, copy / name)
+        assert sec.CA_KEY not in sec.machine_files(role, tls=tls)
+        monkeypatch.chdir(tmp_path)  # zenoh alone would read relative paths from here
+        fields = _path_fields(sec.config_dict_for(role, copy.name))
+        assert bool(fields) == (tls or role == "supervisor")
+        assert all(Path(v) == (copy / Path(v).name).resolve() for v in fields.values())
+        # the file handed to the processes (--credentials or --zenoh-config) loads from any cwd
+        for loadable in (sec.resolve_zenoh_config(role, copy, None), sec.resolve_zenoh_config(role, None, copy / f"{role}.json5")):
+            loaded = _path_fields(json.loads(str(zenoh.Config.from_file(loadable))))
+            assert loaded == fields
+        # one file short: the error names it
+        missing = sec.machine_files(role, tls=tls)[-1]
+        (copy / missing).unlink()
+        with pytest.raises(sec.CredentialsError, match=rf"{missing} does not exist|neither {missing}"):
+            sec.config_dict_for(role, copy)
 
 
 def test_existing_credentials_are_not_overwritten_without_force(tmp_path):
