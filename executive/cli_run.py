@@ -15,7 +15,9 @@ from executive.cli_common import fail, handles_errors
 
 __all__ = ["register"]
 
-_CONNECT = typer.Option(busmod.DEFAULT_ENDPOINT, "--connect", help="Zenoh endpoint of the supervisor's router.")
+_CONNECT = typer.Option(
+    None, "--connect", show_default=False,
+    help=f"Zenoh endpoint of the supervisor's router [default: that of the running `start`, else {busmod.DEFAULT_ENDPOINT}].")
 _MISSION = typer.Option(None, "--mission", help="Mission name or file (default: the one supervisor found on the bus).")
 _ZCONF = typer.Option(None, "--zenoh-config", help="Zenoh JSON5 config file (replaces the built-in loopback config).")
 _CREDS = typer.Option(None, "--credentials", help="Credentials directory (`bcov-mission credentials`): use this role's config.")
@@ -45,11 +47,12 @@ def _print_reply(reply, as_json: bool = False) -> None:
         Console().print(status_table(reply.status))
 
 
-def _send(cmd, connect: str, mission: Optional[str], zenoh_config: Optional[Path], as_json: bool = False,
+def _send(cmd, connect: Optional[str], mission: Optional[str], zenoh_config: Optional[Path], as_json: bool = False,
           credentials: Optional[Path] = None) -> None:
     from executive.operator import OperatorError, send_command
     from executive.security import ROLE_OPERATOR, resolve_zenoh_config
 
+    connect, credentials = _follow_start(connect, mission, zenoh_config, credentials)
     zconf = resolve_zenoh_config(ROLE_OPERATOR, credentials, zenoh_config, connect=[connect])
     try:
         reply = send_command(cmd, connect=[connect], mission=mission, zenoh_config=zconf)
@@ -58,6 +61,20 @@ def _send(cmd, connect: str, mission: Optional[str], zenoh_config: Optional[Path
     _print_reply(reply, as_json)
     if not reply.ok:
         raise typer.Exit(1)
+
+
+def _follow_start(connect: Optional[str], mission: Optional[str], zenoh_config: Optional[Path],
+                  credentials: Optional[Path]) -> tuple[str, Optional[Path]]:
+    """The operator's defaults from the running ``start`` (executive.run_state): its endpoint
+    when no ``--connect``, and its credentials for that endpoint when no config is given."""
+    from executive import run_state
+
+    state = run_state.running(None if mission is None or mission.endswith(".toml") else mission)
+    if connect is None:
+        connect = state.endpoint if state is not None else busmod.DEFAULT_ENDPOINT
+    if state is not None and state.credentials and credentials is None and zenoh_config is None and connect == state.endpoint:
+        credentials = Path(state.credentials)
+    return connect, credentials
 
 
 def register(app: typer.Typer) -> None:
@@ -140,7 +157,7 @@ def register(app: typer.Typer) -> None:
     @handles_errors
     def status_cmd(
         json_out: bool = typer.Option(False, "--json", help="Print the MissionStatus as JSON."),
-        connect: str = _CONNECT, mission: Optional[str] = _MISSION, zenoh_config: Optional[Path] = _ZCONF,
+        connect: Optional[str] = _CONNECT, mission: Optional[str] = _MISSION, zenoh_config: Optional[Path] = _ZCONF,
         credentials: Optional[Path] = _CREDS,
     ) -> None:
         """Show the mission state table."""
@@ -153,7 +170,7 @@ def register(app: typer.Typer) -> None:
 
     @robot_app.command("remove")
     @handles_errors
-    def robot_remove(robot: str, connect: str = _CONNECT, mission: Optional[str] = _MISSION, zenoh_config: Optional[Path] = _ZCONF,
+    def robot_remove(robot: str, connect: Optional[str] = _CONNECT, mission: Optional[str] = _MISSION, zenoh_config: Optional[Path] = _ZCONF,
                      credentials: Optional[Path] = _CREDS) -> None:
         """Retask robot R home and replan the others."""
         from executive.messages import RobotRemove
@@ -162,7 +179,7 @@ def register(app: typer.Typer) -> None:
 
     @robot_app.command("add")
     @handles_errors
-    def robot_add(count: int = typer.Argument(1), connect: str = _CONNECT, mission: Optional[str] = _MISSION, zenoh_config: Optional[Path] = _ZCONF,
+    def robot_add(count: int = typer.Argument(1), connect: Optional[str] = _CONNECT, mission: Optional[str] = _MISSION, zenoh_config: Optional[Path] = _ZCONF,
                   credentials: Optional[Path] = _CREDS) -> None:
         """Add N robots (spawned by `start`; otherwise start their agents yourself)."""
         from executive.messages import RobotAdd
@@ -171,7 +188,7 @@ def register(app: typer.Typer) -> None:
 
     @app.command("ignore")
     @handles_errors
-    def ignore_cmd(ids: list[str], connect: str = _CONNECT, mission: Optional[str] = _MISSION, zenoh_config: Optional[Path] = _ZCONF,
+    def ignore_cmd(ids: list[str], connect: Optional[str] = _CONNECT, mission: Optional[str] = _MISSION, zenoh_config: Optional[Path] = _ZCONF,
                    credentials: Optional[Path] = _CREDS) -> None:
         """Stop requiring the inspection of these objects."""
         from executive.messages import Ignore
@@ -180,7 +197,7 @@ def register(app: typer.Typer) -> None:
 
     @app.command("add-object")
     @handles_errors
-    def add_object_cmd(file: Path, connect: str = _CONNECT, mission: Optional[str] = _MISSION, zenoh_config: Optional[Path] = _ZCONF,
+    def add_object_cmd(file: Path, connect: Optional[str] = _CONNECT, mission: Optional[str] = _MISSION, zenoh_config: Optional[Path] = _ZCONF,
                        credentials: Optional[Path] = _CREDS) -> None:
         """Add the objects of an object file (TOML [[objects]]) to the running mission."""
         from executive.messages import AddObject
@@ -194,7 +211,7 @@ def register(app: typer.Typer) -> None:
 
 def _register_simple(app: typer.Typer, name: str, doc: str) -> None:
     @handles_errors
-    def cmd(connect: str = _CONNECT, mission: Optional[str] = _MISSION, zenoh_config: Optional[Path] = _ZCONF,
+    def cmd(connect: Optional[str] = _CONNECT, mission: Optional[str] = _MISSION, zenoh_config: Optional[Path] = _ZCONF,
             credentials: Optional[Path] = _CREDS) -> None:
         from executive import messages  # heavy (planner.graph, numpy): only when the command runs
 
