@@ -13,8 +13,8 @@ import time
 from dataclasses import dataclass, field
 
 from executive import bus as busmod
-from executive import security
-from executive.live import event_line, render, summary_lines
+from executive import run_state, security
+from executive.live import LiveState, event_line, summary_lines
 from executive.messages import decode
 
 __all__ = ["StartConfig", "run_start", "child_command"]
@@ -113,6 +113,9 @@ def run_start(cfg: StartConfig, stop: threading.Event | None = None) -> int:
     events: list[str] = []
     creds = security.start_credentials(mission.name, k, cfg.listen) if cfg.secure else None
     cred_args = ["--credentials", str(creds)] if creds is not None else []
+    view_state = LiveState(speed=mission.team.speed * cfg.time_scale, events=events)
+    state_path = None
+    shown = threading.Event()  # the live view is up
 
     def spawn_agent(name: str) -> None:
         argv = ["agent", name, "--connect", cfg.listen, "--mission", mission.name, "--time-scale", str(cfg.time_scale), *cred_args]
@@ -126,11 +129,19 @@ def run_start(cfg: StartConfig, stop: threading.Event | None = None) -> int:
         if not live:
             print(line, flush=True)
 
+    def step(line: str, plain: bool = False) -> None:
+        """A set-up step: printed above the live view before it is up (no blank screen), or in plain mode if ``plain``."""
+        if live and not shown.is_set():
+            console.print(line, highlight=False, soft_wrap=True)
+        elif plain and not live:
+            print(line, flush=True)
+
     try:
         sup_args = ["supervisor", cfg.mission, "--listen", cfg.listen, "--robots", str(k), "--heartbeat-timeout", str(cfg.heartbeat_timeout), *cred_args]
         if cfg.proximity is not None:
             sup_args += ["--proximity", str(cfg.proximity)]
         sup = kids.spawn("supervisor", child_command(*sup_args, *cfg.extra_supervisor_args))
+        step(f"setting up {mission.name}: supervisor (pid {sup.pid}) starting its router on {cfg.listen}{' with per-run credentials' if creds else ''}; {k} agents to follow")
         deadline = time.monotonic() + cfg.startup_timeout
         while session is None:
             if sup.poll() is not None or time.monotonic() > deadline or stop.is_set():
@@ -147,15 +158,22 @@ def run_start(cfg: StartConfig, stop: threading.Event | None = None) -> int:
             if sup.poll() is not None or time.monotonic() > deadline or stop.is_set():
                 raise RuntimeError("the supervisor did not come up")
         tok_sub.undeclare()
+        state_path = run_state.write(run_state.new_state(cfg.listen, mission.name, str(creds) if creds else None))
+        step(f"router up on {cfg.listen}; operator session open (operator commands follow this run by default)")
+        if creds is not None:
+            step(f"operator credentials: {creds} (kept while this run lasts: bcov-mission status --credentials {creds})", plain=True)
         rec_note = ""
         if cfg.log:
             rec = kids.spawn("recorder", child_command("record", "--connect", cfg.listen, "-o", cfg.log, "--mission", cfg.mission, *cred_args))
             _wait_recorder_ready(rec, os.path.join(logdir, "recorder.log"), time.monotonic() + cfg.startup_timeout, stop)
             rec_note = f"; recorder (pid {rec.pid}) ready, writing {cfg.log}"
+            step(f"recorder (pid {rec.pid}) ready, writing {cfg.log}")
         for i in range(k):
             spawn_agent(f"r{i + 1}")
         emit(f"[   0.00s] started supervisor and {k} agents (pids {', '.join(str(kids.procs[n].pid) for n in ['supervisor', *agents])}; logs in {logdir}){rec_note}")
-        with Live(render(None, events), console=console, refresh_per_second=4, transient=False) if live else _NoLive() as view:
+        step("agents spawned; waiting for them to join and for the plan...")
+        shown.set()
+        with Live(view_state.renderable(), console=console, refresh_per_second=4, transient=False) if live else _NoLive() as view:
             while not stop.is_set():
                 try:
                     kind, payload = inbox.get(timeout=0.1)
@@ -165,6 +183,7 @@ def run_start(cfg: StartConfig, stop: threading.Event | None = None) -> int:
                     st, _ = decode("status", payload)
                     if st is not None:
                         final = st
+                        view_state.update(st)
                 elif kind == "events":
                     ev, _ = decode("events", payload)
                     if ev is not None:
@@ -174,7 +193,7 @@ def run_start(cfg: StartConfig, stop: threading.Event | None = None) -> int:
                                 if name not in kids.procs:
                                     spawn_agent(name)
                                     emit(f"[{time.time() - t0:7.2f}s] spawned {name} (pid {kids.procs[name].pid})")
-                view.update(render(final, events))
+                view.update(view_state.renderable())
                 if final is not None and final.phase in ("finished", "aborted", "failed"):
                     break
                 if sup.poll() is not None:
@@ -193,6 +212,10 @@ def run_start(cfg: StartConfig, stop: threading.Event | None = None) -> int:
         if final is not None and final.phase in ("finished", "aborted", "failed") and not interrupted.is_set():
             kids.wait_exit(agents, 10.0)
             kids.wait_exit(["supervisor"], 5.0)
+            for ev in _late_events(inbox):  # the agents' "left" events, after the view closed
+                emit(event_line(ev, t0))
+                if live:
+                    console.print(events[-1], highlight=False, soft_wrap=True)
     except RuntimeError as exc:
         print(f"error: {exc} (logs in {logdir})", file=sys.stderr)
         return 2
@@ -205,6 +228,7 @@ def run_start(cfg: StartConfig, stop: threading.Event | None = None) -> int:
         kids.stop(agents)
         kids.stop(["supervisor"])
         kids.stop(["recorder"], signal.SIGINT, timeout=10.0)
+        run_state.remove(state_path)
         if creds is not None:
             security.remove_credentials(creds)
         for s, h in old.items():
@@ -221,6 +245,18 @@ def run_start(cfg: StartConfig, stop: threading.Event | None = None) -> int:
         return 0
     print(f"the mission did not finish (child logs in {logdir})", flush=True)
     return 1
+
+
+def _late_events(inbox: queue.SimpleQueue) -> list:
+    out = []
+    while True:
+        try:
+            kind, payload = inbox.get_nowait()
+        except queue.Empty:
+            return out
+        ev = decode("events", payload)[0] if kind == "events" else None
+        if ev is not None:
+            out.append(ev)
 
 
 RECORDER_READY = b"recorder: ready"
