@@ -19,7 +19,7 @@ from __future__ import annotations
 
 import time
 from collections import Counter
-from typing import Any, Literal, Union
+from typing import Annotated, Any, Literal, Union
 
 import msgspec
 
@@ -279,42 +279,45 @@ COMMAND_TYPES: tuple[type, ...] = (Status, RobotRemove, RobotAdd, Ignore, AddObj
 # --- supervisor -> operators / recorder ----------------------------------------
 
 
+def _unit(description: str) -> msgspec.Meta:
+    """A field's JSON Schema description, ending in its unit in brackets (``schema --status``)."""
+    return msgspec.Meta(description=description)
+
+
+_LENGTH = "[length unit of the mission frame: m for GeoJSON sites]"
+
+
 class RobotStatus(msgspec.Struct, kw_only=True):
-    robot: str
-    state: str
-    """An agent state, or "lost" / "removed" / "stood_down"."""
-    alive: bool
-    plan_seq: int
-    edge: int
-    remaining: float
-    assigned: int
-    """Required edges assigned and not yet inspected."""
-    done: int
-    """Required edges this robot has inspected."""
-    x: float
-    y: float
-    dropped: int = 0
-    """Bad messages the robot's agent reports having dropped."""
+    robot: Annotated[str, _unit("Robot id [id]")]
+    state: Annotated[str, _unit('An agent state, or "lost" / "removed" / "stood_down" / "left" [enum]')]
+    alive: Annotated[bool, _unit("Heard within the heartbeat timeout [bool]")]
+    plan_seq: Annotated[int, _unit("plan_seq of the robot's last heartbeat [sequence number]")]
+    edge: Annotated[int, _unit("Edge the robot is driving, -1 at a vertex [edge id]")]
+    remaining: Annotated[float, _unit(f"Length of its tour still to drive {_LENGTH}")]
+    assigned: Annotated[int, _unit("Required edges assigned and not yet inspected [count]")]
+    done: Annotated[int, _unit("Required edges this robot has inspected [count]")]
+    x: Annotated[float, _unit(f"Position, east {_LENGTH}")]
+    y: Annotated[float, _unit(f"Position, north {_LENGTH}")]
+    dropped: Annotated[int, _unit("Bad messages the robot's agent reports having dropped [count]")] = 0
 
 
 class MissionStatus(Message):
     """``bcov/M/supervisor/status`` at 2 Hz."""
 
-    mission: str
-    phase: Literal["running", "paused", "aborting", "finished", "aborted", "failed"]
-    plan_seq: int
-    required: int
-    inspected: int
-    coverage: float
-    """Fraction of the required edges inspected, in [0, 1]."""
-    robots: list[RobotStatus]
-    dropped: dict[str, int]
-    uninspected_objects: list[str]
-    ignored: list[str]
-    elapsed: float
-    graph_digest: str
-    stamp: float = msgspec.field(default_factory=_now)
-    message: str = ""
+    mission: Annotated[str, _unit("Mission name [name]")]
+    phase: Annotated[Literal["running", "paused", "aborting", "finished", "aborted", "failed"], _unit("Mission phase [enum]")]
+    plan_seq: Annotated[int, _unit("Sequence number of the current plan [sequence number]")]
+    required: Annotated[int, _unit("Required edges of the mission [count]")]
+    inspected: Annotated[int, _unit("Required edges inspected [count]")]
+    coverage: Annotated[float, _unit("Required edges inspected over required edges [fraction in 0..1]")]
+    robots: Annotated[list[RobotStatus], _unit("One row per robot [list]")]
+    dropped: Annotated[dict[str, int], _unit("Bad bus messages the supervisor dropped, by reason [count]")]
+    uninspected_objects: Annotated[list[str], _unit("Objects with a required edge not inspected [object ids]")]
+    ignored: Annotated[list[str], _unit("Objects the operator ignored [object ids]")]
+    elapsed: Annotated[float, _unit("Mission time: wall time since the supervisor started [s]")]
+    graph_digest: Annotated[str, _unit("sha256 of the graph's canonical JSON [hex]")]
+    stamp: Annotated[float, _unit("When it was published [Unix time, s]")] = msgspec.field(default_factory=_now)
+    message: Annotated[str, _unit("Why the mission ended or failed, when it did [text]")] = ""
 
 
 class MissionEvent(Message):
