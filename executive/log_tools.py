@@ -18,7 +18,7 @@ import time
 from collections import Counter, defaultdict
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Annotated, Any
 
 import msgspec
 from mcap.records import Attachment, Channel, Footer, Header, Message, Metadata, Schema
@@ -294,29 +294,28 @@ def paths_json(paths: list[RobotPath]) -> dict[str, Any]:
 
 @dataclass
 class LogInfo:
-    """What ``log info`` reports."""
+    """What ``log info`` reports (``log info --json``; ``schema --log-info`` gives each field's unit)."""
 
-    path: str
-    mission: str
-    start: float
-    end: float
-    duration: float
-    robots: list[str]
-    lost: list[str]
-    plan_seqs: list[int]
-    revisions: int
-    events: dict[str, int]
-    commands: list[str]
-    channels: dict[str, int]
-    total_messages: int
-    malformed: int
-    dropped: dict[str, int]
-    phase: str
-    coverage_status: float | None
-    """Fraction of required edges inspected, from the last MissionStatus."""
-    coverage_recomputed: float | None
-    """Boundary coverage (percent) of the driven paths by planner.coverage, when the mission is known."""
-    complete: bool
+    path: Annotated[str, msgspec.Meta(description="The log file [path]")]
+    mission: Annotated[str, msgspec.Meta(description="Mission name [name]")]
+    start: Annotated[float, msgspec.Meta(description="First message's log time [Unix time, s]")]
+    end: Annotated[float, msgspec.Meta(description="Last message's log time [Unix time, s]")]
+    duration: Annotated[float, msgspec.Meta(description="end - start [s]")]
+    robots: Annotated[list[str], msgspec.Meta(description="Robots seen on the bus [robot ids]")]
+    lost: Annotated[list[str], msgspec.Meta(description="Robots the supervisor declared lost [robot ids]")]
+    plan_seqs: Annotated[list[int], msgspec.Meta(description="plan_seq of every recorded assignment [sequence numbers]")]
+    revisions: Annotated[int, msgspec.Meta(description="Plan revisions [count]")]
+    events: Annotated[dict[str, int], msgspec.Meta(description="Mission events by kind [count]")]
+    commands: Annotated[list[str], msgspec.Meta(description="Operator commands handled, in order [command names]")]
+    channels: Annotated[dict[str, int], msgspec.Meta(description="Messages per channel [count]")]
+    total_messages: Annotated[int, msgspec.Meta(description="Messages in the log [count]")]
+    malformed: Annotated[int, msgspec.Meta(description="Samples the recorder could not decode [count]")]
+    dropped: Annotated[dict[str, int], msgspec.Meta(description="Bad messages the supervisor dropped, by reason, at the last status [count]")]
+    phase: Annotated[str, msgspec.Meta(description="Mission phase at the last status [enum]")]
+    coverage_status: Annotated[float | None, msgspec.Meta(description="Required edges inspected, from the last MissionStatus [fraction in 0..1]")]
+    coverage_recomputed: Annotated[float | None, msgspec.Meta(
+        description="Boundary coverage of the driven paths by planner.coverage, when the mission is known [fraction in 0..1]")]
+    complete: Annotated[bool, msgspec.Meta(description="The log has its footer (closed cleanly) [bool]")]
 
 
 def site_objects(log: Log, mission: Any) -> tuple[list[Any], set[str]]:
@@ -335,14 +334,14 @@ def site_objects(log: Log, mission: Any) -> tuple[list[Any], set[str]]:
     return objects, ignored
 
 
-def _coverage_pct(log: Log, mission: Any, paths: list[RobotPath]) -> float | None:
-    """planner.coverage of the driven paths over the objects still required (percent)."""
+def _coverage_fraction(log: Log, mission: Any, paths: list[RobotPath]) -> float | None:
+    """planner.coverage of the driven paths over the objects still required (a fraction in [0, 1])."""
     from planner.coverage import coverage
 
     objects, ignored = site_objects(log, mission)
     try:
         return float(coverage([o for o in objects if o.id not in ignored], mission.sensor,
-                              [p.waypoints for p in paths if p.waypoints]).overall_pct)
+                              [p.waypoints for p in paths if p.waypoints]).overall_pct) / 100.0
     except PlannerError:
         return None
 
@@ -370,7 +369,7 @@ def log_info(log: Log) -> LogInfo:
     statuses = typed_messages(log, m.MissionStatus)
     last = statuses[-1][1] if statuses else None
     mission = log_mission(log)
-    cov = _coverage_pct(log, mission, driven_paths(log)) if mission is not None else None
+    cov = _coverage_fraction(log, mission, driven_paths(log)) if mission is not None else None
     name = mission.name if mission is not None else (last.mission if last is not None else ", ".join(sorted(missions)))
     revisions = max(len(plan_seqs) - 1, events.get("replanned", 0), 0)
     return LogInfo(
@@ -403,7 +402,7 @@ def format_info(info: LogInfo) -> str:
     if info.coverage_status is not None:
         cov.append(f"{100.0 * info.coverage_status:.1f}% of required edges inspected (last status, phase {info.phase})")
     if info.coverage_recomputed is not None:
-        cov.append(f"{info.coverage_recomputed:.1f}% of the boundary by planner.coverage of the driven paths")
+        cov.append(f"{100.0 * info.coverage_recomputed:.1f}% of the boundary by planner.coverage of the driven paths")
     lines.append(f"coverage:   {'; '.join(cov) if cov else 'unknown (no MissionStatus and no mission file in the log)'}")
     lines.append(f"messages:   {info.total_messages} in {len(info.channels)} channels")
     width = max((len(t) for t in info.channels), default=0)

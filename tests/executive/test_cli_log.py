@@ -52,7 +52,7 @@ def test_info_reports_the_mission(fixture_log):
     assert info["commands"] == ["Pause", "Resume"]
     assert info["malformed"] == 2 and info["dropped"] == {"garbage": 1, "wrong_type": 1}
     assert info["coverage_status"] == 1.0 and info["phase"] == "finished"
-    assert info["coverage_recomputed"] == pytest.approx(100.0)
+    assert info["coverage_recomputed"] == pytest.approx(1.0)  # a fraction in JSON
     assert info["duration"] == pytest.approx((max(lm.log_time for lm in log.messages)
                                               - min(lm.log_time for lm in log.messages)) / 1e9)
     text = _run("log", "info", str(path))
