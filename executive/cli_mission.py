@@ -7,10 +7,10 @@ from pathlib import Path
 
 import typer
 
-from executive.cli_common import handles_errors
+from executive.cli_common import fail, handles_errors
 from planner.mission import Mission, load, mission_schema
 
-__all__ = ["register", "summary"]
+__all__ = ["register", "summary", "output_schema"]
 
 
 def _plural(n: int, word: str) -> str:
@@ -38,10 +38,38 @@ def validate_cmd(
     typer.echo(f"ok {summary(load(mission))}")
 
 
+def output_schema(tp: type) -> dict:
+    """The JSON Schema of a JSON output (``status --json``: MissionStatus; ``log info --json``:
+    LogInfo).  Every field's description ends in its unit in brackets; the message tag too."""
+    import msgspec
+
+    schema = msgspec.json.schema(tp)
+    for struct in schema["$defs"].values():
+        for name, prop in struct.get("properties", {}).items():
+            if name == "type" and "description" not in prop:  # the msgspec tag of a bus message
+                prop["description"] = "Message type tag [enum]"
+    return schema
+
+
 @handles_errors
-def schema_cmd() -> None:
-    """Print the JSON Schema of the mission file format."""
-    typer.echo(json.dumps(mission_schema(), indent=2))
+def schema_cmd(
+    status: bool = typer.Option(False, "--status", help="The JSON Schema of `status --json` instead (each field's unit in brackets)."),
+    log_info: bool = typer.Option(False, "--log-info", help="The JSON Schema of `log info --json` instead (each field's unit in brackets)."),
+) -> None:
+    """Print the JSON Schema of the mission file format (or of a JSON output)."""
+    if status and log_info:
+        fail("--status and --log-info exclude each other")
+    if status:
+        from executive.messages import MissionStatus
+
+        schema = output_schema(MissionStatus)
+    elif log_info:
+        from executive.log_tools import LogInfo
+
+        schema = output_schema(LogInfo)
+    else:
+        schema = mission_schema()
+    typer.echo(json.dumps(schema, indent=2))
 
 
 def register(app: typer.Typer) -> None:

@@ -216,7 +216,7 @@ def test_impostor_r1_cannot_act_as_r2_or_command(tmp_path):
     assert forged_in_log == []
     info = log_info(recorded)
     assert info.phase == "finished"
-    assert info.coverage_recomputed == pytest.approx(100.0, abs=0.01)  # from the driven paths
+    assert info.coverage_recomputed == pytest.approx(1.0, abs=1e-4)  # a fraction, from the driven paths
     # No password or private key in any log, MCAP or output of the run.
     files = [log, *sorted(tmp_path.glob("*.log"))]
     assert _scan_for_secrets(files, outputs, secrets) == []
