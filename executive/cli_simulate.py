@@ -70,7 +70,7 @@ def result_json(result) -> dict:
         ],
         "planned_makespan": result.planned_makespan,
         "makespan": result.makespan,
-        "coverage_pct": result.coverage_pct,
+        "coverage": result.coverage_pct / 100.0,  # a fraction in JSON, percent in the text
         "required_objects": list(result.required_objects),
         "uninspected_edges": list(result.uninspected),
         "all_lost": result.all_lost,

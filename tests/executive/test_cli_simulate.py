@@ -23,7 +23,7 @@ def test_json_shape_and_failure():
     res = run("--fail", "r1@0.4", "--json")
     assert res.exit_code == 0, res.output
     doc = json.loads(res.stdout)
-    assert {"tours", "events", "planned_makespan", "makespan", "coverage_pct"} <= set(doc)
+    assert {"tours", "events", "planned_makespan", "makespan", "coverage"} <= set(doc)
     assert [t["robot"] for t in doc["tours"]] == ["r1", "r2", "r3"]
     for t in doc["tours"]:
         assert {"robot", "partial", "waypoints"} <= set(t)
@@ -35,7 +35,7 @@ def test_json_shape_and_failure():
     assert {"t", "kind", "detail", "revision_ms"} <= set(ev)
     assert ev["kind"] == "fail" and ev["t"] == pytest.approx(0.4 * doc["planned_makespan"])
     assert isinstance(ev["revision_ms"], float) and ev["revision_ms"] >= 0.0
-    assert doc["coverage_pct"] == pytest.approx(100.0)
+    assert doc["coverage"] == pytest.approx(1.0)
 
 
 def test_seconds_suffix_and_repeated_flags():
@@ -46,7 +46,7 @@ def test_seconds_suffix_and_repeated_flags():
     assert ("fail", 40.0) in kinds and ("add_robot", 60.0) in kinds
     assert sum(1 for k, _ in kinds if k == "fail") == 2
     assert [t["robot"] for t in doc["tours"]] == ["r1", "r2", "r3", "r4"]
-    assert doc["coverage_pct"] == pytest.approx(100.0)
+    assert doc["coverage"] == pytest.approx(1.0)
     assert "centre-tank" not in doc["required_objects"]
 
 
@@ -73,7 +73,7 @@ def test_add_object_file(tmp_path):
     res = run("--add-object", f"{f}@0.3", "--json")
     assert res.exit_code == 0, res.output
     doc = json.loads(res.stdout)
-    assert "new-tank" in doc["required_objects"] and doc["coverage_pct"] == pytest.approx(100.0)
+    assert "new-tank" in doc["required_objects"] and doc["coverage"] == pytest.approx(1.0)
 
 
 @pytest.mark.parametrize(
