@@ -6,7 +6,10 @@ output and a fraction in JSON, and a unit named for every field of ``status --js
 from __future__ import annotations
 
 import json
+import os
 import re
+import subprocess
+import sys
 
 import jsonschema
 import msgspec
@@ -14,9 +17,11 @@ import pytest
 from rich.console import Console
 from typer.testing import CliRunner
 
+from executive.bus import free_port
 from executive.cli import app
 from executive.live import LiveState, eta_seconds, event_line, status_table, summary_lines
 from executive.messages import MissionEvent, MissionStatus, RobotStatus
+from tests.executive.procs import MISSIONS, ROOT, kill_all
 
 _NOT_A_QUANTITY = {"[text]", "[name]", "[enum]", "[id]", "[path]", "[hex]", "[bool]", "[list]"}
 
@@ -114,3 +119,23 @@ def test_status_json_validates_against_its_schema():
 def test_schema_flags_exclude_each_other():
     result = CliRunner().invoke(app, ["schema", "--status", "--log-info"])
     assert result.exit_code == 2 and "exclude each other" in result.output
+
+
+def test_start_live_view_shows_the_set_up_before_the_first_status(tmp_path):
+    """The live view (forced on, stdout not a TTY): the set-up steps come first, then the
+    view; the agents' late "left" events are shown after it."""
+    code = ("import sys; from executive.start import StartConfig, run_start; "
+            f"sys.exit(run_start(StartConfig(mission={str(MISSIONS / 'lone.toml')!r}, time_scale=50, "
+            f"listen='tcp/127.0.0.1:{free_port()}', live=True)))")
+    p = subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, cwd=ROOT,
+                         env={**os.environ, "XDG_RUNTIME_DIR": str(tmp_path), "COLUMNS": "160"}, start_new_session=True)
+    try:
+        out, _ = p.communicate(timeout=120)
+    finally:
+        kill_all([p])
+    assert p.returncode == 0, out
+    steps = ["setting up lone: supervisor (pid", "router up on tcp/127.0.0.1:", "agents spawned; waiting", "lone: finished"]
+    at = [out.find(s) for s in steps]
+    assert -1 not in at and at == sorted(at), out  # each set-up step printed, in order, before the view
+    assert re.search(r"inspected .*100\.0%", out) and "mission time" in out
+    assert re.search(r"left r\d: mission finished", out[at[-1]:]), out
