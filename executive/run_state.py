@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import json
 import os
+import stat
 import tempfile
 import time
 from dataclasses import asdict, dataclass
@@ -49,10 +50,25 @@ def connect_endpoint(listen: str) -> str:
     return f"{proto}/{host}{colon}{port}"
 
 
-def write(state: RunState) -> Path:
-    """Write ``state`` for this process (0600 in a 0700 directory); returns the file."""
+def _private(directory: Path) -> bool:
+    """Ours and closed to others (not a symlink): a shared temp dir may hold a planted one."""
+    try:
+        st = directory.lstat()
+    except OSError:
+        return False
+    return stat.S_ISDIR(st.st_mode) and st.st_uid == os.getuid() and not st.st_mode & 0o077
+
+
+def write(state: RunState) -> Path | None:
+    """Write ``state`` for this process (0600 in a private 0700 directory); returns the file,
+    or None when the directory is not private (then the operator defaults do not follow)."""
     directory = state_dir()
-    directory.mkdir(mode=0o700, parents=True, exist_ok=True)
+    try:
+        directory.mkdir(mode=0o700, parents=True, exist_ok=True)
+    except OSError:
+        return None
+    if not _private(directory):
+        return None
     path = directory / f"start-{state.pid}.json"
     tmp = directory / f".start-{state.pid}.tmp"
     fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o600)
@@ -90,7 +106,7 @@ def running(mission: str | None = None) -> RunState | None:
 
     directory = state_dir()
     found: list[RunState] = []
-    for path in directory.glob("start-*.json") if directory.is_dir() else ():
+    for path in directory.glob("start-*.json") if _private(directory) else ():
         try:
             state = RunState(**json.loads(path.read_text()))
         except (OSError, ValueError, TypeError):

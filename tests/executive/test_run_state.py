@@ -71,3 +71,13 @@ def test_start_secure_prints_its_credentials_and_operators_follow_it(tmp_path, r
         assert not os.path.exists(creds)  # the per-run credentials went with the run
     finally:
         kill_all([p])
+
+
+def test_a_state_dir_open_to_others_is_neither_read_nor_written(runtime):
+    runtime.mkdir(mode=0o700)
+    theirs = run_state.write(run_state.new_state("tcp/127.0.0.1:7001", "sparse", "/planted/creds"))
+    os.chmod(runtime, 0o777)  # as if someone else had made it for us in a shared /tmp
+    assert run_state.running() is None
+    assert run_state.write(run_state.new_state("tcp/127.0.0.1:7002", "sparse", None)) is None
+    os.chmod(runtime, 0o700)
+    assert run_state.running().endpoint == "tcp/127.0.0.1:7001" and theirs.exists()
