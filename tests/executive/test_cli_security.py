@@ -59,6 +59,11 @@ def test_credentials_tls_with_robot_count_and_hosts(tmp_path):
     assert result.exit_code == 0, result.output
     manifest = sec.load_manifest(out)
     assert manifest["robots"] == ["r1", "r2", "r3", "r4"] and manifest["prefix"] == "bcov/harbour-survey"
+    # what to copy where: exactly machine_files, one line per machine; ca.key stays
+    lines = result.output.splitlines()
+    assert f"  supervisor host: {' '.join(sec.machine_files('supervisor', tls=True))}" in lines
+    assert all(f"  robot {r}: {' '.join(sec.machine_files(r, tls=True))}" in lines for r in manifest["robots"])
+    assert "ca.key stays here with the operator" in result.output
     assert manifest["listen"] == ["tls/127.0.0.1:7447"] and manifest["connect"] == ["tls/127.0.0.1:7447"]
     from cryptography import x509
 

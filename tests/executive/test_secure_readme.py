@@ -53,6 +53,9 @@ def test_readme_lists_exactly_the_files_each_machine_needs():
     assert re.findall(r"creds/\{(.*?)\}", sup_line)[0].split(",") == sec.machine_files("supervisor", tls=True)
     assert re.findall(r"creds/(\S+)", robot_line) == [f.replace("r1", "$r") for f in sec.machine_files("r1", tls=True)]
     assert sec.CA_KEY in section and "stays with the operator" in section
+    plain = re.search(r"Without `--tls` the supervisor host needs only (.*?), and robot rN\s+only ((?:`[^`]+`\s*)+)", section, re.S)
+    assert re.findall(r"`([^`]+)`", plain.group(1)) == sec.machine_files("supervisor", tls=False)
+    assert re.findall(r"`([^`]+)`", plain.group(2)) == [f.replace("r1", "rN") for f in sec.machine_files("r1", tls=False)]
 
 
 def _local(text: str, port: int) -> str:
