@@ -160,6 +160,9 @@ def loadable_config_file(path: Path | str, config: dict | None = None, role: str
     with absolute paths.  ``config`` defaults to :func:`load_config_file` of ``path``."""
     import zenoh
 
+    if config is None and Path(path).suffix not in (".json5", ".json"):
+        check_readable(Path(path), "Zenoh config")
+        return str(path)  # YAML and the like: zenoh reads it as it is
     config = load_config_file(path) if config is None else config
     original = json.loads(str(zenoh.Config.from_file(str(path))))
     if config == original:
