@@ -141,8 +141,9 @@ def run_start(cfg: StartConfig, stop: threading.Event | None = None) -> int:
         if cfg.proximity is not None:
             sup_args += ["--proximity", str(cfg.proximity)]
         sup = kids.spawn("supervisor", child_command(*sup_args, *cfg.extra_supervisor_args))
-        step(f"setting up {mission.name}: supervisor (pid {sup.pid}) starting its router on {cfg.listen}{' with per-run credentials' if creds else ''}; {k} agents to follow")
         deadline = time.monotonic() + cfg.startup_timeout
+        step(f"setting up {mission.name}: supervisor (pid {sup.pid}) loading the mission and starting its router on {cfg.listen}"
+             f"{' with per-run credentials' if creds else ''}; then {'the recorder and ' if cfg.log else ''}{k} agents")
         while session is None:
             if sup.poll() is not None or time.monotonic() > deadline or stop.is_set():
                 raise RuntimeError("the supervisor did not start")
@@ -158,20 +159,19 @@ def run_start(cfg: StartConfig, stop: threading.Event | None = None) -> int:
             if sup.poll() is not None or time.monotonic() > deadline or stop.is_set():
                 raise RuntimeError("the supervisor did not come up")
         tok_sub.undeclare()
-        state_path = run_state.write(run_state.new_state(cfg.listen, mission.name, str(creds) if creds else None))
-        step(f"router up on {cfg.listen}; operator session open (operator commands follow this run by default)")
-        if creds is not None:
-            step(f"operator credentials: {creds} (kept while this run lasts: bcov-mission status --credentials {creds})", plain=True)
         rec_note = ""
         if cfg.log:
             rec = kids.spawn("recorder", child_command("record", "--connect", cfg.listen, "-o", cfg.log, "--mission", cfg.mission, *cred_args))
             _wait_recorder_ready(rec, os.path.join(logdir, "recorder.log"), time.monotonic() + cfg.startup_timeout, stop)
             rec_note = f"; recorder (pid {rec.pid}) ready, writing {cfg.log}"
-            step(f"recorder (pid {rec.pid}) ready, writing {cfg.log}")
         for i in range(k):
             spawn_agent(f"r{i + 1}")
         emit(f"[   0.00s] started supervisor and {k} agents (pids {', '.join(str(kids.procs[n].pid) for n in ['supervisor', *agents])}; logs in {logdir}){rec_note}")
-        step("agents spawned; waiting for them to join and for the plan...")
+        state_path = run_state.write(run_state.new_state(cfg.listen, mission.name, str(creds) if creds else None))
+        step(f"router up on {cfg.listen}, operator session open{rec_note}; {k} agents spawned; waiting for them to join"
+             f"{' (operator commands follow this run by default)' if state_path else ''}")
+        if creds is not None:
+            step(f"operator credentials: {creds} (kept while this run lasts: bcov-mission status --credentials {creds})", plain=True)
         shown.set()
         with Live(view_state.renderable(), console=console, refresh_per_second=4, transient=False) if live else _NoLive() as view:
             while not stop.is_set():

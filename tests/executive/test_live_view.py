@@ -134,7 +134,7 @@ def test_start_live_view_shows_the_set_up_before_the_first_status(tmp_path):
     finally:
         kill_all([p])
     assert p.returncode == 0, out
-    steps = ["setting up lone: supervisor (pid", "router up on tcp/127.0.0.1:", "agents spawned; waiting", "lone: finished"]
+    steps = ["setting up lone: supervisor (pid", "router up on tcp/127.0.0.1:", "2 agents spawned; waiting", "lone: finished"]
     at = [out.find(s) for s in steps]
     assert -1 not in at and at == sorted(at), out  # each set-up step printed, in order, before the view
     assert re.search(r"inspected .*100\.0%", out) and "mission time" in out

@@ -44,14 +44,12 @@ def test_start_secure_prints_its_credentials_and_operators_follow_it(tmp_path, r
                          stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, cwd=ROOT, env=env, start_new_session=True)
     lines: list[str] = []
     try:
-        while not (m := re.search(r"operator credentials: (\S+)", lines[-1] if lines else "")):
+        while not (m := re.search(r"operator credentials: (\S+)", "".join(lines))) or "started supervisor" not in "".join(lines):
             line = p.stdout.readline()
             assert line, "".join(lines)
             lines.append(line)
+        assert "started supervisor" in lines[0]  # plain mode: the pids line stays first
         creds = m.group(1)
-        while "started supervisor" not in lines[-1]:
-            lines.append(p.stdout.readline())
-            assert lines[-1], "".join(lines)
         state = run_state.running()
         assert state is not None and state.pid == p.pid and state.endpoint == ep and state.credentials == creds
         explicit = subprocess.run(cli("status", "--credentials", creds, "--connect", ep), capture_output=True, text=True,
