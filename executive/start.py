@@ -228,9 +228,9 @@ def run_start(cfg: StartConfig, stop: threading.Event | None = None) -> int:
         kids.stop(agents)
         kids.stop(["supervisor"])
         kids.stop(["recorder"], signal.SIGINT, timeout=10.0)
-        run_state.remove(state_path)
         if creds is not None:
             security.remove_credentials(creds)
+        run_state.remove(state_path)
         for s, h in old.items():
             signal.signal(s, h)
     for line in summary_lines(final):
