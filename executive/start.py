@@ -113,9 +113,6 @@ def run_start(cfg: StartConfig, stop: threading.Event | None = None) -> int:
     events: list[str] = []
     creds = security.start_credentials(mission.name, k, cfg.listen) if cfg.secure else None
     cred_args = ["--credentials", str(creds)] if creds is not None else []
-    view_state = LiveState(speed=mission.team.speed * cfg.time_scale, events=events)
-    state_path = None
-    shown = threading.Event()  # the live view is up
 
     def spawn_agent(name: str) -> None:
         argv = ["agent", name, "--connect", cfg.listen, "--mission", mission.name, "--time-scale", str(cfg.time_scale), *cred_args]
@@ -128,6 +125,10 @@ def run_start(cfg: StartConfig, stop: threading.Event | None = None) -> int:
         events.append(line)
         if not live:
             print(line, flush=True)
+
+    view_state = LiveState(speed=mission.team.speed * cfg.time_scale, events=events)
+    state_path = None
+    shown = threading.Event()  # the live view is up
 
     def step(line: str, plain: bool = False) -> None:
         """A set-up step: printed above the live view before it is up (no blank screen), or in plain mode if ``plain``."""
