@@ -65,16 +65,16 @@ def _send(cmd, connect: Optional[str], mission: Optional[str], zenoh_config: Opt
 
 def _follow_start(connect: Optional[str], mission: Optional[str], zenoh_config: Optional[Path],
                   credentials: Optional[Path]) -> tuple[str, Optional[Path]]:
-    """The operator's defaults from the running ``start`` (executive.run_state): its endpoint
-    when no ``--connect``, and its credentials for that endpoint when no config is given."""
+    """The operator's defaults from the running ``start`` (executive.run_state): with no
+    ``--connect`` and no config of its own, its endpoint and its credentials; with ``--connect``
+    its endpoint, its credentials.  A given ``--credentials``/``--zenoh-config`` keeps its endpoints."""
     from executive import run_state
 
-    state = run_state.running(None if mission is None or mission.endswith(".toml") else mission)
-    if connect is None:
-        connect = state.endpoint if state is not None else busmod.DEFAULT_ENDPOINT
-    if state is not None and state.credentials and credentials is None and zenoh_config is None and connect == state.endpoint:
-        credentials = Path(state.credentials)
-    return connect, credentials
+    own_config = credentials is not None or zenoh_config is not None
+    state = None if own_config else run_state.running(None if mission is None or mission.endswith(".toml") else mission)
+    if state is not None and connect in (None, state.endpoint):
+        return state.endpoint, Path(state.credentials) if state.credentials else None
+    return connect or busmod.DEFAULT_ENDPOINT, credentials
 
 
 def register(app: typer.Typer) -> None:

@@ -79,3 +79,22 @@ def test_a_state_dir_open_to_others_is_neither_read_nor_written(runtime):
     assert run_state.write(run_state.new_state("tcp/127.0.0.1:7002", "sparse", None)) is None
     os.chmod(runtime, 0o700)
     assert run_state.running().endpoint == "tcp/127.0.0.1:7001" and theirs.exists()
+
+
+def test_operator_defaults_follow_the_running_start_only_without_a_config_of_their_own(runtime, tmp_path):
+    from pathlib import Path
+
+    from executive.bus import DEFAULT_ENDPOINT
+    from executive.cli_run import _follow_start
+
+    assert _follow_start(None, None, None, None) == (DEFAULT_ENDPOINT, None)  # no start running
+    ep = "tcp/127.0.0.1:7123"
+    run_state.write(run_state.RunState(ep, os.getpid(), "sparse", "/run/creds", 1.0))
+    assert _follow_start(None, None, None, None) == (ep, Path("/run/creds"))
+    assert _follow_start(ep, "sparse", None, None) == (ep, Path("/run/creds"))
+    assert _follow_start(None, "other-mission", None, None) == (DEFAULT_ENDPOINT, None)
+    assert _follow_start("tcp/127.0.0.1:9", None, None, None) == ("tcp/127.0.0.1:9", None)  # another router
+    mine = tmp_path / "mine"
+    # a config of one's own keeps its endpoints (the default endpoint does not override them)
+    assert _follow_start(None, None, None, mine) == (DEFAULT_ENDPOINT, mine)
+    assert _follow_start(None, None, mine / "op.json5", None) == (DEFAULT_ENDPOINT, None)
