@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import os
 import re
+import signal
 import subprocess
 
 import pytest
@@ -39,7 +40,7 @@ def test_start_secure_prints_its_credentials_and_operators_follow_it(tmp_path, r
     port = free_port()
     ep = f"tcp/127.0.0.1:{port}"
     env = {**os.environ, "XDG_RUNTIME_DIR": str(tmp_path)}
-    p = subprocess.Popen(cli("start", str(MISSIONS / "sparse.toml"), "--time-scale", "20", "--plain", "--secure", "--listen", ep,
+    p = subprocess.Popen(cli("start", str(MISSIONS / "lone.toml"), "--time-scale", "5", "--plain", "--secure", "--listen", ep,
                              "--heartbeat-timeout", "5"),  # a loaded shared machine must not lose the robots
                          stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, cwd=ROOT, env=env, start_new_session=True)
     lines: list[str] = []
@@ -62,9 +63,9 @@ def test_start_secure_prints_its_credentials_and_operators_follow_it(tmp_path, r
         refused = subprocess.run(cli("status", "--connect", ep, "--zenoh-config", os.devnull), capture_output=True,
                                  text=True, cwd=ROOT, env=env, timeout=60)
         assert refused.returncode != 0
-        subprocess.run(cli("abort"), capture_output=True, text=True, cwd=ROOT, env=env, timeout=60, check=True)
-        out, _ = p.communicate(timeout=90)
-        assert "aborted" in out, "".join(lines) + out
+        p.send_signal(signal.SIGINT)  # Ctrl-C: every child stopped, and the run's files go too
+        out, _ = p.communicate(timeout=60)
+        assert p.returncode == 130 and "interrupted" in out, "".join(lines) + out
         assert run_state.running() is None and not list(runtime.glob("start-*.json"))  # removed at exit
         assert not os.path.exists(creds)  # the per-run credentials went with the run
     finally:
