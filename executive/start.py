@@ -209,6 +209,8 @@ def run_start(cfg: StartConfig, stop: threading.Event | None = None) -> int:
                             st, _ = decode("status", payload)
                             final = st or final
                     break
+        if live and not console.is_terminal:
+            console.line()  # rich ends a live view with a newline only on a terminal
         # Let agents drive home and exit on the final status, then the supervisor.
         if final is not None and final.phase in ("finished", "aborted", "failed") and not interrupted.is_set():
             kids.wait_exit(agents, 10.0)
