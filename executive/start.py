@@ -14,8 +14,8 @@ import time
 from dataclasses import dataclass, field
 
 from executive import bus as busmod
-from executive import security
-from executive.live import event_line, render, summary_lines
+from executive import run_state, security
+from executive.live import LiveState, event_line, summary_lines
 from executive.messages import decode
 
 __all__ = ["StartConfig", "run_start", "child_command"]
@@ -134,6 +134,17 @@ def run_start(cfg: StartConfig, stop: threading.Event | None = None) -> int:
         if not live:
             print(line, flush=True)
 
+    view_state = LiveState(speed=mission.team.speed * cfg.time_scale, events=events)
+    state_path = None
+    shown = threading.Event()  # the live view is up
+
+    def step(line: str, plain: bool = False) -> None:
+        """A set-up step: printed above the live view before it is up (no blank screen), or in plain mode if ``plain``."""
+        if live and not shown.is_set():
+            console.print(line, highlight=False, soft_wrap=True)
+        elif plain and not live:
+            print(line, flush=True)
+
     try:
         sup_args = ["supervisor", cfg.mission, "--listen", cfg.listen, "--robots", str(k), "--heartbeat-timeout", str(cfg.heartbeat_timeout), *cred_args]
         if cfg.proximity is not None:
@@ -145,6 +156,8 @@ def run_start(cfg: StartConfig, stop: threading.Event | None = None) -> int:
             sup_args.append("--keep-or-revise" if cfg.keep_or_revise else "--no-keep-or-revise")
         sup = kids.spawn("supervisor", child_command(*sup_args, *cfg.extra_supervisor_args))
         deadline = time.monotonic() + cfg.startup_timeout
+        step(f"setting up {mission.name}: supervisor (pid {sup.pid}) loading the mission and starting its router on {cfg.listen}"
+             f"{' with per-run credentials' if creds else ''}; then {'the recorder and ' if cfg.log else ''}{k} agents")
         while session is None:
             if sup.poll() is not None or time.monotonic() > deadline or stop.is_set():
                 raise RuntimeError("the supervisor did not start")
@@ -179,7 +192,13 @@ def run_start(cfg: StartConfig, stop: threading.Event | None = None) -> int:
         for i in range(k):
             spawn_agent(f"r{i + 1}")
         emit(f"[   0.00s] started supervisor and {k} agents (pids {', '.join(str(kids.procs[n].pid) for n in ['supervisor', *agents])}; logs in {logdir}){rec_note}")
-        with Live(render(None, events), console=console, refresh_per_second=4, transient=False) if live else _NoLive() as view:
+        state_path = run_state.write(run_state.new_state(cfg.listen, mission.name, str(creds) if creds else None))
+        step(f"router up on {cfg.listen}, operator session open{rec_note}; {k} agents spawned; waiting for them to join"
+             f"{' (operator commands follow this run by default)' if state_path else ''}")
+        if creds is not None:
+            step(f"operator credentials: {creds} (kept while this run lasts: bcov-mission status --credentials {creds})", plain=True)
+        shown.set()
+        with Live(view_state.renderable(), console=console, refresh_per_second=4, transient=False) if live else _NoLive() as view:
             while not stop.is_set():
                 try:
                     kind, payload = inbox.get(timeout=0.1)
@@ -189,6 +208,7 @@ def run_start(cfg: StartConfig, stop: threading.Event | None = None) -> int:
                     st, _ = decode("status", payload)
                     if st is not None:
                         final = st
+                        view_state.update(st)
                 elif kind == "events":
                     ev, _ = decode("events", payload)
                     if ev is not None:
@@ -198,7 +218,7 @@ def run_start(cfg: StartConfig, stop: threading.Event | None = None) -> int:
                                 if name not in kids.procs:
                                     spawn_agent(name)
                                     emit(f"[{time.time() - t0:7.2f}s] spawned {name} (pid {kids.procs[name].pid})")
-                view.update(render(final, events))
+                view.update(view_state.renderable())
                 if final is not None and final.phase in ("finished", "aborted", "failed"):
                     break
                 if sup.poll() is not None:
@@ -213,10 +233,16 @@ def run_start(cfg: StartConfig, stop: threading.Event | None = None) -> int:
                             st, _ = decode("status", payload)
                             final = st or final
                     break
+        if live and not console.is_terminal:
+            console.line()  # rich ends a live view with a newline only on a terminal
         # Let agents drive home and exit on the final status, then the supervisor.
         if final is not None and final.phase in ("finished", "aborted", "failed") and not interrupted.is_set():
             kids.wait_exit(agents, 10.0)
             kids.wait_exit(["supervisor"], 5.0)
+            for ev in _late_events(inbox):  # the agents' "left" events, after the view closed
+                emit(event_line(ev, t0))
+                if live:
+                    console.print(events[-1], highlight=False, soft_wrap=True)
     except RuntimeError as exc:
         print(f"error: {exc} (logs in {logdir})", file=sys.stderr)
         return 2
@@ -228,6 +254,7 @@ def run_start(cfg: StartConfig, stop: threading.Event | None = None) -> int:
         kids.stop(["view"])
         if creds is not None:
             security.remove_credentials(creds)
+        run_state.remove(state_path)
         for s, h in old.items():
             signal.signal(s, h)
     for line in summary_lines(final):
@@ -242,6 +269,18 @@ def run_start(cfg: StartConfig, stop: threading.Event | None = None) -> int:
         return 0
     print(f"the mission did not finish (child logs in {logdir})", flush=True)
     return 1
+
+
+def _late_events(inbox: queue.SimpleQueue) -> list:
+    out = []
+    while True:
+        try:
+            kind, payload = inbox.get_nowait()
+        except queue.Empty:
+            return out
+        ev = decode("events", payload)[0] if kind == "events" else None
+        if ev is not None:
+            out.append(ev)
 
 
 RECORDER_READY = b"recorder: ready"
