@@ -52,19 +52,25 @@ def _shape(rng: random.Random, oid: str, kind: str, cx: float, cy: float) -> Sit
     return SiteObject(id=oid, polygon=pts)
 
 
-def generate(seed: int, n_objects: int, r_min: float, r_max: float) -> list[SiteObject]:
+def default_side(n_objects: int) -> float:
+    """Side of the square the cluster centres are drawn from, by default (m)."""
+    return 55.0 * math.sqrt(n_objects) + 40.0
+
+
+def generate(seed: int, n_objects: int, r_min: float, r_max: float, side: float | None = None) -> list[SiteObject]:
     rng = random.Random(seed)
-    side = 55.0 * math.sqrt(n_objects) + 40.0
+    side = default_side(n_objects) if side is None else side
     n_clusters = max(1, n_objects // 6)
     clusters = [(rng.uniform(30, side), rng.uniform(30, side)) for _ in range(n_clusters)]
     depot = shapely.Point(0.0, 0.0)
     objects: list[SiteObject] = []
     geoms: list[shapely.Polygon] = []
+    boxes = np.empty((64, 4))  # bounds of geoms: only objects whose box is near a candidate are measured
     counts = {"circle": 0, "ellipse": 0, "polygon": 0}
     tries = 0
     while len(objects) < n_objects:
         tries += 1
-        if tries > 200_000:
+        if tries > 200 * n_objects + 200_000:
             raise SystemExit(f"could not place {n_objects} objects (placed {len(objects)})")
         kind = rng.choice(("circle", "ellipse", "polygon"))
         kx, ky = rng.choice(clusters)
@@ -75,10 +81,17 @@ def generate(seed: int, n_objects: int, r_min: float, r_max: float) -> list[Site
         g = shape_of(obj)
         if g.distance(depot) < r_min * MARGIN:
             continue
-        if geoms and np.min(shapely.distance(np.asarray(geoms, dtype=object), g)) < 2 * r_min * MARGIN:
+        gap = 2 * r_min * MARGIN
+        x0, y0, x1, y1 = g.bounds
+        b = boxes[: len(geoms)]
+        near = np.flatnonzero((b[:, 0] < x1 + gap) & (b[:, 2] > x0 - gap) & (b[:, 1] < y1 + gap) & (b[:, 3] > y0 - gap))
+        if len(near) and np.min(shapely.distance(np.asarray([geoms[i] for i in near], dtype=object), g)) < gap:
             continue
         counts[kind] += 1
         objects.append(obj)
+        if len(geoms) == len(boxes):
+            boxes = np.vstack([boxes, np.empty_like(boxes)])
+        boxes[len(geoms)] = g.bounds
         geoms.append(g)
     return objects
 
@@ -127,18 +140,23 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--r-max", type=float, default=25.0)
     ap.add_argument("--robots", type=int, default=6)
     ap.add_argument("--speed", type=float, default=2.0)
+    ap.add_argument("--side", type=float, default=None,
+                    help="side of the square the clusters are spread over, m (default 55*sqrt(objects)+40)")
     ap.add_argument("--name", default=None)
     args = ap.parse_args(argv)
     if args.objects < 1:
         ap.error("--objects must be >= 1")
+    if args.side is not None and not args.side > 0:
+        ap.error("--side must be positive")
     name = args.name or f"field-{args.objects}"
-    objects = generate(args.seed, args.objects, args.r_min, args.r_max)
+    objects = generate(args.seed, args.objects, args.r_min, args.r_max, args.side)
     kinds = {k: sum(1 for o in objects if getattr(o, k) is not None) for k in ("circle", "polygon", "ellipse")}
     header = (
         f"Generated field of {len(objects)} objects "
         f"({kinds['circle']} circles, {kinds['polygon']} polygons, {kinds['ellipse']} ellipses) in loose clusters.\n"
         f"Made by: python missions/generate_field.py --seed {args.seed} --objects {args.objects}"
         + (f" --r-min {args.r_min:g} --r-max {args.r_max:g}" if (args.r_min, args.r_max) != (5.0, 25.0) else "")
+        + (f" --side {args.side:g}" if args.side is not None else "")
         + (f" --robots {args.robots}" if args.robots != 6 else "")
         + (f" --speed {args.speed:g}" if args.speed != 2.0 else "")
         + f" > missions/{name}.toml\n"
