@@ -32,6 +32,7 @@ __all__ = [
     "tangent_indices",
     "segments_cross",
     "segments_cross_objects",
+    "segment_hits",
     "segments_near",
     "polyline_length",
     "resample",
@@ -174,35 +175,40 @@ def segments_cross_objects(
         return hit
     lo = np.minimum(starts, ends)
     hi = np.maximum(starts, ends)
-    outer = 1.0 / math.cos(math.pi / CURVE_SEGMENTS)
     for obj, shape in zip(objects, shapes):
         x0, y0, x1, y1 = shape.bounds
         cand = np.flatnonzero(~hit & (lo[:, 0] <= x1) & (hi[:, 0] >= x0) & (lo[:, 1] <= y1) & (hi[:, 1] >= y0))
-        if len(cand) == 0:
-            continue
-        a, b = starts[cand], ends[cand]
-        if obj.circle is not None or obj.ellipse is not None:
-            if obj.circle is not None:
-                (cx, cy), ax, ay, th = obj.circle.center, obj.circle.radius, obj.circle.radius, 0.0
-            else:
-                (cx, cy), (ax, ay), th = obj.ellipse.center, obj.ellipse.axes, math.radians(obj.ellipse.angle)
-            co, si = math.cos(th), math.sin(th)
-
-            def local(p: np.ndarray) -> np.ndarray:
-                x, y = p[:, 0] - cx, p[:, 1] - cy
-                return np.column_stack([(co * x + si * y) / ax, (-si * x + co * y) / ay])
-
-            d = _origin_distance(local(a), local(b))
-            inside = d < 1.0
-            unsure = ~inside & (d <= outer * (1.0 + 1e-9))
-            if unsure.any():
-                lines = shapely.linestrings(np.stack([a[unsure], b[unsure]], axis=1))
-                inside[unsure] = shapely.intersects(lines, shape)
-            hit[cand[inside]] = True
-        else:
-            verts = np.asarray(shape.exterior.coords)[:-1]
-            hit[cand[_polygon_hits(a, b, verts)]] = True
+        if len(cand):
+            hit[cand[segment_hits(obj, shape, starts[cand], ends[cand])]] = True
     return hit
+
+
+def segment_hits(obj: SiteObject, shape: Polygon, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Boolean mask: segment a_i b_i meets the (closed) object ``obj`` of polygon ``shape``,
+    by the exact test of ``segments_cross_objects``."""
+    if obj.circle is None and obj.ellipse is None:
+        return _polygon_hits(a, b, np.asarray(shape.exterior.coords)[:-1])
+    if obj.circle is not None:
+        (cx, cy), ax, ay, th = obj.circle.center, obj.circle.radius, obj.circle.radius, 0.0
+    else:
+        (cx, cy), (ax, ay), th = obj.ellipse.center, obj.ellipse.axes, math.radians(obj.ellipse.angle)
+    co, si = math.cos(th), math.sin(th)
+
+    def local(p: np.ndarray) -> np.ndarray:
+        x, y = p[:, 0] - cx, p[:, 1] - cy
+        return np.column_stack([(co * x + si * y) / ax, (-si * x + co * y) / ay])
+
+    d = _origin_distance(local(a), local(b))
+    inside = d < 1.0
+    unsure = ~inside & (d <= _OUTER * (1.0 + 1e-9))
+    if unsure.any():
+        lines = shapely.linestrings(np.stack([a[unsure], b[unsure]], axis=1))
+        inside[unsure] = shapely.intersects(lines, shape)
+    return inside
+
+
+_OUTER = 1.0 / math.cos(math.pi / CURVE_SEGMENTS)
+"""Circumscribed polygon of a unit circle: its vertices' radius."""
 
 
 def segments_near(starts: np.ndarray, ends: np.ndarray, tree: STRtree, distance: float) -> np.ndarray:

@@ -21,7 +21,9 @@ Construction (Williams & Burdick, ICRA 2006, Section III), one module per step:
 5. an object with no such piece keeps its whole S_min loop, split at its four
    cardinal extreme points;
 6. the depot vertex, and the connectivity edges: the complete graph on the
-   vertices minus every straight segment that meets an object.
+   vertices minus every straight segment that meets an object (on large sites
+   found by ``planner.visibility.free_pairs`` without testing all V^2 / 2
+   segments; the same edges).
 """
 
 from __future__ import annotations
@@ -45,6 +47,7 @@ from planner.geometry import (
 from planner.mission import Mission
 from planner.regions import inspection_regions, multiview_regions, region_hulls
 from planner.shapes import shapes_of
+from planner.visibility import free_pairs
 
 __all__ = ["EdgeKind", "Vertex", "Edge", "InspectionGraph", "build_graph", "build_graph_timed"]
 
@@ -294,6 +297,20 @@ def _plan_boundaries(shapes, tree, rings, gvg, cand, direct, by_object, r_min, r
     return selected, plans
 
 
+_DIRECT_TEST_MAX = 600
+"""Up to this many vertices every pair's segment is tested directly (cheaper
+than the z-buffer of ``planner.visibility.free_pairs`` there; same pairs)."""
+
+
+def _free_pairs(xy: np.ndarray, objects, shapes) -> tuple[np.ndarray, np.ndarray]:
+    """The connectivity edges: every vertex pair whose straight segment meets no object."""
+    if len(xy) > _DIRECT_TEST_MAX:
+        return free_pairs(xy, objects, shapes)
+    iu, iv = np.triu_indices(len(xy), k=1)
+    blocked = segments_cross_objects(xy[iu], xy[iv], objects, shapes)
+    return iu[~blocked], iv[~blocked]
+
+
 def _construct(mission: Mission, clock: Callable[[], float] | None) -> tuple[InspectionGraph, dict[str, float]]:
     timings: dict[str, float] = {}
     last = [clock() if clock else 0.0]
@@ -406,9 +423,7 @@ def _construct(mission: Mission, clock: Callable[[], float] | None) -> tuple[Ins
     lap("boundary")
 
     xy = np.asarray(b.xy, dtype=float)
-    iu, iv = np.triu_indices(len(xy), k=1)
-    blocked = segments_cross_objects(xy[iu], xy[iv], objects, shapes)
-    iu, iv = iu[~blocked], iv[~blocked]
+    iu, iv = _free_pairs(xy, objects, shapes)
     lap("connectivity")
 
     vertices = tuple(Vertex(i, x, y) for i, (x, y) in enumerate(b.xy))
