@@ -17,9 +17,12 @@ from pathlib import Path
 import msgspec
 
 from planner.errors import InstanceError
-from planner.network import MAX_VERTICES, NetEdge, Network
+from planner.network import NetEdge, Network
 
 __all__ = ["CarpInstance", "parse_carp", "load_carp"]
+
+_MAX_VERTICES = 10_000
+"""Largest instance read (CARPLIB instances have at most a few hundred vertices)."""
 
 
 class CarpInstance(msgspec.Struct, frozen=True):
@@ -92,8 +95,8 @@ def parse_carp(text: str, source: str = "<string>") -> CarpInstance:
             except (ValueError, IndexError):
                 raise InstanceError(f"{source}: header {key} = {header[key]!r} is not an integer") from None
     n = counts["VERTICES"]
-    if not 1 <= n <= MAX_VERTICES:
-        raise InstanceError(f"{source}: VERTICES = {n}; need 1..{MAX_VERTICES}")
+    if not 1 <= n <= _MAX_VERTICES:
+        raise InstanceError(f"{source}: VERTICES = {n}; need 1..{_MAX_VERTICES}")
     for key, sec in (("ARISTAS_REQ", "REQ"), ("ARISTAS_NOREQ", "NOREQ")):
         if key in counts and counts[key] != len(raw[sec]):
             raise InstanceError(f"{source}: {key} says {counts[key]} edges but the list has {len(raw[sec])}")

@@ -27,11 +27,19 @@ from planner.errors import PlannerError
 if TYPE_CHECKING:  # pragma: no cover
     from planner.graph import InspectionGraph
 
-__all__ = ["NetEdge", "Network", "ShortestPaths", "network_from_graph", "shortest_paths", "make_network", "MAX_VERTICES"]
+__all__ = [
+    "NetEdge", "Network", "ShortestPaths", "network_from_graph", "shortest_paths", "make_network",
+    "table_bytes", "MAX_TABLE_BYTES",
+]
 
-MAX_VERTICES = 10_000
-"""Largest network whose all-pairs table is built: n^2 distances and predecessors
-take 12 n^2 bytes (1.2 GB at 10 000 vertices)."""
+MAX_TABLE_BYTES = 6 * 2**30
+"""Default cap on the all-pairs table (``table_bytes``): 6 GiB, about 23,000 vertices."""
+
+
+def table_bytes(n_vertices: int) -> int:
+    """Memory of the all-pairs table of an ``n``-vertex network: float64 distances
+    and int32 predecessors, 12 n^2 bytes (1.2 GB at 10,000 vertices)."""
+    return 12 * n_vertices * n_vertices
 
 
 class NetEdge(msgspec.Struct, frozen=True):
@@ -88,8 +96,6 @@ def _validate(net: Network) -> None:
     n = net.n_vertices
     if n < 1:
         raise PlannerError(f"network has {n} vertices; need at least 1")
-    if n > MAX_VERTICES:
-        raise PlannerError(f"network has {n} vertices; the all-pairs shortest paths support at most {MAX_VERTICES}")
     if not 0 <= net.depot < n:
         raise PlannerError(f"depot {net.depot} is not a vertex (0..{n - 1})")
     for i, e in enumerate(net.edges):
@@ -171,15 +177,25 @@ class ShortestPaths:
         return [(self.cheapest_edge(x, y), x, y) for x, y in zip(vs, vs[1:])]
 
 
-def shortest_paths(net: Network) -> ShortestPaths:
+def shortest_paths(net: Network, *, max_bytes: int = MAX_TABLE_BYTES) -> ShortestPaths:
     """All-pairs shortest paths of ``net`` (Dijkstra or Floyd-Warshall in C, computed once).
 
     Self-loops never shorten a path and are ignored; of parallel edges only the
     cheapest one counts (and is the one a path is recovered through).
+
+    Raises
+    ------
+    PlannerError
+        Before allocating anything, when the table (``table_bytes``) would
+        exceed ``max_bytes``.
     """
     n = net.n_vertices
-    if n > MAX_VERTICES:
-        raise PlannerError(f"network has {n} vertices; the all-pairs shortest paths support at most {MAX_VERTICES}")
+    need = table_bytes(n)
+    if need > max_bytes:
+        raise PlannerError(
+            f"network has {n} vertices: its all-pairs shortest-path table needs {need / 2**30:.1f} GiB, "
+            f"more than the {max_bytes / 2**30:.1f} GiB allowed; split the site into smaller missions"
+        )
     u, v, c = net._arrays
     ids = np.arange(len(u), dtype=np.int64)
     keep = u != v

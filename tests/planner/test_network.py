@@ -64,8 +64,11 @@ def test_invalid_networks_rejected():
         make_network(2, [(0, 1, -1.0, True)], 0)
     with pytest.raises(PlannerError, match="depot"):
         make_network(2, [(0, 1, 1.0, True)], 5)
-    with pytest.raises(PlannerError, match="at most 10000"):  # n^2 table: refuse before allocating it
-        make_network(10**6, [(0, 1, 1.0, True)], 0)
+    big = make_network(10**6, [(0, 1, 1.0, True)], 0)  # no vertex limit on the network itself
+    with pytest.raises(PlannerError, match=r"network has 1000000 vertices: .* table needs 11175\.9 GiB, more than the 6\.0 GiB"):
+        shortest_paths(big)  # n^2 table: refused before allocating it
+    with pytest.raises(PlannerError, match=r"needs 0\.0 GiB, more than the 0\.0 GiB allowed"):
+        shortest_paths(_random(0), max_bytes=10)
 
 
 def test_dist_is_read_only():
