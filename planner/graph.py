@@ -28,6 +28,7 @@ Construction (Williams & Burdick, ICRA 2006, Section III), one module per step:
 
 from __future__ import annotations
 
+import heapq
 from typing import Callable, Literal, Sequence
 
 import msgspec
@@ -266,20 +267,34 @@ def _plan_boundaries(shapes, tree, rings, gvg, cand, direct, by_object, r_min, r
         dropped_of[j] = (pieces, dropped)
     sets = {t: set(v) & need_all for t, v in tan_steps.items()}
     # Weighted greedy set cover: most newly covered steps per unit length.
+    # Lazy evaluation (a set's gain only shrinks as steps get covered): the
+    # heap's top, once re-scored and still on top, is the set a full scan
+    # would pick, ties to the lowest index as before.
     aux_len = {t: max(float(lines[n_chain + t].length), 1e-9) for t in sets}
     todo = set(need_all)
-    while todo and sets:
-        t = max(sets, key=lambda k: (len(sets[k] & todo) / aux_len[k], -k))
+    heap = [(-len(v) / aux_len[t], t) for t, v in sets.items()]
+    heapq.heapify(heap)
+    while todo and heap:
+        score, t = heap[0]
+        fresh = -len(sets[t] & todo) / aux_len[t]
+        if fresh != score:
+            heapq.heapreplace(heap, (fresh, t))
+            continue
+        heapq.heappop(heap)
         gain = sets.pop(t) & todo
         if not gain:
             break
         todo -= gain
         selected.append(t)
         chosen.add(t)
+    ends_of_object: dict[int, set[int]] = {}
+    for t in chosen:
+        if t < len(cand):
+            ends_of_object.setdefault(cand[t][1], set()).add(cand[t][2])
     for j, (pieces, dropped) in dropped_of.items():
         if not any(dropped):
             continue
-        ends = {cand[t][2] for t in chosen if t < len(cand) and cand[t][1] == j}
+        ends = ends_of_object.get(j, set())
         runs: list[tuple[int, int]] = []
         k0 = dropped.index(True)
         cur: list[tuple[int, int]] = []
