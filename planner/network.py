@@ -93,18 +93,26 @@ def make_network(n_vertices: int, edges, depot: int) -> Network:
 
 
 def _validate(net: Network) -> None:
+    """The first bad edge (by index) is reported; vectorised over the edges."""
     n = net.n_vertices
     if n < 1:
         raise PlannerError(f"network has {n} vertices; need at least 1")
     if not 0 <= net.depot < n:
         raise PlannerError(f"depot {net.depot} is not a vertex (0..{n - 1})")
-    for i, e in enumerate(net.edges):
-        if e.id != i:
-            raise PlannerError(f"edge at index {i} has id {e.id}; edge ids must equal their index")
-        if not (0 <= e.u < n and 0 <= e.v < n):
-            raise PlannerError(f"edge {i} ({e.u}, {e.v}) has an endpoint outside 0..{n - 1}")
-        if not (np.isfinite(e.cost) and e.cost >= 0):
-            raise PlannerError(f"edge {i} has cost {e.cost}; costs must be finite and >= 0")
+    m = len(net.edges)
+    ids = np.fromiter((e.id for e in net.edges), dtype=np.int64, count=m)
+    u, v, c = net._arrays
+    checks = (ids != np.arange(m), (u < 0) | (u >= n) | (v < 0) | (v >= n), ~(np.isfinite(c) & (c >= 0)))
+    bad = np.flatnonzero(np.logical_or.reduce(checks)) if m else []
+    if len(bad) == 0:
+        return
+    i = int(bad[0])
+    e = net.edges[i]
+    if checks[0][i]:
+        raise PlannerError(f"edge at index {i} has id {e.id}; edge ids must equal their index")
+    if checks[1][i]:
+        raise PlannerError(f"edge {i} ({e.u}, {e.v}) has an endpoint outside 0..{n - 1}")
+    raise PlannerError(f"edge {i} has cost {e.cost}; costs must be finite and >= 0")
 
 
 def network_from_graph(graph: InspectionGraph) -> Network:
