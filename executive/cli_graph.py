@@ -14,7 +14,7 @@ from executive.cli_common import fail, handles_errors
 if TYPE_CHECKING:  # planner.graph pulls in scipy and shapely: imported in the command only
     from planner.graph import InspectionGraph
 
-__all__ = ["register", "graph_json", "summary_lines"]
+__all__ = ["register", "graph_json", "summary_lines", "timed_graph"]
 
 
 def graph_json(graph: InspectionGraph) -> dict[str, Any]:
@@ -65,20 +65,40 @@ def summary_lines(name: str, graph: InspectionGraph, timings: dict[str, float]) 
     return lines
 
 
+def timed_graph(mission, progress) -> tuple[InspectionGraph, dict[str, float]]:
+    """``build_graph_timed`` with each step shown on ``progress`` (an ``executive.progress.Progress``)."""
+    from planner.graph import GRAPH_STEPS, build_graph_timed
+
+    following = dict(zip(GRAPH_STEPS, GRAPH_STEPS[1:]))
+
+    def on_step(name: str, seconds: float) -> None:
+        progress.done(f"graph: {name}", seconds)
+        if name in following:
+            progress.phase(f"graph: {following[name]}")
+
+    progress.phase(f"graph: {GRAPH_STEPS[0]}")
+    return build_graph_timed(mission, time.perf_counter, on_step)
+
+
 @handles_errors
 def graph_cmd(
     mission: Path = typer.Argument(..., help="Mission file (TOML).", metavar="MISSION", show_default=False),
     as_json: bool = typer.Option(False, "--json", help="Print the graph as JSON."),
     plot: Path | None = typer.Option(None, "--plot", help="Save a figure (.png or .svg).", metavar="FILE"),
+    quiet: bool = typer.Option(False, "--quiet", "-q", help="No phase progress on stderr (also off when stderr is not a terminal)."),
 ) -> None:
     """Build the inspection graph of MISSION (Section III) and print a summary, or JSON."""
     if plot is not None and plot.suffix.lower() not in (".png", ".svg"):
         fail(f"{plot}: --plot needs a .png or .svg file name")
-    from planner.graph import build_graph_timed
+    from executive.progress import Progress
     from planner.mission import load
 
-    m = load(mission)
-    graph, timings = build_graph_timed(m, time.perf_counter)
+    with Progress(quiet) as progress:
+        progress.phase("load mission")
+        t0 = time.perf_counter()
+        m = load(mission)
+        progress.done(f"load mission ({len(m.objects)} objects)", time.perf_counter() - t0)
+        graph, timings = timed_graph(m, progress)
     if as_json:
         typer.echo(json.dumps(graph_json(graph)))
     else:

@@ -86,21 +86,29 @@ def _summary(plan: Plan, title: str, extra_timings: dict[str, float] | None = No
 
 
 def plan_mission(mission, k: int, method: str, *, seed: int = 0, iterations: int | None = None,
-                 budget: float | None = None):
-    """Build the graph and plan: (graph, plan, timings_ms with graph/total)."""
-    from planner.graph import build_graph
+                 budget: float | None = None, progress=None):
+    """Build the graph and plan: (graph, plan, timings_ms with graph/total).
+
+    ``progress``: an ``executive.progress.Progress`` shown each phase (default: none)."""
+    from executive.cli_graph import timed_graph
+    from executive.progress import Progress
     from planner.krpp import solve
     from planner.network import network_from_graph, shortest_paths
 
+    progress = Progress(quiet=True) if progress is None else progress
     t0 = time.perf_counter()
-    graph = build_graph(mission)
+    graph, _ = timed_graph(mission, progress)
     t1 = time.perf_counter()
+    progress.phase(f"shortest paths ({len(graph.vertices)} vertices, {len(graph.edges)} edges)")
     net = network_from_graph(graph)
     sp = shortest_paths(net)
     t2 = time.perf_counter()
+    progress.done("shortest paths", t2 - t1)
+    progress.phase(f"kRPP: {k} robots, method {method}")
     plan = solve(net, sp, k, method=method, seed=seed, iterations=iterations, time_budget=budget,  # type: ignore[arg-type]
                  clock=time.perf_counter)
     t3 = time.perf_counter()
+    progress.done(f"kRPP: {k} robots, method {method}", t3 - t2)
     timings = {"graph": (t1 - t0) * 1e3, "shortest_paths": (t2 - t1) * 1e3}
     for key in ("partition", "connect", "postman", "refine", "improve", "lower_bound"):
         timings[key] = plan.timings_ms.get(key, 0.0)
@@ -184,8 +192,10 @@ def plan_cmd(
     seed: int = typer.Option(0, "--seed", help="Seed of the balance phase."),
     iterations: int | None = typer.Option(None, "--iterations", help="Balance-phase rounds (default: by size)."),
     budget: float | None = typer.Option(None, "--budget", help="Stop the balance phase after this many seconds."),
+    quiet: bool = typer.Option(False, "--quiet", "-q", help="No phase progress on stderr (also off when stderr is not a terminal)."),
 ) -> None:
     """Plan k robot tours that inspect every object boundary of MISSION (Sections III-IV)."""
+    from executive.progress import Progress
     from planner.mission import load
 
     if plot is not None and plot.suffix.lower() not in (".png", ".svg"):
@@ -195,7 +205,9 @@ def plan_cmd(
     _check(k, method)
     if budget is not None and not budget > 0:
         fail(f"--budget must be positive (got {budget})")
-    graph, plan, timings = plan_mission(mission, k, method, seed=seed, iterations=iterations, budget=budget)
+    with Progress(quiet) as progress:
+        graph, plan, timings = plan_mission(mission, k, method, seed=seed, iterations=iterations, budget=budget,
+                                            progress=progress)
     doc = plan_json(mission, graph, plan, k, timings)
     if plot is not None:
         from planner.plan_plot import plan_figure

@@ -50,7 +50,13 @@ from planner.regions import inspection_regions, multiview_regions, region_hulls
 from planner.shapes import shapes_of
 from planner.visibility import free_pairs
 
-__all__ = ["EdgeKind", "Vertex", "Edge", "InspectionGraph", "build_graph", "build_graph_timed"]
+__all__ = ["EdgeKind", "Vertex", "Edge", "InspectionGraph", "GRAPH_STEPS", "build_graph", "build_graph_timed"]
+
+GRAPH_STEPS = (
+    "shapes", "inspection_regions", "multiview_regions", "gvg", "tangents", "coverage_split", "boundary",
+    "connectivity", "assemble",
+)
+"""The construction steps, in order: the keys of ``build_graph_timed``'s timings."""
 
 EdgeKind = Literal["gvg", "direct", "tangent", "boundary", "connect"]
 
@@ -326,7 +332,9 @@ def _free_pairs(xy: np.ndarray, objects, shapes) -> tuple[np.ndarray, np.ndarray
     return iu[~blocked], iv[~blocked]
 
 
-def _construct(mission: Mission, clock: Callable[[], float] | None) -> tuple[InspectionGraph, dict[str, float]]:
+def _construct(
+    mission: Mission, clock: Callable[[], float] | None, on_step: Callable[[str, float], None] | None = None,
+) -> tuple[InspectionGraph, dict[str, float]]:
     timings: dict[str, float] = {}
     last = [clock() if clock else 0.0]
 
@@ -335,6 +343,8 @@ def _construct(mission: Mission, clock: Callable[[], float] | None) -> tuple[Ins
             now = clock()
             timings[name] = now - last[0]
             last[0] = now
+            if on_step is not None:
+                on_step(name, timings[name])
 
     r_min, r_max = mission.sensor.r_min, mission.sensor.r_max
     objects = mission.objects
@@ -485,6 +495,9 @@ def build_graph(mission: Mission) -> InspectionGraph:
     return _construct(mission, None)[0]
 
 
-def build_graph_timed(mission: Mission, clock: Callable[[], float]) -> tuple[InspectionGraph, dict[str, float]]:
-    """``build_graph`` plus the duration of each step, measured with ``clock`` (seconds)."""
-    return _construct(mission, clock)
+def build_graph_timed(
+    mission: Mission, clock: Callable[[], float], on_step: Callable[[str, float], None] | None = None,
+) -> tuple[InspectionGraph, dict[str, float]]:
+    """``build_graph`` plus the duration of each step, measured with ``clock`` (seconds);
+    ``on_step(name, seconds)`` is called as each step ends (progress display)."""
+    return _construct(mission, clock, on_step)
