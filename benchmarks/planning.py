@@ -10,12 +10,23 @@ graph + improved <= 1 s); the largest mission at k = 10 is also run in a fresh
 child process to measure its peak memory (target <= 30 s and <= 2 GB).
 
     python benchmarks/planning.py [--missions sparse,dense] [--ks 1,3,5,10] [--repeats 5]
+
+Scale rows (issue 10): generated fields like a port or tank farm (r_min 3,
+r_max 15, mixed objects of about 12 m, 1,000 objects on a 2.6 km square, the
+side growing with sqrt(objects)), each in a fresh child process: time of
+every phase (load, each graph step, shortest paths, each kRPP phase) and the
+peak RSS of the whole run.
+
+    python benchmarks/planning.py --scale 300,1000,3000 [--scale-method paper|improved|none]
+                                  [--scale-robots 20,100,200] [--scale-timeout 900]
 """
 
 from __future__ import annotations
 
 import argparse
+import importlib.util
 import json
+import math
 import resource
 import statistics
 import subprocess
@@ -64,6 +75,76 @@ def _memory_probe(path: str, k: int) -> None:
     print(json.dumps({"wall_s": wall, "peak_rss_mb": peak_mb, "max": r["max"], "lb": r["lb"]}))
 
 
+SCALE_SIDE_1000 = 2600.0
+"""Site side (m) of the 1,000-object field; other sizes keep its density."""
+
+
+def _generator():
+    spec = importlib.util.spec_from_file_location("generate_field", MISSIONS / "generate_field.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def scale_field(n_objects: int, robots: int, seed: int = 1) -> str:
+    """The TOML text of the generated n-object field (``missions/generate_field.py``)."""
+    gen = _generator()
+    side = SCALE_SIDE_1000 * math.sqrt(n_objects / 1000.0)
+    objects = gen.generate(seed, n_objects, 3.0, 15.0, side)
+    return gen.to_toml(f"field-{n_objects}", objects, 3.0, 15.0, robots, 2.0, f"scale field, seed {seed}, side {side:.0f} m")
+
+
+def _scale_probe(n_objects: int, robots: int, method: str) -> None:
+    from planner.graph import build_graph_timed
+    from planner.mission import loads
+
+    text = scale_field(n_objects, robots)
+    row: dict = {"objects": n_objects, "robots": robots}
+    t0 = time.perf_counter()
+    mission = loads(text, f"<field-{n_objects}>")
+    t1 = time.perf_counter()
+    graph, steps = build_graph_timed(mission, time.perf_counter)
+    t2 = time.perf_counter()
+    net = network_from_graph(graph)
+    sp = shortest_paths(net)
+    t3 = time.perf_counter()
+    row.update(V=len(graph.vertices), E=len(graph.edges), ER=len(net.required), load=t1 - t0, graph=t2 - t1,
+               steps=steps, sp=t3 - t2)
+    if method != "none":
+        plan = solve(net, sp, robots, method=method, clock=time.perf_counter)
+        row.update(plan=time.perf_counter() - t3, phases={k: v / 1e3 for k, v in plan.timings_ms.items()},
+                   max=plan.max_length, lb=plan.lower_bound)
+    row["wall"] = time.perf_counter() - t0
+    row["peak_rss_mb"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+    print(json.dumps(row))
+
+
+def _scale_rows(sizes: list[int], robots: list[int], method: str, timeout: float) -> None:
+    print(f"scale rows: generated fields (r_min 3, r_max 15, {SCALE_SIDE_1000:.0f} m square at 1,000 objects), "
+          f"method {method}, one fresh process each; times in s")
+    for n, k in zip(sizes, robots):
+        try:
+            out = subprocess.run([sys.executable, __file__, "--scale-probe", str(n), str(k), method],
+                                 capture_output=True, text=True, check=True, timeout=timeout)
+        except subprocess.TimeoutExpired:
+            print(f"{n:5d} objects, k = {k}: not finished within {timeout:.0f} s")
+            continue
+        except subprocess.CalledProcessError as exc:
+            print(f"{n:5d} objects, k = {k}: failed: {(exc.stderr or '').strip().splitlines()[-1:]}")
+            continue
+        r = json.loads(out.stdout.strip().splitlines()[-1])
+        slow = sorted(r["steps"].items(), key=lambda kv: -kv[1])[:3]
+        line = (f"{n:5d} objects, k = {k:3d}: |V| {r['V']}, |E| {r['E']}, |E_R| {r['ER']} | load {r['load']:.2f}, "
+                f"graph {r['graph']:.2f} (" + ", ".join(f"{name} {t:.2f}" for name, t in slow) + f"), "
+                f"shortest paths {r['sp']:.2f}")
+        if "plan" in r:
+            gap = 100.0 * (r["max"] - r["lb"]) / r["lb"] if r["lb"] else float("nan")
+            line += (f", plan {r['plan']:.2f} (" + ", ".join(f"{name} {t:.2f}" for name, t in r["phases"].items())
+                     + f"), max/lb {r['max'] / r['lb'] if r['lb'] else float('nan'):.2f} (gap {gap:.0f}%)")
+        line += f" | wall {r['wall']:.1f}, peak RSS {r['peak_rss_mb']:.0f} MB"
+        print(line, flush=True)
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--missions", default="", help="comma-separated mission names (default: all shipped)")
@@ -71,9 +152,23 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--repeats", type=int, default=5, help="repeats of sparse k=5 for the medians")
     ap.add_argument("--no-subdivision", action="store_true")
     ap.add_argument("--memory-probe", nargs=2, metavar=("MISSION", "K"), help=argparse.SUPPRESS)
+    ap.add_argument("--scale", default="", help="only the scale rows, for these object counts (e.g. 300,1000,3000)")
+    ap.add_argument("--scale-robots", default="", help="robots per scale row (default: objects/10, at most 200)")
+    ap.add_argument("--scale-method", default="paper", choices=("paper", "improved", "none"))
+    ap.add_argument("--scale-timeout", type=float, default=900.0, help="seconds per scale row")
+    ap.add_argument("--scale-probe", nargs=3, metavar=("N", "K", "METHOD"), help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
     if args.memory_probe:
         _memory_probe(args.memory_probe[0], int(args.memory_probe[1]))
+        return 0
+    if args.scale_probe:
+        _scale_probe(int(args.scale_probe[0]), int(args.scale_probe[1]), args.scale_probe[2])
+        return 0
+    if args.scale:
+        sizes = [int(x) for x in args.scale.split(",")]
+        robots = ([int(x) for x in args.scale_robots.split(",")] if args.scale_robots
+                  else [max(1, min(200, n // 10 if n >= 1000 else n // 15)) for n in sizes])
+        _scale_rows(sizes, robots, args.scale_method, args.scale_timeout)
         return 0
     ks = [int(x) for x in args.ks.split(",")]
     paths = sorted(MISSIONS.glob("*.toml"))
