@@ -15,6 +15,16 @@ ten) is tested exactly, against just the objects whose bearing interval
 covers its bin, with the exact test of
 ``planner.geometry.segments_cross_objects``.  The result is the same set of
 pairs.
+
+Why every free pair is kept (measured on a generated 1,000-object field,
+3,811 vertices, 575,031 free pairs, median length 730 m): a subgraph whose
+shortest paths stay within 1 % of these needs most of them.  Greedy by
+length, a 1 % spanner keeps 158,084 (27 %), and seeding one with the
+shortest edge of 16 bearing cones per vertex then adding the pairs it fails
+keeps 389,047.  Long straight corridors between sparse objects cannot be
+replaced by chains through vertices that sit on the objects' S_min curves.
+So distances stay exact, and the all-pairs shortest paths grow with V times
+the number of free pairs.
 """
 
 from __future__ import annotations
