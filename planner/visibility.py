@@ -121,7 +121,7 @@ def free_pairs(
     # Targets the z-buffer leaves open, and the objects that may block each.
     open_u: list[np.ndarray] = []
     open_v: list[np.ndarray] = []
-    cand_pair: list[np.ndarray] = []
+    cand_pair: list[np.ndarray] = []  # index into the open pairs
     cand_obj: list[np.ndarray] = []
     n_open = 0
     for s0 in range(0, n - 1, _CHUNK):
@@ -189,31 +189,38 @@ def free_pairs(
         j = obj[m_which[entry]]
         keep = near_val[m_which[entry]] <= r[ui, vj][pair] * (1.0 + _REL)
         pair, j = pair[keep], j[keep]
-        open_u.append(ui + s0)
-        open_v.append(vj + s0 + 1)
-        cand_pair.append(pair + n_open)
-        cand_obj.append(j)
-        n_open += len(ui)
+        # Disk tests decide most candidates here; only the rest waits for the
+        # exact per-object test (kept across chunks so each object runs once).
+        a, b = src[ui[pair]], xy[vj[pair] + s0 + 1]
+        gap = _segment_point_distance(a, b, cen[j])
+        blocked = np.zeros(len(ui), dtype=bool)
+        blocked[pair[gap < inner[j]]] = True
+        exact = (gap >= inner[j]) & (gap <= outer[j]) & ~blocked[pair]
+        waiting = np.zeros(len(ui), dtype=bool)
+        waiting[pair[exact]] = True
+        done = ~blocked & ~waiting
+        free_u.append(ui[done] + s0)
+        free_v.append(vj[done] + s0 + 1)
+        wait = np.flatnonzero(waiting)
+        slot = np.full(len(ui), -1)
+        slot[wait] = np.arange(len(wait)) + n_open
+        open_u.append(ui[wait] + s0)
+        open_v.append(vj[wait] + s0 + 1)
+        cand_pair.append(slot[pair[exact]])
+        cand_obj.append(j[exact])
+        n_open += len(wait)
     fu, fv = np.concatenate(free_u), np.concatenate(free_v)
     if n_open:
         ou, ov = np.concatenate(open_u), np.concatenate(open_v)
         pair, j = np.concatenate(cand_pair), np.concatenate(cand_obj)
-        a, b = xy[ou[pair]], xy[ov[pair]]
-        gap = _segment_point_distance(a, b, cen[j])
-        hit = gap < inner[j]
-        exact = ~hit & (gap <= outer[j])
         blocked = np.zeros(n_open, dtype=bool)
-        blocked[pair[hit]] = True
-        e = np.flatnonzero(exact & ~blocked[pair])
-        if len(e):
-            order = np.argsort(j[e], kind="stable")
-            e = e[order]
-            cuts = np.flatnonzero(np.diff(j[e])) + 1
-            for group in np.split(e, cuts):
-                jj = int(j[group[0]])
-                blocked[pair[group[segment_hits(objects[jj], shapes[jj], a[group], b[group])]]] = True
+        order = np.argsort(j, kind="stable")
+        cuts = np.flatnonzero(np.diff(j[order])) + 1
+        for group in np.split(order, cuts):
+            jj = int(j[group[0]])
+            g = pair[group]
+            blocked[g[segment_hits(objects[jj], shapes[jj], xy[ou[g]], xy[ov[g]])]] = True
         fu = np.concatenate([fu, ou[~blocked]])
         fv = np.concatenate([fv, ov[~blocked]])
-        order = np.lexsort((fv, fu))
-        fu, fv = fu[order], fv[order]
-    return fu, fv
+    order = np.lexsort((fv, fu))
+    return fu[order], fv[order]
