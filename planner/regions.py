@@ -121,11 +121,16 @@ def multiview_regions(
     lenses = shapely.intersection(
         np.array([vis[int(a)] for a, _ in pairs]), np.array([vis[int(b)] for _, b in pairs])
     )
-    objects_union = shapely.union_all(list(shapes))
+    shapes_arr = np.asarray(list(shapes), dtype=object)
+    shape_tree = STRtree(shapes_arr)
     out: list[MultiviewRegion] = []
     for gi in np.unique(group_of[pairs[:, 0]]):
         sel = group_of[pairs[:, 0]] == gi
-        mv = shapely.difference(shapely.union_all(lenses[sel]), objects_union)
+        lens_union = shapely.union_all(lenses[sel])
+        # Only objects near the lenses can cut them: subtracting the union of
+        # all objects from every region's lenses made this quadratic in the site.
+        near = shape_tree.query(lens_union)
+        mv = shapely.difference(lens_union, shapely.union_all(shapes_arr[np.sort(near)]))
         parts = list(getattr(mv, "geoms", [mv]))
         lens_tree = STRtree(lenses[sel])
         sel_pairs = pairs[sel]
