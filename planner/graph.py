@@ -61,15 +61,19 @@ GRAPH_STEPS = (
 EdgeKind = Literal["gvg", "direct", "tangent", "boundary", "connect"]
 
 
-class Vertex(msgspec.Struct, frozen=True):
+class Vertex(msgspec.Struct, frozen=True, gc=False):
     id: int
     x: float
     y: float
 
 
-class Edge(msgspec.Struct, frozen=True):
+class Edge(msgspec.Struct, frozen=True, gc=False):
     """An undirected edge.  ``waypoints`` runs from vertex ``u`` to vertex ``v``;
-    ``cost`` is the length of that polyline."""
+    ``cost`` is the length of that polyline.
+
+    Not tracked by the garbage collector (it holds only numbers, strings and
+    tuples of them, so it is never part of a cycle): a 1,000-object site has
+    580,000 edges, and tracking them made building them 4x slower."""
 
     id: int
     u: int

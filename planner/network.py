@@ -42,7 +42,7 @@ def table_bytes(n_vertices: int) -> int:
     return 12 * n_vertices * n_vertices
 
 
-class NetEdge(msgspec.Struct, frozen=True):
+class NetEdge(msgspec.Struct, frozen=True, gc=False):
     """An undirected edge ``u``-``v`` of cost ``cost`` (``id`` is its index)."""
 
     id: int
