@@ -185,7 +185,7 @@ class ShortestPaths:
         return [(self.cheapest_edge(x, y), x, y) for x, y in zip(vs, vs[1:])]
 
 
-def shortest_paths(net: Network, *, max_bytes: int = MAX_TABLE_BYTES) -> ShortestPaths:
+def shortest_paths(net: Network, *, max_bytes: int | None = None) -> ShortestPaths:
     """All-pairs shortest paths of ``net`` (Dijkstra or Floyd-Warshall in C, computed once).
 
     Self-loops never shorten a path and are ignored; of parallel edges only the
@@ -195,10 +195,11 @@ def shortest_paths(net: Network, *, max_bytes: int = MAX_TABLE_BYTES) -> Shortes
     ------
     PlannerError
         Before allocating anything, when the table (``table_bytes``) would
-        exceed ``max_bytes``.
+        exceed ``max_bytes`` (default ``MAX_TABLE_BYTES``).
     """
     n = net.n_vertices
     need = table_bytes(n)
+    max_bytes = MAX_TABLE_BYTES if max_bytes is None else max_bytes
     if need > max_bytes:
         raise PlannerError(
             f"network has {n} vertices: its all-pairs shortest-path table needs {need / 2**30:.1f} GiB, "

@@ -1,5 +1,6 @@
-"""Phase progress on stderr (issue 10 point 6): shown on a terminal, off under
---quiet and when stderr is not a terminal."""
+"""Long work on large sites through the CLI (issue 10): phase progress on stderr,
+shown on a terminal, off under --quiet and when stderr is not a terminal; a
+site whose shortest-path table would not fit is refused in one line, exit 2."""
 
 from __future__ import annotations
 
@@ -47,3 +48,13 @@ def test_cli_stderr_is_clean_when_not_a_terminal():
         result = runner.invoke(app, args, catch_exceptions=False)
         assert result.exit_code == 0, result.output
         assert result.stderr == "", result.stderr
+
+
+def test_a_site_whose_table_does_not_fit_is_one_line_and_exit_2(monkeypatch):
+    import planner.network
+
+    monkeypatch.setattr(planner.network, "MAX_TABLE_BYTES", 1000)
+    result = CliRunner().invoke(app, ["plan", str(SPARSE)], catch_exceptions=False)
+    assert result.exit_code == 2
+    lines = result.stderr.strip().splitlines()
+    assert len(lines) == 1 and "all-pairs shortest-path table needs" in lines[0], result.stderr
