@@ -21,11 +21,14 @@ Construction (Williams & Burdick, ICRA 2006, Section III), one module per step:
 5. an object with no such piece keeps its whole S_min loop, split at its four
    cardinal extreme points;
 6. the depot vertex, and the connectivity edges: the complete graph on the
-   vertices minus every straight segment that meets an object.
+   vertices minus every straight segment that meets an object (on large sites
+   found by ``planner.visibility.free_pairs`` without testing all V^2 / 2
+   segments; the same edges).
 """
 
 from __future__ import annotations
 
+import heapq
 from typing import Callable, Literal, Sequence
 
 import msgspec
@@ -45,21 +48,32 @@ from planner.geometry import (
 from planner.mission import Mission
 from planner.regions import inspection_regions, multiview_regions, region_hulls
 from planner.shapes import shapes_of
+from planner.visibility import free_pairs
 
-__all__ = ["EdgeKind", "Vertex", "Edge", "InspectionGraph", "driven_waypoints", "build_graph", "build_graph_timed"]
+__all__ = ["EdgeKind", "Vertex", "Edge", "InspectionGraph", "GRAPH_STEPS", "driven_waypoints", "build_graph", "build_graph_timed"]
+
+GRAPH_STEPS = (
+    "shapes", "inspection_regions", "multiview_regions", "gvg", "tangents", "coverage_split", "boundary",
+    "connectivity", "assemble",
+)
+"""The construction steps, in order: the keys of ``build_graph_timed``'s timings."""
 
 EdgeKind = Literal["gvg", "direct", "tangent", "boundary", "connect"]
 
 
-class Vertex(msgspec.Struct, frozen=True):
+class Vertex(msgspec.Struct, frozen=True, gc=False):
     id: int
     x: float
     y: float
 
 
-class Edge(msgspec.Struct, frozen=True):
+class Edge(msgspec.Struct, frozen=True, gc=False):
     """An undirected edge.  ``waypoints`` runs from vertex ``u`` to vertex ``v``;
-    ``cost`` is the length of that polyline."""
+    ``cost`` is the length of that polyline.
+
+    Not tracked by the garbage collector (it holds only numbers, strings and
+    tuples of them, so it is never part of a cycle): a 1,000-object site has
+    580,000 edges, and tracking them made building them 4x slower."""
 
     id: int
     u: int
@@ -274,20 +288,34 @@ def _plan_boundaries(shapes, tree, rings, gvg, cand, direct, by_object, r_min, r
         dropped_of[j] = (pieces, dropped)
     sets = {t: set(v) & need_all for t, v in tan_steps.items()}
     # Weighted greedy set cover: most newly covered steps per unit length.
+    # Lazy evaluation (a set's gain only shrinks as steps get covered): the
+    # heap's top, once re-scored and still on top, is the set a full scan
+    # would pick, ties to the lowest index as before.
     aux_len = {t: max(float(lines[n_chain + t].length), 1e-9) for t in sets}
     todo = set(need_all)
-    while todo and sets:
-        t = max(sets, key=lambda k: (len(sets[k] & todo) / aux_len[k], -k))
+    heap = [(-len(v) / aux_len[t], t) for t, v in sets.items()]
+    heapq.heapify(heap)
+    while todo and heap:
+        score, t = heap[0]
+        fresh = -len(sets[t] & todo) / aux_len[t]
+        if fresh != score:
+            heapq.heapreplace(heap, (fresh, t))
+            continue
+        heapq.heappop(heap)
         gain = sets.pop(t) & todo
         if not gain:
             break
         todo -= gain
         selected.append(t)
         chosen.add(t)
+    ends_of_object: dict[int, set[int]] = {}
+    for t in chosen:
+        if t < len(cand):
+            ends_of_object.setdefault(cand[t][1], set()).add(cand[t][2])
     for j, (pieces, dropped) in dropped_of.items():
         if not any(dropped):
             continue
-        ends = {cand[t][2] for t in chosen if t < len(cand) and cand[t][1] == j}
+        ends = ends_of_object.get(j, set())
         runs: list[tuple[int, int]] = []
         k0 = dropped.index(True)
         cur: list[tuple[int, int]] = []
@@ -305,7 +333,23 @@ def _plan_boundaries(shapes, tree, rings, gvg, cand, direct, by_object, r_min, r
     return selected, plans
 
 
-def _construct(mission: Mission, clock: Callable[[], float] | None) -> tuple[InspectionGraph, dict[str, float]]:
+_DIRECT_TEST_MAX = 600
+"""Up to this many vertices every pair's segment is tested directly (cheaper
+than the z-buffer of ``planner.visibility.free_pairs`` there; same pairs)."""
+
+
+def _free_pairs(xy: np.ndarray, objects, shapes) -> tuple[np.ndarray, np.ndarray]:
+    """The connectivity edges: every vertex pair whose straight segment meets no object."""
+    if len(xy) > _DIRECT_TEST_MAX:
+        return free_pairs(xy, objects, shapes)
+    iu, iv = np.triu_indices(len(xy), k=1)
+    blocked = segments_cross_objects(xy[iu], xy[iv], objects, shapes)
+    return iu[~blocked], iv[~blocked]
+
+
+def _construct(
+    mission: Mission, clock: Callable[[], float] | None, on_step: Callable[[str, float], None] | None = None,
+) -> tuple[InspectionGraph, dict[str, float]]:
     timings: dict[str, float] = {}
     last = [clock() if clock else 0.0]
 
@@ -314,6 +358,8 @@ def _construct(mission: Mission, clock: Callable[[], float] | None) -> tuple[Ins
             now = clock()
             timings[name] = now - last[0]
             last[0] = now
+            if on_step is not None:
+                on_step(name, timings[name])
 
     r_min, r_max = mission.sensor.r_min, mission.sensor.r_max
     objects = mission.objects
@@ -417,9 +463,7 @@ def _construct(mission: Mission, clock: Callable[[], float] | None) -> tuple[Ins
     lap("boundary")
 
     xy = np.asarray(b.xy, dtype=float)
-    iu, iv = np.triu_indices(len(xy), k=1)
-    blocked = segments_cross_objects(xy[iu], xy[iv], objects, shapes)
-    iu, iv = iu[~blocked], iv[~blocked]
+    iu, iv = _free_pairs(xy, objects, shapes)
     lap("connectivity")
 
     vertices = tuple(Vertex(i, x, y) for i, (x, y) in enumerate(b.xy))
@@ -466,6 +510,9 @@ def build_graph(mission: Mission) -> InspectionGraph:
     return _construct(mission, None)[0]
 
 
-def build_graph_timed(mission: Mission, clock: Callable[[], float]) -> tuple[InspectionGraph, dict[str, float]]:
-    """``build_graph`` plus the duration of each step, measured with ``clock`` (seconds)."""
-    return _construct(mission, clock)
+def build_graph_timed(
+    mission: Mission, clock: Callable[[], float], on_step: Callable[[str, float], None] | None = None,
+) -> tuple[InspectionGraph, dict[str, float]]:
+    """``build_graph`` plus the duration of each step, measured with ``clock`` (seconds);
+    ``on_step(name, seconds)`` is called as each step ends (progress display)."""
+    return _construct(mission, clock, on_step)

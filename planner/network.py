@@ -27,14 +27,22 @@ from planner.errors import PlannerError
 if TYPE_CHECKING:  # pragma: no cover
     from planner.graph import InspectionGraph
 
-__all__ = ["NetEdge", "Network", "ShortestPaths", "network_from_graph", "shortest_paths", "make_network", "MAX_VERTICES"]
+__all__ = [
+    "NetEdge", "Network", "ShortestPaths", "network_from_graph", "shortest_paths", "make_network",
+    "table_bytes", "MAX_TABLE_BYTES",
+]
 
-MAX_VERTICES = 10_000
-"""Largest network whose all-pairs table is built: n^2 distances and predecessors
-take 12 n^2 bytes (1.2 GB at 10 000 vertices)."""
+MAX_TABLE_BYTES = 6 * 2**30
+"""Default cap on the all-pairs table (``table_bytes``): 6 GiB, about 23,000 vertices."""
 
 
-class NetEdge(msgspec.Struct, frozen=True):
+def table_bytes(n_vertices: int) -> int:
+    """Memory of the all-pairs table of an ``n``-vertex network: float64 distances
+    and int32 predecessors, 12 n^2 bytes (1.2 GB at 10,000 vertices)."""
+    return 12 * n_vertices * n_vertices
+
+
+class NetEdge(msgspec.Struct, frozen=True, gc=False):
     """An undirected edge ``u``-``v`` of cost ``cost`` (``id`` is its index)."""
 
     id: int
@@ -85,20 +93,26 @@ def make_network(n_vertices: int, edges, depot: int) -> Network:
 
 
 def _validate(net: Network) -> None:
+    """The first bad edge (by index) is reported; vectorised over the edges."""
     n = net.n_vertices
     if n < 1:
         raise PlannerError(f"network has {n} vertices; need at least 1")
-    if n > MAX_VERTICES:
-        raise PlannerError(f"network has {n} vertices; the all-pairs shortest paths support at most {MAX_VERTICES}")
     if not 0 <= net.depot < n:
         raise PlannerError(f"depot {net.depot} is not a vertex (0..{n - 1})")
-    for i, e in enumerate(net.edges):
-        if e.id != i:
-            raise PlannerError(f"edge at index {i} has id {e.id}; edge ids must equal their index")
-        if not (0 <= e.u < n and 0 <= e.v < n):
-            raise PlannerError(f"edge {i} ({e.u}, {e.v}) has an endpoint outside 0..{n - 1}")
-        if not (np.isfinite(e.cost) and e.cost >= 0):
-            raise PlannerError(f"edge {i} has cost {e.cost}; costs must be finite and >= 0")
+    m = len(net.edges)
+    ids = np.fromiter((e.id for e in net.edges), dtype=np.int64, count=m)
+    u, v, c = net._arrays
+    checks = (ids != np.arange(m), (u < 0) | (u >= n) | (v < 0) | (v >= n), ~(np.isfinite(c) & (c >= 0)))
+    bad = np.flatnonzero(np.logical_or.reduce(checks)) if m else []
+    if len(bad) == 0:
+        return
+    i = int(bad[0])
+    e = net.edges[i]
+    if checks[0][i]:
+        raise PlannerError(f"edge at index {i} has id {e.id}; edge ids must equal their index")
+    if checks[1][i]:
+        raise PlannerError(f"edge {i} ({e.u}, {e.v}) has an endpoint outside 0..{n - 1}")
+    raise PlannerError(f"edge {i} has cost {e.cost}; costs must be finite and >= 0")
 
 
 def network_from_graph(graph: InspectionGraph) -> Network:
@@ -171,15 +185,26 @@ class ShortestPaths:
         return [(self.cheapest_edge(x, y), x, y) for x, y in zip(vs, vs[1:])]
 
 
-def shortest_paths(net: Network) -> ShortestPaths:
+def shortest_paths(net: Network, *, max_bytes: int | None = None) -> ShortestPaths:
     """All-pairs shortest paths of ``net`` (Dijkstra or Floyd-Warshall in C, computed once).
 
     Self-loops never shorten a path and are ignored; of parallel edges only the
     cheapest one counts (and is the one a path is recovered through).
+
+    Raises
+    ------
+    PlannerError
+        Before allocating anything, when the table (``table_bytes``) would
+        exceed ``max_bytes`` (default ``MAX_TABLE_BYTES``).
     """
     n = net.n_vertices
-    if n > MAX_VERTICES:
-        raise PlannerError(f"network has {n} vertices; the all-pairs shortest paths support at most {MAX_VERTICES}")
+    need = table_bytes(n)
+    max_bytes = MAX_TABLE_BYTES if max_bytes is None else max_bytes
+    if need > max_bytes:
+        raise PlannerError(
+            f"network has {n} vertices: its all-pairs shortest-path table needs {need / 2**30:.1f} GiB, "
+            f"more than the {max_bytes / 2**30:.1f} GiB allowed; split the site into smaller missions"
+        )
     u, v, c = net._arrays
     ids = np.arange(len(u), dtype=np.int64)
     keep = u != v
