@@ -155,6 +155,8 @@ class RecorderConfig:
     """Seconds between trail points (so the trail shows the last ~20 s)."""
     graph_retry: float = 1.0
     quiet: bool = False
+    ros2: Any = None
+    """An executive.ros2.Ros2Options: also record the ROS 2 topics, to LOG.ros2.mcap (executive/ros2/record.py)."""
 
 
 def package_version() -> str:
@@ -243,6 +245,7 @@ class Recorder:
         self._robots: dict[str, _Robot] = {}
         self._tours: dict[str, tuple[int, list, float]] = {}
         self._robots_dirty = False
+        self._ros2: Any = None
 
     # --- lifecycle ---------------------------------------------------------------
 
@@ -263,6 +266,10 @@ class Recorder:
         Path(cfg.output).parent.mkdir(parents=True, exist_ok=True)
         stack = self._stack
         self._file = stack.enter_context(open(cfg.output, "wb"))
+        if cfg.ros2 is not None:  # the ROS 2 channels go to LOG.ros2.mcap (executive/ros2/record.py says why)
+            from executive.ros2.record import Ros2Log, ros2_log_path
+
+            self._ros2 = stack.enter_context(Ros2Log(ros2_log_path(cfg.output), f"bcov-mission {package_version()} recorder"))
         stack.callback(self._finish_file)  # after the session is closed: write what arrived, then the summary
         compression = CompressionType.NONE
         try:
@@ -309,10 +316,27 @@ class Recorder:
 
         stack.enter_context(self._session.declare_subscriber(cfg.key, on_sample))
         stack.enter_context(self._session.liveliness().declare_subscriber(cfg.key, on_liveliness, history=True))
+        if cfg.ros2 is not None:
+            self._subscribe_ros2(stack)
         self._graph_thread = threading.Thread(target=self._graph_loop, name="recorder-graph", daemon=True)
         self._graph_thread.start()
         stack.callback(self._stop_graph_thread)  # first thing on shutdown
         self.ready.set()
+
+    def _subscribe_ros2(self, stack: contextlib.ExitStack) -> None:
+        from executive.ros2.bridge import namespace, open_ros_session
+        from executive.ros2.record import subscribe_keys
+
+        ros = open_ros_session(stack, self.config.ros2, self._session)
+        q = self._queue
+
+        def on_ros2(sample: Any) -> None:
+            att = sample.attachment.to_bytes() if sample.attachment is not None else None
+            q.put(("ros2", str(sample.key_expr), (sample.payload.to_bytes(), att), time.time_ns()))
+
+        ns = namespace(bus.KeySpace(self._mission.name)) if self._mission is not None else None
+        for key in subscribe_keys(self.config.ros2.domain, ns):
+            stack.enter_context(ros.declare_subscriber(key, on_ros2))
 
     def run(self, stop: threading.Event) -> None:
         """Write samples until ``stop`` is set (then drain what has arrived)."""
@@ -342,6 +366,8 @@ class Recorder:
                 next_flush = now + cfg.flush_interval
                 assert self._writer is not None
                 self._writer.flush()
+                if self._ros2 is not None:
+                    self._ros2.flush()
 
     def shutdown(self) -> None:
         """Stop receiving, write everything received, and finish the file (summary + index).
@@ -421,6 +447,9 @@ class Recorder:
         kind, key, payload, t = item
         if kind == "liveliness":
             self._handle_liveliness(key, payload, t)
+            return
+        if kind == "ros2":
+            self._ros2.write(key, *payload, t)
             return
         self.received += 1
         if kind == "delete":
