@@ -83,6 +83,8 @@ class AgentConfig:
     """Longest proximity wait, in mission seconds (divided by the time scale)."""
     resync_gap: float = 0.5
     """A tick gap longer than this (s) means the process was frozen: re-fetch the assignment first."""
+    ros2: Any = None
+    """executive.ros2.Ros2Options: also publish pose, path and tf as ROS 2 topics."""
 
 
 class _Adoption:
@@ -182,6 +184,10 @@ class Agent:
         st.enter_context(s.declare_subscriber(ks.status, self._on_status_sample))
         st.enter_context(s.declare_subscriber(ks.robots("pose"), self._on_pose_sample))
         st.enter_context(s.declare_queryable(ks.state(self.robot_id), self._on_state_query))
+        if cfg.ros2 is not None:
+            from executive.ros2.bridge import AgentBridge
+
+            st.enter_context(AgentBridge(s, ks, self.robot_id, cfg.ros2))
         while not self._fetch_graph():
             if time.monotonic() > deadline:
                 raise AgentSetupError(f"no valid graph from the supervisor on {ks.graph}")
