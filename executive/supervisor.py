@@ -79,6 +79,8 @@ class SupervisorConfig:
     plan_on_join: bool = False
     """Plan when the first agent (or command) shows up, not at once: ``start`` launches its recorder
     before the agents, so the log then holds the whole event stream from ``Started``."""
+    ros2: Any = None
+    """executive.ros2.Ros2Options: also events/status as ROS 2 topics, commands as services."""
 
 
 _COMMAND_EVENTS = {
@@ -148,6 +150,10 @@ class Supervisor:
         for ch in ("heartbeat", "pose", "progress", "tour"):
             st.enter_context(s.declare_subscriber(ks.robots(ch), self._sample_cb(ch)))
         st.enter_context(s.liveliness().declare_subscriber(ks.robots("alive"), self._on_liveliness, history=True))
+        if self.config.ros2 is not None:
+            from executive.ros2.bridge import SupervisorBridge
+
+            st.enter_context(SupervisorBridge(s, ks, self.config.ros2))
         st.enter_context(s.liveliness().declare_token(ks.supervisor_alive))
 
     def close(self) -> None:
