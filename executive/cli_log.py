@@ -11,6 +11,8 @@ import typer
 
 from executive import bus as busmod
 from executive.cli_common import fail, handles_errors
+from executive.ros2.cli import ROS2, ROS2_CONNECT, ROS_DOMAIN
+from executive.ros2.cli import options as ros2_options
 
 __all__ = ["register", "log_app"]
 
@@ -25,6 +27,7 @@ def record(
     zenoh_config: Optional[Path] = typer.Option(None, "--zenoh-config", help="Zenoh JSON5 config (replaces the built-in)."),
     credentials: Optional[Path] = typer.Option(None, "--credentials", help="Credentials directory: use the recorder role's config."),
     flush_interval: float = typer.Option(0.5, "--flush-interval", help="Seconds between chunk flushes (crash safety)."),
+    ros2: bool = ROS2, ros_domain: Optional[int] = ROS_DOMAIN, ros2_connect: Optional[str] = ROS2_CONNECT,
 ) -> None:
     """Record all mission traffic (bcov/**) to FILE.mcap until Ctrl-C / SIGTERM."""
     from executive.recorder import RecorderConfig, main
@@ -35,7 +38,7 @@ def record(
     zconf = resolve_zenoh_config(ROLE_RECORDER, credentials, zenoh_config, connect=connect)
     cfg = RecorderConfig(output=str(output), connect=list(connect), zenoh_config=zconf,
                          mission=str(mission) if mission else None, command_line=list(sys.argv),
-                         flush_interval=flush_interval)
+                         flush_interval=flush_interval, ros2=ros2_options(ros2, ros_domain, ros2_connect))
     try:
         code = main(cfg)
     except OSError as exc:

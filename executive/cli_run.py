@@ -12,6 +12,10 @@ import typer
 
 from executive import bus as busmod
 from executive.cli_common import fail, handles_errors
+from executive.ros2.cli import ROS2 as _ROS2
+from executive.ros2.cli import ROS2_CONNECT as _ROS2_CONNECT
+from executive.ros2.cli import ROS_DOMAIN as _ROS_DOMAIN
+from executive.ros2.cli import options as ros2_options
 
 __all__ = ["register"]
 
@@ -102,6 +106,7 @@ def register(app: typer.Typer) -> None:
         keep_or_revise: Optional[bool] = _KEEP,
         proximity: Optional[float] = typer.Option(None, "--proximity", help="Proximity radius suggested to agents (default 0.5 r_min)."),
         plan_on_join: bool = typer.Option(False, "--plan-on-join", help="Plan when the first agent shows up (a recorder started before it logs the whole event stream)."),
+        ros2: bool = _ROS2, ros_domain: Optional[int] = _ROS_DOMAIN, ros2_connect: Optional[str] = _ROS2_CONNECT,
     ) -> None:
         """Run the mission supervisor (embedded Zenoh router)."""
         from executive.security import ROLE_SUPERVISOR, resolve_zenoh_config
@@ -113,6 +118,7 @@ def register(app: typer.Typer) -> None:
             mission=str(mission), listen=list(listen), zenoh_config=zconf,
             heartbeat_timeout=heartbeat_timeout, robots=robots, resume=resume, method=_method(method), keep_or_revise=keep_or_revise,
             proximity=proximity, plan_on_join=plan_on_join,
+            ros2=ros2_options(ros2, ros_domain, ros2_connect),
         )
         raise typer.Exit(main(cfg, stop))
 
@@ -126,6 +132,7 @@ def register(app: typer.Typer) -> None:
         mission: Optional[str] = typer.Option(None, "--mission", help="Mission name (default: discovered from the supervisor)."),
         time_scale: float = typer.Option(1.0, "--time-scale", help="Simulated speed multiplier."),
         proximity: Optional[float] = typer.Option(None, "--proximity", help="Proximity radius (0 disables; default from the supervisor)."),
+        ros2: bool = _ROS2, ros_domain: Optional[int] = _ROS_DOMAIN, ros2_connect: Optional[str] = _ROS2_CONNECT,
     ) -> None:
         """Run one robot agent (simulated robot)."""
         from agents.agent import AgentConfig, main
@@ -138,6 +145,7 @@ def register(app: typer.Typer) -> None:
         cfg = AgentConfig(
             robot=robot, connect=list(connect), zenoh_config=zconf,
             mission=busmod.mission_slug(mission) if mission else None, time_scale=time_scale, proximity=proximity,
+            ros2=ros2_options(ros2, ros_domain, ros2_connect),
         )
         raise typer.Exit(main(cfg, stop))
 
@@ -156,6 +164,7 @@ def register(app: typer.Typer) -> None:
         method: str = _METHOD,
         keep_or_revise: Optional[bool] = _KEEP,
         foxglove: Optional[str] = typer.Option(None, "--foxglove", help="[HOST:]PORT: serve the mission live to Foxglove (ws://, loopback unless HOST given; see `view`)."),
+        ros2: bool = _ROS2, ros_domain: Optional[int] = _ROS_DOMAIN, ros2_connect: Optional[str] = _ROS2_CONNECT,
     ) -> None:
         """Run a whole mission on this machine: supervisor, agents (and recorder) as child processes."""
         from executive.start import StartConfig, run_start
@@ -174,6 +183,7 @@ def register(app: typer.Typer) -> None:
             heartbeat_timeout=heartbeat_timeout, proximity=proximity, live=False if plain else None, secure=secure,
             method=_method(method), keep_or_revise=keep_or_revise,
             foxglove=foxglove,
+            ros2=ros2_options(ros2, ros_domain, ros2_connect),
         )
         raise typer.Exit(run_start(cfg))
 

@@ -43,6 +43,8 @@ class StartConfig:
     auth and per-robot access control on the supervisor's router."""
     foxglove: str | None = None
     """``[HOST:]PORT``: also run ``bcov-mission view`` (live Foxglove WebSocket server) there."""
+    ros2: object = None
+    """executive.ros2.Ros2Options: children run with ``--ros2`` (and the recorder records it)."""
 
 
 def child_command(*args: str) -> list[str]:
@@ -121,9 +123,12 @@ def run_start(cfg: StartConfig, stop: threading.Event | None = None) -> int:
     events: list[str] = []
     creds = security.start_credentials(mission.name, k, cfg.listen) if cfg.secure else None
     cred_args = ["--credentials", str(creds)] if creds is not None else []
+    from executive.ros2.cli import child_args
+
+    ros_args = child_args(cfg.ros2)  # supervisor, agents and recorder take the same ROS 2 flags
 
     def spawn_agent(name: str) -> None:
-        argv = ["agent", name, "--connect", cfg.listen, "--mission", mission.name, "--time-scale", str(cfg.time_scale), *cred_args]
+        argv = ["agent", name, "--connect", cfg.listen, "--mission", mission.name, "--time-scale", str(cfg.time_scale), *cred_args, *ros_args]
         if cfg.proximity is not None:
             argv += ["--proximity", str(cfg.proximity)]
         kids.spawn(name, child_command(*argv))
@@ -146,7 +151,7 @@ def run_start(cfg: StartConfig, stop: threading.Event | None = None) -> int:
             print(line, flush=True)
 
     try:
-        sup_args = ["supervisor", cfg.mission, "--listen", cfg.listen, "--robots", str(k), "--heartbeat-timeout", str(cfg.heartbeat_timeout), *cred_args]
+        sup_args = ["supervisor", cfg.mission, "--listen", cfg.listen, "--robots", str(k), "--heartbeat-timeout", str(cfg.heartbeat_timeout), *cred_args, *ros_args]
         if cfg.proximity is not None:
             sup_args += ["--proximity", str(cfg.proximity)]
         sup_args += ["--method", cfg.method]
@@ -175,7 +180,7 @@ def run_start(cfg: StartConfig, stop: threading.Event | None = None) -> int:
                     raise RuntimeError("the supervisor did not come up")
         rec_note = ""
         if cfg.log:
-            rec = kids.spawn("recorder", child_command("record", "--connect", cfg.listen, "-o", cfg.log, "--mission", cfg.mission, *cred_args))
+            rec = kids.spawn("recorder", child_command("record", "--connect", cfg.listen, "-o", cfg.log, "--mission", cfg.mission, *cred_args, *ros_args))
             _wait_recorder_ready(rec, os.path.join(logdir, "recorder.log"), time.monotonic() + cfg.startup_timeout, stop)
             rec_note = f"; recorder (pid {rec.pid}) ready, writing {cfg.log}"
             # the supervisor plans on the first command (--plan-on-join); the agents start on a made plan
