@@ -15,6 +15,7 @@ from collections.abc import Iterable
 from typing import Any
 
 from executive.bus import KeySpace, acl_keys
+from executive.ros2.acl import ros2_rules
 
 __all__ = ["ROLE_SUPERVISOR", "ROLE_RECORDER", "ROLE_OPERATOR", "ROLES", "access_control"]
 
@@ -67,8 +68,11 @@ def access_control(prefix: str, robots: Iterable[str], *, tls: bool = False) -> 
     rules: list[dict] = []
     subjects: list[dict] = []
     policies: list[dict] = []
+    robots = list(robots)
+    ros2 = ros2_rules(ks.mission, robots)  # the mission's ROS 2 namespace, for --ros2 (executive/ros2/acl.py)
 
     def grant(role: str, role_rules: list[dict]) -> None:
+        role_rules = [*role_rules, *ros2.get(role, [])]
         rules.extend(role_rules)
         subjects.append(_subject(role, tls))
         policies.append({"id": f"{role}-policy", "rules": [r["id"] for r in role_rules], "subjects": [role]})

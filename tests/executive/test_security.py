@@ -171,13 +171,16 @@ def test_acl_is_default_deny_and_confines_each_robot(creds):
         policy = next(p for p in acl["policies"] if p["subjects"] == [robot])
         for rid in policy["rules"]:
             rule = rules[rid]
+            if "-ros2-" in rid:  # the ROS 2 namespace (never bcov/): tests/executive/test_ros2_secure.py
+                assert not any(k.startswith("bcov/") for k in rule["key_exprs"]), rule
+                continue
             if "ingress" in rule["flows"] and writes & set(rule["messages"]):
                 assert rule["key_exprs"] == [f"{P}/robot/{robot}/**"], rule
             if "ingress" in rule["flows"] and "query" in rule["messages"]:
                 assert f"{P}/supervisor/command" not in rule["key_exprs"]
     # Only the supervisor's subject may write assignments.
     for rule in acl["rules"]:
-        if "ingress" in rule["flows"] and writes & set(rule["messages"]):
+        if "ingress" in rule["flows"] and writes & set(rule["messages"]) and any(k.startswith("bcov/") for k in rule["key_exprs"]):
             assert rule["id"].startswith(("r1-", "r2-", "supervisor-")), rule
 
 
