@@ -156,9 +156,14 @@ class Node:
                     self.dropped_requests += 1
                     self.last_drop = f"{key}: {exc}"
                     continue
-                resp = handler(req)
+                try:
+                    resp = types.serialize(handler(req), spec.response)
+                except Exception as exc:  # noqa: BLE001 - keep serving; the caller sees no reply
+                    self.dropped_requests += 1
+                    self.last_drop = f"{key}: handler failed: {exc}"
+                    continue
                 reply_att = wire.Attachment(att.seq, time.time_ns(), att.gid).encode()
-                query.reply(key, types.serialize(resp, spec.response), attachment=reply_att)
+                query.reply(key, resp, attachment=reply_att)
 
     def close(self) -> None:
         self.stack.close()

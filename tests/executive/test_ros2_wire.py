@@ -76,3 +76,21 @@ def test_recorder_key_parsing():
     assert parse_data_key("bcov/m/robot/r1/pose") is None
     assert parse_data_key(f"0/x/std_srvs::srv::dds_::Trigger_/{h}") is None  # services are not recorded
     assert ros2_log_path("/tmp/run.mcap").name == "run.ros2.mcap"
+
+
+def test_ros2_flags_are_checked_before_anything_starts(monkeypatch):
+    from typer.testing import CliRunner
+
+    from executive.cli import app
+
+    runner = CliRunner()
+    res = runner.invoke(app, ["agent", "r1", "--ros-domain", "3"])
+    assert res.exit_code == 2 and "--ros-domain and --ros2-connect need --ros2" in res.output
+    res = runner.invoke(app, ["agent", "r1", "--ros2", "--ros-domain", "300"])
+    assert res.exit_code == 2 and "--ros-domain must be 0..232 (got 300)" in res.output
+    monkeypatch.setenv("ROS_DOMAIN_ID", "7")
+    from executive.ros2.cli import child_args, options
+
+    assert options(True, None, None).domain == 7
+    assert child_args(options(True, None, "tcp/10.0.0.2:7447")) == ["--ros2", "--ros-domain", "7", "--ros2-connect", "tcp/10.0.0.2:7447"]
+    assert options(False, None, None) is None and child_args(None) == []
