@@ -94,3 +94,19 @@ def test_ros2_flags_are_checked_before_anything_starts(monkeypatch):
     assert options(True, None, None).domain == 7
     assert child_args(options(True, None, "tcp/10.0.0.2:7447")) == ["--ros2", "--ros-domain", "7", "--ros2-connect", "tcp/10.0.0.2:7447"]
     assert options(False, None, None) is None and child_args(None) == []
+
+
+def test_bcov_msgs_hashes_agree_with_zenoh_ros2_sdk():
+    """The SDK computes RIHS01 on its own (no rosbags): our custom types hash the same."""
+    from zenoh_ros2_sdk.utils import compute_service_type_hash, get_type_hash
+
+    from executive.ros2.types import BCOV_MSGS_DIR
+
+    text = {f.stem: f.read_text() for f in (BCOV_MSGS_DIR / "msg").glob("*.msg")}
+    time_def = {"builtin_interfaces/msg/Time": "int32 sec\nuint32 nanosec\n"}
+    assert get_type_hash("bcov_msgs/msg/MissionEvent", text["MissionEvent"], time_def) == types.type_hash(types.MSG["event"])
+    deps = {**time_def, "bcov_msgs/msg/RobotStatus": text["RobotStatus"]}
+    assert get_type_hash("bcov_msgs/msg/MissionStatus", text["MissionStatus"], deps) == types.type_hash(types.MSG["status"])
+    for srv in (types.SRV["ignore"], types.SRV["remove_robot"]):
+        req, _, resp = (BCOV_MSGS_DIR / "srv" / f"{srv.rsplit('/', 1)[1]}.srv").read_text().partition("\n---\n")
+        assert compute_service_type_hash(srv, req, resp) == types.type_hash(srv), srv
