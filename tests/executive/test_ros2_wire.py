@@ -110,3 +110,30 @@ def test_bcov_msgs_hashes_agree_with_zenoh_ros2_sdk():
     for srv in (types.SRV["ignore"], types.SRV["remove_robot"]):
         req, _, resp = (BCOV_MSGS_DIR / "srv" / f"{srv.rsplit('/', 1)[1]}.srv").read_text().partition("\n---\n")
         assert compute_service_type_hash(srv, req, resp) == types.type_hash(srv), srv
+
+
+def test_ros2_log_writes_wire_bytes_and_drops_what_is_not_rmw_zenoh(tmp_path):
+    from rosbags.highlevel import AnyReader
+
+    from executive.ros2.record import Ros2Log
+
+    h = KNOWN["geometry_msgs/msg/PoseStamped"]
+    key = f"0/bcov/m/r1/pose/geometry_msgs::msg::dds_::PoseStamped_/{h}"
+    stamp = types.message("builtin_interfaces/msg/Time", sec=5, nanosec=6)
+    pose = types.message("geometry_msgs/msg/Pose", position=types.message("geometry_msgs/msg/Point", x=1.0, y=2.0, z=0.0),
+                         orientation=types.message("geometry_msgs/msg/Quaternion", x=0.0, y=0.0, z=0.0, w=1.0))
+    data = types.serialize(types.message(types.MSG["pose"], header=types.message("std_msgs/msg/Header", stamp=stamp,
+                                         frame_id="map"), pose=pose), types.MSG["pose"])
+    att = wire.Attachment(1, 123, bytes(16)).encode()
+    path = tmp_path / "x.ros2.mcap"
+    with Ros2Log(path, "test") as log:
+        assert log.write(key, data, att, 1000)
+        assert not log.write(key, data, None, 1001)  # no attachment: rmw_zenoh drops it too
+        assert not log.write(key.replace(h, "RIHS01_" + "0" * 64), data, att, 1002)  # wrong type hash
+        assert not log.write(key, data[4:], att, 1003)  # no CDR header
+        assert not log.write("0/bcov/m/r1/odd/pkg::msg::dds_::Unknown_/" + h, data, att, 1004)  # not our type
+        assert (log.written, log.dropped) == (1, 4)
+    with AnyReader([path]) as reader:
+        got = [(c.topic, t, raw) for c, t, raw in reader.messages()]
+    assert [(tp, t) for tp, t, _ in got] == [("/bcov/m/r1/pose", 1000)]
+    assert bytes(got[0][2]) == data
