@@ -1,0 +1,245 @@
+"""Our longest tour against the obvious alternatives (issue 10 point 5), in one run.
+
+Baselines, each at the same number of robots k:
+
+- ``loops``: one S_min loop per object (the cheapest curve that inspects a lone
+  convex object, Section II), the loops shared among the robots by OR-Tools
+  min-max vehicle routing (global span cost, guided local search, a fixed
+  search time per instance).  A robot enters a loop, drives all of it and
+  leaves where it entered.  Two travel models between loops (and the depot):
+  - ``blind``: the straight gap between the two loops, through objects if need
+    be, and no care for where a loop is entered (optimistic for the baseline);
+  - ``honest``: obstacle-avoiding shortest paths (the network of the
+    subdivision graph: S_min loops plus every free chord between their
+    vertices), routed by OR-Tools on the closest-vertex distances and then
+    evaluated exactly with one entry = exit vertex per loop chosen by dynamic
+    programming along each robot's sequence.
+- ``sub``: the Easton & Burdick subdivision graph (``planner.subdivision``),
+  planned with the same solver and method as ours.
+
+Ours: ``planner.graph.build_graph`` (the default graph) with
+``planner.krpp.solve`` (method "improved"); with ``--paper`` also the paper's
+graph (``graph="paper"``).  Ratios < 1 mean ours is shorter.
+
+Missions: every shipped ``missions/*.toml`` at its team size, field-120 at
+k = 1..10 against the subdivision graph, and ``--fields`` seeded random dense
+fields: ``tests.common.random_mission(Random(seed), n, tight=True)`` with
+r_min 5, r_max 25 and 12-20 objects, where each object after the first is
+placed 2*r_min*(1.03..1.15) from an earlier one (85% of them), so most gaps
+sit just above the 2*r_min minimum and every r_max region overlaps several
+others: one or a few inspection regions made of close clusters.
+
+    python benchmarks/baselines.py [--fields 20] [--seconds 1.0] [--ks 1..10]
+
+Needs the ``bench`` extra (``pip install -e '.[bench]'``: ortools).
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import random
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import shapely
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))  # this checkout's planner and tests, not an installed copy
+
+from planner.geometry import offset_ring  # noqa: E402
+from planner.graph import build_graph  # noqa: E402
+from planner.krpp import solve  # noqa: E402
+from planner.mission import load  # noqa: E402
+from planner.network import network_from_graph, shortest_paths  # noqa: E402
+from planner.shapes import shapes_of  # noqa: E402
+from planner.subdivision import subdivision_graph  # noqa: E402
+
+from tests.common import random_mission  # noqa: E402
+
+SCALE = 100.0
+"""OR-Tools works on integers: lengths in 1/100 of a unit."""
+
+
+def _ours(mission, k: int, graph: str = "cover") -> float:
+    g = build_graph(mission, graph=graph)
+    net = network_from_graph(g)
+    return solve(net, shortest_paths(net), k, method="improved").max_length
+
+
+def _subdivision(mission):
+    """The subdivision graph, network and shortest paths; its weeding distance (50)
+    is doubled until the depot reaches every required edge (as benchmarks/planning.py)."""
+    weed = 50.0
+    while True:
+        g = subdivision_graph(mission, weed=weed)
+        net = network_from_graph(g)
+        sp = shortest_paths(net)
+        ends = [net.edges[e].u for e in net.required]
+        if np.all(np.isfinite(sp.dist[net.depot, ends])) or weed >= 3200:
+            return g, net, sp
+        weed *= 2
+
+
+def _min_max_routes(dist: np.ndarray, service: np.ndarray, k: int, seconds: float) -> list[list[int]]:
+    """OR-Tools min-max routing: node 0 is the depot, node i the i-th loop; the
+    cost of arc i -> j is ``dist[i, j] + service[j]``.  Returns each robot's
+    sequence of nodes (depot excluded).
+
+    The span cost alone lets the first solution put every loop on one robot,
+    which guided local search then takes long to undo; so each robot's length
+    is also capped, at a balanced share first, the cap loosened until a
+    solution is found (the span cost then lowers the longest route)."""
+    share = (service.sum() + dist[0].max() * 2.0 * k) / k
+    cap = 1.0 * share
+    while True:
+        routes = _min_max_try(dist, service, k, seconds, cap)
+        if routes is not None:
+            return routes
+        cap *= 1.15
+
+
+def _min_max_try(dist, service, k, seconds, cap):
+    from ortools.constraint_solver import pywrapcp, routing_enums_pb2
+
+    n = len(dist)
+    mgr = pywrapcp.RoutingIndexManager(n, k, 0)
+    routing = pywrapcp.RoutingModel(mgr)
+    cost = np.rint((dist + service[None, :]) * SCALE).astype(np.int64)
+    np.fill_diagonal(cost, 0)
+    table = cost.tolist()
+
+    def transit(a: int, b: int) -> int:
+        return table[mgr.IndexToNode(a)][mgr.IndexToNode(b)]
+
+    cb = routing.RegisterTransitCallback(transit)
+    routing.SetArcCostEvaluatorOfAllVehicles(cb)
+    routing.AddDimension(cb, 0, int(cap * SCALE), True, "length")
+    routing.GetDimensionOrDie("length").SetGlobalSpanCostCoefficient(100)
+    params = pywrapcp.DefaultRoutingSearchParameters()
+    params.first_solution_strategy = routing_enums_pb2.FirstSolutionStrategy.PARALLEL_CHEAPEST_INSERTION
+    params.local_search_metaheuristic = routing_enums_pb2.LocalSearchMetaheuristic.GUIDED_LOCAL_SEARCH
+    params.time_limit.FromMilliseconds(int(seconds * 1000))
+    sol = routing.SolveWithParameters(params)
+    if sol is None:
+        return None
+    routes = []
+    for r in range(k):
+        idx, seq = routing.Start(r), []
+        while not routing.IsEnd(idx):
+            node = mgr.IndexToNode(idx)
+            if node:
+                seq.append(node)
+            idx = sol.Value(routing.NextVar(idx))
+        routes.append(seq)
+    return routes
+
+
+def _blind(mission, k: int, seconds: float) -> float:
+    """Loops baseline with straight-gap travel: the OR-Tools objective itself."""
+    shapes = shapes_of(list(mission.objects))
+    rings = [shapely.LinearRing(offset_ring(s, mission.sensor.r_min)) for s in shapes]
+    geoms = np.asarray([shapely.Point(mission.depot.position), *rings], dtype=object)
+    dist = shapely.distance(geoms[:, None], geoms[None, :])
+    service = np.array([0.0] + [r.length for r in rings])
+    routes = _min_max_routes(dist, service, k, seconds)
+    return max((sum(service[i] for i in seq) + sum(dist[a, b] for a, b in zip([0, *seq], [*seq, 0]))
+                for seq in routes), default=0.0)
+
+
+def _honest(mission, k: int, seconds: float, sub) -> float:
+    """Loops baseline with obstacle-avoiding travel, evaluated exactly (entry = exit per loop)."""
+    g, net, sp = sub
+    ids = [o.id for o in mission.objects]
+    ring_v: dict[str, set[int]] = {i: set() for i in ids}
+    loop_len = dict.fromkeys(ids, 0.0)
+    for e in g.edges:
+        if e.required:
+            ring_v[e.objects[0]].update((e.u, e.v))
+            loop_len[e.objects[0]] += e.cost
+    verts = [np.array([net.depot])] + [np.array(sorted(ring_v[i])) for i in ids]
+    n = len(verts)
+    dist = np.zeros((n, n))
+    for a in range(n):
+        for b in range(a + 1, n):
+            dist[a, b] = dist[b, a] = sp.dist[np.ix_(verts[a], verts[b])].min()
+    service = np.array([0.0] + [loop_len[i] for i in ids])
+    routes = _min_max_routes(dist, service, k, seconds)
+    worst = 0.0
+    for seq in routes:
+        # best[v] = cheapest walk from the depot that has driven the loops so far and stands at v
+        prev, best = verts[0], np.zeros(1)
+        for node in seq:
+            cur = verts[node]
+            best = (best[:, None] + sp.dist[np.ix_(prev, cur)]).min(axis=0) + service[node]
+            prev = cur
+        worst = max(worst, float((best + sp.dist[prev, net.depot]).min()))
+    return worst
+
+
+def _sub_max(sub, k: int) -> float:
+    _, net, sp = sub
+    return solve(net, sp, k, method="improved").max_length
+
+
+def _fmt(x: float) -> str:
+    return f"{x:8.1f}" if math.isfinite(x) else "     n/a"
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--fields", type=int, default=20, help="seeded random dense fields (seeds 0..N-1)")
+    ap.add_argument("--seconds", type=float, default=1.0, help="OR-Tools search time per instance")
+    ap.add_argument("--ks", default="1,2,3,4,5,6,7,8,9,10", help="k values for field-120 against the subdivision graph")
+    ap.add_argument("--paper", action="store_true", help="also show the paper's graph (graph='paper')")
+    args = ap.parse_args(argv)
+    t_start = time.perf_counter()
+    cases = [(load(p), None) for p in sorted((ROOT / "missions").glob("*.toml"))]
+    cases += [(random_mission(random.Random(s), 12 + s % 9, tight=True), s) for s in range(args.fields)]
+    print("max tour of ours vs one S_min loop per object (OR-Tools min-max, "
+          f"{args.seconds:g} s search) and vs the subdivision graph; ratio = ours / baseline")
+    hdr = (f"{'mission':16} {'n':>4} {'k':>3} {'ours':>8} {'blind':>8} {'honest':>8} {'sub':>8} "
+           f"{'/blind':>7} {'/honest':>7} {'/sub':>6}" + (f" {'paper':>8} {'p/blind':>7}" if args.paper else ""))
+    print(hdr)
+    print("-" * len(hdr))
+    worst_blind, worst_sub, multi = 0.0, 0.0, 0
+    for mission, seed in cases:
+        k = mission.team.robots
+        name = mission.name if seed is None else f"dense-s{seed}"
+        ours = _ours(mission, k)
+        blind = _blind(mission, k, args.seconds)
+        sub = _subdivision(mission)
+        honest = _honest(mission, k, args.seconds, sub)
+        s = _sub_max(sub, k)
+        line = (f"{name:16} {len(mission.objects):4d} {k:3d} {_fmt(ours)} {_fmt(blind)} {_fmt(honest)} {_fmt(s)} "
+                f"{ours / blind:7.3f} {ours / honest:7.3f} {ours / s:6.3f}")
+        if args.paper:
+            p = _ours(mission, k, "paper")
+            line += f" {_fmt(p)} {p / blind:7.3f}"
+        print(line, flush=True)
+        if len(mission.objects) > 1:
+            multi += 1
+            worst_blind = max(worst_blind, ours / blind)
+        worst_sub = max(worst_sub, ours / s)
+    print(f"\nmulti-object cases: {multi}; worst ours/blind-loops {worst_blind:.3f} (target <= 0.9: "
+          f"{'met' if worst_blind <= 0.9 else 'NOT met'})")
+    field = ROOT / "missions" / "field-120.toml"
+    if field.exists():
+        mission = load(field)
+        sub = _subdivision(mission)
+        print(f"\nfield-120 ({len(mission.objects)} objects): ours vs subdivision graph, method improved")
+        print(f"{'k':>3} {'ours':>8} {'sub':>8} {'/sub':>6}")
+        worst = 0.0
+        for k in [int(x) for x in args.ks.split(",")]:
+            ours, s = _ours(mission, k), _sub_max(sub, k)
+            worst = max(worst, ours / s)
+            print(f"{k:3d} {_fmt(ours)} {_fmt(s)} {ours / s:6.3f}", flush=True)
+        print(f"worst ours/sub {worst:.3f} (target <= 1: {'met' if worst <= 1.0 else 'NOT met'})")
+    print(f"\ntotal {time.perf_counter() - t_start:.0f} s")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
