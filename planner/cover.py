@@ -1,0 +1,246 @@
+"""Required edges chosen as a covering problem (beyond the paper).
+
+Williams & Burdick (ICRA 2006), Section III, make every GVG edge of the
+truncated multiview regions required, add tangent edges from the GVG cut
+points to the S_min curves, and keep S_min boundary-following edges where the
+GVG does not see the boundary.  The sensor model of Section II says which
+boundary each of those curves inspects, so the choice can be made on what the
+curves actually inspect: on dense sites the paper's edges are longer than one
+S_min loop per object (GVG pieces running midway between objects that are
+already seen from elsewhere, tangent edges that only connect).
+
+Here the candidates are all the curves the paper's construction offers (GVG
+chains, every tangent and direct edge) and the S_min curve of every object cut
+into short pieces (at the tangent points, the four cardinal points and
+regularly in between).  What each candidate inspects is computed exactly with
+``planner.coverage.inspected_intervals_each`` (Section II), each object's
+boundary is cut into the elementary intervals of those inspected arcs, and a
+minimum-cost cover is solved per inspection region as a small integer
+program (``scipy.optimize.milp``, HiGHS): every elementary interval that some
+candidate inspects must be inspected by a chosen one.
+
+Cost is length plus a connectivity term: a vertex where an odd number of
+chosen curves meet costs ``odd_cost`` (about what the postman tour of Section
+IV-A.3 pays to pair it with another odd vertex), modelled exactly with an
+integer parity variable per vertex.  A cover made of closed chains (S_min
+loops, GVG chains closed by tangent edges) thus beats one made of loose ends
+that the robots would have to drive twice.  Regions with one object get their
+whole S_min loop, as in the paper.
+"""
+
+from __future__ import annotations
+
+from typing import Hashable, NamedTuple, Sequence
+
+import numpy as np
+from scipy.optimize import Bounds, LinearConstraint, milp
+from scipy.sparse import csr_matrix, hstack, identity
+
+from planner.coverage import inspected_intervals_each
+from planner.geometry import polyline_length, ring_slice
+from planner.gvg import Gvg
+from planner.mission import Sensor, SiteObject
+
+__all__ = ["CoverEdge", "cover_edges"]
+
+Key = Hashable
+
+
+class CoverEdge(NamedTuple):
+    """A chosen required edge: end vertex keys (as ``planner.graph`` keys its
+    vertices: ``("gvg", node)`` or ``("ring", object, index)``), kind, the
+    indices of the objects it inspects and its waypoint polyline."""
+
+    u: Key
+    v: Key
+    kind: str
+    objects: tuple[int, ...]
+    points: np.ndarray
+
+
+class _Cand(NamedTuple):
+    u: Key
+    v: Key
+    kind: str
+    objects: tuple[int, ...]
+    points: np.ndarray
+    region: int
+
+
+def _ring_splits(ring: np.ndarray, must: set[int], piece: float) -> list[int]:
+    """Ring indices cutting the S_min curve: ``must`` plus one about every ``piece`` of arc length."""
+    seg = np.hypot(*np.diff(np.vstack([ring, ring[:1]]), axis=0).T)
+    s_at = np.concatenate([[0.0], np.cumsum(seg)[:-1]])
+    bucket = np.floor(s_at / piece).astype(int)
+    regular = np.flatnonzero(np.diff(bucket, prepend=-1) != 0)
+    return sorted(must | set(regular.tolist()))
+
+
+def _candidates(groups, rings, anchors, gvg: Gvg, tangents, directs, piece: float) -> list[_Cand]:
+    region_of = {j: gi for gi, g in enumerate(groups) for j in g}
+    out: list[_Cand] = []
+    for c in gvg.chains:
+        out.append(_Cand(("gvg", c.u), ("gvg", c.v), "gvg", tuple(c.objects), c.points, region_of[c.objects[0]]))
+    must: dict[int, set[int]] = {j: set(anchors[j]) for j in range(len(rings))}
+    for node, j, i in tangents:
+        must[j].add(i)
+        pts = np.array([gvg.nodes[node], rings[j][i]])
+        out.append(_Cand(("gvg", node), ("ring", j, i), "tangent", (j,), pts, region_of[j]))
+    for a, b, j in directs:
+        pts = np.array([gvg.nodes[a], gvg.nodes[b]])
+        out.append(_Cand(("gvg", a), ("gvg", b), "direct", (j,), pts, region_of[j]))
+    for j, ring in enumerate(rings):
+        cuts = _ring_splits(ring, must[j], piece)
+        for k, a in enumerate(cuts):
+            c = cuts[(k + 1) % len(cuts)]
+            out.append(_Cand(("ring", j, a), ("ring", j, c), "boundary", (j,), ring_slice(ring, a, c), region_of[j]))
+    return out
+
+
+def _coverage_matrix(objects, sensor, members: Sequence[int], cands: Sequence[_Cand]):
+    """Rows: elementary boundary intervals that some candidate inspects; columns: candidates."""
+    sub = [objects[j] for j in members]
+    arcs = inspected_intervals_each(sub, sensor, [[c.points] for c in cands])
+    rows: list[int] = []
+    cols: list[int] = []
+    n_rows = 0
+    inspects = [tuple(members[k] for k, obj in enumerate(sub) if a.get(obj.id)) for a in arcs]
+    for obj in sub:
+        per = [(ci, np.asarray(a[obj.id], dtype=float).reshape(-1, 2)) for ci, a in enumerate(arcs) if a.get(obj.id)]
+        if not per:
+            continue
+        marks = np.unique(np.concatenate([iv.ravel() for _, iv in per]))
+        mids = 0.5 * (marks[1:] + marks[:-1])
+        keep = (marks[1:] - marks[:-1]) > 1e-9
+        index = np.cumsum(keep) - 1
+        for ci, iv in per:
+            for a, b in iv:
+                lo, hi = np.searchsorted(mids, [a, b])
+                hit = np.arange(lo, hi)
+                hit = hit[keep[hit]]
+                rows.extend((n_rows + index[hit]).tolist())
+                cols.extend([ci] * len(hit))
+        n_rows += int(keep.sum())
+    # Elementary intervals inspected by the same candidates are one constraint.
+    sets: dict[int, list[int]] = {}
+    for r, c in zip(rows, cols):
+        sets.setdefault(r, []).append(c)
+    unique = sorted({tuple(sorted(v)) for v in sets.values()})
+    rows_u = [r for r, cs in enumerate(unique) for _ in cs]
+    cols_u = [c for cs in unique for c in cs]
+    return len(unique), np.asarray(rows_u, dtype=np.int64), np.asarray(cols_u, dtype=np.int64), inspects
+
+
+def _solve_region(n_rows, rows, cols, cands: Sequence[_Cand], odd_cost: float) -> np.ndarray:
+    """Minimum ``length + odd_cost * (odd-degree vertices)`` cover (HiGHS
+    branch and bound, deterministic: no time limit); returns chosen flags."""
+    n = len(cands)
+    length = np.array([polyline_length(c.points) for c in cands])
+    if n_rows == 0:
+        return np.zeros(n, dtype=bool)
+    m = 0
+    constraints = []
+    if odd_cost > 0.0:
+        # deg(v) = 2 z_v + o_v: z integer, o the odd flag, priced odd_cost.
+        keys = sorted({c.u for c in cands} | {c.v for c in cands}, key=repr)
+        vid = {k: i for i, k in enumerate(keys)}
+        m = len(keys)
+        pr = [vid[c.u] for c in cands] + [vid[c.v] for c in cands]
+        inc = csr_matrix((np.ones(2 * n), (pr, list(range(n)) * 2)), shape=(m, n))
+        eye = identity(m, format="csr")
+        constraints.append(LinearConstraint(hstack([inc, -2.0 * eye, -eye]), 0.0, 0.0))
+        deg = np.asarray(inc.sum(axis=1)).ravel()
+    cover = csr_matrix((np.ones(len(rows)), (rows, cols)), shape=(n_rows, n + 2 * m))
+    constraints.append(LinearConstraint(cover, 1.0, np.inf))
+    cost = np.concatenate([length, np.zeros(m), np.full(m, odd_cost)])
+    ub = np.concatenate([np.ones(n), np.floor(deg / 2.0), np.ones(m)]) if m else np.ones(n)
+    res = milp(cost, constraints=constraints, integrality=np.ones(n + 2 * m), bounds=Bounds(0.0, ub),
+               options={"mip_rel_gap": 1e-3})
+    if res.x is None:  # cannot happen (choosing every candidate is feasible); be safe anyway
+        return np.ones(n, dtype=bool)
+    return res.x[:n] > 0.5
+
+
+def _merge_runs(chosen: list[_Cand], anchors) -> list[_Cand]:
+    """Join consecutive chosen pieces of one curve (an S_min curve or an offset
+    curve) at vertices no other chosen edge uses: fewer vertices and edges for
+    the router.  Never across an object's cardinal points, so a whole S_min
+    loop stays four edges as in the paper; a whole offset curve stays in pieces."""
+    degree: dict[Key, int] = {}
+    for c in chosen:
+        degree[c.u] = degree.get(c.u, 0) + 1
+        degree[c.v] = degree.get(c.v, 0) + 1
+    out = [c for c in chosen if c.kind != "boundary"]
+    by_curve: dict[Key, dict[int, _Cand]] = {}
+    for c in chosen:
+        if c.kind == "boundary":
+            by_curve.setdefault(c.u[:-1], {})[c.u[-1]] = c
+    for curve, start_at in by_curve.items():
+        cut = set(anchors[curve[1]]) if curve[0] == "ring" else set()
+        ends = {c.v[-1] for c in start_at.values()}
+
+        def joinable(key: Key) -> bool:
+            i = key[-1]
+            return degree[key] == 2 and i not in cut and i in start_at and i in ends
+
+        seen: set[int] = set()
+        for head in [c for c in start_at.values() if not joinable(c.u)]:
+            cur, pts, objs = head, [head.points], set(head.objects)
+            seen.add(head.u[-1])
+            while joinable(cur.v) and cur.v[-1] not in seen:
+                cur = start_at[cur.v[-1]]
+                seen.add(cur.u[-1])
+                pts.append(cur.points[1:])
+                objs.update(cur.objects)
+            out.append(head._replace(v=cur.v, points=np.vstack(pts), objects=tuple(sorted(objs))))
+        out.extend(c for i, c in start_at.items() if i not in seen)  # a closed curve with no cut left
+    return out
+
+
+def cover_edges(
+    objects: Sequence[SiteObject],
+    sensor: Sensor,
+    groups: Sequence[Sequence[int]],
+    rings: Sequence[np.ndarray],
+    anchors: Sequence[Sequence[int]],
+    gvg: Gvg,
+    tangents: Sequence[tuple[int, int, int]],
+    directs: Sequence[tuple[int, int, int]],
+    *,
+    odd_cost: float | None = None,
+    piece: float | None = None,
+) -> list[CoverEdge]:
+    """The required edges of the cover graph (beyond the paper; see the module docstring).
+
+    Parameters
+    ----------
+    objects, sensor : the mission's objects and sensor (Section II).
+    groups : inspection regions, as object index tuples (``planner.regions.inspection_regions``).
+    rings : each object's S_min curve (``planner.geometry.offset_ring``), the one the vertex keys index.
+    anchors : per object, ring indices the S_min curve is always cut at (its cardinal points).
+    gvg : the truncated GVG (``planner.gvg.gvg_edges``).
+    tangents : ``(gvg node, object, ring index)`` tangent candidates (Section III).
+    directs : ``(gvg node, gvg node, object)`` direct candidates (Section III).
+    odd_cost : price of an odd-degree vertex (default ``2 * r_min``).
+    piece : S_min curves are cut about every ``piece`` of arc length (default ``2 * r_min``).
+
+    Returns
+    -------
+    list of CoverEdge
+        Edges whose polylines together inspect every boundary point that the
+        candidates inspect, which (the S_min loops being candidates) is all of it.
+    """
+    r_min = sensor.r_min
+    odd_cost = 0.0 if odd_cost is None else odd_cost
+    piece = 2.0 * r_min if piece is None else piece
+    cands = _candidates(groups, rings, anchors, gvg, tangents, directs, piece)
+    chosen: list[_Cand] = []
+    for gi, members in enumerate(groups):
+        mine = [c for c in cands if c.region == gi]
+        if len(members) == 1:
+            chosen.extend(c for c in mine if c.kind == "boundary")
+            continue
+        n_rows, rows, cols, inspects = _coverage_matrix(objects, sensor, members, mine)
+        flags = _solve_region(n_rows, rows, cols, mine, odd_cost)
+        chosen.extend(c._replace(objects=got or c.objects) for c, f, got in zip(mine, flags, inspects) if f)
+    return [CoverEdge(c.u, c.v, c.kind, c.objects, c.points) for c in _merge_runs(chosen, anchors)]
