@@ -46,7 +46,7 @@ from planner.mission import Mission
 from planner.regions import inspection_regions, multiview_regions, region_hulls
 from planner.shapes import shapes_of
 
-__all__ = ["EdgeKind", "Vertex", "Edge", "InspectionGraph", "build_graph", "build_graph_timed"]
+__all__ = ["EdgeKind", "GraphKind", "Vertex", "Edge", "InspectionGraph", "build_graph", "build_graph_timed"]
 
 EdgeKind = Literal["gvg", "direct", "tangent", "boundary", "connect"]
 
@@ -294,7 +294,10 @@ def _plan_boundaries(shapes, tree, rings, gvg, cand, direct, by_object, r_min, r
     return selected, plans
 
 
-def _construct(mission: Mission, clock: Callable[[], float] | None) -> tuple[InspectionGraph, dict[str, float]]:
+GraphKind = Literal["cover", "paper"]
+
+
+def _construct(mission: Mission, clock: Callable[[], float] | None, graph: GraphKind = "cover") -> tuple[InspectionGraph, dict[str, float]]:
     timings: dict[str, float] = {}
     last = [clock() if clock else 0.0]
 
@@ -402,6 +405,12 @@ def _construct(mission: Mission, clock: Callable[[], float] | None) -> tuple[Ins
             u = b.vertex(("ring", j, a), ring[a])
             v = b.vertex(("ring", j, c), ring[c])
             b.edge(u, v, "boundary", (ids[j],), ring_slice(ring, a, c))
+    if graph == "cover":  # beyond the paper: E_R chosen as a covering problem out of all candidates
+        from planner.cover import cover_edges
+
+        b = _Builder()
+        for e in cover_edges(objects, mission.sensor, groups, rings, [_cardinal(r) for r in rings], gvg, cand, direct):
+            b.edge(b.vertex(e.u, e.points[0]), b.vertex(e.v, e.points[-1]), e.kind, tuple(ids[j] for j in e.objects), e.points)
     depot = b.vertex(("depot",), np.asarray(mission.depot.position, dtype=float))
     lap("boundary")
 
@@ -427,12 +436,15 @@ def _construct(mission: Mission, clock: Callable[[], float] | None) -> tuple[Ins
     return graph, timings
 
 
-def build_graph(mission: Mission) -> InspectionGraph:
+def build_graph(mission: Mission, *, graph: GraphKind = "cover") -> InspectionGraph:
     """The inspection graph of a mission (Section III).
 
     Parameters
     ----------
     mission : a validated mission (``planner.mission.load``).
+    graph : "cover" (default, beyond the paper): the required edges are the
+        cheapest cover out of all the candidates below and pieces of S_min
+        (``planner.cover``); "paper": Section III exactly as described below.
 
     Returns
     -------
@@ -452,9 +464,11 @@ def build_graph(mission: Mission) -> InspectionGraph:
     sensor rays of dense boundary samples).  Objects without such a piece keep
     their whole S_min loop, split at its four cardinal extreme points.
     """
-    return _construct(mission, None)[0]
+    return _construct(mission, None, graph)[0]
 
 
-def build_graph_timed(mission: Mission, clock: Callable[[], float]) -> tuple[InspectionGraph, dict[str, float]]:
+def build_graph_timed(
+    mission: Mission, clock: Callable[[], float], *, graph: GraphKind = "cover"
+) -> tuple[InspectionGraph, dict[str, float]]:
     """``build_graph`` plus the duration of each step, measured with ``clock`` (seconds)."""
-    return _construct(mission, clock)
+    return _construct(mission, clock, graph)
