@@ -63,10 +63,16 @@ SCALE = 100.0
 """OR-Tools works on integers: lengths in 1/100 of a unit."""
 
 
-def _ours(mission, k: int, graph: str = "cover") -> float:
-    g = build_graph(mission, graph=graph)
-    net = network_from_graph(g)
-    return solve(net, shortest_paths(net), k, method="improved").max_length
+def _max_tour(net, sp, k: int, budget: float | None) -> float:
+    """Longest tour of ``solve`` (method "improved"), its balance phase capped at ``budget`` seconds if given."""
+    if budget is None:
+        return solve(net, sp, k, method="improved").max_length
+    return solve(net, sp, k, method="improved", time_budget=budget, clock=time.perf_counter).max_length
+
+
+def _ours(mission, k: int, budget: float | None, graph: str = "cover") -> float:
+    net = network_from_graph(build_graph(mission, graph=graph))
+    return _max_tour(net, shortest_paths(net), k, budget)
 
 
 def _subdivision(mission):
@@ -179,9 +185,6 @@ def _honest(mission, k: int, seconds: float, sub) -> float:
     return worst
 
 
-def _sub_max(sub, k: int) -> float:
-    _, net, sp = sub
-    return solve(net, sp, k, method="improved").max_length
 
 
 def _fmt(x: float) -> str:
@@ -194,6 +197,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--seconds", type=float, default=1.0, help="OR-Tools search time per instance")
     ap.add_argument("--ks", default="1,2,3,4,5,6,7,8,9,10", help="k values for field-120 against the subdivision graph")
     ap.add_argument("--paper", action="store_true", help="also show the paper's graph (graph='paper')")
+    ap.add_argument("--budget", type=float, default=5.0,
+                    help="seconds of balance phase for both ours and the subdivision graph on missions of more "
+                         "than 50 objects (default iterations on the subdivision graph's ~1,700 required edges take minutes)")
     args = ap.parse_args(argv)
     t_start = time.perf_counter()
     cases = [(load(p), None) for p in sorted((ROOT / "missions").glob("*.toml"))]
@@ -208,15 +214,16 @@ def main(argv: list[str] | None = None) -> int:
     for mission, seed in cases:
         k = mission.team.robots
         name = mission.name if seed is None else f"dense-s{seed}"
-        ours = _ours(mission, k)
+        budget = args.budget if len(mission.objects) > 50 else None
+        ours = _ours(mission, k, budget)
         blind = _blind(mission, k, args.seconds)
         sub = _subdivision(mission)
         honest = _honest(mission, k, args.seconds, sub)
-        s = _sub_max(sub, k)
+        s = _max_tour(sub[1], sub[2], k, budget)
         line = (f"{name:16} {len(mission.objects):4d} {k:3d} {_fmt(ours)} {_fmt(blind)} {_fmt(honest)} {_fmt(s)} "
                 f"{ours / blind:7.3f} {ours / honest:7.3f} {ours / s:6.3f}")
         if args.paper:
-            p = _ours(mission, k, "paper")
+            p = _ours(mission, k, budget, "paper")
             line += f" {_fmt(p)} {p / blind:7.3f}"
         print(line, flush=True)
         if len(mission.objects) > 1:
@@ -229,11 +236,12 @@ def main(argv: list[str] | None = None) -> int:
     if field.exists():
         mission = load(field)
         sub = _subdivision(mission)
-        print(f"\nfield-120 ({len(mission.objects)} objects): ours vs subdivision graph, method improved")
+        print(f"\nfield-120 ({len(mission.objects)} objects): ours vs subdivision graph, method improved, "
+              f"{args.budget:g} s balance phase each")
         print(f"{'k':>3} {'ours':>8} {'sub':>8} {'/sub':>6}")
         worst = 0.0
         for k in [int(x) for x in args.ks.split(",")]:
-            ours, s = _ours(mission, k), _sub_max(sub, k)
+            ours, s = _ours(mission, k, args.budget), _max_tour(sub[1], sub[2], k, args.budget)
             worst = max(worst, ours / s)
             print(f"{k:3d} {_fmt(ours)} {_fmt(s)} {ours / s:6.3f}", flush=True)
         print(f"worst ours/sub {worst:.3f} (target <= 1: {'met' if worst <= 1.0 else 'NOT met'})")
