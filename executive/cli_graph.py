@@ -70,15 +70,18 @@ def graph_cmd(
     mission: Path = typer.Argument(..., help="Mission file (TOML).", metavar="MISSION", show_default=False),
     as_json: bool = typer.Option(False, "--json", help="Print the graph as JSON."),
     plot: Path | None = typer.Option(None, "--plot", help="Save a figure (.png or .svg).", metavar="FILE"),
+    method: str = typer.Option("improved", "--method", help="improved (default: required edges chosen as a cover) or paper (Section III exactly)."),
 ) -> None:
     """Build the inspection graph of MISSION (Section III) and print a summary, or JSON."""
+    if method not in ("improved", "paper"):
+        fail(f"--method {method!r}: use 'improved' or 'paper'")
     if plot is not None and plot.suffix.lower() not in (".png", ".svg"):
         fail(f"{plot}: --plot needs a .png or .svg file name")
     from planner.graph import build_graph_timed
     from planner.mission import load
 
     m = load(mission)
-    graph, timings = build_graph_timed(m, time.perf_counter)
+    graph, timings = build_graph_timed(m, time.perf_counter, graph="paper" if method == "paper" else "cover")
     if as_json:
         typer.echo(json.dumps(graph_json(graph)))
     else:

@@ -93,7 +93,7 @@ def plan_mission(mission, k: int, method: str, *, seed: int = 0, iterations: int
     from planner.network import network_from_graph, shortest_paths
 
     t0 = time.perf_counter()
-    graph = build_graph(mission)
+    graph = build_graph(mission, graph="paper" if method == "paper" else "cover")  # paper: Section III graph too
     t1 = time.perf_counter()
     net = network_from_graph(graph)
     sp = shortest_paths(net)
@@ -178,7 +178,7 @@ def krpp_cmd(
 def plan_cmd(
     mission_file: Path = typer.Argument(..., help="Mission file (TOML).", metavar="MISSION", show_default=False),
     robots: int | None = typer.Option(None, "--robots", "-k", help="Number of robots (default: team.robots)."),
-    method: str = typer.Option("improved", "--method", help="improved (default) or paper (Section IV-A exactly)."),
+    method: str = typer.Option("improved", "--method", help="improved (default: cover graph + balance) or paper (Sections III and IV-A exactly)."),
     as_json: bool = typer.Option(False, "--json", help="Print the plan as JSON."),
     plot: Path | None = typer.Option(None, "--plot", help="Save a figure of the tours (.png or .svg).", metavar="FILE"),
     seed: int = typer.Option(0, "--seed", help="Seed of the balance phase."),

@@ -134,13 +134,15 @@ def simulate_cmd(
     k = m.team.robots if robots is None else robots
     if not 1 <= k <= MAX_ROBOTS:
         fail(f"--robots must be between 1 and {MAX_ROBOTS} (got {k})")
-    graph = build_graph(m)
+    kind = "paper" if method == "paper" else "cover"  # --method paper: the paper's graph too
+    graph = build_graph(m, graph=kind)
     net = network_from_graph(graph)
     sp = shortest_paths(net)
     plan = solve(net, sp, k, method=method)
     planned = plan.max_length / m.team.speed
     events = parse_events(planned, fails=fail_, retasks=retask, add_robots=add_robot, ignores=ignore, add_objects=add_object, load_objects=load_objects)
-    result = simulate(m, graph, net, sp, plan, events, method=method, clock=time.perf_counter)
+    result = simulate(m, graph, net, sp, plan, events, method=method, clock=time.perf_counter,
+                      build=lambda mission: build_graph(mission, graph=kind))
     if plot is not None:
         from planner.sim_plot import simulation_figure
 
