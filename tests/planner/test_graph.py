@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 import shapely
 
-from planner.coverage import coverage
+from planner.coverage import RADIAL_SLACK, coverage
 from planner.graph import Edge, InspectionGraph, build_graph, build_graph_timed
 from planner.mission import Mission, load
 from planner.shapes import shapes_of
@@ -96,8 +96,10 @@ def check_connectivity_edges(m: Mission, g: InspectionGraph, *, complete: bool) 
                 assert (a, b) in have, f"free pair {a}-{b} has no connectivity edge"
 
 
-def check_required_geometry(m: Mission, g: InspectionGraph) -> None:
-    """Required polylines: >= r_min (1 - 1e-3) from every object, within r_max of what they inspect."""
+def check_required_geometry(m: Mission, g: InspectionGraph, *, whole: bool = False) -> None:
+    """Required polylines: >= r_min (1 - 1e-3) from every object, within r_max of what they inspect:
+    with ``whole`` (the paper's graph) all of the polyline, else some point of it (a cover graph's
+    S_min piece of one object may also inspect a stretch of a neighbour)."""
     r_min, r_max = m.sensor.r_min, m.sensor.r_max
     shapes = shapes_of(list(m.objects))
     by_id = dict(zip((o.id for o in m.objects), shapes))
@@ -108,8 +110,8 @@ def check_required_geometry(m: Mission, g: InspectionGraph) -> None:
         pts = shapely.points(np.asarray(e.waypoints))
         for oid in e.objects:
             # Distance to a convex set is convex along a segment: the vertices bound it.
-            far = float(shapely.distance(pts, by_id[oid]).max())
-            assert far <= r_max * (1 + 1e-9), f"edge {e.id} ({e.kind}) is {far} from {oid}"
+            far = float(shapely.distance(pts, by_id[oid]).max()) if whole else line.distance(by_id[oid])
+            assert far <= r_max * (1 + (1e-9 if whole else RADIAL_SLACK)), f"edge {e.id} ({e.kind}) is {far} from {oid}"
 
 
 def check_coverage(m: Mission, g: InspectionGraph) -> None:
@@ -119,9 +121,9 @@ def check_coverage(m: Mission, g: InspectionGraph) -> None:
     assert min(rep.per_object.values()) == pytest.approx(100.0)
 
 
-def check_all(m: Mission, g: InspectionGraph, *, complete: bool = True) -> None:
+def check_all(m: Mission, g: InspectionGraph, *, complete: bool = True, whole: bool = False) -> None:
     check_structure(m, g)
-    check_required_geometry(m, g)
+    check_required_geometry(m, g, whole=whole)
     check_connectivity_edges(m, g, complete=complete)
     check_coverage(m, g)
 
@@ -156,8 +158,8 @@ def test_pair_in_a_multiview_region_uses_the_gvg_and_drops_part_of_each_loop():
     a = circle("a", (40.0, 40.0), 8.0)
     b = square("b", (75.0, 40.0), 14.0)  # 20 apart: visibility regions (r_max 25) overlap
     m = mission_from([a, b])
-    g = build_graph(m)
-    check_all(m, g)
+    g = build_graph(m, graph="paper")
+    check_all(m, g, whole=True)
     assert (g.inspection_regions, g.multiview_regions) == (1, 1)
     kinds = {e.kind for e in _required(g)}
     assert "gvg" in kinds and "tangent" in kinds
@@ -173,7 +175,7 @@ def test_pair_in_a_multiview_region_uses_the_gvg_and_drops_part_of_each_loop():
 def test_removing_the_gvg_edges_leaves_a_hole():
     """The GVG edges are load-bearing: without them coverage is not complete."""
     m = mission_from([circle("a", (40.0, 40.0), 8.0), square("b", (75.0, 40.0), 14.0)])
-    g = build_graph(m)
+    g = build_graph(m, graph="paper")
     rest = [e.waypoints for e in _required(g) if e.kind != "gvg"]
     assert coverage(m.objects, m.sensor, rest).overall_pct < 99.0
 
@@ -181,8 +183,8 @@ def test_removing_the_gvg_edges_leaves_a_hole():
 def test_three_objects_meet_at_a_gvg_junction():
     objs = [circle("a", (40.0, 40.0), 8.0), circle("b", (70.0, 40.0), 8.0), circle("c", (55.0, 66.0), 8.0)]
     m = mission_from(objs)
-    g = build_graph(m)
-    check_all(m, g)
+    g = build_graph(m, graph="paper")
+    check_all(m, g, whole=True)
     gvg = [e for e in _required(g) if e.kind == "gvg"]
     degree: dict[int, int] = {}
     for e in gvg:
@@ -234,6 +236,68 @@ def test_build_is_deterministic_and_timings_name_the_steps():
     assert g1 == g2
     assert {"gvg", "connectivity", "multiview_regions", "inspection_regions"} <= set(timings)
     assert all(t == 1.0 for t in timings.values())
+
+
+# ---- the cover graph (planner.cover, beyond the paper) -----------------------------
+
+
+def _required_length(g: InspectionGraph) -> float:
+    return sum(e.cost for e in _required(g))
+
+
+def _loops_length(m: Mission) -> float:
+    return sum(s.buffer(m.sensor.r_min, quad_segs=32).exterior.length for s in shapes_of(list(m.objects)))
+
+
+@pytest.mark.parametrize("name", ["dense", "sparse"])
+def test_cover_is_no_longer_than_the_paper_edges_or_the_loops(name):
+    """The paper's E_R and the S_min loops are both covers out of the candidates, so the
+    minimum cover is no longer than either (up to the solver's 0.1% optimality gap)."""
+    m = load(f"missions/{name}.toml")
+    cover, paper = build_graph(m), build_graph(m, graph="paper")
+    check_all(m, cover)
+    assert _required_length(cover) <= _required_length(paper) * 1.001
+    assert _required_length(cover) <= _loops_length(m) * 1.001
+
+
+def test_cover_on_a_tight_pair_needs_less_than_two_loops():
+    """Two squares 12 apart (r_max 25): from each S_min curve the facing side of the other is in
+    view, so the cover drives less than the two loops and still inspects everything."""
+    m = mission_from([square("a", (40.0, 40.0), 16.0), square("b", (68.0, 40.0), 16.0)])
+    g = build_graph(m)
+    check_all(m, g)
+    assert _required_length(g) < 0.95 * _loops_length(m)
+    assert any(set(e.objects) == {"a", "b"} for e in _required(g))
+
+
+def test_paper_graph_is_unchanged_by_the_option():
+    m = mission_from(CANONICAL)
+    assert build_graph(m, graph="paper") == build_graph_timed(m, lambda: 0.0, graph="paper")[0]
+
+
+@pytest.mark.parametrize("graph", ["cover", "paper"])
+def test_small_dense_random_fields_with_both_graphs(graph):
+    """200 small dense fields (2-5 objects, each placed 2 r_min (1.03..1.15) from an earlier one;
+    default, narrow, wide and very wide bands), with the cover graph and the paper's: E_R inspects
+    100% with no intrusion, required polylines keep the band, the depot reaches every vertex."""
+    bands = [(5.0, 25.0), (5.0, 8.0), (2.0, 30.0), (5.0, 50.0)]
+    failures = []
+    for k in range(200):
+        rng = random.Random(7100 + k)
+        r_min, r_max = bands[k % len(bands)]
+        m = random_mission(rng, rng.randint(2, 5), tight=True, r_min=r_min, r_max=r_max)
+        g = build_graph(m, graph=graph)
+        try:
+            check_structure(m, g)
+            check_required_geometry(m, g, whole=graph == "paper")
+            check_coverage(m, g)
+        except AssertionError as exc:
+            failures.append((k, len(m.objects), str(exc)[:300]))
+    # Known, reported: in field 129 (depot 8.9 from a circle of radius 11.6) every straight
+    # segment from the depot to a vertex of the paper's graph meets an object, so the depot is
+    # isolated; the cover graph has more S_min vertices and one of them is in sight.
+    known = {129} if graph == "paper" else set()
+    assert {k for k, _, _ in failures} == known, failures
 
 
 # ---- shipped missions -----------------------------------------------------------
