@@ -260,7 +260,7 @@ def planned(name: str = "sparse", k: int = 3, method: str = "paper"):
     from planner.network import network_from_graph, shortest_paths
 
     mission = load(ROOT / "missions" / f"{name}.toml")
-    graph = build_graph(mission)
+    graph = build_graph(mission, graph="paper" if method == "paper" else "cover")  # as `plan --method`
     net = network_from_graph(graph)
     sp = shortest_paths(net)
     return mission, graph, net, sp, solve(net, sp, k, method=method)
