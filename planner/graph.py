@@ -22,6 +22,11 @@ Construction (Williams & Burdick, ICRA 2006, Section III), one module per step:
    cardinal extreme points;
 6. the depot vertex, and the connectivity edges: the complete graph on the
    vertices minus every straight segment that meets an object.
+
+That is ``graph="paper"``.  The default, ``graph="cover"`` (beyond the paper),
+replaces the required edges of steps 4-5 by the cheapest cover out of all the
+GVG, tangent and direct candidates and pieces of every S_min curve
+(``planner.cover``); step 6 is the same.
 """
 
 from __future__ import annotations
