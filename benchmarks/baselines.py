@@ -75,7 +75,16 @@ def _ours(mission, k: int, budget: float | None, graph: str = "cover") -> float:
     return _max_tour(net, shortest_paths(net), k, budget)
 
 
+_SUB: dict[str, tuple] = {}
+
+
 def _subdivision(mission):
+    if mission.name not in _SUB:
+        _SUB[mission.name] = _build_subdivision(mission)
+    return _SUB[mission.name]
+
+
+def _build_subdivision(mission):
     """The subdivision graph, network and shortest paths; its weeding distance (50)
     is doubled until the depot reaches every required edge (as benchmarks/planning.py)."""
     weed = 50.0
