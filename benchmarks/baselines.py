@@ -43,6 +43,7 @@ import sys
 import time
 from pathlib import Path
 
+import msgspec
 import numpy as np
 import shapely
 
@@ -75,13 +76,14 @@ def _ours(mission, k: int, budget: float | None, graph: str = "cover") -> float:
     return _max_tour(net, shortest_paths(net), k, budget)
 
 
-_SUB: dict[str, tuple] = {}
+_SUB: dict[bytes, tuple] = {}
 
 
 def _subdivision(mission):
-    if mission.name not in _SUB:
-        _SUB[mission.name] = _build_subdivision(mission)
-    return _SUB[mission.name]
+    key = msgspec.json.encode(mission)
+    if key not in _SUB:
+        _SUB[key] = _build_subdivision(mission)
+    return _SUB[key]
 
 
 def _build_subdivision(mission):
