@@ -19,13 +19,21 @@ minimum-cost cover is solved per inspection region as a small integer
 program (``scipy.optimize.milp``, HiGHS): every elementary interval that some
 candidate inspects must be inspected by a chosen one.
 
-Cost is length plus a connectivity term: a vertex where an odd number of
-chosen curves meet costs ``odd_cost`` (about what the postman tour of Section
-IV-A.3 pays to pair it with another odd vertex), modelled exactly with an
-integer parity variable per vertex.  A cover made of closed chains (S_min
-loops, GVG chains closed by tangent edges) thus beats one made of loose ends
-that the robots would have to drive twice.  Regions with one object get their
-whole S_min loop, as in the paper.
+Cost is length.  Connectivity can be priced too: with ``odd_cost > 0`` a
+vertex where an odd number of chosen curves meet costs ``odd_cost`` (about
+what the postman tour of Section IV-A.3 pays to pair it with another odd
+vertex), modelled exactly with an integer parity variable per vertex, so a
+cover of closed chains beats one of loose ends.  Measured on the shipped
+missions and seeded dense fields (benchmarks/baselines.py), that price made
+the longest tours longer, not shorter (odd_cost = 2 r_min: +2% mean, and the
+integer program 10x slower): the cover's pieces of neighbouring S_min curves
+are a few metres apart, the router pairs their ends cheaply, and the length
+saved by the minimum cover outweighs it.  So the default is 0; the option
+stays for sites where the pieces lie far apart.  Regions with one object get
+their whole S_min loop, as in the paper.
+
+The choice is deterministic (no time limit on the solver), so every process
+that builds the graph of a mission gets the same one.
 """
 
 from __future__ import annotations
@@ -221,7 +229,7 @@ def cover_edges(
     gvg : the truncated GVG (``planner.gvg.gvg_edges``).
     tangents : ``(gvg node, object, ring index)`` tangent candidates (Section III).
     directs : ``(gvg node, gvg node, object)`` direct candidates (Section III).
-    odd_cost : price of an odd-degree vertex (default ``2 * r_min``).
+    odd_cost : price of an odd-degree vertex (default 0: length only; see the module docstring).
     piece : S_min curves are cut about every ``piece`` of arc length (default ``2 * r_min``).
 
     Returns
