@@ -205,7 +205,8 @@ def _fmt(x: float) -> str:
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--fields", type=int, default=20, help="seeded random dense fields (seeds 0..N-1)")
-    ap.add_argument("--seconds", type=float, default=1.0, help="OR-Tools search time per instance")
+    ap.add_argument("--seconds", type=float, default=1.0,
+                    help="OR-Tools search time per instance of up to 40 objects, proportionally more above")
     ap.add_argument("--ks", default="1,2,3,4,5,6,7,8,9,10", help="k values for field-120 against the subdivision graph")
     ap.add_argument("--paper", action="store_true", help="also show the paper's graph (graph='paper')")
     ap.add_argument("--budget", type=float, default=5.0,
@@ -216,7 +217,7 @@ def main(argv: list[str] | None = None) -> int:
     cases = [(load(p), None) for p in sorted((ROOT / "missions").glob("*.toml"))]
     cases += [(random_mission(random.Random(s), 12 + s % 9, tight=True), s) for s in range(args.fields)]
     print("max tour of ours vs one S_min loop per object (OR-Tools min-max, "
-          f"{args.seconds:g} s search) and vs the subdivision graph; ratio = ours / baseline")
+          f"{args.seconds:g} s search per 40 objects) and vs the subdivision graph; ratio = ours / baseline")
     hdr = (f"{'mission':16} {'n':>4} {'k':>3} {'ours':>8} {'blind':>8} {'honest':>8} {'sub':>8} "
            f"{'/blind':>7} {'/honest':>7} {'/sub':>6}" + (f" {'paper':>8} {'p/blind':>7}" if args.paper else ""))
     print(hdr)
@@ -227,9 +228,10 @@ def main(argv: list[str] | None = None) -> int:
         name = mission.name if seed is None else f"dense-s{seed}"
         budget = args.budget if len(mission.objects) > 50 else None
         ours = _ours(mission, k, budget)
-        blind = _blind(mission, k, args.seconds)
+        search = args.seconds * max(1.0, len(mission.objects) / 40.0)
+        blind = _blind(mission, k, search)
         sub = _subdivision(mission)
-        honest = _honest(mission, k, args.seconds, sub)
+        honest = _honest(mission, k, search, sub)
         s = _max_tour(sub[1], sub[2], k, budget)
         line = (f"{name:16} {len(mission.objects):4d} {k:3d} {_fmt(ours)} {_fmt(blind)} {_fmt(honest)} {_fmt(s)} "
                 f"{ours / blind:7.3f} {ours / honest:7.3f} {ours / s:6.3f}")
