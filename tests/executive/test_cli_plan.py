@@ -154,7 +154,7 @@ def test_plan_json_keys_and_waypoints_follow_the_driven_edges():
     assert set(doc["graph"]) >= {"vertices", "edges", "required_edges"}
     assert set(doc["timings_ms"]) >= {"graph", "partition", "connect", "postman", "refine", "improve", "total"}
     mission = load(MISSIONS / "sparse.toml")
-    graph = build_graph(mission)
+    graph = build_graph(mission, graph="paper")  # --method paper plans on the paper's graph
     depot = list(map(float, mission.depot.position))
     assert doc["graph"]["vertices"] == len(graph.vertices) and doc["graph"]["edges"] == len(graph.edges)
     for t in doc["tours"]:

@@ -56,7 +56,7 @@ def test_connectivity_edges_are_free_and_weeded():
 
 def test_inspection_graph_has_far_fewer_vertices_than_the_subdivision():
     m = load(ROOT / "missions" / "sparse.toml")
-    assert len(subdivision_graph(m).vertices) > 3 * len(build_graph(m).vertices)
+    assert len(subdivision_graph(m).vertices) > 3 * len(build_graph(m, graph="paper").vertices)  # the paper's claim
 
 
 def test_bad_parameters():
