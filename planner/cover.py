@@ -112,8 +112,8 @@ def _coverage_matrix(objects, sensor, members: Sequence[int], cands: Sequence[_C
     rows: list[int] = []
     cols: list[int] = []
     n_rows = 0
-    inspects = [tuple(members[k] for k, obj in enumerate(sub) if a.get(obj.id)) for a in arcs]
-    for obj in sub:
+    row_obj: list[int] = []
+    for k, obj in enumerate(sub):
         per = [(ci, np.asarray(a[obj.id], dtype=float).reshape(-1, 2)) for ci, a in enumerate(arcs) if a.get(obj.id)]
         if not per:
             continue
@@ -129,14 +129,20 @@ def _coverage_matrix(objects, sensor, members: Sequence[int], cands: Sequence[_C
                 rows.extend((n_rows + index[hit]).tolist())
                 cols.extend([ci] * len(hit))
         n_rows += int(keep.sum())
-    # Elementary intervals inspected by the same candidates are one constraint.
+        row_obj.extend([members[k]] * int(keep.sum()))
+    # Elementary intervals inspected by the same candidates are one constraint;
+    # ``owners`` keeps which objects' boundary each constraint is about.
     sets: dict[int, list[int]] = {}
     for r, c in zip(rows, cols):
         sets.setdefault(r, []).append(c)
-    unique = sorted({tuple(sorted(v)) for v in sets.values()})
+    owners: dict[tuple[int, ...], set[int]] = {}
+    for r, cs in sets.items():
+        owners.setdefault(tuple(sorted(cs)), set()).add(row_obj[r])
+    unique = sorted(owners)
     rows_u = [r for r, cs in enumerate(unique) for _ in cs]
     cols_u = [c for cs in unique for c in cs]
-    return len(unique), np.asarray(rows_u, dtype=np.int64), np.asarray(cols_u, dtype=np.int64), inspects
+    return (len(unique), np.asarray(rows_u, dtype=np.int64), np.asarray(cols_u, dtype=np.int64),
+            [(cs, owners[cs]) for cs in unique])
 
 
 def _solve_region(n_rows, rows, cols, cands: Sequence[_Cand], odd_cost: float) -> np.ndarray:
@@ -167,6 +173,25 @@ def _solve_region(n_rows, rows, cols, cands: Sequence[_Cand], odd_cost: float) -
     if res.x is None:  # cannot happen (choosing every candidate is feasible); be safe anyway
         return np.ones(n, dtype=bool)
     return res.x[:n] > 0.5
+
+
+def _duties(cands: Sequence[_Cand], flags: np.ndarray, constraints) -> dict[int, set[int]]:
+    """Which objects each chosen candidate is answerable for (its ``Edge.objects``).
+
+    Every inspected piece of boundary is given to one chosen candidate that
+    inspects it, preferring one built for that object (its own S_min piece,
+    a GVG chain of its pair), then the lowest index.  So when objects are
+    ignored (Section V drops the edges all of whose objects are ignored), every
+    piece of a remaining object keeps the edge it was given to, and an edge
+    that only glimpses a neighbour already inspected from elsewhere goes with
+    its own object."""
+    duty: dict[int, set[int]] = {i: set() for i in np.flatnonzero(flags).tolist()}
+    for cs, objs in constraints:
+        live = [c for c in cs if flags[c]]
+        for j in objs:
+            own = [c for c in live if j in cands[c].objects]
+            duty[(own or live)[0]].add(j)
+    return duty
 
 
 def _merge_runs(chosen: list[_Cand], anchors) -> list[_Cand]:
@@ -248,7 +273,8 @@ def cover_edges(
         if len(members) == 1:
             chosen.extend(c for c in mine if c.kind == "boundary")
             continue
-        n_rows, rows, cols, inspects = _coverage_matrix(objects, sensor, members, mine)
+        n_rows, rows, cols, constraints = _coverage_matrix(objects, sensor, members, mine)
         flags = _solve_region(n_rows, rows, cols, mine, odd_cost)
-        chosen.extend(c._replace(objects=got or c.objects) for c, f, got in zip(mine, flags, inspects) if f)
+        duty = _duties(mine, flags, constraints)
+        chosen.extend(c._replace(objects=tuple(sorted(duty[i])) or c.objects) for i, c in enumerate(mine) if flags[i])
     return [CoverEdge(c.u, c.v, c.kind, c.objects, c.points) for c in _merge_runs(chosen, anchors)]
