@@ -50,11 +50,12 @@ def test_pause_resume_replan_remove_add_ignore(tmp_path):
         assert rep.ok and rep.status.plan_seq == seq + 1
         obs.wait_for(lambda: {a.robot for a in obs.assignments if a.plan_seq == seq + 1} == {"r1", "r2", "r3"}, 10, "replan assignments")
 
-        # ignore: the object's edges are no longer required
+        # ignore: the object's edges are no longer required (east-3: in the cover graph east-2, between
+        # east-1 and east-3, is inspected from their S_min pieces and has no edge of its own)
         before = _cmd(run, Status()).status.required
-        rep = _cmd(run, Ignore(ids=["east-2"]))
+        rep = _cmd(run, Ignore(ids=["east-3"]))
         assert rep.ok, rep.message
-        assert rep.status.required < before and rep.status.ignored == ["east-2"]
+        assert rep.status.required < before and rep.status.ignored == ["east-3"]
         bad = _cmd(run, Ignore(ids=["no-such-object"]))
         assert not bad.ok and "no-such-object" in bad.message
 
@@ -83,7 +84,7 @@ def test_pause_resume_replan_remove_add_ignore(tmp_path):
         # r2 drove nothing after its stand-down except its way home; r4 took part
         robots = {r.robot: r for r in st.robots}
         assert robots["r2"].state == "removed"
-        assert "east-2" not in st.uninspected_objects
+        assert "east-3" not in st.uninspected_objects
 
 
 
@@ -125,12 +126,13 @@ def test_abort_returns_everyone_home(tmp_path):
         st = run.wait_end(60)
         assert st.phase == "aborted"
         assert st.coverage < 1.0 and st.uninspected_objects
+        # commands after the end are refused (asked at once: the supervisor lingers only 1 s after the
+        # end, less than the robots may take to drive home)
+        assert not _cmd(run, Replan()).ok
         depot = run.graph().vertices[run.graph().depot]
         obs.wait_for(lambda: all(p.state == "home" for p in obs.poses.values()), 10, "robots home")
         for p in obs.poses.values():
             assert math.hypot(p.x - depot.x, p.y - depot.y) < 1e-6
-        # commands after the end are refused
-        assert not _cmd(run, Replan()).ok
 
 
 def test_command_without_supervisor_fails_clearly():
