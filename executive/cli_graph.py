@@ -65,8 +65,8 @@ def summary_lines(name: str, graph: InspectionGraph, timings: dict[str, float]) 
     return lines
 
 
-def timed_graph(mission, progress) -> tuple[InspectionGraph, dict[str, float]]:
-    """``build_graph_timed`` with each step shown on ``progress`` (an ``executive.progress.Progress``)."""
+def timed_graph(mission, progress, *, graph: str = "cover") -> tuple[InspectionGraph, dict[str, float]]:
+    """``build_graph_timed`` (of graph kind ``graph``) with each step shown on ``progress`` (an ``executive.progress.Progress``)."""
     from planner.graph import GRAPH_STEPS, build_graph_timed
 
     following = dict(zip(GRAPH_STEPS, GRAPH_STEPS[1:]))
@@ -77,7 +77,7 @@ def timed_graph(mission, progress) -> tuple[InspectionGraph, dict[str, float]]:
             progress.phase(f"graph: {following[name]}")
 
     progress.phase(f"graph: {GRAPH_STEPS[0]}")
-    return build_graph_timed(mission, time.perf_counter, on_step)
+    return build_graph_timed(mission, time.perf_counter, on_step, graph=graph)
 
 
 @handles_errors
@@ -86,8 +86,11 @@ def graph_cmd(
     as_json: bool = typer.Option(False, "--json", help="Print the graph as JSON."),
     plot: Path | None = typer.Option(None, "--plot", help="Save a figure (.png or .svg).", metavar="FILE"),
     quiet: bool = typer.Option(False, "--quiet", "-q", help="No phase progress on stderr (also off when stderr is not a terminal)."),
+    method: str = typer.Option("improved", "--method", help="improved (default: required edges chosen as a cover) or paper (Section III exactly)."),
 ) -> None:
     """Build the inspection graph of MISSION (Section III) and print a summary, or JSON."""
+    if method not in ("improved", "paper"):
+        fail(f"--method {method!r}: use 'improved' or 'paper'")
     if plot is not None and plot.suffix.lower() not in (".png", ".svg"):
         fail(f"{plot}: --plot needs a .png or .svg file name")
     from executive.progress import Progress
@@ -98,7 +101,7 @@ def graph_cmd(
         t0 = time.perf_counter()
         m = load(mission)
         progress.done(f"load mission ({len(m.objects)} objects)", time.perf_counter() - t0)
-        graph, timings = timed_graph(m, progress)
+        graph, timings = timed_graph(m, progress, graph="paper" if method == "paper" else "cover")
     if as_json:
         typer.echo(json.dumps(graph_json(graph)))
     else:

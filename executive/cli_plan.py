@@ -97,7 +97,7 @@ def plan_mission(mission, k: int, method: str, *, seed: int = 0, iterations: int
 
     progress = Progress(quiet=True) if progress is None else progress
     t0 = time.perf_counter()
-    graph, _ = timed_graph(mission, progress)
+    graph, _ = timed_graph(mission, progress, graph="paper" if method == "paper" else "cover")  # paper: the Section III graph too
     t1 = time.perf_counter()
     progress.phase(f"shortest paths ({len(graph.vertices)} vertices, {len(graph.edges)} edges)")
     net = network_from_graph(graph)
@@ -186,7 +186,7 @@ def krpp_cmd(
 def plan_cmd(
     mission_file: Path = typer.Argument(..., help="Mission file (TOML or GeoJSON site).", metavar="MISSION", show_default=False),
     robots: int | None = typer.Option(None, "--robots", "-k", help="Number of robots (default: team.robots)."),
-    method: str = typer.Option("improved", "--method", help="improved (default) or paper (Section IV-A exactly)."),
+    method: str = typer.Option("improved", "--method", help="improved (default: cover graph + balance) or paper (Sections III and IV-A exactly)."),
     as_json: bool = typer.Option(False, "--json", help="Print the plan as JSON."),
     plot: Path | None = typer.Option(None, "--plot", help="Save a figure of the tours (.png or .svg).", metavar="FILE"),
     seed: int = typer.Option(0, "--seed", help="Seed of the balance phase."),

@@ -123,7 +123,7 @@ class Supervisor:
 
         self.mission = load(self.config.mission)
         self.ks = busmod.KeySpace(self.mission.name)
-        self._graph = build_graph(self.mission)
+        self._graph = build_graph(self.mission, graph="paper" if self.config.method == "paper" else "cover")
         self._net = network_from_graph(self._graph)
         self._sp = shortest_paths(self._net)
         self.k = self.config.robots or self.mission.team.robots

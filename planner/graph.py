@@ -24,6 +24,11 @@ Construction (Williams & Burdick, ICRA 2006, Section III), one module per step:
    vertices minus every straight segment that meets an object (on large sites
    found by ``planner.visibility.free_pairs`` without testing all V^2 / 2
    segments; the same edges).
+
+That is ``graph="paper"``.  The default, ``graph="cover"`` (beyond the paper),
+replaces the required edges of steps 4-5 by the cheapest cover out of all the
+GVG, tangent and direct candidates and pieces of every S_min curve
+(``planner.cover``); step 6 is the same.
 """
 
 from __future__ import annotations
@@ -50,7 +55,7 @@ from planner.regions import inspection_regions, multiview_regions, region_hulls
 from planner.shapes import shapes_of
 from planner.visibility import free_pairs
 
-__all__ = ["EdgeKind", "Vertex", "Edge", "InspectionGraph", "GRAPH_STEPS", "driven_waypoints", "build_graph", "build_graph_timed"]
+__all__ = ["EdgeKind", "Vertex", "Edge", "GraphKind", "InspectionGraph", "GRAPH_STEPS", "driven_waypoints", "build_graph", "build_graph_timed"]
 
 GRAPH_STEPS = (
     "shapes", "inspection_regions", "multiview_regions", "gvg", "tangents", "coverage_split", "boundary",
@@ -333,6 +338,10 @@ def _plan_boundaries(shapes, tree, rings, gvg, cand, direct, by_object, r_min, r
     return selected, plans
 
 
+GraphKind = Literal["cover", "paper"]
+"""Which required edges: ``cover`` (default, beyond the paper: ``planner.cover``) or ``paper`` (Section III)."""
+
+
 _DIRECT_TEST_MAX = 600
 """Up to this many vertices every pair's segment is tested directly (cheaper
 than the z-buffer of ``planner.visibility.free_pairs`` there; same pairs)."""
@@ -349,6 +358,7 @@ def _free_pairs(xy: np.ndarray, objects, shapes) -> tuple[np.ndarray, np.ndarray
 
 def _construct(
     mission: Mission, clock: Callable[[], float] | None, on_step: Callable[[str, float], None] | None = None,
+    graph: GraphKind = "cover",
 ) -> tuple[InspectionGraph, dict[str, float]]:
     timings: dict[str, float] = {}
     last = [clock() if clock else 0.0]
@@ -459,6 +469,12 @@ def _construct(
             u = b.vertex(("ring", j, a), ring[a])
             v = b.vertex(("ring", j, c), ring[c])
             b.edge(u, v, "boundary", (ids[j],), ring_slice(ring, a, c))
+    if graph == "cover":  # beyond the paper: E_R chosen as a covering problem out of all candidates
+        from planner.cover import cover_edges
+
+        b = _Builder()
+        for e in cover_edges(objects, mission.sensor, groups, rings, [_cardinal(r) for r in rings], gvg, cand, direct):
+            b.edge(b.vertex(e.u, e.points[0]), b.vertex(e.v, e.points[-1]), e.kind, tuple(ids[j] for j in e.objects), e.points)
     depot = b.vertex(("depot",), np.asarray(mission.depot.position, dtype=float))
     lap("boundary")
 
@@ -482,12 +498,15 @@ def _construct(
     return graph, timings
 
 
-def build_graph(mission: Mission) -> InspectionGraph:
+def build_graph(mission: Mission, *, graph: GraphKind = "cover") -> InspectionGraph:
     """The inspection graph of a mission (Section III).
 
     Parameters
     ----------
     mission : a validated mission (``planner.mission.load``).
+    graph : "cover" (default, beyond the paper): the required edges are the
+        cheapest cover out of all the candidates below and pieces of S_min
+        (``planner.cover``); "paper": Section III exactly as described below.
 
     Returns
     -------
@@ -507,12 +526,13 @@ def build_graph(mission: Mission) -> InspectionGraph:
     sensor rays of dense boundary samples).  Objects without such a piece keep
     their whole S_min loop, split at its four cardinal extreme points.
     """
-    return _construct(mission, None)[0]
+    return _construct(mission, None, None, graph)[0]
 
 
 def build_graph_timed(
-    mission: Mission, clock: Callable[[], float], on_step: Callable[[str, float], None] | None = None,
+    mission: Mission, clock: Callable[[], float], on_step: Callable[[str, float], None] | None = None, *,
+    graph: GraphKind = "cover",
 ) -> tuple[InspectionGraph, dict[str, float]]:
     """``build_graph`` plus the duration of each step, measured with ``clock`` (seconds);
     ``on_step(name, seconds)`` is called as each step ends (progress display)."""
-    return _construct(mission, clock, on_step)
+    return _construct(mission, clock, on_step, graph)

@@ -124,6 +124,11 @@ class CoreConfig(msgspec.Struct, frozen=True):
     def polish(self) -> bool:
         return self.method == "improved"
 
+    @property
+    def graph_kind(self) -> Literal["cover", "paper"]:
+        """The inspection graph of the method: the paper's (Section III) or the cover graph."""
+        return "paper" if self.method == "paper" else "cover"
+
 
 # --------------------------------------------------------------------- events
 
@@ -514,7 +519,7 @@ def start(event: Started, *, graph=None, net=None, sp=None) -> tuple[CoreState, 
     if graph is None:
         from planner.graph import build_graph
 
-        graph = build_graph(event.mission)
+        graph = build_graph(event.mission, graph=event.config.graph_kind)
     if net is None:
         net = network_from_graph(graph)
     if sp is None:
@@ -993,7 +998,7 @@ def _add_objects(cx: _Ctx, objects: list) -> tuple[bool, str]:
         return False, str(exc)
     old_graph = s.graph
     mission = msgspec.structs.replace(s.mission, objects=list(s.mission.objects) + objects)
-    graph = build_graph(mission)
+    graph = build_graph(mission, graph=s.config.graph_kind)
     # what has been driven: every inspected edge, plus the edges live robots are finishing
     paths = [list(old_graph.edges[e].waypoints) for e in sorted(s.inspected)]
     ends: dict[str, tuple[float, float]] = {}
@@ -1114,7 +1119,7 @@ def _recover_changes(cx: _Ctx, states: dict[str, AgentReport]) -> None:
 
         mission = msgspec.structs.replace(s.mission, objects=list(best.objects))
         try:
-            graph = build_graph(mission)
+            graph = build_graph(mission, graph=s.config.graph_kind)
         except Exception as exc:  # noqa: BLE001 - a bad report must not stop the resume
             graph = None
             cx.emit("planner_error", detail=f"resume: cannot rebuild the graph the agents hold ({exc!r})")
