@@ -117,8 +117,14 @@ def test_log_paths_after_add_object_follow_the_poses(eventful_log):
     def length(p):
         return sum(math.dist(a, b) for a, b in zip(p.waypoints, p.waypoints[1:]))
 
+    from shapely.geometry import LineString, Point
+
     raw = {p.robot: p for p in driven_paths(log, use_progress=False)}
     for p in driven_paths(log):
         pts = raw[p.robot]
-        # the poses are 10 Hz samples of the same walk: they cut corners a little, never by much
-        assert 0.9 * length(pts) <= length(p) <= 1.1 * length(pts) + 1.0, (p.robot, length(p), length(pts))
+        # the poses are samples of the same walk: each lies on the drawn path, and the path never
+        # strays from the poses by more than a chord's sagitta (10 Hz samples cut the S_min arcs)
+        drawn, sampled = LineString(p.waypoints), LineString(pts.waypoints)
+        assert max(drawn.distance(Point(q)) for q in pts.waypoints) < 0.5, p.robot
+        assert max(sampled.distance(Point(q)) for q in p.waypoints) < 5.0, p.robot
+        assert 0.9 * length(pts) <= length(p) <= 1.25 * length(pts) + 1.0, (p.robot, length(p), length(pts))

@@ -55,7 +55,7 @@ def test_start_sparse_three_robots_full_coverage(tmp_path):
         assert len(pids) == 4  # supervisor + 3 agents, each its own process
         assert len(set(pids)) == 4 and os.getpid() not in pids
         assert not any(_alive(x) for x in pids)
-        graph = build_graph(mission)
+        graph = build_graph(mission, graph="paper")  # start --method paper runs on the paper's graph
         robots = {pr.robot for pr in obs.progress}
         assert robots == {"r1", "r2", "r3"}
         rep = coverage(mission.objects, mission.sensor, obs.driven_paths(graph))
