@@ -67,7 +67,8 @@ def test_log_check_confirms_every_assignment_of_an_eventful_mission(eventful_log
     log = read_log(str(eventful_log))
     res = check_log(log)
     assert res.ok, res.difference
-    assert res.revisions >= 3 and res.assignments >= 3 + 3 * 3  # initial, ignore, add-object, loss (3 robots each but the lost)
+    # initial plan, ignore, add-object: 3 robots each; the loss: at least the 2 survivors
+    assert res.revisions >= 3 and res.assignments >= 3 + 3 + 3 + 2
     # the routing contract held through the ignore, the add-object and the loss: every agent drove the
     # tour the supervisor predicted (an agent ahead of the supervisor's knowledge bridges to the start)
     from executive.log_tools import typed_messages
