@@ -24,7 +24,7 @@ from planner.graph import build_graph  # noqa: E402
 from planner.krpp import solve  # noqa: E402
 from planner.mission import load  # noqa: E402
 from planner.network import network_from_graph, shortest_paths  # noqa: E402
-from planner.revision import Changes, MissionState, Progress, initial_plan, revise  # noqa: E402
+from planner.revision import Changes, MissionState, TourProgress, initial_plan, revise  # noqa: E402
 
 
 def _state_at(net, plan, names, frac):
@@ -42,7 +42,7 @@ def _state_at(net, plan, names, frac):
             done += c
             if net.edges[s.edge].required:
                 inspected.add(s.edge)
-        progress[name] = Progress(j, f)
+        progress[name] = TourProgress(j, f)
     return MissionState(progress, frozenset(inspected))
 
 

@@ -402,6 +402,11 @@ class CoreState:
         self.k = config.robots
         self.now = t
         self.started = t
+        self.build = None
+        """Optional ``build(mission) -> InspectionGraph`` for add-object (a cache: same result as
+        ``planner.graph.build_graph``; ``simulate`` injects a memoising one)."""
+        self.views = None
+        """Optional ``views(graph, objects, sensor)`` for ``remap_state`` (a cache, as ``build``)."""
 
     def copy(self) -> "CoreState":
         s = copy.copy(self)
@@ -506,9 +511,10 @@ class _Ctx:
         self.out.append(End("failed", why))
 
 
-def start(event: Started, *, graph=None, net=None, sp=None) -> tuple[CoreState, list]:
+def start(event: Started, *, graph=None, net=None, sp=None, plan=None) -> tuple[CoreState, list]:
     """The state after ``Started``: the initial plan (Section IV-A) and its orders, or (resume)
-    an empty team waiting for :class:`Resumed`.  ``graph``/``net``/``sp`` may be given to reuse them."""
+    an empty team waiting for :class:`Resumed`.  ``graph``/``net``/``sp`` may be given to reuse them,
+    and ``plan``, the ``planner.krpp.solve(net, sp, k, method=...)`` of this config, not to solve again."""
     from planner.network import network_from_graph, shortest_paths
 
     if graph is None:
@@ -523,7 +529,7 @@ def start(event: Started, *, graph=None, net=None, sp=None) -> tuple[CoreState, 
     if event.resume:
         return state, []
     cx = _Ctx(state, event.t)
-    _initial_plan(cx)
+    _initial_plan(cx, plan)
     return cx.s, cx.out
 
 
@@ -571,12 +577,14 @@ def replay(events: Sequence, *, graph=None, net=None, sp=None):
 # -- plan ----------------------------------------------------------------------
 
 
-def _initial_plan(cx: _Ctx) -> None:
+def _initial_plan(cx: _Ctx, plan=None) -> None:
     from planner.krpp import solve
 
     s = cx.s
     cfg = s.config
-    plan = solve(s.net, s.sp, s.k, method=cfg.method)
+    given = plan is not None and len(plan.tours) == s.k
+    if not given:
+        plan = solve(s.net, s.sp, s.k, method=cfg.method)
     names = [f"r{i + 1}" for i in range(s.k)]
     s.plan_seq = 1
     depot = s.graph.depot
@@ -586,27 +594,29 @@ def _initial_plan(cx: _Ctx) -> None:
         r.tour, r.group, r.assigned_seq, r.vertex = tour, tuple(group), 1, depot
         r.predicted = tour
         r.x, r.y = d.x, d.y
+        # a plan handed in is driven as it is (its walk is in the order: the routing contract)
+        walk = tuple((x.edge, x.start, x.end) for x in tour.steps) if given else None
         cx.publish(Order(plan_seq=1, robot=name, edges=tuple(group), start_vertex=depot, end_vertex=depot,
-                         graph_digest=s.digest, reason="initial", polish=cfg.polish, length=tour.length))
+                         graph_digest=s.digest, reason="initial", polish=cfg.polish, given=walk, length=tour.length))
     cx.emit("planned", detail=f"{s.k} robots, {len(s.required)} required edges, max tour {plan.max_length:.1f}", robots=names)
 
 
 def _robot_plan_input(s: CoreState, r: RobotRecord):
-    """(Tour, Progress) of robot ``r`` for the revision, the edge it is finishing prepended."""
-    from planner.revision import Progress
+    """(Tour, TourProgress) of robot ``r`` for the revision, the edge it is finishing prepended."""
+    from planner.revision import TourProgress
 
     tour = r.tour
     if r.on_leg is not None:
         edge, fr, to, seq, idx = r.on_leg
         if seq == r.assigned_seq and 0 <= idx < len(tour.steps) and tour.steps[idx].edge == edge:
-            return tour, Progress(idx, 0.5)
+            return tour, TourProgress(idx, 0.5)
         if 0 <= edge < len(s.net.edges):
             # finishing an edge of an older plan (or a bridge) before the current tour starts
             steps = tuple(tour.steps[r.next_step:])
             if not steps or steps[0].start == to:
                 length = s.net.edges[edge].cost + sum(s.net.edges[x.edge].cost for x in steps)
-                return Tour(fr, tour.end, (Step(edge, fr, to),) + steps, length), Progress(0, 0.5)
-    return tour, Progress(min(r.next_step, len(tour.steps)), 0.0)
+                return Tour(fr, tour.end, (Step(edge, fr, to),) + steps, length), TourProgress(0, 0.5)
+    return tour, TourProgress(min(r.next_step, len(tour.steps)), 0.0)
 
 
 def _at_vertex(s: CoreState, r: RobotRecord) -> Tour:
@@ -644,18 +654,18 @@ def _orders_from(cx: _Ctx, result, reason: str, inspected: tuple[int, ...] = ())
                          turn_back=rr.turned_back, given=given, length=rr.tour.length))
 
 
-def _stand_down(cx: _Ctx, r: RobotRecord, reason: str) -> None:
+def _stand_down(cx: _Ctx, r: RobotRecord, reason: str, inspected: tuple[int, ...] = ()) -> None:
     s = cx.s
     r.assigned_seq = s.plan_seq
     r.predicted = None
     cx.publish(Order(plan_seq=s.plan_seq, robot=r.name, edges=(), start_vertex=max(r.vertex, 0), end_vertex=s.graph.depot,
-                     graph_digest=s.digest, active=False, reason=reason, polish=s.config.polish))
+                     graph_digest=s.digest, active=False, reason=reason, inspected=inspected, polish=s.config.polish))
 
 
 def _revise(cx: _Ctx, *, lost: frozenset[str] = frozenset(), added: tuple[str, ...] = (), dropped: frozenset[int] = frozenset(),
             reason: str = "") -> bool:
     """Section V's revision and orders under plan_seq+1; False when the mission failed."""
-    from planner.revision import AllLost, Changes, CurrentPlan, MissionState, Progress, RobotPlan, revise
+    from planner.revision import AllLost, Changes, CurrentPlan, MissionState, TourProgress, RobotPlan, revise
 
     s = cx.s
     members = [r for r in s.members() if r.tour is not None]
@@ -665,7 +675,7 @@ def _revise(cx: _Ctx, *, lost: frozenset[str] = frozenset(), added: tuple[str, .
         problem = _input_problem(s, tour, prog)
         if problem is not None:
             # the robot's reports do not make a walk: replan it from where it is free, and say so
-            tour, prog = _at_vertex(s, r), Progress(0, 0.0)
+            tour, prog = _at_vertex(s, r), TourProgress(0, 0.0)
             cx.emit("planner_error", robot=r.name, detail=f"inconsistent reports ({problem}); replanned from vertex {tour.start}")
         robots.append(RobotPlan(r.name, tour, r.group))
         progress[r.name] = prog
@@ -682,7 +692,7 @@ def _revise(cx: _Ctx, *, lost: frozenset[str] = frozenset(), added: tuple[str, .
             cx.emit("planner_error", detail=f"revision from the tours failed ({reason}): {type(exc).__name__}: {exc}; "
                                             "replanning every robot from its vertex")
             robots = [RobotPlan(rp.robot, _at_vertex(s, s.robots[rp.robot]), None) for rp in robots]
-            result = attempt(robots, {rp.robot: Progress(0, 0.0) for rp in robots})
+            result = attempt(robots, {rp.robot: TourProgress(0, 0.0) for rp in robots})
     except Exception as exc:  # noqa: BLE001 - a planner bug is reported and ends the mission, never retried in a loop
         s.plan_seq += 1
         for name in lost:
@@ -983,7 +993,7 @@ def _add_objects(cx: _Ctx, objects: list) -> tuple[bool, str]:
     from planner.graph import build_graph
     from planner.mission import check_new_objects
     from planner.network import network_from_graph, shortest_paths
-    from planner.revision import AllLost, CurrentPlan, MissionState, Progress, RobotPlan, nearest_free_vertex, remap_state, revise
+    from planner.revision import AllLost, Changes, CurrentPlan, MissionState, TourProgress, RobotPlan, nearest_free_vertex, remap_state, revise
     from planner.shapes import shapes_of
 
     s = cx.s
@@ -993,14 +1003,20 @@ def _add_objects(cx: _Ctx, objects: list) -> tuple[bool, str]:
         return False, str(exc)
     old_graph = s.graph
     mission = msgspec.structs.replace(s.mission, objects=list(s.mission.objects) + objects)
-    graph = build_graph(mission)
+    graph = (s.build or build_graph)(mission)
     # what has been driven: every inspected edge, plus the edges live robots are finishing
     paths = [list(old_graph.edges[e].waypoints) for e in sorted(s.inspected)]
     ends: dict[str, tuple[float, float]] = {}
     new_shapes = shapes_of(objects)
+    # losses and joins observed at the same time are folded into this revision (as _revise_now)
+    lost, joins = set(s.pending_lost), tuple(n for n in s.pending_join if n not in s.pending_lost)
+    s.pending_lost, s.pending_join = frozenset(), ()
+    for name in sorted(lost):
+        if s.robots[name].status in _IN_PLAN:
+            cx.w(name).status = Member.LOST
     for r in s.robots.values():
-        if r.status is not Member.ACTIVE:
-            continue
+        if r.status not in (Member.ACTIVE, Member.REMOVED):
+            continue  # (removed robots drive home: they get the way home in the new graph)
         if r.on_leg is not None and 0 <= r.on_leg[0] < len(old_graph.edges):
             e = old_graph.edges[r.on_leg[0]]
             if enters(list(e.waypoints), new_shapes):
@@ -1020,24 +1036,33 @@ def _add_objects(cx: _Ctx, objects: list) -> tuple[bool, str]:
     cx.out.append(GraphChanged(s.digest))
     ign = set(s.ignored)
     live_objs = [o for o in mission.objects if o.id not in ign]
-    inspected = frozenset(remap_state(graph, live_objs, mission.sensor, paths))
+    # every object blocks sight lines, ignored ones are not asked to be inspected (planner.revision.remap_state)
+    views = s.views(graph, list(mission.objects), mission.sensor) if s.views is not None else None
+    inspected = frozenset(remap_state(graph, list(mission.objects), mission.sensor, paths, ignored=frozenset(ign), views=views))
     shapes = shapes_of(mission.objects)
     s.required = frozenset(e.id for e in graph.edges if e.required and not (e.objects and set(e.objects) <= ign))
     s.inspected = inspected
-    robots, progress = [], {}
+    robots, progress, homing = [], {}, []
     for name, pt in ends.items():
         v = nearest_free_vertex(graph, pt, shapes)
-        v = graph.depot if v is None else v
         r = cx.w(name)
+        if v is None:
+            # no vertex of the new graph in a free straight line: it cannot rejoin the mission
+            r.status, r.on_leg, r.tour = Member.LOST, None, None
+            cx.emit("stranded", robot=name, detail=f"no vertex of the new graph in a free straight line from ({pt[0]:.1f}, {pt[1]:.1f})")
+            continue
         r.vertex, r.on_leg, r.next_step = v, None, 0
         r.tour = Tour(v, v, (), 0.0)
+        if r.status is Member.REMOVED:
+            homing.append(r)
+            continue
         robots.append(RobotPlan(name, r.tour, None))
-        progress[name] = Progress(0, 0.0)
+        progress[name] = TourProgress(0, 0.0)
     s.plan_seq += 1
     s.graph_seq = s.plan_seq
     try:
         result = revise(s.net, s.sp, CurrentPlan(tuple(robots), s.required), MissionState(progress, inspected & s.required),
-                        method=s.config.method, keep=s.config.keep)
+                        Changes(added=joins), method=s.config.method, keep=s.config.keep)
     except Exception as exc:  # noqa: BLE001 - reported, never retried
         cx.emit("planner_error", detail=f"revision after add-object failed: {type(exc).__name__}: {exc}")
         cx.fail(f"planner error: {type(exc).__name__}: {exc}")
@@ -1046,6 +1071,10 @@ def _add_objects(cx: _Ctx, objects: list) -> tuple[bool, str]:
         cx.fail("no robot left")
         return False, "no robot left"
     _orders_from(cx, result, "add-object", inspected=tuple(sorted(inspected)))
+    for n in joins:
+        cx.w(n).status = Member.ACTIVE
+    for r in homing:
+        _stand_down(cx, r, "removed", inspected=tuple(sorted(inspected)))
     for name in [n for n, r in s.robots.items() if r.status in (Member.LOST, Member.REMOVED)]:
         cx.w(name).status = Member.STOOD_DOWN
     ids = ", ".join(o.id for o in objects)

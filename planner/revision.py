@@ -51,7 +51,7 @@ from planner.tour import Tour
 __all__ = [
     "RobotPlan",
     "CurrentPlan",
-    "Progress",
+    "TourProgress",
     "MissionState",
     "Changes",
     "RobotRevision",
@@ -100,7 +100,7 @@ class CurrentPlan(msgspec.Struct, frozen=True):
     required: frozenset[int] | None = None
 
 
-class Progress(msgspec.Struct, frozen=True):
+class TourProgress(msgspec.Struct, frozen=True):
     """Where a robot is in its tour: driving step ``step`` with ``fraction`` of it done.
 
     ``step == len(tour.steps)`` means the tour is finished (the robot is at
@@ -116,7 +116,7 @@ class MissionState(msgspec.Struct, frozen=True):
     """Progress of each robot (missing robots: not started) and the required
     edges already inspected."""
 
-    progress: dict[str, Progress] = {}
+    progress: dict[str, TourProgress] = {}
     inspected: frozenset[int] = frozenset()
 
 
@@ -205,7 +205,7 @@ def initial_plan(robots: Sequence[str], tours: Sequence[Tour], groups: Sequence[
     )
 
 
-def tour_remainder(net, tour: Tour, progress: Progress) -> tuple[int | None, float, Tour]:
+def tour_remainder(net, tour: Tour, progress: TourProgress) -> tuple[int | None, float, Tour]:
     """Split a tour at a robot's position.
 
     Returns ``(finishing, finish_length, rest)``: the edge the robot is
@@ -322,7 +322,7 @@ def revise(
     back_of: list[tuple[int, float] | None] = []  # (vertex, distance) if it may turn back
     lost_current: set[int] = set()
     for rp in plan.robots:
-        prog = state.progress.get(rp.robot, Progress())
+        prog = state.progress.get(rp.robot, TourProgress())
         finishing, left, rest = tour_remainder(net, rp.tour, prog)
         if rp.robot in changes.lost:
             if finishing is not None:

@@ -274,7 +274,7 @@ def test_shortest_paths_are_computed_once_and_reused(monkeypatch):
 
     import planner.network
     from planner.balance import improve
-    from planner.revision import Changes, MissionState, Progress, initial_plan, revise
+    from planner.revision import Changes, MissionState, TourProgress, initial_plan, revise
 
     net = _random_net(5, n=16, extra=16)
     sp = shortest_paths(net)
@@ -292,7 +292,7 @@ def test_shortest_paths_are_computed_once_and_reused(monkeypatch):
     improve(net, sp, [list(g) for g in plan.groups], [net.depot] * 3, net.depot, iterations=2)
     robots = ["r1", "r2", "r3"]
     cur = initial_plan(robots, plan.tours, plan.groups)
-    state = MissionState(progress={r: Progress(min(1, len(t.steps)), 0.0) for r, t in zip(robots, plan.tours)})
+    state = MissionState(progress={r: TourProgress(min(1, len(t.steps)), 0.0) for r, t in zip(robots, plan.tours)})
     for method in ("paper", "improved"):
         revise(net, sp, cur, state, Changes(lost=frozenset({"r2"})), method=method)
 

@@ -20,7 +20,7 @@ from planner.revision import (
     Changes,
     CurrentPlan,
     MissionState,
-    Progress,
+    TourProgress,
     Revision,
     initial_plan,
     revise,
@@ -82,7 +82,7 @@ def _check_revision(net, plan, state, changes, res):
             assert r.start == net.depot and r.finishing is None
             continue
         rp = by_name[r.robot]
-        prog = state.progress.get(r.robot, Progress())
+        prog = state.progress.get(r.robot, TourProgress())
         finishing, left, rest = tour_remainder(net, rp.tour, prog)
         assert r.finishing == finishing
         if r.turned_back:
@@ -100,7 +100,7 @@ def _check_revision(net, plan, state, changes, res):
             assert r.tour.steps == rest.steps
     # lost robots' current edges go back into E'_R
     for name in changes.lost:
-        fin, _, _ = tour_remainder(net, by_name[name].tour, state.progress.get(name, Progress()))
+        fin, _, _ = tour_remainder(net, by_name[name].tour, state.progress.get(name, TourProgress()))
         if fin is not None and fin in required and fin not in state.inspected and fin not in res.committed:
             assert fin in res.remaining and fin in res.returned
 
@@ -112,7 +112,7 @@ def _midway_state(net, plan, rng, inspected_from_steps=True):
         n = len(rp.tour.steps)
         j = rng.randrange(n + 1) if n else 0
         f = rng.choice([0.0, 0.3, 1.0]) if j < n else 0.0
-        progress[name] = Progress(j, f)
+        progress[name] = TourProgress(j, f)
         if inspected_from_steps:
             inspected |= {s.edge for s in rp.tour.steps[:j] if net.edges[s.edge].required}
     return MissionState(progress, frozenset(inspected))
@@ -136,7 +136,7 @@ def test_lost_robot_current_edge_returns_to_unvisited(sparse):
     # r1 halfway through its first required step
     j = next(i for i, s in enumerate(p.tours[0].steps) if net.edges[s.edge].required)
     edge = p.tours[0].steps[j].edge
-    state = MissionState({"r1": Progress(j, 0.5)}, frozenset())
+    state = MissionState({"r1": TourProgress(j, 0.5)}, frozenset())
     lost = revise(net, sp, plan, state, Changes(lost=frozenset({"r1"})), method="paper")
     assert edge in lost.returned and edge in lost.remaining and edge not in lost.committed
     kept = revise(net, sp, plan, state, Changes(), method="paper")
@@ -147,7 +147,7 @@ def test_lost_robot_current_edge_returns_to_unvisited(sparse):
 def test_representative_is_next_unvisited_group_edge(sparse):
     net, sp, p = sparse
     plan = initial_plan(NAMES, p.tours, p.groups)
-    state = MissionState({n: Progress(len(t.steps) // 3, 0.5) for n, t in zip(NAMES, p.tours)})
+    state = MissionState({n: TourProgress(len(t.steps) // 3, 0.5) for n, t in zip(NAMES, p.tours)})
     res = revise(net, sp, plan, state, Changes(lost=frozenset({"r3"})), method="paper", keep=False)
     for r, rp in zip(res.robots, plan.robots):
         _, _, rest = tour_remainder(net, rp.tour, state.progress[r.robot])
@@ -160,7 +160,7 @@ def test_representative_is_next_unvisited_group_edge(sparse):
 def test_added_robot_starts_at_depot_and_gets_work(sparse):
     net, sp, p = sparse
     plan = initial_plan(NAMES, p.tours, p.groups)
-    state = MissionState({n: Progress(2, 0.5) for n in NAMES})
+    state = MissionState({n: TourProgress(2, 0.5) for n in NAMES})
     changes = Changes(added=("r4",))
     res = revise(net, sp, plan, state, changes, method="paper", keep=False)
     _check_revision(net, plan, state, changes, res)
@@ -171,7 +171,7 @@ def test_dropped_edges_leave_every_group_and_new_ones_join(sparse):
     net, sp, p = sparse
     plan = initial_plan(NAMES, p.tours, p.groups)
     req = sorted(net.required)
-    state = MissionState({n: Progress(1, 0.0) for n in NAMES}, frozenset(req[:3]))
+    state = MissionState({n: TourProgress(1, 0.0) for n in NAMES}, frozenset(req[:3]))
     extra = next(e.id for e in net.edges if not e.required)
     changes = Changes(dropped=frozenset(req[5:12]), new_required=frozenset({extra}))
     res = revise(net, sp, plan, state, changes, method="paper")
@@ -198,7 +198,7 @@ def test_keep_or_revise_keeps_an_unchanged_plan(sparse):
     plan = initial_plan(NAMES, p.tours, p.groups)
     kept_somewhere = False
     for j in range(0, max(len(t.steps) for t in p.tours), 3):
-        prog = {n: Progress(min(j, len(t.steps)), 0.5 if j < len(t.steps) else 0.0) for n, t in zip(NAMES, p.tours)}
+        prog = {n: TourProgress(min(j, len(t.steps)), 0.5 if j < len(t.steps) else 0.0) for n, t in zip(NAMES, p.tours)}
         done = frozenset(s.edge for n, t in zip(NAMES, p.tours) for s in t.steps[: prog[n].step] if net.edges[s.edge].required)
         state = MissionState(prog, done)
         res = revise(net, sp, plan, state, Changes(), method="paper")
@@ -222,7 +222,7 @@ def test_every_robot_lost_is_a_value(sparse):
     plan = initial_plan(NAMES, p.tours, p.groups)
     j = 4
     done = frozenset(s.edge for s in p.tours[0].steps[:j] if net.edges[s.edge].required)
-    state = MissionState({"r1": Progress(j, 0.5)}, done)
+    state = MissionState({"r1": TourProgress(j, 0.5)}, done)
     res = revise(net, sp, plan, state, Changes(lost=frozenset(NAMES)))
     assert isinstance(res, AllLost)
     assert res.uninspected == tuple(sorted(set(net.required) - done))
@@ -254,7 +254,7 @@ def test_revision_never_recomputes_shortest_paths(sparse, monkeypatch):
         return real_route(net_, sp_, *a, **k)
 
     monkeypatch.setattr(planner.krpp, "route", spy)
-    state = MissionState({n: Progress(2, 0.5) for n in NAMES})
+    state = MissionState({n: TourProgress(2, 0.5) for n in NAMES})
     res = revise(net, sp, plan, state, Changes(lost=frozenset({"r1"}), added=("r4",)), method="improved")
     assert isinstance(res, Revision)
     assert not calls
@@ -264,7 +264,7 @@ def test_revision_never_recomputes_shortest_paths(sparse, monkeypatch):
 def test_revise_is_pure_and_deterministic(sparse):
     net, sp, p = sparse
     plan = initial_plan(NAMES, p.tours, p.groups)
-    state = MissionState({n: Progress(5, 0.25) for n in NAMES}, frozenset(sorted(net.required)[:4]))
+    state = MissionState({n: TourProgress(5, 0.25) for n in NAMES}, frozenset(sorted(net.required)[:4]))
     changes = Changes(lost=frozenset({"r3"}), added=("r4",), dropped=frozenset(sorted(net.required)[-3:]))
     snap = [msgspec.json.encode(x) for x in (plan, state, changes)]
     a = revise(net, sp, plan, state, changes)
@@ -276,7 +276,7 @@ def test_revise_is_pure_and_deterministic(sparse):
 def test_duplicate_and_stale_changes_are_rejected(sparse):
     net, sp, p = sparse
     plan = initial_plan(NAMES, p.tours, p.groups)
-    state = MissionState({n: Progress(2, 0.5) for n in NAMES})
+    state = MissionState({n: TourProgress(2, 0.5) for n in NAMES})
     res = revise(net, sp, plan, state, Changes(lost=frozenset({"r2"})))
     # a duplicated "r2 lost" against the revised plan: r2 is no longer in it
     with pytest.raises(EventError, match="unknown robot 'r2'"):
@@ -286,13 +286,13 @@ def test_duplicate_and_stale_changes_are_rejected(sparse):
     with pytest.raises(EventError, match="duplicate added robots"):
         revise(net, sp, plan, state, Changes(added=("r9", "r9")))
     with pytest.raises(EventError, match="progress step 999"):
-        revise(net, sp, plan, MissionState({"r1": Progress(999, 0.0)}), Changes())
+        revise(net, sp, plan, MissionState({"r1": TourProgress(999, 0.0)}), Changes())
     with pytest.raises(EventError, match="fraction 1.5"):
-        revise(net, sp, plan, MissionState({"r1": Progress(0, 1.5)}), Changes())
+        revise(net, sp, plan, MissionState({"r1": TourProgress(0, 1.5)}), Changes())
     with pytest.raises(EventError, match="dropped edge 100000"):
         revise(net, sp, plan, state, Changes(dropped=frozenset({100000})))
     with pytest.raises(EventError, match="unknown robot 'ghost'"):
-        revise(net, sp, plan, MissionState({"ghost": Progress()}), Changes())
+        revise(net, sp, plan, MissionState({"ghost": TourProgress()}), Changes())
 
 
 def test_revised_plan_feeds_the_next_revision():
@@ -307,7 +307,7 @@ def test_revised_plan_feeds_the_next_revision():
         for rp in plan.robots:
             n = len(rp.tour.steps)
             j = rng.randrange(n + 1) if n else 0
-            progress[rp.robot] = Progress(j, 0.0)
+            progress[rp.robot] = TourProgress(j, 0.0)
             inspected |= {s.edge for s in rp.tour.steps[:j] if s.edge in (plan.required or net.required)}
         state = MissionState(progress, frozenset(inspected))
         lost = frozenset({names[0]}) if round_ % 2 == 0 and len(names) > 1 else frozenset()
@@ -375,7 +375,7 @@ def test_robot_on_a_useless_edge_turns_back(sparse):
     assert sp.distance(s.end, net.depot) > sp.distance(s.start, net.depot)
     done = frozenset(x.edge for x in tour.steps[:j] if net.edges[x.edge].required)
     rest = {x.edge for x in tour.steps[j:] if net.edges[x.edge].required} - done
-    state = MissionState({"r1": Progress(j, 0.1)}, done)
+    state = MissionState({"r1": TourProgress(j, 0.1)}, done)
     changes = Changes(dropped=frozenset(rest), lost=frozenset({"r2", "r3"}))
     res = revise(net, sp, plan, state, changes, method="paper", turn_back=True)
     _check_revision(net, plan, state, changes, res)

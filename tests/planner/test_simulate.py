@@ -166,15 +166,24 @@ def test_stale_and_duplicate_events(sparse):
     assert [r.robot for r in res.robots] == ["r1", "r2", "r3"]  # the late robot never joined
 
 
-def test_several_events_at_one_instant_make_one_revision(sparse):
+def test_losses_and_joins_of_an_instant_fold_into_its_first_command(sparse):
+    """As the live supervisor: the fail and the joins of an instant are revised with the first
+    command (the retask); the ignore, a second command, is a revision of its own."""
     mission, graph, net, sp, plan = sparse
     T = plan.max_length / mission.team.speed
     t = 0.35 * T
     events = [Event(t, "fail", robot="r2"), Event(t, "retask", robot="r3"), Event(t, "add_robot"), Event(t, "add_robot"), Event(t, "ignore", ids=CENTRE)]
     res = simulate(mission, graph, net, sp, plan, events)
     check_result(mission, res, events)
-    assert len(res.revisions) == 1 and {e.revision for e in res.events} == {0}
-    assert set(res.revisions[0].groups) == {"r1", "r4", "r5"}
+    assert len(res.revisions) == 2
+    assert {e.kind: e.revision for e in res.events} == {"fail": 0, "retask": 0, "add_robot": 0, "ignore": 1}
+    assert set(res.revisions[0].groups) == set(res.revisions[1].groups) == {"r1", "r4", "r5"}
+    # only losses and joins: one revision, at the instant's tick
+    only = [Event(t, "fail", robot="r2"), Event(t, "add_robot"), Event(t, "fail", robot="r3")]
+    res1 = simulate(mission, graph, net, sp, plan, only)
+    check_result(mission, res1, only)
+    assert len(res1.revisions) == 1 and {e.revision for e in res1.events} == {0}
+    assert set(res1.revisions[0].groups) == {"r1", "r4"}
     assert {r.robot: r.status for r in res.robots} == {"r1": "done", "r2": "failed", "r3": "retasked", "r4": "done", "r5": "done"}
     # the added robot can then be failed by name
     events2 = events + [Event(0.5 * T, "fail", robot="r4")]
@@ -193,11 +202,13 @@ def test_every_robot_lost_reports_uninspected_edges(sparse):
     assert set(res.uninspected) <= set(net.required)
     assert res.revisions[-1].result == "all_lost" and res.revisions[-1].uninspected == res.uninspected
     assert res.coverage_pct < 100.0
-    # a robot joining later takes over everything left
+    # the mission has failed (as the live core): a robot joining later finds it over
     events2 = events + [Event(0.6 * T, "add_robot")]
     res2 = simulate(mission, graph, net, sp, plan, events2)
     check_result(mission, res2, events2)
-    assert not res2.all_lost and res2.robots[-1].robot == "r4"
+    assert res2.all_lost and res2.uninspected == res.uninspected
+    assert not res2.events[-1].applied and "stale: the mission ended" in res2.events[-1].detail
+    assert [r.robot for r in res2.robots] == ["r1", "r2", "r3"]
 
 
 def test_retasked_robot_drives_home_without_inspecting(sparse):
