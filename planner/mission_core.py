@@ -560,14 +560,14 @@ def step(state: CoreState, event) -> tuple[CoreState, list]:
     return cx.s, cx.out
 
 
-def replay(events: Sequence, *, graph=None, net=None, sp=None):
+def replay(events: Sequence, *, graph=None, net=None, sp=None, plan=None):
     """Run a recorded event stream (``Started`` first) through the core, yielding
-    ``(event, state, actions)`` after each event."""
+    ``(event, state, actions)`` after each event (``plan``: as :func:`start`)."""
     it = iter(events)
     first = next(it, None)
     if not isinstance(first, Started):
         raise ValueError("an event log starts with Started")
-    state, actions = start(first, graph=graph, net=net, sp=sp)
+    state, actions = start(first, graph=graph, net=net, sp=sp, plan=plan)
     yield first, state, actions
     for ev in it:
         state, actions = step(state, ev)

@@ -72,6 +72,8 @@ from planner.tour import Tour
 __all__ = ["SimRobot", "SimEvent", "SimRevision", "SimResult", "simulate"]
 
 _EPS = 1e-9
+_NEVER = 1e12
+"""Heartbeat and join timeouts (s): simulated agents are never silent (finite: it is recorded as JSON)."""
 Point = tuple[float, float]
 Status = Literal["done", "failed", "retasked", "stranded"]
 
@@ -402,7 +404,8 @@ def simulate(
         Keep-or-revise in each revision (beyond the paper); default: on for
         "improved", off for "paper" (``planner.mission_core.CoreConfig.keep``).
     trace : callable, optional
-        ``trace(state, event, next_state, actions)`` after every core step (tests record them).
+        ``trace(state, event, next_state, actions)`` after every core step, ``Started`` first (its
+        state None): the event stream a live supervisor would record (``CoreRecord``).
 
     Raises
     ------
@@ -459,7 +462,7 @@ def simulate(
         from planner.coverage import coverage as coverage_fn  # noqa: N806
 
     # ---- the core, started as the supervisor starts it ----
-    config = CoreConfig(robots=k, method=method, keep_or_revise=keep, heartbeat_timeout=math.inf, join_timeout=math.inf)
+    config = CoreConfig(robots=k, method=method, keep_or_revise=keep, heartbeat_timeout=_NEVER, join_timeout=_NEVER)
     state, first = start(Started(t=0.0, config=config, mission=mission), graph=graph, net=net, sp=sp, plan=plan)
     state.build, state.views = build, views_fn
     depot_pt = (graph.vertices[graph.depot].x, graph.vertices[graph.depot].y)
@@ -531,7 +534,10 @@ def simulate(
             trace(before, ev, state, acts)
         apply(ev, acts, ms)
 
-    apply(Started(t=0.0, config=config, mission=mission), first, None)
+    started = Started(t=0.0, config=config, mission=mission)
+    if trace is not None:
+        trace(None, started, state, first)
+    apply(started, first, None)
     for name in names:
         feed(Joined(t=0.0, robot=name))
         feed(Beat(t=0.0, robot=name, state=bots[name].state(), plan_seq=bots[name].plan_seq))

@@ -398,3 +398,55 @@ def test_added_object_with_loss_at_the_same_instant_and_a_robot_returning(sparse
     assert len(res.revisions) == 2 and res.revisions[1].rebuilt
     assert set(res.revisions[1].groups) == {"r2", "r4"}
     assert {r.robot: r.status for r in res.robots} == {"r1": "failed", "r2": "done", "r3": "retasked", "r4": "done"}
+
+
+# ---------------------------------------------------------------------------
+# same core: simulate's orders are the ones the live core gives in the same state
+# ---------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("method", ["paper", "improved"])
+def test_simulate_orders_are_the_live_cores_at_each_event(sparse, method):
+    """Record every core step of a simulation with --fail, --ignore and --add-object, send the
+    events through the supervisor's CoreRecord wire format, and replay them through a fresh core
+    (no caches, as ``log check`` does): at every step, in the recorded state before it, the core
+    publishes exactly the orders simulate applied, and reaches the same state."""
+    from executive.messages import CoreRecord
+    from planner import mission_core as core
+
+    mission, graph, net, sp, plan = sparse
+    T = plan.max_length / mission.team.speed
+    new = circle("new-tank", (100.0, 20.0), 6.0)
+    events = [Event(0.3 * T, "fail", robot="r1"), Event(0.45 * T, "ignore", ids=CENTRE),
+              Event(0.6 * T, "add_object", objects=(new,)), Event(0.7 * T, "retask", robot="r3"), Event(0.7 * T, "add_robot")]
+    steps = []
+    res = simulate(mission, graph, net, sp, plan, events, method=method, trace=lambda *x: steps.append(x))
+    check_result(mission, res, events)
+    assert res.revisions and [rv.rebuilt for rv in res.revisions].count(True) == 1
+
+    def orders(actions):
+        return [a.order for a in actions if isinstance(a, core.Publish)]
+
+    # 1. the recorded state before each revising event gives the same orders again (the core is a function of it)
+    revising = [(before, ev, acts) for before, ev, _, acts in steps if before is not None and any(isinstance(a, core.Emit) and a.kind == "replanned" for a in acts)]
+    assert {type(ev).__name__ for _, ev, _ in revising} >= {"Tick", "IgnoreObjects", "AddObjects", "RemoveRobot"}
+    for before, ev, acts in revising:
+        _, again = core.step(before, ev)
+        assert orders(again) == orders(acts) != []
+    # 2. what a live supervisor records, replayed by a fresh core, publishes the same orders at every step
+    wire = [msgspec.json.decode(msgspec.json.encode(CoreRecord(seq=i + 1, event=ev)), type=CoreRecord).event
+            for i, (_, ev, _, _) in enumerate(steps)]
+    assert wire == [ev for _, ev, _, _ in steps]
+    replayed = list(core.replay(wire, plan=plan))
+    assert len(replayed) == len(steps)
+    for (ev, state, acts), (_, _, sim_state, sim_acts) in zip(replayed, steps):
+        assert orders(acts) == orders(sim_acts), f"{type(ev).__name__} at t = {ev.t}"
+        assert state.fingerprint() == sim_state.fingerprint()
+        assert not [a for a in acts if isinstance(a, core.Emit) and a.kind in ("tour_mismatch", "planner_error")]
+    # 3. the live core (no plan handed in) routes its initial orders to the very tours simulate drove
+    # (the fixture's plan is the paper method's)
+    if method != "paper":
+        return
+    live, first = core.start(replayed[0][0], graph=graph, net=net, sp=sp)
+    for o, tour in zip(orders(first), plan.tours):
+        assert core.order_tour(net, sp, o).steps == tour.steps
