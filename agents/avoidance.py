@@ -5,7 +5,7 @@ never enters an object, and it joins the new graph by a clear straight segment (
 from __future__ import annotations
 
 from agents.legs import Leg, polyline_length
-from planner.mission_core import enters
+from planner.shapes import enters
 
 __all__ = ["clear_of_objects", "free_start"]
 

@@ -10,6 +10,7 @@ from collections.abc import Callable
 import msgspec
 
 from agents.robot import Robot
+from planner.graph import driven_waypoints
 
 __all__ = ["Leg", "polyline_length", "edge_leg", "LegFollower"]
 
@@ -34,9 +35,7 @@ def polyline_length(pts) -> float:
 def edge_leg(graph, edge: int, start: int, end: int, index: int) -> Leg:
     """Edge ``edge`` of ``graph`` driven from ``start`` to ``end`` (its waypoints in that direction)."""
     e = graph.edges[edge]
-    pts = [tuple(p) for p in e.waypoints]
-    if start == e.v and e.u != e.v:
-        pts.reverse()
+    pts = driven_waypoints(e, start)
     if not pts:
         a, b = graph.vertices[start], graph.vertices[end]
         pts = [(a.x, a.y), (b.x, b.y)]

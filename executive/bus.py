@@ -28,7 +28,7 @@ from typing import Any, Literal
 
 import zenoh
 
-from planner.schema import robot_ids, robot_order  # robot naming is the mission's (planner/ is pure)
+from planner.schema import TERMINAL_PHASES, robot_ids, robot_order  # the mission's names and phases (planner/ is pure)
 
 __all__ = [
     "DEFAULT_HOST_PORT",
@@ -61,8 +61,6 @@ __all__ = [
 DEFAULT_HOST_PORT = "127.0.0.1:7447"
 """The router's default address; ``tcp/`` or ``tls/`` is prefixed by the command."""
 DEFAULT_ENDPOINT = f"tcp/{DEFAULT_HOST_PORT}"
-TERMINAL_PHASES: tuple[str, ...] = ("finished", "aborted", "failed")
-"""``MissionStatus.phase`` values after which the mission is over (also the kinds of its last event)."""
 
 Area = Literal["robot", "assign", "supervisor"]
 Role = Literal["robot", "supervisor", "operator", "recorder"]

@@ -373,23 +373,17 @@ class CoreRecord(Message):
 
 # --- channels ------------------------------------------------------------------
 
-# Channel name (last key segment(s)) -> message type.
-_CHANNEL_TYPES: dict[str, Any] = {
-    "heartbeat": Heartbeat,
-    "pose": Pose,
-    "progress": Progress,
-    "tour": TourReport,
-    "state": AgentState,
-    "assign": Assignment,
-    "graph": GraphMessage,
-    "control": Control,
-    "command": Command,
-    "reply": Reply,
-    "status": MissionStatus,
-    "events": MissionEvent,
-    "commands": CommandRecord,
-    "core": CoreRecord,
-}
+def _channel_types() -> dict[str, Any]:
+    """Channel name -> message type, from the bus contract (``executive.bus.CHANNELS``), plus the
+    command replies (``Reply``, answered on the command key)."""
+    from executive.bus import CHANNELS
+
+    types = {c.name: globals()[c.message] for c in CHANNELS if c.message is not None}
+    types["reply"] = Reply
+    return types
+
+
+_CHANNEL_TYPES: dict[str, Any] = _channel_types()
 
 DECODERS: dict[str, msgspec.json.Decoder] = {name: msgspec.json.Decoder(tp) for name, tp in _CHANNEL_TYPES.items()}
 """One decoder per channel, built once."""

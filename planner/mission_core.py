@@ -40,6 +40,8 @@ from typing import Literal, Union
 import msgspec
 
 from planner.mission import Mission, SiteObject
+from planner.schema import TERMINAL_PHASES, robot_order
+from planner.shapes import enters
 from planner.tour import Step, Tour
 
 __all__ = [
@@ -76,7 +78,6 @@ __all__ = [
     "End",
     "Action",
     "graph_digest",
-    "enters",
     "assigned_tour",
     "order_tour",
     "start",
@@ -84,8 +85,6 @@ __all__ = [
     "replay",
 ]
 
-TERMINAL_PHASES = frozenset({"finished", "aborted", "failed"})
-"""Mission phases after which nothing is replanned."""
 
 _ENC = msgspec.json.Encoder()
 
@@ -932,7 +931,7 @@ def _handle(cx: _Ctx, ev) -> tuple[bool, str]:
         case RemoveRobot(robot=robot):
             r = s.robots.get(robot)
             if r is None or r.status not in _IN_PLAN:
-                members = ", ".join(sorted((x.name for x in s.members()), key=_robot_key))
+                members = ", ".join(sorted((x.name for x in s.members()), key=robot_order))
                 return False, f"robot {robot!r} is not in the plan (members: {members or 'none'})"
             cx.w(robot).status = Member.REMOVED
             ok = _revise_now(cx, lost=frozenset({robot}), reason=f"removed {robot}")
@@ -1160,20 +1159,3 @@ def _recover_changes(cx: _Ctx, states: dict[str, AgentReport]) -> None:
     s.ignored = tuple(i for i in best.ignored if i in known)
     ign = set(s.ignored)
     s.required = frozenset(e.id for e in s.graph.edges if e.required and not (e.objects and set(e.objects) <= ign))
-
-
-# -- helpers -------------------------------------------------------------------
-
-
-def _robot_key(name: str):
-    return (len(name), name)
-
-
-def enters(points, shapes) -> bool:
-    """True when the polyline (or point) meets the interior of one of ``shapes`` (touching a boundary is allowed)."""
-    from shapely.geometry import LineString, Point
-
-    if not points or not shapes:
-        return False
-    geom = LineString(points) if len(points) >= 2 else Point(points[0])
-    return any(geom.intersects(sh) and not geom.touches(sh) for sh in shapes)

@@ -31,6 +31,7 @@ __all__ = [
     "mission_schema",
     "robot_ids",
     "robot_order",
+    "TERMINAL_PHASES",
 ]
 
 PositiveFloat = Annotated[float, Meta(gt=0)]
@@ -96,6 +97,12 @@ class Team(_Strict):
 def robot_ids(k: int, start: int = 1) -> list[str]:
     """The robot ids of a team of ``k``: ``r1 .. rk`` (numbering from ``start``)."""
     return [f"r{i}" for i in range(start, start + k)]
+
+
+TERMINAL_PHASES = frozenset({"finished", "aborted", "failed"})
+"""Mission phases after which the mission is over and nothing is replanned (``MissionStatus.phase``
+values, also the kinds of its last event): the one definition (``planner.mission_core`` and
+``executive.bus`` import it)."""
 
 
 def robot_order(name: str) -> tuple:
