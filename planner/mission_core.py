@@ -1013,9 +1013,11 @@ def _add_objects(cx: _Ctx, objects: list) -> tuple[bool, str]:
     for name in sorted(lost):
         if s.robots[name].status in _IN_PLAN:
             cx.w(name).status = Member.LOST
+    old_next: dict[str, int | None] = {}
     for r in s.robots.values():
         if r.status not in (Member.ACTIVE, Member.REMOVED):
             continue  # (removed robots drive home: they get the way home in the new graph)
+        old_next[r.name] = _next_group_edge(s, r)
         if r.on_leg is not None and 0 <= r.on_leg[0] < len(old_graph.edges):
             e = old_graph.edges[r.on_leg[0]]
             if enters(list(e.waypoints), new_shapes):
@@ -1055,7 +1057,8 @@ def _add_objects(cx: _Ctx, objects: list) -> tuple[bool, str]:
         if r.status is Member.REMOVED:
             homing.append(r)
             continue
-        robots.append(RobotPlan(name, r.tour, None))
+        # its next edge to serve, matched in the new graph, stays its representative (Section V-2)
+        robots.append(RobotPlan(name, r.tour, None, _match_edge(old_graph, graph, old_next.get(name), mission.sensor.r_min)))
         progress[name] = TourProgress(0, 0.0)
     s.plan_seq += 1
     s.graph_seq = s.plan_seq
@@ -1081,6 +1084,41 @@ def _add_objects(cx: _Ctx, objects: list) -> tuple[bool, str]:
             robots=[rr.robot for rr in result.robots])
     return True, (f"added {ids}: graph rebuilt ({len(graph.edges)} edges), {len(s.required - s.inspected)} required edges left; "
                   f"plan_seq {s.plan_seq}")
+
+
+def _next_group_edge(s: CoreState, r: RobotRecord) -> int | None:
+    """The next edge of ``r``'s group it would serve (V-2), not the one it is finishing, not yet inspected."""
+    if r.tour is None:
+        return None
+    mine = set(r.group)
+    finishing = r.on_leg[0] if r.on_leg is not None else None
+    for st in r.tour.steps[r.next_step:]:
+        if st.edge == finishing:
+            finishing = None
+            continue
+        if st.edge in mine and st.edge not in s.inspected:
+            return st.edge
+    return None
+
+
+def _match_edge(old_graph, new_graph, eid: int | None, tol: float) -> int | None:
+    """The required edge of the rebuilt graph that is the old edge ``eid`` (same objects, end
+    points within ``tol``), if any."""
+    if eid is None:
+        return None
+    old = old_graph.edges[eid]
+    if not old.waypoints:
+        return None
+    a, b = old.waypoints[0], old.waypoints[-1]
+    best, best_d = None, tol
+    for e in new_graph.edges:
+        if not e.required or e.objects != old.objects or not e.waypoints:
+            continue
+        p, q = e.waypoints[0], e.waypoints[-1]
+        d = min(max(math.dist(a, p), math.dist(b, q)), max(math.dist(a, q), math.dist(b, p)))
+        if d < best_d:
+            best, best_d = e.id, d
+    return best
 
 
 # -- resume --------------------------------------------------------------------

@@ -579,7 +579,7 @@ def simulate(
         for i, ev in batch:
             stats["rev"] = None
             if over:
-                records.append([ev, f"stale: the mission ended at {t_now:.1f} s", False, None])
+                records.append([ev, f"stale: the mission ended at {t_now:.1f} s", False, None, i])
                 continue
             if ev.kind == "fail":
                 b = bots.get(ev.robot)
@@ -625,12 +625,13 @@ def simulate(
                 for w in waiting:
                     w[3] = stats["rev"]
                 waiting = []
+            rec.append(i)
             records.append(rec)
         stats["rev"] = None
         feed(Tick(t=te))
         for w in waiting:
             w[3] = stats["rev"]
-        for ev, detail, applied, rev in records:
+        for ev, detail, applied, rev, _ in sorted(records, key=lambda r: r[4]):  # reported in the given order
             sim_events.append(SimEvent(te, ev.kind, detail, applied, rev if applied else None))
 
     # drive to the end (after a failed mission, robots standing down still drive home)
