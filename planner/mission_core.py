@@ -41,7 +41,6 @@ import msgspec
 
 from planner.mission import Mission, SiteObject
 from planner.schema import TERMINAL_PHASES, robot_order
-from planner.shapes import enters
 from planner.tour import Step, Tour
 
 __all__ = [
@@ -993,7 +992,7 @@ def _add_objects(cx: _Ctx, objects: list) -> tuple[bool, str]:
     from planner.mission import check_new_objects
     from planner.network import network_from_graph, shortest_paths
     from planner.revision import AllLost, Changes, CurrentPlan, MissionState, TourProgress, RobotPlan, nearest_free_vertex, remap_state, revise
-    from planner.shapes import shapes_of
+    from planner.shapes import enters, shapes_of
 
     s = cx.s
     try:
