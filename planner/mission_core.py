@@ -14,6 +14,12 @@ clock); the core reads no clock, so the same state and event always give the
 same next state and actions.  The supervisor is the loop that turns Zenoh
 samples into events and actions into messages, and records every event it
 applies; ``bcov-mission log check`` replays that record through :func:`step`.
+``planner.simulate`` is the same loop with a discrete-event clock.
+
+Same-time changes: losses and joins are queued and revised together at the next
+tick, or with the next command (each command revises at once: its reply names
+the new plan_seq).  When a revision finds no robot left the mission has
+failed; a robot that joins afterwards finds it over.
 
 The routing contract: every :class:`Order` carries what an agent needs to route
 exactly as the core predicted (:func:`assigned_tour`): the start vertex, the
