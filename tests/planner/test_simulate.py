@@ -420,7 +420,16 @@ def test_simulate_orders_are_the_live_cores_at_each_event(sparse, method):
     events = [Event(0.3 * T, "fail", robot="r1"), Event(0.45 * T, "ignore", ids=CENTRE),
               Event(0.6 * T, "add_object", objects=(new,)), Event(0.7 * T, "retask", robot="r3"), Event(0.7 * T, "add_robot")]
     steps = []
-    res = simulate(mission, graph, net, sp, plan, events, method=method, trace=lambda *x: steps.append(x))
+    built: dict = {}
+
+    def build(m):  # a cache: the replay below builds without it
+        key = msgspec.json.encode(m)
+        if key not in built:
+            built[key] = build_graph(m)
+        return built[key]
+
+    res = simulate(mission, graph, net, sp, plan, events, method=method, build=build, views_fn=edge_views,
+                   trace=lambda *x: steps.append(x))
     check_result(mission, res, events)
     assert res.revisions and [rv.rebuilt for rv in res.revisions].count(True) == 1
 
@@ -443,7 +452,10 @@ def test_simulate_orders_are_the_live_cores_at_each_event(sparse, method):
         assert orders(acts) == orders(sim_acts), f"{type(ev).__name__} at t = {ev.t}"
         assert state.fingerprint() == sim_state.fingerprint()
         assert not [a for a in acts if isinstance(a, core.Emit) and a.kind in ("tour_mismatch", "planner_error")]
-    # 3. the live core (no plan handed in) routes its initial orders to the very tours simulate drove
+    # 3. the revisions simulate reports are the orders the core published (groups, per revision, in order)
+    revised = [acts for _, _, acts in replayed if any(isinstance(a, core.Emit) and a.kind == "replanned" for a in acts)]
+    assert [{o.robot: o.edges for o in orders(acts) if o.active} for acts in revised] == [rv.groups for rv in res.revisions]
+    # 4. the live core (no plan handed in) routes its initial orders to the very tours simulate drove
     # (the fixture's plan is the paper method's)
     if method != "paper":
         return
