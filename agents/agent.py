@@ -34,7 +34,7 @@ from agents.legs import Leg, LegFollower, edge_leg, polyline_length
 from agents.proximity import MOVING as _MOVING
 from agents.proximity import ProximityPolicy
 from agents.proximity import goes_first as _goes_first  # noqa: F401 - the priority rule, as tests name it
-from agents.robot import Robot, SimRobot
+from agents.robot import PointRobot, Robot
 from executive import bus as busmod
 from executive.messages import (
     AgentState,
@@ -101,7 +101,7 @@ class Agent:
     """The agent of robot ``config.robot``; tests may inject ``graph`` to skip the bus."""
 
     def __init__(self, config: AgentConfig, robot: Robot | None = None) -> None:
-        """``robot``: the robot seam (``agents.robot.Robot``); None: a ``SimRobot`` at the depot of the graph."""
+        """``robot``: the robot seam (``agents.robot.Robot``); None: a ``PointRobot`` at the depot of the graph."""
         self.config = config
         self.robot_id = config.robot
         self.drops = DropCounter()
@@ -232,8 +232,8 @@ class Agent:
             self.proximity = msg.proximity
         if self.robot is None:
             d = msg.graph.vertices[msg.graph.depot]
-            self.robot = SimRobot((d.x, d.y), self.speed)
-        elif isinstance(self.robot, SimRobot):
+            self.robot = PointRobot((d.x, d.y), self.speed)
+        elif isinstance(self.robot, PointRobot):
             self.robot.speed = self.speed
         if self.vertex < 0:
             self.vertex = msg.graph.depot
@@ -286,7 +286,7 @@ class Agent:
         self.paused = msg.paused
 
     def on_status(self, msg: MissionStatus) -> None:
-        if msg.phase in ("finished", "aborted", "failed") and not self.mission_over:
+        if msg.phase in busmod.TERMINAL_PHASES and not self.mission_over:
             self.mission_over = True
             self.mission_over_at = time.monotonic()
 

@@ -12,7 +12,7 @@ from __future__ import annotations
 import math
 from typing import Protocol
 
-__all__ = ["Robot", "PointRobot", "SimRobot"]
+__all__ = ["Robot", "PointRobot"]
 
 _EPS = 1e-9
 
@@ -41,9 +41,7 @@ class Robot(Protocol):
 
 
 class PointRobot:
-    """Point robot moving at ``speed`` (units per second, already time-scaled).
-
-    Not ``planner.simulate.SimRobot``, which is the path a simulated robot drove."""
+    """Point robot moving at ``speed`` (units per second, already time-scaled)."""
 
     def __init__(self, start: tuple[float, float], speed: float) -> None:
         self.x, self.y = float(start[0]), float(start[1])
@@ -96,9 +94,3 @@ class PointRobot:
             self.x += dx / d * budget
             self.y += dy / d * budget
             self.odometer += budget
-
-
-SimRobot = PointRobot
-"""Former name of :class:`PointRobot`, kept until ``agents/agent.py`` switches (it clashed with
-``planner.simulate.SimRobot``)."""
-

@@ -199,7 +199,7 @@ def run_start(cfg: StartConfig, stop: threading.Event | None = None) -> int:
                                     spawn_agent(name)
                                     emit(f"[{time.time() - t0:7.2f}s] spawned {name} (pid {kids.procs[name].pid})")
                 view.update(render(final, events))
-                if final is not None and final.phase in ("finished", "aborted", "failed"):
+                if final is not None and final.phase in busmod.TERMINAL_PHASES:
                     break
                 if sup.poll() is not None:
                     # supervisor gone without a final status: give the last status a moment
@@ -214,7 +214,7 @@ def run_start(cfg: StartConfig, stop: threading.Event | None = None) -> int:
                             final = st or final
                     break
         # Let agents drive home and exit on the final status, then the supervisor.
-        if final is not None and final.phase in ("finished", "aborted", "failed") and not interrupted.is_set():
+        if final is not None and final.phase in busmod.TERMINAL_PHASES and not interrupted.is_set():
             kids.wait_exit(agents, 10.0)
             kids.wait_exit(["supervisor"], 5.0)
     except RuntimeError as exc:

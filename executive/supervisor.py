@@ -429,7 +429,7 @@ class Supervisor:
         done = c.inspected & req
         now = self.now()
         robots = []
-        for r in sorted(c.robots.values(), key=lambda x: (len(x.name), x.name)):
+        for r in sorted(c.robots.values(), key=lambda x: busmod.robot_order(x.name)):
             x, y, remaining, pstate = self.poses.get(r.name, (r.x, r.y, 0.0, r.state))
             state = pstate if r.status is core.Member.ACTIVE else r.status.value
             edge = r.on_leg[0] if r.on_leg else -1

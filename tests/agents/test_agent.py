@@ -10,7 +10,7 @@ import msgspec
 import pytest
 
 from agents.agent import Agent, AgentConfig, _goes_first
-from agents.robot import SimRobot
+from agents.robot import PointRobot
 from executive.messages import Assignment, Control, GraphMessage, Pose, graph_digest
 from planner.graph import build_graph
 from tests.common import CANONICAL, mission_from
@@ -204,7 +204,7 @@ def test_proximity_never_deadlocks(graph):
 
 
 def test_sim_robot_carries_distance_over_waypoints():
-    r = SimRobot((0.0, 0.0), speed=10.0)
+    r = PointRobot((0.0, 0.0), speed=10.0)
     r.navigate((1.0, 0.0))
     r.update(0.5)  # 5 units of budget, 1 used
     assert r.arrived()
@@ -308,9 +308,9 @@ def test_turn_back_order_drives_back_to_the_predicted_start(graph):
 
 
 def test_agent_drives_through_an_injected_robot_seam(graph):
-    """The robot seam is given to the constructor (a real driver replaces SimRobot)."""
+    """The robot seam is given to the constructor (a real driver replaces PointRobot)."""
     d = graph.vertices[graph.depot]
-    robot = SimRobot((d.x, d.y), 100.0)
+    robot = PointRobot((d.x, d.y), 100.0)
     a = Agent(AgentConfig(robot="r1", time_scale=50.0), robot=robot)
     assert a.set_graph(GraphMessage(mission="test", digest=graph_digest(graph), speed=2.0, graph=graph, proximity=0.0))
     assert a.robot is robot
