@@ -166,15 +166,24 @@ def test_stale_and_duplicate_events(sparse):
     assert [r.robot for r in res.robots] == ["r1", "r2", "r3"]  # the late robot never joined
 
 
-def test_several_events_at_one_instant_make_one_revision(sparse):
+def test_losses_and_joins_of_an_instant_fold_into_its_first_command(sparse):
+    """As the live supervisor: the fail and the joins of an instant are revised with the first
+    command (the retask); the ignore, a second command, is a revision of its own."""
     mission, graph, net, sp, plan = sparse
     T = plan.max_length / mission.team.speed
     t = 0.35 * T
     events = [Event(t, "fail", robot="r2"), Event(t, "retask", robot="r3"), Event(t, "add_robot"), Event(t, "add_robot"), Event(t, "ignore", ids=CENTRE)]
     res = simulate(mission, graph, net, sp, plan, events)
     check_result(mission, res, events)
-    assert len(res.revisions) == 1 and {e.revision for e in res.events} == {0}
-    assert set(res.revisions[0].groups) == {"r1", "r4", "r5"}
+    assert len(res.revisions) == 2
+    assert {e.kind: e.revision for e in res.events} == {"fail": 0, "retask": 0, "add_robot": 0, "ignore": 1}
+    assert set(res.revisions[0].groups) == set(res.revisions[1].groups) == {"r1", "r4", "r5"}
+    # only losses and joins: one revision, at the instant's tick
+    only = [Event(t, "fail", robot="r2"), Event(t, "add_robot"), Event(t, "fail", robot="r3")]
+    res1 = simulate(mission, graph, net, sp, plan, only)
+    check_result(mission, res1, only)
+    assert len(res1.revisions) == 1 and {e.revision for e in res1.events} == {0}
+    assert set(res1.revisions[0].groups) == {"r1", "r4"}
     assert {r.robot: r.status for r in res.robots} == {"r1": "done", "r2": "failed", "r3": "retasked", "r4": "done", "r5": "done"}
     # the added robot can then be failed by name
     events2 = events + [Event(0.5 * T, "fail", robot="r4")]
@@ -193,11 +202,13 @@ def test_every_robot_lost_reports_uninspected_edges(sparse):
     assert set(res.uninspected) <= set(net.required)
     assert res.revisions[-1].result == "all_lost" and res.revisions[-1].uninspected == res.uninspected
     assert res.coverage_pct < 100.0
-    # a robot joining later takes over everything left
+    # the mission has failed (as the live core): a robot joining later finds it over
     events2 = events + [Event(0.6 * T, "add_robot")]
     res2 = simulate(mission, graph, net, sp, plan, events2)
     check_result(mission, res2, events2)
-    assert not res2.all_lost and res2.robots[-1].robot == "r4"
+    assert res2.all_lost and res2.uninspected == res.uninspected
+    assert not res2.events[-1].applied and "stale: the mission ended" in res2.events[-1].detail
+    assert [r.robot for r in res2.robots] == ["r1", "r2", "r3"]
 
 
 def test_retasked_robot_drives_home_without_inspecting(sparse):
@@ -387,3 +398,67 @@ def test_added_object_with_loss_at_the_same_instant_and_a_robot_returning(sparse
     assert len(res.revisions) == 2 and res.revisions[1].rebuilt
     assert set(res.revisions[1].groups) == {"r2", "r4"}
     assert {r.robot: r.status for r in res.robots} == {"r1": "failed", "r2": "done", "r3": "retasked", "r4": "done"}
+
+
+# ---------------------------------------------------------------------------
+# same core: simulate's orders are the ones the live core gives in the same state
+# ---------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("method", ["paper", "improved"])
+def test_simulate_orders_are_the_live_cores_at_each_event(sparse, method):
+    """Record every core step of a simulation with --fail, --ignore and --add-object, send the
+    events through the supervisor's CoreRecord wire format, and replay them through a fresh core
+    (no caches, as ``log check`` does): at every step, in the recorded state before it, the core
+    publishes exactly the orders simulate applied, and reaches the same state."""
+    from executive.messages import CoreRecord
+    from planner import mission_core as core
+
+    mission, graph, net, sp, plan = sparse
+    T = plan.max_length / mission.team.speed
+    new = circle("new-tank", (100.0, 20.0), 6.0)
+    events = [Event(0.3 * T, "fail", robot="r1"), Event(0.45 * T, "ignore", ids=CENTRE),
+              Event(0.6 * T, "add_object", objects=(new,)), Event(0.7 * T, "retask", robot="r3"), Event(0.7 * T, "add_robot")]
+    steps = []
+    built: dict = {}
+
+    def build(m):  # a cache: the replay below builds without it
+        key = msgspec.json.encode(m)
+        if key not in built:
+            built[key] = build_graph(m)
+        return built[key]
+
+    res = simulate(mission, graph, net, sp, plan, events, method=method, build=build, views_fn=edge_views,
+                   trace=lambda *x: steps.append(x))
+    check_result(mission, res, events)
+    assert res.revisions and [rv.rebuilt for rv in res.revisions].count(True) == 1
+
+    def orders(actions):
+        return [a.order for a in actions if isinstance(a, core.Publish)]
+
+    # 1. the recorded state before each revising event gives the same orders again (the core is a function of it)
+    revising = [(before, ev, acts) for before, ev, _, acts in steps if before is not None and any(isinstance(a, core.Emit) and a.kind == "replanned" for a in acts)]
+    assert {type(ev).__name__ for _, ev, _ in revising} >= {"Tick", "IgnoreObjects", "AddObjects", "RemoveRobot"}
+    for before, ev, acts in revising:
+        _, again = core.step(before, ev)
+        assert orders(again) == orders(acts) != []
+    # 2. what a live supervisor records, replayed by a fresh core, publishes the same orders at every step
+    wire = [msgspec.json.decode(msgspec.json.encode(CoreRecord(seq=i + 1, event=ev)), type=CoreRecord).event
+            for i, (_, ev, _, _) in enumerate(steps)]
+    assert wire == [ev for _, ev, _, _ in steps]
+    replayed = list(core.replay(wire, plan=plan))
+    assert len(replayed) == len(steps)
+    for (ev, state, acts), (_, _, sim_state, sim_acts) in zip(replayed, steps):
+        assert orders(acts) == orders(sim_acts), f"{type(ev).__name__} at t = {ev.t}"
+        assert state.fingerprint() == sim_state.fingerprint()
+        assert not [a for a in acts if isinstance(a, core.Emit) and a.kind in ("tour_mismatch", "planner_error")]
+    # 3. the revisions simulate reports are the orders the core published (groups, per revision, in order)
+    revised = [acts for _, _, acts in replayed if any(isinstance(a, core.Emit) and a.kind == "replanned" for a in acts)]
+    assert [{o.robot: o.edges for o in orders(acts) if o.active} for acts in revised] == [rv.groups for rv in res.revisions]
+    # 4. the live core (no plan handed in) routes its initial orders to the very tours simulate drove
+    # (the fixture's plan is the paper method's)
+    if method != "paper":
+        return
+    live, first = core.start(replayed[0][0], graph=graph, net=net, sp=sp)
+    for o, tour in zip(orders(first), plan.tours):
+        assert core.order_tour(net, sp, o).steps == tour.steps
