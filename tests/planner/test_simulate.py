@@ -414,7 +414,7 @@ def test_simulate_orders_are_the_live_cores_at_each_event(sparse, method):
     from executive.messages import CoreRecord
     from planner import mission_core as core
 
-    mission, graph, net, sp, plan = sparse
+    mission, graph, net, sp, plan = planned("sparse", 3, method)  # the method's graph and plan, as a live core makes them
     T = plan.max_length / mission.team.speed
     new = circle("new-tank", (100.0, 20.0), 6.0)
     events = [Event(0.3 * T, "fail", robot="r1"), Event(0.45 * T, "ignore", ids=CENTRE),
@@ -425,7 +425,7 @@ def test_simulate_orders_are_the_live_cores_at_each_event(sparse, method):
     def build(m):  # a cache: the replay below builds without it
         key = msgspec.json.encode(m)
         if key not in built:
-            built[key] = build_graph(m)
+            built[key] = build_graph(m, graph="paper" if method == "paper" else "cover")  # the method's graph, as the core builds
         return built[key]
 
     res = simulate(mission, graph, net, sp, plan, events, method=method, build=build, views_fn=edge_views,
@@ -456,7 +456,6 @@ def test_simulate_orders_are_the_live_cores_at_each_event(sparse, method):
     revised = [acts for _, _, acts in replayed if any(isinstance(a, core.Emit) and a.kind == "replanned" for a in acts)]
     assert [{o.robot: o.edges for o in orders(acts) if o.active} for acts in revised] == [rv.groups for rv in res.revisions]
     # 4. the live core (no plan handed in) routes its initial orders to the very tours simulate drove
-    # (the fixture's plan is the paper method's)
     if method != "paper":
         return
     live, first = core.start(replayed[0][0], graph=graph, net=net, sp=sp)
