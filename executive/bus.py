@@ -93,6 +93,7 @@ CHANNELS: tuple[Channel, ...] = (
     Channel("pose", "robot", "Pose", robots_read="all"),  # proximity (Section IV-B)
     Channel("progress", "robot", "Progress"),
     Channel("tour", "robot", "TourReport"),
+    Channel("detection", "robot", "Detection"),  # an object the plan does not know (issue 13, discovery)
     Channel("state", "robot", "AgentState", queried_by=("supervisor",)),
     Channel("alive", "robot", None),
     Channel("assign", "assign", "Assignment", robots_read="own", queried_by=("robot",)),

@@ -36,6 +36,7 @@ __all__ = [
     "Pose",
     "Progress",
     "TourReport",
+    "Detection",
     "GraphMessage",
     "AgentState",
     "Control",
@@ -183,6 +184,21 @@ class AgentState(Message):
     """Edges of the held graph already inspected when it replaced the previous one (Assignment.inspected)."""
 
 
+class Detection(Message):
+    """``bcov/M/robot/R/detection``: the robot's sensor saw an object its graph does not hold
+    (``planner.discovery``); the supervisor adds it as ``add-object`` would, once."""
+
+    robot: str
+    object_id: str
+    """The perception track id (the simulation uses the world file's object id)."""
+    outline: list[tuple[float, float]]
+    """The object's convex outline as observed: polygon vertices, counter-clockwise."""
+    x: float
+    y: float
+    """Where the robot was when it first saw the object."""
+    stamp: float = msgspec.field(default_factory=_now)
+
+
 # --- supervisor -> robots ----------------------------------------------------
 
 
@@ -232,6 +248,8 @@ class GraphMessage(Message):
     objects: list[SiteObject] = []
     """The site objects the graph was built from (mission file plus operator add-object):
     agents use them to keep clear of new objects, ``--resume`` to rebuild the same graph."""
+    r_max: float = 0.0
+    """The sensor range (Section II): simulated agents detect unknown objects within it (``--world``)."""
 
 
 class Control(Message):
@@ -382,6 +400,7 @@ _CHANNEL_TYPES: dict[str, Any] = {
     "pose": Pose,
     "progress": Progress,
     "tour": TourReport,
+    "detection": Detection,
     "state": AgentState,
     "assign": Assignment,
     "graph": GraphMessage,
