@@ -202,6 +202,10 @@ class IgnoreObjects(_Ev):
 
 class AddObjects(_Ev):
     objects: tuple[SiteObject, ...]
+    detected_by: str = ""
+    """Not an operator command: robot ``detected_by`` saw this object (``planner.discovery``).
+    Added once; a sighting of an object already held is a duplicate, one that breaks the
+    spacing rules is refused; both are counted (:attr:`CoreState.detections`) and the mission goes on."""
 
 
 class Pause(_Ev):
@@ -402,6 +406,8 @@ class CoreState:
         self.k = config.robots
         self.now = t
         self.started = t
+        self.detections: tuple[int, int, int] = (0, 0, 0)
+        """Robot detections (added, duplicate, refused)."""
 
     def copy(self) -> "CoreState":
         s = copy.copy(self)
@@ -545,6 +551,8 @@ def step(state: CoreState, event) -> tuple[CoreState, list]:
             _routed(cx, event)
         case Resumed():
             _resumed(cx, event)
+        case AddObjects(detected_by=robot) if robot:
+            _detected(cx, event)
         case Started():
             raise ValueError("Started begins a mission: use start()")
         case _ if isinstance(event, _COMMANDS):
@@ -1053,6 +1061,32 @@ def _add_objects(cx: _Ctx, objects: list) -> tuple[bool, str]:
             robots=[rr.robot for rr in result.robots])
     return True, (f"added {ids}: graph rebuilt ({len(graph.edges)} edges), {len(s.required - s.inspected)} required edges left; "
                   f"plan_seq {s.plan_seq}")
+
+
+def _detected(cx: _Ctx, ev: AddObjects) -> None:
+    """Beyond the paper (its Section VII): a robot saw an object the plan does not hold."""
+    from planner.shapes import shape_of
+
+    s = cx.s
+    added, dup, refused = s.detections
+    known = {o.id: o for o in s.mission.objects}
+    for obj in ev.objects:
+        old = known.get(obj.id)
+        if old is not None and shape_of(old).intersects(shape_of(obj)):
+            dup += 1  # seen again, or by another robot: it is in the plan already
+            continue
+        if s.phase not in ("running", "paused"):
+            ok, message = False, f"the mission is {s.phase}"
+        else:
+            ok, message = _add_objects(cx, [obj])
+        if ok:
+            added += 1
+            known[obj.id] = obj
+            cx.emit("detected", robot=ev.detected_by, detail=f"{obj.id}: {message}")
+        else:
+            refused += 1
+            cx.emit("detection_refused", robot=ev.detected_by, detail=f"{obj.id}: {message}")
+    s.detections = (added, dup, refused)
 
 
 # -- resume --------------------------------------------------------------------
