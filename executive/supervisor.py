@@ -132,7 +132,7 @@ class Supervisor:
     def _serve_graph(self, mission, graph, digest: str) -> None:
         prox = self.config.proximity if self.config.proximity is not None else 0.5 * mission.sensor.r_min
         self.graph_bytes = encode(GraphMessage(mission=mission.name, digest=digest, speed=mission.team.speed, graph=graph,
-                                               proximity=prox, objects=list(mission.objects)))
+                                               proximity=prox, objects=list(mission.objects), r_max=mission.sensor.r_max))
 
     def open(self) -> None:
         import zenoh
@@ -147,7 +147,7 @@ class Supervisor:
         st.enter_context(s.declare_queryable(ks.graph, self._on_graph_query))
         st.enter_context(s.declare_queryable(f"{ks.root}/assign/*", self._on_assign_query))
         st.enter_context(s.declare_queryable(ks.command, self._on_command_query))
-        for ch in ("heartbeat", "pose", "progress", "tour"):
+        for ch in ("heartbeat", "pose", "progress", "tour", "detection"):
             st.enter_context(s.declare_subscriber(ks.robots(ch), self._sample_cb(ch)))
         st.enter_context(s.liveliness().declare_subscriber(ks.robots("alive"), self._on_liveliness, history=True))
         if self.config.ros2 is not None:
@@ -388,6 +388,10 @@ class Supervisor:
             case "pose":
                 self.poses[name] = (msg.x, msg.y, msg.remaining, msg.state)
                 return None
+            case "detection":
+                from planner.discovery import detected_object
+
+                return core.AddObjects(t=t, objects=(detected_object(msg.object_id, msg.outline),), detected_by=name)
             case "tour":
                 if msg.plan_seq != r.assigned_seq:
                     self.drops.drop("stale_plan_seq")
@@ -446,10 +450,16 @@ class Supervisor:
             )
         return MissionStatus(
             mission=c.mission.name, phase=c.phase, plan_seq=c.plan_seq, required=len(req), inspected=len(done),  # type: ignore[arg-type]
-            coverage=(len(done) / len(req)) if req else 1.0, robots=robots, dropped=self.drops.as_dict(),
+            coverage=(len(done) / len(req)) if req else 1.0, robots=robots, dropped=self.drops.as_dict() | _detection_counts(c),
             uninspected_objects=c.uninspected_objects(), ignored=list(c.ignored), elapsed=time.monotonic() - self.t0,
             graph_digest=c.digest, message=c.message,
         )
+
+
+def _detection_counts(c: core.CoreState) -> dict[str, int]:
+    """Robot detections not added (``planner.mission_core``), shown with the dropped messages."""
+    _added, dup, refused = c.detections
+    return {k: v for k, v in (("detection_duplicate", dup), ("detection_refused", refused)) if v}
 
 
 def main(config: SupervisorConfig, stop: threading.Event | None = None) -> int:
