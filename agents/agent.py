@@ -85,6 +85,8 @@ class AgentConfig:
     """A tick gap longer than this (s) means the process was frozen: re-fetch the assignment first."""
     ros2: Any = None
     """executive.ros2.Ros2Options: also publish pose, path and tf as ROS 2 topics."""
+    world: list = field(default_factory=list)
+    """Ground truth of the simulation (``--world``): objects the sensor detects (``agents.sensor``)."""
 
 
 class _Adoption:
@@ -147,6 +149,13 @@ class Agent:
         self._shapes = None
         self.inspected_before: list[int] = []
         """Edges of the held graph inspected before it replaced the previous one (Assignment.inspected)."""
+        self.r_max = 0.0
+        if config.world:
+            from agents.sensor import WorldSensor
+
+            self.sensor: Any = WorldSensor(config.world)
+        else:
+            self.sensor = None
 
     # the leg follower's position in the walk, and the proximity policy's peers
     legs = property(lambda self: self.follower.legs)
@@ -177,7 +186,7 @@ class Agent:
         s, st = self._session, self._stack
         for ch in ("heartbeat", "pose"):
             self._pubs[ch] = st.enter_context(busmod.lossy_publisher(s, ks.robot(self.robot_id, ch)))
-        for ch in ("progress", "tour"):
+        for ch in ("progress", "tour", "detection"):
             self._pubs[ch] = st.enter_context(busmod.reliable_publisher(s, ks.robot(self.robot_id, ch)))
         st.enter_context(s.declare_subscriber(ks.assign(self.robot_id), self._on_assign_sample))
         st.enter_context(s.declare_subscriber(ks.control, self._on_control_sample))
@@ -233,6 +242,7 @@ class Agent:
         self.digest = msg.digest
         self.objects = list(msg.objects)
         self._shapes = None
+        self.r_max = msg.r_max
         self.speed = msg.speed * self.config.time_scale
         if self.config.proximity is None:
             self.proximity = msg.proximity
@@ -472,12 +482,21 @@ class Agent:
             # resume towards the current waypoint
             self.state = "driving" if self.active else "returning"
             f.resume(self.robot)
+        here = tuple(self.robot.position())
         self.robot.update(dt)
+        self._sense(here)
         f.advance(self.robot, lambda leg: self._progress(leg, "start", 0.0), self._finished)
         self.robot.end_tick()
         if f.done:
             self.robot.stop()
             self.state = "home"
+
+    def _sense(self, was: tuple[float, float]) -> None:
+        """The simulated sensor on the stretch just driven (``--world``)."""
+        if self.sensor is not None:
+            for det in self.sensor.observe(self.robot_id, [was, tuple(self.robot.position())], self.objects, self.r_max):
+                print(f"[agent {self.robot_id}] detected {det.object_id} from ({det.x:.1f}, {det.y:.1f})", file=sys.stderr, flush=True)
+                self._publish("detection", det)
 
     def _finished(self, leg: Leg) -> None:
         if leg.required and leg.edge >= 0:
