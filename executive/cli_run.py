@@ -31,6 +31,17 @@ _KEEP = typer.Option(None, "--keep-or-revise/--no-keep-or-revise",
                           "default: on for improved, off for paper.")
 
 
+_WORLD = typer.Option(None, "--world", help="World file ([[objects]], as for add-object): the simulated robots' ground truth; "
+                      "objects the mission does not know are detected within r_max and added.")
+
+
+def _world_objects(path: Optional[Path]) -> list:
+    """The objects of a world file (each checked as in a mission), or none."""
+    from planner.mission import load_objects
+
+    return load_objects(path) if path is not None else []
+
+
 def _method(method: str) -> str:
     if method not in ("improved", "paper"):
         fail(f"--method must be improved or paper (got {method!r})")
@@ -133,6 +144,7 @@ def register(app: typer.Typer) -> None:
         time_scale: float = typer.Option(1.0, "--time-scale", help="Simulated speed multiplier."),
         proximity: Optional[float] = typer.Option(None, "--proximity", help="Proximity radius (0 disables; default from the supervisor)."),
         ros2: bool = _ROS2, ros_domain: Optional[int] = _ROS_DOMAIN, ros2_connect: Optional[str] = _ROS2_CONNECT,
+        world: Optional[Path] = _WORLD,
     ) -> None:
         """Run one robot agent (simulated robot)."""
         from agents.agent import AgentConfig, main
@@ -145,7 +157,7 @@ def register(app: typer.Typer) -> None:
         cfg = AgentConfig(
             robot=robot, connect=list(connect), zenoh_config=zconf,
             mission=busmod.mission_slug(mission) if mission else None, time_scale=time_scale, proximity=proximity,
-            ros2=ros2_options(ros2, ros_domain, ros2_connect),
+            ros2=ros2_options(ros2, ros_domain, ros2_connect), world=_world_objects(world),
         )
         raise typer.Exit(main(cfg, stop))
 
@@ -165,6 +177,7 @@ def register(app: typer.Typer) -> None:
         keep_or_revise: Optional[bool] = _KEEP,
         foxglove: Optional[str] = typer.Option(None, "--foxglove", help="[HOST:]PORT: serve the mission live to Foxglove (ws://, loopback unless HOST given; see `view`)."),
         ros2: bool = _ROS2, ros_domain: Optional[int] = _ROS_DOMAIN, ros2_connect: Optional[str] = _ROS2_CONNECT,
+        world: Optional[Path] = _WORLD,
     ) -> None:
         """Run a whole mission on this machine: supervisor, agents (and recorder) as child processes."""
         from executive.start import StartConfig, run_start
@@ -183,7 +196,7 @@ def register(app: typer.Typer) -> None:
             heartbeat_timeout=heartbeat_timeout, proximity=proximity, live=False if plain else None, secure=secure,
             method=_method(method), keep_or_revise=keep_or_revise,
             foxglove=foxglove,
-            ros2=ros2_options(ros2, ros_domain, ros2_connect),
+            ros2=ros2_options(ros2, ros_domain, ros2_connect), world=str(world) if world else None,
         )
         raise typer.Exit(run_start(cfg))
 

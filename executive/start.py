@@ -45,6 +45,8 @@ class StartConfig:
     """``[HOST:]PORT``: also run ``bcov-mission view`` (live Foxglove WebSocket server) there."""
     ros2: object = None
     """executive.ros2.Ros2Options: children run with ``--ros2`` (and the recorder records it)."""
+    world: str | None = None
+    """World file: the agents' ground truth, objects the mission does not know (``agents.sensor``)."""
 
 
 def child_command(*args: str) -> list[str]:
@@ -100,6 +102,10 @@ def run_start(cfg: StartConfig, stop: threading.Event | None = None) -> int:
     from planner.mission import load
 
     mission = load(cfg.mission)
+    if cfg.world:
+        from planner.mission import load_objects
+
+        load_objects(cfg.world, mission)  # convex, spaced from the mission's objects and each other, clear of the depot
     ks = busmod.KeySpace(mission.name)
     k = cfg.robots or mission.team.robots
     stop = stop or threading.Event()
@@ -131,6 +137,8 @@ def run_start(cfg: StartConfig, stop: threading.Event | None = None) -> int:
         argv = ["agent", name, "--connect", cfg.listen, "--mission", mission.name, "--time-scale", str(cfg.time_scale), *cred_args, *ros_args]
         if cfg.proximity is not None:
             argv += ["--proximity", str(cfg.proximity)]
+        if cfg.world:
+            argv += ["--world", os.path.abspath(cfg.world)]
         kids.spawn(name, child_command(*argv))
         agents.append(name)
 
