@@ -250,6 +250,21 @@ def _graphs_by_plan_seq(log: Log) -> Callable[[int], Any]:
     return edges
 
 
+def _kept_across_graph_change(start: Any, finish: Any, edges_of: Callable[[int], Any]) -> list[tuple[float, float]] | None:
+    """The waypoints of ``start``'s edge when the robot kept driving it through a graph change
+    (add-object, a detection): the agent then finishes it as a leg of no edge (-1), at the
+    edge's far end.  None when it did not end there (it turned back or stopped: poses tell)."""
+    edges = edges_of(start.plan_seq)
+    if finish.edge >= 0 or not 0 <= start.edge < len(edges):
+        return None
+    pts = driven_waypoints(edges[start.edge], start.from_vertex)
+    if len(pts) < 2 or start.from_vertex < 0:
+        return None
+    end = pts[-1]
+    tol = 1e-6 * max(1.0, abs(end[0]), abs(end[1]))
+    return pts if math.dist(end, (finish.x, finish.y)) <= tol else None
+
+
 def driven_paths(log: Log, *, use_progress: bool = True) -> list[RobotPath]:
     """Each robot's driven path, from its recorded poses in log_time order.
 
@@ -272,7 +287,12 @@ def driven_paths(log: Log, *, use_progress: bool = True) -> list[RobotPath]:
                 open_[pr.robot] = (lm.log_time, pr)
             elif pr.event == "finish":
                 st = open_.pop(pr.robot, None)
-                if st is None or st[1].edge != pr.edge:  # a revision may renumber the tour mid-edge
+                if st is not None and st[1].edge != pr.edge:  # a revision may renumber the tour mid-edge
+                    pts = _kept_across_graph_change(st[1], pr, edges_of)
+                    if pts:
+                        windows[pr.robot].append((st[0], lm.log_time, pts))
+                    continue
+                if st is None:
                     continue
                 edges = edges_of(pr.plan_seq)  # the graph of that plan (add-object renumbers the edges)
                 if not 0 <= pr.edge < len(edges) or edges is not edges_of(st[1].plan_seq):
