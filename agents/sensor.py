@@ -32,7 +32,7 @@ class WorldSensor:
         # what blocks the view: the objects held, and those reported but not in the graph yet
         others = list(known) + [o for o in self.world if o.id in self.reported and o.id not in held]
         out = []
-        for oid, (x, y) in sightings(path, unknown, others, r_max):
+        for oid, (x, y), _s in sightings(path, unknown, others, r_max):
             self.reported.add(oid)
             out.append(Detection(robot=robot, object_id=oid, outline=outline(by_id[oid]), x=x, y=y))
         return out

@@ -24,28 +24,32 @@ import numpy as np
 import shapely
 
 from planner.projection import prepare_objects
-from planner.schema import SiteObject
+from planner.schema import Mission, SiteObject
 
-__all__ = ["sightings", "outline", "detected_object"]
+__all__ = ["sightings", "outline", "detected_object", "discover"]
 
 Point = tuple[float, float]
 
 
-def _samples(path: Sequence[Point], spacing: float) -> np.ndarray:
-    """The polyline's points, each segment cut into pieces of at most ``spacing``."""
+def _samples(path: Sequence[Point], spacing: float) -> tuple[np.ndarray, np.ndarray]:
+    """The polyline's points, each segment cut into pieces of at most ``spacing``, and their
+    distance along the path."""
     P = np.asarray(path, dtype=float).reshape(-1, 2)
     if len(P) < 2:
-        return P
-    out = [P[:1]]
+        return P, np.zeros(len(P))
+    out, along, s0 = [P[:1]], [np.zeros(1)], 0.0
     for a, b in zip(P[:-1], P[1:]):
-        n = max(1, math.ceil(float(np.hypot(*(b - a))) / spacing))
-        t = np.arange(1, n + 1, dtype=float)[:, None] / n
-        out.append(a + t * (b - a))
-    return np.concatenate(out)
+        length = float(np.hypot(*(b - a)))
+        n = max(1, math.ceil(length / spacing))
+        t = np.arange(1, n + 1, dtype=float) / n
+        out.append(a + t[:, None] * (b - a))
+        along.append(s0 + t * length)
+        s0 += length
+    return np.concatenate(out), np.concatenate(along)
 
 
 def sightings(path: Sequence[Point], unknown: Sequence[SiteObject], others: Sequence[SiteObject], r_max: float,
-              *, spacing: float | None = None) -> list[tuple[str, Point]]:
+              *, spacing: float | None = None) -> list[tuple[str, Point, float]]:
     """The unknown objects seen from ``path``, in the order they are first seen.
 
     Parameters
@@ -63,14 +67,14 @@ def sightings(path: Sequence[Point], unknown: Sequence[SiteObject], others: Sequ
 
     Returns
     -------
-    list of (object id, path point)
+    list of (object id, path point, distance along the path)
         Each seen unknown object once, with the first path point it was seen from.
     """
     if not unknown or not len(path):
         return []
-    X = _samples(path, spacing if spacing is not None else r_max / 16.0)
+    X, along = _samples(path, spacing if spacing is not None else r_max / 16.0)
     objs = prepare_objects(list(unknown) + [o for o in others if o.id not in {u.id for u in unknown}])
-    found: list[tuple[int, str, Point]] = []
+    found: list[tuple[int, str, Point, float]] = []
     for i, obj in enumerate(objs[: len(unknown)]):
         d, _s, p = obj.project(X)
         idx = np.nonzero(d <= r_max)[0]
@@ -84,9 +88,9 @@ def sightings(path: Sequence[Point], unknown: Sequence[SiteObject], others: Sequ
         hit = np.nonzero(visible)[0]
         if len(hit):
             k = int(idx[hit[0]])
-            found.append((k, obj.id, (float(X[k, 0]), float(X[k, 1]))))
+            found.append((k, obj.id, (float(X[k, 0]), float(X[k, 1])), float(along[k])))
     found.sort(key=lambda f: f[0])
-    return [(oid, q) for _k, oid, q in found]
+    return [(oid, q, s) for _k, oid, q, s in found]
 
 
 def outline(obj: SiteObject) -> list[Point]:
@@ -100,3 +104,60 @@ def outline(obj: SiteObject) -> list[Point]:
 def detected_object(object_id: str, vertices: Sequence[Point]) -> SiteObject:
     """The site object of a detection (a polygon object, to be checked like any added one)."""
     return SiteObject(id=object_id, polygon=[(float(x), float(y)) for x, y in vertices])
+
+
+def _time_at(waypoints: Sequence[Point], times: Sequence[float], s: float) -> float:
+    """When a path recorded as (waypoint, time) pairs first reached distance ``s`` along it."""
+    P = np.asarray(waypoints, dtype=float).reshape(-1, 2)
+    if len(P) < 2:
+        return float(times[0]) if len(times) else 0.0
+    cum = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(P, axis=0).T))])
+    i = int(np.clip(np.searchsorted(cum, s, side="left"), 1, len(P) - 1))
+    seg = cum[i] - cum[i - 1]
+    f = 0.0 if seg <= 0 else min(max((s - cum[i - 1]) / seg, 0.0), 1.0)
+    return float(times[i - 1] + f * (times[i] - times[i - 1]))
+
+
+def discover(mission: Mission, world: Sequence[SiteObject], events: Sequence, run):
+    """``simulate --world``: the offline mission in which the robots detect the world's objects.
+
+    ``run(events)`` is the simulator (``planner.simulate.simulate`` with everything else bound);
+    its result's robots are the driven paths with their times.  The earliest sighting
+    (:func:`sightings`) of an object neither the mission nor an ``add_object`` event holds becomes
+    an ``add_object`` event at that instant, and the mission is simulated again: the simulator is
+    deterministic, so the run is unchanged up to that instant, and sightings come in time order.
+    A detection that breaks the spacing rules (``planner.preconditions.check_new_objects``) is
+    refused.  Returns ``(events, result, refused)``, ``refused`` the reasons, one per object.
+    """
+    import msgspec
+
+    from planner.errors import MissionError
+    from planner.events import Event
+    from planner.preconditions import check_new_objects
+
+    events = list(events)
+    handled: set[str] = set()
+    refused: list[str] = []
+    by_id = {o.id: o for o in world}
+    while True:
+        result = run(events)
+        known = list(mission.objects) + [o for e in events if e.kind == "add_object" for o in e.objects]
+        held = {o.id for o in known}
+        unknown = [o for o in world if o.id not in held and o.id not in handled]
+        first = None
+        for r in result.robots if unknown else ():
+            for oid, _q, s in sightings(r.waypoints, unknown, known, mission.sensor.r_max):
+                t = _time_at(r.waypoints, r.times, s)
+                if first is None or (t, r.robot) < first[:2]:
+                    first = (t, r.robot, oid)
+        if first is None:
+            return events, result, refused
+        t, robot, oid = first
+        handled.add(oid)
+        obj = detected_object(oid, outline(by_id[oid]))
+        try:
+            check_new_objects(msgspec.structs.replace(mission, objects=known), [obj], f"detection by {robot}")
+        except MissionError as exc:
+            refused.append(str(exc))
+            continue
+        events.append(Event(t, "add_object", objects=(obj,), source=f"{oid} detected by {robot}"))

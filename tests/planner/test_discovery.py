@@ -20,7 +20,7 @@ def test_an_object_is_seen_within_r_max_and_not_beyond():
     obj = _box("u", 10.0, -1.0, 12.0, 1.0)  # nearest boundary point to the x axis origin side: x = 10
     assert sightings([(-20.0, 0.0), (-0.5, 0.0)], [obj], [], r_max=10.0) == []
     seen = sightings([(-20.0, 0.0), (5.0, 0.0)], [obj], [], r_max=10.0)
-    assert [oid for oid, _ in seen] == ["u"]
+    assert [f[0] for f in seen] == ["u"]
     (x, y) = seen[0][1]
     assert 0.0 - 1e-9 <= x <= 10.0 / 16 + 1e-9 and y == 0.0  # the first path sample within r_max of x = 10
 
@@ -31,12 +31,12 @@ def test_a_known_object_in_between_blocks_the_line_of_sight():
     assert sightings([(0.0, 0.0), (1.0, 0.0)], [target], [wall], r_max=30.0) == []
     # from high enough the sight line passes over the wall
     seen = sightings([(0.0, 0.0), (0.0, 20.0)], [target], [wall], r_max=30.0)
-    assert [oid for oid, _ in seen] == ["u"] and seen[0][1][1] > 13.0  # over the corner (6, 6)
+    assert [f[0] for f in seen] == ["u"] and seen[0][1][1] > 13.0  # over the corner (6, 6)
 
 
 def test_sightings_come_in_the_order_the_path_meets_them():
     a, b = _box("a", 40.0, 3.0, 42.0, 5.0), _box("b", 10.0, 3.0, 12.0, 5.0)
-    assert [oid for oid, _ in sightings([(0.0, 0.0), (60.0, 0.0)], [a, b], [], r_max=5.0)] == ["b", "a"]
+    assert [f[0] for f in sightings([(0.0, 0.0), (60.0, 0.0)], [a, b], [], r_max=5.0)] == ["b", "a"]
 
 
 def test_the_outline_is_the_world_shape_as_a_convex_polygon():
@@ -115,3 +115,42 @@ def test_detections_replay_to_the_same_state(sparse):
     a = [st.fingerprint() for _, st, _ in core.replay(events)]
     b = [st.fingerprint() for _, st, _ in core.replay(events)]
     assert a == b and a[-1]["plan_seq"] == 3
+
+
+def test_simulate_with_a_world_detects_in_time_order_and_inspects_every_world_object():
+    """`simulate --world` offline (``planner.discovery.discover`` around ``planner.simulate``): each
+    hidden object is added at the instant a robot's path first comes within r_max of it with a clear
+    sight line, the run is revised, and the driven paths inspect every world object at 100%; an
+    object overlapping a known one is refused, not added."""
+    import math
+
+    from shapely.geometry import Point
+
+    from planner.coverage import coverage
+    from planner.discovery import discover
+    from planner.graph import build_graph
+    from planner.krpp import solve
+    from planner.network import network_from_graph, shortest_paths
+    from planner.simulate import simulate
+
+    m = load(MISSIONS / "lone.toml")
+    g = build_graph(m)
+    net = network_from_graph(g)
+    sp = shortest_paths(net)
+    plan = solve(net, sp, 2)
+    hidden = [SiteObject(id="h-east", circle=Circle((84.0, 40.0), 4.0)), SiteObject(id="h-north", circle=Circle((50.0, 76.0), 4.0))]
+    ghost = SiteObject(id="ghost", circle=Circle((60.0, 40.0), 4.0))  # pokes out of the tank: seen, refused
+    events, result, refused = discover(m, hidden + [ghost], [], lambda evs: simulate(m, g, net, sp, plan, evs))
+    added = [e for e in events if e.kind == "add_object"]
+    assert sorted(o.id for e in added for o in e.objects) == ["h-east", "h-north"]
+    assert [e.t for e in added] == sorted(e.t for e in added) and all(0 < e.t < result.makespan for e in added)
+    assert len(refused) == 1 and "overlap" in refused[0]
+    for e in added:  # at that instant the detecting robot is within r_max of the object's boundary
+        robot = e.source.split("detected by ")[1]
+        r = next(x for x in result.robots if x.robot == robot)
+        i = next(i for i, t in enumerate(r.times) if t >= e.t - 1e-9)
+        pts = [r.waypoints[max(i - 1, 0)], r.waypoints[i]]
+        d = min(shape_of(e.objects[0]).exterior.distance(Point(p)) for p in pts)
+        assert d <= m.sensor.r_max + math.dist(*pts) + 1e-6
+    rep = coverage(list(m.objects) + hidden, m.sensor, [r.waypoints for r in result.robots])
+    assert rep.overall_pct == 100.0 and not rep.intrusions, rep.per_object
