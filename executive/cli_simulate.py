@@ -120,6 +120,7 @@ def simulate_cmd(
                                         help="Keep-or-revise in revisions (beyond the paper); default: on for improved, off for paper."),
     as_json: bool = typer.Option(False, "--json", help="Print the result as JSON."),
     plot: Path = typer.Option(None, "--plot", help="Save a figure like Fig. 3(b)-(d) to FILE (.png or .svg).", metavar="FILE"),
+    world: Path = typer.Option(None, "--world", help="World file ([[objects]]): objects the mission does not know, added when a robot first sees one (within r_max, line of sight).", metavar="FILE"),
 ) -> None:
     """Simulate a mission with robot failures, retasking, new robots, ignored and new objects."""
     from planner.graph import build_graph
@@ -142,7 +143,23 @@ def simulate_cmd(
     plan = solve(net, sp, k, method=method)
     planned = plan.max_length / m.team.speed
     events = parse_events(planned, fails=fail_, retasks=retask, add_robots=add_robot, ignores=ignore, add_objects=add_object, load_objects=load_objects)
-    result = simulate(m, graph, net, sp, plan, events, method=method, clock=time.perf_counter, keep=keep_or_revise)
+    def run(evs):
+        return simulate(m, graph, net, sp, plan, evs, method=method, clock=time.perf_counter, keep=keep_or_revise)
+
+    world_line = ""
+    if world is None:
+        result = run(events)
+    else:
+        from planner.coverage import coverage
+        from planner.discovery import discover
+
+        truth = load_objects(world, m)
+        events, result, refused = discover(m, truth, events, run)
+        for why in refused:
+            typer.echo(f"detection refused: {why}", err=True)
+        world_pct = coverage(list(m.objects) + truth, m.sensor, [r.waypoints for r in result.robots]).overall_pct
+        world_line = (f"world: coverage {world_pct:.1f}% of its {len(m.objects) + len(truth)} objects "
+                      f"({sum(e.kind == 'add_object' and 'detected by' in e.source for e in events)} detected)")
     if plot is not None:
         from planner.sim_plot import simulation_figure
 
@@ -154,6 +171,8 @@ def simulate_cmd(
         typer.echo(json.dumps(result_json(result)))
     else:
         typer.echo(_timeline(m, k, method, result))
+    if world_line:
+        typer.echo(world_line, err=as_json)
 
 
 def register(app: typer.Typer) -> None:
