@@ -90,3 +90,13 @@ def test_start_with_the_shipped_world_discovers_both_hidden_objects_and_covers_e
     assert all(rep.per_object[o.id] == 100.0 for o in world)
     assert not rep.intrusions, rep.intrusions
     assert check_log(rec).ok  # the recorded detections replay through the core to the same state
+
+
+def test_a_bad_world_file_is_one_line_and_exit_2(tmp_path):
+    """The world is checked like add-object objects against the mission, before anything starts."""
+    bad = tmp_path / "world.toml"
+    bad.write_text('[[objects]]\nid = "bad"\ncircle = { center = [26.0, 30.0], radius = 3.0 }\n')
+    for cmd in ("start", "simulate"):
+        r = subprocess.run(cli(cmd, str(MISSIONS / "sparse.toml"), "--world", str(bad)), capture_output=True, text=True, cwd=ROOT, timeout=60)
+        assert r.returncode == 2, (cmd, r.stdout, r.stderr)
+        assert r.stderr.strip() == f"error: {bad}: objects 'west-tank' and 'bad' overlap", (cmd, r.stderr)
