@@ -1065,6 +1065,7 @@ def _add_objects(cx: _Ctx, objects: list) -> tuple[bool, str]:
 
 def _detected(cx: _Ctx, ev: AddObjects) -> None:
     """Beyond the paper (its Section VII): a robot saw an object the plan does not hold."""
+    from planner.schema import MAX_MAGNITUDE
     from planner.shapes import shape_of
 
     s = cx.s
@@ -1075,8 +1076,11 @@ def _detected(cx: _Ctx, ev: AddObjects) -> None:
         if old is not None and shape_of(old).intersects(shape_of(obj)):
             dup += 1  # seen again, or by another robot: it is in the plan already
             continue
+        far = next((c for p in obj.polygon or () for c in p if not abs(c) <= MAX_MAGNITUDE), None)
         if s.phase not in ("running", "paused"):
             ok, message = False, f"the mission is {s.phase}"
+        elif far is not None:
+            ok, message = False, f"outline coordinate {far:g} is not a number of at most {MAX_MAGNITUDE:g} in magnitude"
         else:
             ok, message = _add_objects(cx, [obj])
         if ok:

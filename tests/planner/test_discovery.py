@@ -83,10 +83,13 @@ def test_a_detection_overlapping_a_known_object_is_refused_counted_and_the_missi
     near = SiteObject(id="near", circle=Circle((tank.circle.center[0], tank.circle.center[1] + tank.circle.radius + r_min + 2.0), 2.0))
     s3, acts = _detect(s2, near, robot="r2")
     assert _kinds(acts) == ["detection_refused"] and "apart" in acts[-1].detail and s3.detections == (0, 0, 2)
+    # an outline no perception stack gives (beyond the mission files' magnitude limit): refused
+    s3, acts = core.step(s3, core.AddObjects(t=1.0, objects=(detected_object("far", [(0.0, 0.0), (1e300, 0.0), (0.0, 1e300)]),), detected_by="r1"))
+    assert _kinds(acts) == ["detection_refused"] and "magnitude" in acts[-1].detail and s3.detections == (0, 0, 3)
     # and a good detection afterwards is still added
     world = load_objects(MISSIONS / "sparse-world.toml", sparse)
     s4, acts = _detect(s3, world[0])
-    assert "detected" in _kinds(acts) and s4.detections == (1, 0, 2) and s4.plan_seq == s.plan_seq + 1
+    assert "detected" in _kinds(acts) and s4.detections == (1, 0, 3) and s4.plan_seq == s.plan_seq + 1
 
 
 def test_duplicate_detections_add_the_object_once(sparse):
