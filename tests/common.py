@@ -15,7 +15,8 @@ Stable API (other test modules import it; add, do not change):
 - ``random_mission(rng, n_objects, *, r_min=5.0, r_max=25.0, tight=False) -> Mission``: seeded
   random valid field of circles, ellipses and convex polygons; ``tight`` puts most objects
   2*r_min*(1.02..1.15) from a neighbour.  Always passes ``planner.mission.validate``.
-- ``SHIPPED_MISSIONS``: sorted paths of ``missions/*.toml``.
+- ``SHIPPED_MISSIONS``: sorted paths of ``missions/*.toml``, without the world files
+  ``missions/*-world.toml`` (object files: ``start --world``), which are ``SHIPPED_WORLDS``.
 - ``SHARED``: ``../shared`` beside the checkout (CARP instances, ``tools/validate_mcap.py``);
   ``shared_path(rel)`` returns ``SHARED / rel`` or skips the calling test when it is absent,
   ``needs_shared(rel)`` is the same as a decorator.  The one place tests locate ../shared.
@@ -41,6 +42,7 @@ from planner.shapes import shape_of
 __all__ = [
     "ROOT",
     "SHIPPED_MISSIONS",
+    "SHIPPED_WORLDS",
     "SHARED",
     "shared_path",
     "needs_shared",
@@ -63,7 +65,8 @@ __all__ = [
 ]
 
 ROOT = Path(__file__).resolve().parent.parent
-SHIPPED_MISSIONS: list[Path] = sorted((ROOT / "missions").glob("*.toml"))
+SHIPPED_WORLDS: list[Path] = sorted((ROOT / "missions").glob("*-world.toml"))
+SHIPPED_MISSIONS: list[Path] = sorted(set((ROOT / "missions").glob("*.toml")) - set(SHIPPED_WORLDS))
 SHARED = ROOT.parent / "shared"
 """The team's shared data beside the checkout; optional (README: the checks that need it skip)."""
 

@@ -157,3 +157,13 @@ def test_simulate_with_a_world_detects_in_time_order_and_inspects_every_world_ob
         assert d <= m.sensor.r_max + math.dist(*pts) + 1e-6
     rep = coverage(list(m.objects) + hidden, m.sensor, [r.waypoints for r in result.robots])
     assert rep.overall_pct == 100.0 and not rep.intrusions, rep.per_object
+
+
+def test_each_shipped_world_is_valid_against_its_mission_and_hidden_from_it():
+    from tests.common import SHIPPED_MISSIONS, SHIPPED_WORLDS
+
+    assert SHIPPED_WORLDS and not set(SHIPPED_WORLDS) & set(SHIPPED_MISSIONS)
+    for path in SHIPPED_WORLDS:
+        mission = load(path.with_name(path.name.replace("-world", "")))
+        world = load_objects(path, mission)
+        assert len(world) >= 2 and not {o.id for o in world} & {o.id for o in mission.objects}
