@@ -211,6 +211,10 @@ class IgnoreObjects(_Ev):
 
 class AddObjects(_Ev):
     objects: tuple[SiteObject, ...]
+    detected_by: str = ""
+    """Not an operator command: robot ``detected_by`` saw this object (``planner.discovery``).
+    Added once; a sighting of an object already held is a duplicate, one that breaks the
+    spacing rules is refused; both are counted (:attr:`CoreState.detections`) and the mission goes on."""
 
 
 class Pause(_Ev):
@@ -416,6 +420,8 @@ class CoreState:
         ``planner.graph.build_graph``; ``simulate`` injects a memoising one)."""
         self.views = None
         """Optional ``views(graph, objects, sensor)`` for ``remap_state`` (a cache, as ``build``)."""
+        self.detections: tuple[int, int, int] = (0, 0, 0)
+        """Robot detections (added, duplicate, refused)."""
 
     def copy(self) -> "CoreState":
         s = copy.copy(self)
@@ -560,6 +566,8 @@ def step(state: CoreState, event) -> tuple[CoreState, list]:
             _routed(cx, event)
         case Resumed():
             _resumed(cx, event)
+        case AddObjects(detected_by=robot) if robot:
+            _detected(cx, event)
         case Started():
             raise ValueError("Started begins a mission: use start()")
         case _ if isinstance(event, _COMMANDS):
@@ -1129,6 +1137,36 @@ def _match_edge(old_graph, new_graph, eid: int | None, tol: float) -> int | None
         if d < best_d:
             best, best_d = e.id, d
     return best
+
+
+def _detected(cx: _Ctx, ev: AddObjects) -> None:
+    """Beyond the paper (its Section VII): a robot saw an object the plan does not hold."""
+    from planner.schema import MAX_MAGNITUDE
+    from planner.shapes import shape_of
+
+    s = cx.s
+    added, dup, refused = s.detections
+    known = {o.id: o for o in s.mission.objects}
+    for obj in ev.objects:
+        old = known.get(obj.id)
+        if old is not None and shape_of(old).intersects(shape_of(obj)):
+            dup += 1  # seen again, or by another robot: it is in the plan already
+            continue
+        far = next((c for p in obj.polygon or () for c in p if not abs(c) <= MAX_MAGNITUDE), None)
+        if s.phase not in ("running", "paused"):
+            ok, message = False, f"the mission is {s.phase}"
+        elif far is not None:
+            ok, message = False, f"outline coordinate {far:g} is not a number of at most {MAX_MAGNITUDE:g} in magnitude"
+        else:
+            ok, message = _add_objects(cx, [obj])
+        if ok:
+            added += 1
+            known[obj.id] = obj
+            cx.emit("detected", robot=ev.detected_by, detail=f"{obj.id}: {message}")
+        else:
+            refused += 1
+            cx.emit("detection_refused", robot=ev.detected_by, detail=f"{obj.id}: {message}")
+    s.detections = (added, dup, refused)
 
 
 # -- resume --------------------------------------------------------------------
