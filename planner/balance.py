@@ -83,15 +83,85 @@ class _Near:
         return self.lists[self.row[edges]]
 
 
+MEMO_ENTRIES = 4096
+"""Distinct service sequences the per-search memo keeps (it is emptied when full)."""
+
+
+class _Memo:
+    """Per-search cache of what a move needs to know about one service sequence.
+
+    Small instances (the full neighbourhood) evaluate every move against every
+    tour, but a round changes only two or three of the k sequences: the costs
+    of the unchanged ones (length, removal gains, insertion of *every* required
+    edge at every gap, the swap table) are looked up instead of recomputed.
+    Pure: a hit returns exactly what the computation would.
+    """
+
+    def __init__(self, ctx: SeqContext, edges: Sequence[int]):
+        self.ctx = ctx
+        self.edges = np.asarray(sorted(set(int(x) for x in edges)), dtype=np.int64)
+        self.row = np.full(len(ctx.net.edges), -1, dtype=np.int64)
+        self.row[self.edges] = np.arange(len(self.edges))
+        self._seq: dict[tuple, dict] = {}
+        self._polish: dict[tuple, list[int]] = {}
+
+    def _entry(self, seq: Sequence[int], s: int, t: int) -> dict:
+        key = (tuple(seq), s, t)
+        got = self._seq.get(key)
+        if got is None:
+            if len(self._seq) >= MEMO_ENTRIES:
+                self._seq.clear()
+            got = self._seq[key] = {}
+        return got
+
+    def cost(self, seq: Sequence[int], s: int, t: int) -> float:
+        e = self._entry(seq, s, t)
+        if "L" not in e:
+            e["L"] = seq_cost(self.ctx, seq, s, t)
+        return e["L"]
+
+    def gains(self, seq: Sequence[int], s: int, t: int) -> np.ndarray:
+        e = self._entry(seq, s, t)
+        if "gains" not in e:
+            e["gains"] = removal_gains(self.ctx, seq, s, t)
+        return e["gains"]
+
+    def insertion(self, seq: Sequence[int], s: int, t: int) -> tuple[np.ndarray, np.ndarray]:
+        """Insertion cost and code of every required edge (rows: ``row[edge]``) at every gap of seq."""
+        e = self._entry(seq, s, t)
+        if "ins" not in e:
+            P, Q = seq_gaps(self.ctx, seq, s, t)
+            e["ins"] = insertion_costs(self.ctx, P, Q, self.edges)
+        return e["ins"]
+
+    def swap(self, seq: Sequence[int], s: int, t: int) -> tuple[np.ndarray, np.ndarray]:
+        """:func:`_swap_side` of seq against every required edge (columns: ``row[edge]``)."""
+        e = self._entry(seq, s, t)
+        if "swap" not in e:
+            e["swap"] = _swap_side(self.ctx, seq, s, t, self.cost(seq, s, t), self.edges)
+        return e["swap"]
+
+    def polish(self, seq: Sequence[int], s: int, t: int, orient: bool, near: "_Near | None") -> list[int]:
+        key = (tuple(seq), s, t, orient, near is not None)
+        got = self._polish.get(key)
+        if got is None:
+            if len(self._polish) >= MEMO_ENTRIES:
+                self._polish.clear()
+            got = self._polish[key] = polish_seq(self.ctx, seq, s, t, orient=orient,
+                                                 near=None if near is None else near.of)
+        return list(got)
+
+
 class _State:
     """k service sequences, their lengths, and where each edge is (tour, position, neighbours' vertices)."""
 
-    def __init__(self, ctx: SeqContext, seqs: list[list[int]], starts: list[int], end: int):
+    def __init__(self, ctx: SeqContext, seqs: list[list[int]], starts: list[int], end: int, memo: _Memo):
         self.ctx = ctx
+        self.memo = memo
         self.seqs = [list(x) for x in seqs]
         self.starts = list(starts)
         self.end = end
-        self.L = [seq_cost(ctx, q, s, end) for q, s in zip(self.seqs, self.starts)]
+        self.L = [memo.cost(q, s, end) for q, s in zip(self.seqs, self.starts)]
         m = len(ctx.net.edges)
         self.tour_of = np.full(m, -1, dtype=np.int64)
         self.pos_of = np.zeros(m, dtype=np.int64)
@@ -120,7 +190,7 @@ class _State:
 
     def set(self, i: int, seq: list[int], length: float | None = None) -> None:
         self.seqs[i] = seq
-        self.L[i] = seq_cost(self.ctx, seq, self.starts[i], self.end) if length is None else length
+        self.L[i] = self.memo.cost(seq, self.starts[i], self.end) if length is None else length
         self.dirty.add(i)
 
     def key(self) -> tuple[float, float]:
@@ -128,7 +198,7 @@ class _State:
 
     def copy(self) -> "_State":
         st = _State.__new__(_State)
-        st.ctx, st.end = self.ctx, self.end
+        st.ctx, st.end, st.memo = self.ctx, self.end, self.memo
         st.seqs = [list(x) for x in self.seqs]
         st.starts = list(self.starts)
         st.L = list(self.L)
@@ -138,8 +208,7 @@ class _State:
         return st
 
     def repolish(self, i: int, orient: bool = False, near: "_Near | None" = None) -> None:
-        self.set(i, polish_seq(self.ctx, self.seqs[i], self.starts[i], self.end, orient=orient,
-                               near=None if near is None else near.of))
+        self.set(i, self.memo.polish(self.seqs[i], self.starts[i], self.end, orient, near))
 
 
 def _better(a: tuple[float, float], b: tuple[float, float]) -> bool:
@@ -148,28 +217,29 @@ def _better(a: tuple[float, float], b: tuple[float, float]) -> bool:
 
 def _relocate_dense(st: _State, m: int) -> bool:
     """Small instances: every gap of every other tour is a candidate (the full neighbourhood)."""
-    ctx = st.ctx
     seq = st.seqs[m]
     if not seq:
         return False
-    s_m = st.starts[m]
-    gains = removal_gains(ctx, seq, s_m, st.end)
+    memo = st.memo
+    gains = memo.gains(seq, st.starts[m], st.end)
     edges = np.asarray(seq) >> 1
+    rows = memo.row[edges]
     Lm = st.L[m]
     others = [t for t in range(len(st.seqs)) if t != m]
     if not others:
         return False
-    gaps = [seq_gaps(ctx, st.seqs[t], st.starts[t], st.end) for t in others]
-    P = np.concatenate([g[0] for g in gaps])
-    Q = np.concatenate([g[1] for g in gaps])
-    owner = np.concatenate([np.full(len(g[0]), t) for t, g in zip(others, gaps)])
-    first = {t: int(o) for t, o in zip(others, np.cumsum([0] + [len(g[0]) for g in gaps])[:-1])}
-    cost, code = insertion_costs(ctx, P, Q, edges)  # (n_m, all gaps of the other tours)
+    ins = [memo.insertion(st.seqs[t], st.starts[t], st.end) for t in others]
+    sizes = [c.shape[1] for c, _ in ins]
+    cost = np.concatenate([c[rows] for c, _ in ins], axis=1)  # (n_m, all gaps of the other tours)
+    code = np.concatenate([x[rows] for _, x in ins], axis=1)
+    owner = np.repeat(others, sizes)
+    first = {t: int(o) for t, o in zip(others, np.cumsum([0] + sizes)[:-1])}
+    n_gaps = cost.shape[1]
     Lt = np.asarray(st.L)[owner]
     pair = np.maximum((Lm - gains)[:, None], Lt[None, :] + cost)
     delta = cost - gains[:, None]
     flat = int(np.lexsort((delta.ravel(), pair.ravel()))[0])
-    i, g = divmod(flat, len(P))
+    i, g = divmod(flat, n_gaps)
     if pair[i, g] >= Lm - EPS:
         return False
     t = int(owner[g])
@@ -296,8 +366,55 @@ SWAP_TOURS = 8
 """A swap from the longest tour is tried with the tours holding most of its edges' near edges."""
 
 
+def _best_swap_near(st: _State, m: int, cands: list) -> tuple | None:
+    """Best swap of m with one of the candidate tours: (max, total change, t, i, j, enc in m, enc in t)."""
+    ctx, end, Lm = st.ctx, st.end, st.L[m]
+    seq_m = st.seqs[m]
+    edges_m = np.asarray(seq_m) >> 1
+    # m's side for every candidate tour at once: m without element i, with the incoming edge
+    new_m_all, enc_m_all = _swap_side(ctx, seq_m, st.starts[m], end, Lm, np.concatenate([c[1][c[3]] for c in cands]))
+    best = None
+    off = 0
+    for t, edges_t, pos_m, pos_t in cands:
+        cols = slice(off, off + len(pos_t))
+        off += len(pos_t)
+        new_t, enc_t = _swap_side(ctx, st.seqs[t], st.starts[t], end, st.L[t], edges_m[pos_m])  # (nt, |pos_m|)
+        a_m = new_m_all[pos_m, cols]  # m without its element pos_m[a], with t's element pos_t[b]
+        a_t = new_t[pos_t, :].T  # t without pos_t[b], with m's pos_m[a]
+        pair = np.maximum(a_m, a_t)
+        tot = a_m + a_t
+        flat = int(np.lexsort((tot.ravel(), pair.ravel()))[0])
+        a, b = divmod(flat, len(pos_t))
+        i, j = int(pos_m[a]), int(pos_t[b])
+        cand = (float(pair[a, b]), float(tot[a, b] - Lm - st.L[t]), t, i, j, int(enc_m_all[i, cols][b]), int(enc_t[j, a]))
+        if best is None or cand[:2] < best[:2]:
+            best = cand
+    return best
+
+
+def _best_swap_full(st: _State, m: int, cands: list) -> tuple | None:
+    """:func:`_best_swap_near` on every pair of elements, from the memo's swap tables."""
+    memo, end, Lm = st.memo, st.end, st.L[m]
+    new_m_all, enc_m_all = memo.swap(st.seqs[m], st.starts[m], end)
+    rows_m = memo.row[np.asarray(st.seqs[m]) >> 1]
+    best = None
+    for t, edges_t, pos_m, pos_t in cands:
+        new_t_all, enc_t_all = memo.swap(st.seqs[t], st.starts[t], end)
+        rows_t = memo.row[edges_t]
+        a_m = new_m_all[:, rows_t]  # m without element a, with t's element b
+        a_t = new_t_all[:, rows_m].T  # t without b, with m's a
+        pair = np.maximum(a_m, a_t)
+        tot = a_m + a_t
+        flat = int(np.lexsort((tot.ravel(), pair.ravel()))[0])
+        i, j = divmod(flat, len(edges_t))
+        cand = (float(pair[i, j]), float(tot[i, j] - Lm - st.L[t]), t, i, j, int(enc_m_all[i, rows_t[j]]),
+                int(enc_t_all[j, rows_m[i]]))
+        if best is None or cand[:2] < best[:2]:
+            best = cand
+    return best
+
+
 def _try_swap(st: _State, m: int, near: _Near) -> bool:
-    ctx = st.ctx
     seq_m = st.seqs[m]
     if not seq_m:
         return False
@@ -331,24 +448,7 @@ def _try_swap(st: _State, m: int, near: _Near) -> bool:
         cands.append((t, edges_t, pos_m, pos_t))
     if not cands:
         return False
-    # m's side for every candidate tour at once: m without element i, with the incoming edge
-    new_m_all, enc_m_all = _swap_side(ctx, seq_m, st.starts[m], end, Lm, np.concatenate([c[1][c[3]] for c in cands]))
-    best = None
-    off = 0
-    for t, edges_t, pos_m, pos_t in cands:
-        cols = slice(off, off + len(pos_t))
-        off += len(pos_t)
-        new_t, enc_t = _swap_side(ctx, st.seqs[t], st.starts[t], end, st.L[t], edges_m[pos_m])  # (nt, |pos_m|)
-        a_m = new_m_all[pos_m, cols]  # m without its element pos_m[a], with t's element pos_t[b]
-        a_t = new_t[pos_t, :].T  # t without pos_t[b], with m's pos_m[a]
-        pair = np.maximum(a_m, a_t)
-        tot = a_m + a_t
-        flat = int(np.lexsort((tot.ravel(), pair.ravel()))[0])
-        a, b = divmod(flat, len(pos_t))
-        i, j = int(pos_m[a]), int(pos_t[b])
-        cand = (float(pair[a, b]), float(tot[a, b] - Lm - st.L[t]), t, i, j, int(enc_m_all[i, cols][b]), int(enc_t[j, a]))
-        if best is None or cand[:2] < best[:2]:
-            best = cand
+    best = _best_swap_full(st, m, cands) if near.full else _best_swap_near(st, m, cands)
     if best is None or best[0] >= Lm - EPS:
         return False
     _, _, t, i, j, em, et = best
@@ -393,33 +493,47 @@ def _ruin_recreate(st: _State, rng: random.Random, near: _Near, eids: np.ndarray
     else:
         seed_edge = int(eids[rng.randrange(len(eids))])
     removed = set(near.cluster(int(seed_edge), r))
-    st.locate()
+    memo, end = st.memo, st.end
+    if near.full:  # few edges: a scan is cheaper than refreshing the locations
+        holders = {i for i, q in enumerate(st.seqs) if any((x >> 1) in removed for x in q)}
+    else:
+        st.locate()
+        holders = {int(st.tour_of[e]) for e in removed}
     changed = set()
-    for i in sorted({int(st.tour_of[e]) for e in removed}):
+    for i in sorted(holders):
         changed.add(i)
         st.seqs[i] = [x for x in st.seqs[i] if (x >> 1) not in removed]
-        st.L[i] = seq_cost(ctx, st.seqs[i], st.starts[i], st.end)
+        st.L[i] = memo.cost(st.seqs[i], st.starts[i], end)
     todo = list(removed)
     rng.shuffle(todo)
     if rng.random() < 0.5:  # far edges first: they are the hardest to place
         todo.sort(key=lambda e: -float(min(ctx.D[st.starts[0], ctx.A[2 * e]], ctx.D[st.starts[0], ctx.B[2 * e]])))
-    gaps = [seq_gaps(ctx, q, s0, st.end) for q, s0 in zip(st.seqs, st.starts)]
+    gaps = None if near.full else [seq_gaps(ctx, q, s0, end) for q, s0 in zip(st.seqs, st.starts)]
     for e in todo:
         cur_max = max(st.L)
-        P = np.concatenate([g[0] for g in gaps])
-        Q = np.concatenate([g[1] for g in gaps])
-        owner = np.concatenate([np.full(len(g[0]), i) for i, g in enumerate(gaps)])
-        start_of = np.concatenate(([0], np.cumsum([len(g[0]) for g in gaps])[:-1]))
-        cost, code = insertion_costs(ctx, P, Q, np.array([e]))
-        cost, code = cost[0], code[0]
+        if gaps is None:  # every tour's insertion row of e, from the memo
+            ins = [memo.insertion(q, s0, end) for q, s0 in zip(st.seqs, st.starts)]
+            r_e = memo.row[e]
+            cost = np.concatenate([c[r_e] for c, _ in ins])
+            code = np.concatenate([x[r_e] for _, x in ins])
+            sizes = [c.shape[1] for c, _ in ins]
+        else:
+            P = np.concatenate([g[0] for g in gaps])
+            Q = np.concatenate([g[1] for g in gaps])
+            cost, code = insertion_costs(ctx, P, Q, np.array([e]))
+            cost, code = cost[0], code[0]
+            sizes = [len(g[0]) for g in gaps]
+        owner = np.repeat(np.arange(len(sizes)), sizes)
+        start_of = np.concatenate(([0], np.cumsum(sizes)[:-1]))
         L = np.asarray(st.L)[owner]
         noise = np.array([rng.random() for _ in range(len(cost))]) * 1e-6
         key_max = np.maximum(cur_max, L + cost)
         g = int(np.lexsort((cost + noise, key_max))[0])
         t = int(owner[g])
         st.seqs[t].insert(g - int(start_of[t]), int(code[g]))
-        st.L[t] = seq_cost(ctx, st.seqs[t], st.starts[t], st.end)
-        gaps[t] = seq_gaps(ctx, st.seqs[t], st.starts[t], st.end)
+        st.L[t] = memo.cost(st.seqs[t], st.starts[t], end)
+        if gaps is not None:
+            gaps[t] = seq_gaps(ctx, st.seqs[t], st.starts[t], end)
         changed.add(t)
     for i in sorted(changed):
         st.repolish(i, near=near)
@@ -582,12 +696,13 @@ def improve_plan(
     ctx = SeqContext(net, sp)
     k = len(groups)
     starts = [depot] * k
-    states = [_State(ctx, [codes_of_tour(tr, g, net) for tr, g in zip(tours, groups)], starts, depot)]
-    input_key = (max(t.length for t in tours), sum(t.length for t in tours))
     all_req = [e for g in groups for e in g]
+    memo = _Memo(ctx, all_req)
+    states = [_State(ctx, [codes_of_tour(tr, g, net) for tr, g in zip(tours, groups)], starts, depot, memo)]
+    input_key = (max(t.length for t in tours), sum(t.length for t in tours))
     if k > 1 and len(all_req) > 1:
         giant = polish_seq(ctx, orient_seq(ctx, all_req, depot, depot), depot, depot)
-        states.append(_State(ctx, split_giant(ctx, giant, k, depot, depot), starts, depot))
+        states.append(_State(ctx, split_giant(ctx, giant, k, depot, depot), starts, depot, memo))
     best = _search(ctx, states, seed=seed, iterations=iterations, time_budget=time_budget, clock=clock, target=target)
     out_groups = [[x >> 1 for x in q] for q in best.seqs]
     out_tours = [route(net, sp, g, depot, depot) for g in out_groups]
@@ -625,7 +740,8 @@ def improve(
         return []
     tours = [route(net, sp, g, s, end) for g, s in zip(groups, starts)]
     input_key = (max(t.length for t in tours), sum(t.length for t in tours))
-    st = _State(ctx, [codes_of_tour(tr, g, net) for tr, g in zip(tours, groups)], list(starts), end)
+    st = _State(ctx, [codes_of_tour(tr, g, net) for tr, g in zip(tours, groups)], list(starts), end,
+                _Memo(ctx, [e for g in groups for e in g]))
     best = _search(ctx, [st], seed=seed, iterations=iterations, time_budget=time_budget, clock=clock, target=target)
     out = [[x >> 1 for x in q] for q in best.seqs]
     new_tours = [route(net, sp, g, s, end) for g, s in zip(out, starts)]
