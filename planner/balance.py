@@ -86,6 +86,12 @@ class _Near:
 MEMO_ENTRIES = 4096
 """Distinct service sequences the per-search memo keeps (it is emptied when full)."""
 
+MEMO_TABLES = 64
+"""Up to this many required edges the memo keeps whole insertion and swap tables (against every
+required edge): numpy's per-call overhead dominates there, so a wider table costs nothing and is
+reused; above it the tables are computed for the edges a move asks about only (measured on the
+122-edge tank farm: the whole tables were ~1.5x slower)."""
+
 
 class _Memo:
     """Per-search cache of what a move needs to know about one service sequence.
@@ -102,6 +108,7 @@ class _Memo:
         self.edges = np.asarray(sorted(set(int(x) for x in edges)), dtype=np.int64)
         self.row = np.full(len(ctx.net.edges), -1, dtype=np.int64)
         self.row[self.edges] = np.arange(len(self.edges))
+        self.tables = len(self.edges) <= MEMO_TABLES
         self._seq: dict[tuple, dict] = {}
         self._polish: dict[tuple, list[int]] = {}
 
@@ -126,20 +133,27 @@ class _Memo:
             e["gains"] = removal_gains(self.ctx, seq, s, t)
         return e["gains"]
 
-    def insertion(self, seq: Sequence[int], s: int, t: int) -> tuple[np.ndarray, np.ndarray]:
-        """Insertion cost and code of every required edge (rows: ``row[edge]``) at every gap of seq."""
+    def insertion(self, seq: Sequence[int], s: int, t: int, edges: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Insertion cost and code of each of ``edges`` (rows) at every gap of seq (columns)."""
+        if not self.tables:
+            P, Q = seq_gaps(self.ctx, seq, s, t)
+            return insertion_costs(self.ctx, P, Q, edges)
         e = self._entry(seq, s, t)
         if "ins" not in e:
             P, Q = seq_gaps(self.ctx, seq, s, t)
             e["ins"] = insertion_costs(self.ctx, P, Q, self.edges)
-        return e["ins"]
+        rows = self.row[edges]
+        return e["ins"][0][rows], e["ins"][1][rows]
 
-    def swap(self, seq: Sequence[int], s: int, t: int) -> tuple[np.ndarray, np.ndarray]:
-        """:func:`_swap_side` of seq against every required edge (columns: ``row[edge]``)."""
+    def swap(self, seq: Sequence[int], s: int, t: int, incoming: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """:func:`_swap_side` of seq against ``incoming`` (columns)."""
+        if not self.tables:
+            return _swap_side(self.ctx, seq, s, t, self.cost(seq, s, t), incoming)
         e = self._entry(seq, s, t)
         if "swap" not in e:
             e["swap"] = _swap_side(self.ctx, seq, s, t, self.cost(seq, s, t), self.edges)
-        return e["swap"]
+        cols = self.row[incoming]
+        return e["swap"][0][:, cols], e["swap"][1][:, cols]
 
     def polish(self, seq: Sequence[int], s: int, t: int, orient: bool, near: "_Near | None") -> list[int]:
         key = (tuple(seq), s, t, orient, near is not None)
@@ -223,15 +237,14 @@ def _relocate_dense(st: _State, m: int) -> bool:
     memo = st.memo
     gains = memo.gains(seq, st.starts[m], st.end)
     edges = np.asarray(seq) >> 1
-    rows = memo.row[edges]
     Lm = st.L[m]
     others = [t for t in range(len(st.seqs)) if t != m]
     if not others:
         return False
-    ins = [memo.insertion(st.seqs[t], st.starts[t], st.end) for t in others]
+    ins = [memo.insertion(st.seqs[t], st.starts[t], st.end, edges) for t in others]
     sizes = [c.shape[1] for c, _ in ins]
-    cost = np.concatenate([c[rows] for c, _ in ins], axis=1)  # (n_m, all gaps of the other tours)
-    code = np.concatenate([x[rows] for _, x in ins], axis=1)
+    cost = np.concatenate([c for c, _ in ins], axis=1)  # (n_m, all gaps of the other tours)
+    code = np.concatenate([x for _, x in ins], axis=1)
     owner = np.repeat(others, sizes)
     first = {t: int(o) for t, o in zip(others, np.cumsum([0] + sizes)[:-1])}
     n_gaps = cost.shape[1]
@@ -393,22 +406,24 @@ def _best_swap_near(st: _State, m: int, cands: list) -> tuple | None:
 
 
 def _best_swap_full(st: _State, m: int, cands: list) -> tuple | None:
-    """:func:`_best_swap_near` on every pair of elements, from the memo's swap tables."""
+    """:func:`_best_swap_near` on every pair of elements (small instances: from the memo's swap tables)."""
     memo, end, Lm = st.memo, st.end, st.L[m]
-    new_m_all, enc_m_all = memo.swap(st.seqs[m], st.starts[m], end)
-    rows_m = memo.row[np.asarray(st.seqs[m]) >> 1]
+    edges_m = np.asarray(st.seqs[m]) >> 1
+    # m's side for every candidate tour at once: m without element i, with the incoming edge
+    new_m_all, enc_m_all = memo.swap(st.seqs[m], st.starts[m], end, np.concatenate([c[1] for c in cands]))
     best = None
-    for t, edges_t, pos_m, pos_t in cands:
-        new_t_all, enc_t_all = memo.swap(st.seqs[t], st.starts[t], end)
-        rows_t = memo.row[edges_t]
-        a_m = new_m_all[:, rows_t]  # m without element a, with t's element b
-        a_t = new_t_all[:, rows_m].T  # t without b, with m's a
+    off = 0
+    for t, edges_t, _, _ in cands:
+        cols = slice(off, off + len(edges_t))
+        off += len(edges_t)
+        a_m, enc_m = new_m_all[:, cols], enc_m_all[:, cols]  # m without element i, with t's j
+        new_t, enc_t = memo.swap(st.seqs[t], st.starts[t], end, edges_m)  # t without j, with m's i
+        a_t = new_t.T
         pair = np.maximum(a_m, a_t)
         tot = a_m + a_t
         flat = int(np.lexsort((tot.ravel(), pair.ravel()))[0])
         i, j = divmod(flat, len(edges_t))
-        cand = (float(pair[i, j]), float(tot[i, j] - Lm - st.L[t]), t, i, j, int(enc_m_all[i, rows_t[j]]),
-                int(enc_t_all[j, rows_m[i]]))
+        cand = (float(pair[i, j]), float(tot[i, j] - Lm - st.L[t]), t, i, j, int(enc_m[i, j]), int(enc_t[j, i]))
         if best is None or cand[:2] < best[:2]:
             best = cand
     return best
@@ -508,14 +523,14 @@ def _ruin_recreate(st: _State, rng: random.Random, near: _Near, eids: np.ndarray
     rng.shuffle(todo)
     if rng.random() < 0.5:  # far edges first: they are the hardest to place
         todo.sort(key=lambda e: -float(min(ctx.D[st.starts[0], ctx.A[2 * e]], ctx.D[st.starts[0], ctx.B[2 * e]])))
-    gaps = None if near.full else [seq_gaps(ctx, q, s0, end) for q, s0 in zip(st.seqs, st.starts)]
+    gaps = None if memo.tables else [seq_gaps(ctx, q, s0, end) for q, s0 in zip(st.seqs, st.starts)]
     for e in todo:
         cur_max = max(st.L)
         if gaps is None:  # every tour's insertion row of e, from the memo
-            ins = [memo.insertion(q, s0, end) for q, s0 in zip(st.seqs, st.starts)]
-            r_e = memo.row[e]
-            cost = np.concatenate([c[r_e] for c, _ in ins])
-            code = np.concatenate([x[r_e] for _, x in ins])
+            one = np.array([e])
+            ins = [memo.insertion(q, s0, end, one) for q, s0 in zip(st.seqs, st.starts)]
+            cost = np.concatenate([c[0] for c, _ in ins])
+            code = np.concatenate([x[0] for _, x in ins])
             sizes = [c.shape[1] for c, _ in ins]
         else:
             P = np.concatenate([g[0] for g in gaps])
