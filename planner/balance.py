@@ -484,16 +484,49 @@ def _keep_or_revert(st: _State, m: int, t: int, Lm: float, saved) -> bool:
     return False
 
 
-def _descent(st: _State, near: _Near, expired: Callable[[], bool], max_moves: int = 10_000) -> None:
+def _descent(st: _State, near: _Near, expired: Callable[[], bool], max_moves: int = 10_000) -> bool:
+    """Relocations and swaps from the longest tour until none helps; True if it got there (a local optimum)."""
     for _ in range(max_moves):
         if expired():
-            return
+            return False
         m = int(np.argmax(st.L))
         if _try_relocate(st, m, near):
             continue
         if _try_swap(st, m, near):
             continue
-        break
+        return True
+    return False
+
+
+class _Descents:
+    """Where the descent leads from each plan seen in a search (small instances only).
+
+    A ruin-and-recreate round often rebuilds a plan it has built before (on
+    ``sparse``, k = 5, a third of the rounds rebuild the very plan they started
+    from), and the descent is a pure function of the sequences, so its end is
+    looked up instead of searched again.
+    """
+
+    def __init__(self, enabled: bool):
+        self.enabled = enabled
+        self._to: dict[tuple, tuple] = {}
+
+    def descend(self, st: _State, near: _Near, expired: Callable[[], bool]) -> None:
+        if not self.enabled:
+            _descent(st, near, expired)
+            return
+        key = tuple(map(tuple, st.seqs))
+        hit = self._to.get(key)
+        if hit is not None:
+            for i, (q, length) in enumerate(zip(*hit)):
+                if st.seqs[i] != list(q):
+                    st.set(i, list(q), length)
+            return
+        if _descent(st, near, expired):
+            if len(self._to) >= MEMO_ENTRIES:
+                self._to.clear()
+            end = tuple(map(tuple, st.seqs))
+            self._to[key] = self._to[end] = (end, tuple(st.L))
 
 
 def _ruin_recreate(st: _State, rng: random.Random, near: _Near, eids: np.ndarray) -> None:
@@ -523,21 +556,14 @@ def _ruin_recreate(st: _State, rng: random.Random, near: _Near, eids: np.ndarray
     rng.shuffle(todo)
     if rng.random() < 0.5:  # far edges first: they are the hardest to place
         todo.sort(key=lambda e: -float(min(ctx.D[st.starts[0], ctx.A[2 * e]], ctx.D[st.starts[0], ctx.B[2 * e]])))
-    gaps = None if memo.tables else [seq_gaps(ctx, q, s0, end) for q, s0 in zip(st.seqs, st.starts)]
+    gaps = [seq_gaps(ctx, q, s0, end) for q, s0 in zip(st.seqs, st.starts)]
     for e in todo:
         cur_max = max(st.L)
-        if gaps is None:  # every tour's insertion row of e, from the memo
-            one = np.array([e])
-            ins = [memo.insertion(q, s0, end, one) for q, s0 in zip(st.seqs, st.starts)]
-            cost = np.concatenate([c[0] for c, _ in ins])
-            code = np.concatenate([x[0] for _, x in ins])
-            sizes = [c.shape[1] for c, _ in ins]
-        else:
-            P = np.concatenate([g[0] for g in gaps])
-            Q = np.concatenate([g[1] for g in gaps])
-            cost, code = insertion_costs(ctx, P, Q, np.array([e]))
-            cost, code = cost[0], code[0]
-            sizes = [len(g[0]) for g in gaps]
+        P = np.concatenate([g[0] for g in gaps])
+        Q = np.concatenate([g[1] for g in gaps])
+        cost, code = insertion_costs(ctx, P, Q, np.array([e]))  # one call over every tour's gaps
+        cost, code = cost[0], code[0]
+        sizes = [len(g[0]) for g in gaps]
         owner = np.repeat(np.arange(len(sizes)), sizes)
         start_of = np.concatenate(([0], np.cumsum(sizes)[:-1]))
         L = np.asarray(st.L)[owner]
@@ -547,8 +573,7 @@ def _ruin_recreate(st: _State, rng: random.Random, near: _Near, eids: np.ndarray
         t = int(owner[g])
         st.seqs[t].insert(g - int(start_of[t]), int(code[g]))
         st.L[t] = memo.cost(st.seqs[t], st.starts[t], end)
-        if gaps is not None:
-            gaps[t] = seq_gaps(ctx, st.seqs[t], st.starts[t], end)
+        gaps[t] = seq_gaps(ctx, st.seqs[t], st.starts[t], end)
         changed.add(t)
     for i in sorted(changed):
         st.repolish(i, near=near)
@@ -657,12 +682,13 @@ def _search(
         patience = patience if patience is not None else max(50, n_iter // 2)
     cur = best.copy()
     since_best = 0
+    descents = _Descents(near.full)
     for it in range(n_iter):
         if expired():
             break
         cand = cur.copy()
         _ruin_recreate(cand, rng, near, eids)
-        _descent(cand, near, expired)
+        descents.descend(cand, near, expired)
         ck, bk = cand.key(), best.key()
         since_best += 1
         if _better(ck, bk):

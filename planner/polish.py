@@ -276,6 +276,95 @@ def _or_opt_near(ctx: SeqContext, seq: list[int], s: int, t: int, near: Callable
     return moved
 
 
+_SMALL = 24
+"""Sequences up to this long are polished in plain Python on the distances among their own
+endpoints: numpy's per-call overhead dominates arrays this small (same moves, same result)."""
+
+
+def _polish_small(ctx: SeqContext, seq: list[int], s: int, t: int, max_rounds: int) -> list[int]:
+    """:func:`_two_opt` / :func:`_or_opt` rounds of :func:`polish_seq` for a short sequence, in plain Python.
+
+    Moves are chosen exactly as the array versions choose them (first best in
+    row-major order, same arithmetic), on the submatrix of D over s, t and the
+    sequence's endpoints (vertex ids are mapped to local indices).
+    """
+    verts = sorted({s, t, *(int(ctx.A[x]) for x in seq), *(int(ctx.B[x]) for x in seq)})
+    loc = {v: i for i, v in enumerate(verts)}
+    D = ctx.D[np.ix_(verts, verts)].tolist()
+    cost = {e: float(ctx.C[2 * e]) for e in {x >> 1 for x in seq}}
+    A = {}
+    for x in seq:  # local endpoints of both directions of every edge
+        e = x >> 1
+        A[2 * e], A[2 * e + 1] = loc[int(ctx.A[2 * e])], loc[int(ctx.A[2 * e + 1])]
+    ls, lt = loc[s], loc[t]
+
+    def two_opt() -> bool:
+        n = len(seq)
+        a = [A[x] for x in seq]
+        b = [A[x ^ 1] for x in seq]
+        P = [ls] + b[:-1]
+        Q = a[1:] + [lt]
+        best, bi, bj = float("inf"), 0, 0
+        for i in range(n):
+            Pi, ai = P[i], a[i]
+            Dp, Da = D[Pi], D[ai]
+            base_i = Dp[ai]
+            for j in range(i, n):
+                d = Dp[b[j]] + Da[Q[j]] - base_i - D[b[j]][Q[j]]
+                if d < best:
+                    best, bi, bj = d, i, j
+        if best < -EPS:
+            seq[bi : bj + 1] = [x ^ 1 for x in reversed(seq[bi : bj + 1])]
+            return True
+        return False
+
+    def or_opt() -> bool:
+        moved = False
+        for _ in range(2 * len(seq) + 5):
+            n = len(seq)
+            if n < 2:
+                return moved
+            a = [A[x] for x in seq]
+            b = [A[x ^ 1] for x in seq]
+            P = [ls] + b
+            Q = a + [lt]
+            best, bi, bp, bc = float("inf"), 0, 0, 0
+            for i in range(n):
+                x = seq[i]
+                c = cost[x >> 1]
+                gain = D[P[i]][a[i]] + c + D[b[i]][Q[i + 1]] - D[P[i]][Q[i + 1]]
+                f, bk = x & ~1, x | 1
+                af, bf, ab, bb = A[f], A[f ^ 1], A[bk], A[bk ^ 1]
+                for p in range(n + 1):
+                    if p == i or p == i + 1:
+                        continue
+                    Dp, q = D[P[p]], Q[p]
+                    base = Dp[q]
+                    cf = Dp[af] + c + D[bf][q] - base
+                    cb = Dp[ab] + c + D[bb][q] - base
+                    d = (cb if cb < cf else cf) - gain
+                    if d < best:
+                        best, bi, bp, bc = d, i, p, (bk if cb < cf else f)
+            if best >= -EPS:
+                return moved
+            del seq[bi]
+            seq.insert(bp if bp < bi else bp - 1, bc)
+            moved = True
+        return moved
+
+    for _ in range(max_rounds):
+        changed = False
+        guard = 4 * len(seq) + 10
+        while guard > 0 and two_opt():
+            changed = True
+            guard -= 1
+        if or_opt():
+            changed = True
+        if not changed:
+            break
+    return seq
+
+
 def polish_seq(ctx: SeqContext, seq: Sequence[int], s: int, t: int, *, max_rounds: int = 50, orient: bool = True,
                near: Callable[[np.ndarray], np.ndarray] | None = None) -> list[int]:
     """Local optimum of one tour under orientation DP, 2-opt and or-opt (never longer).
@@ -311,6 +400,8 @@ def polish_seq(ctx: SeqContext, seq: Sequence[int], s: int, t: int, *, max_round
                 break
         # the batched moves' gains are exact; this guard only absorbs rounding
         return seq if seq_cost(ctx, seq, s, t) <= seq_cost(ctx, before, s, t) else before
+    if len(seq) <= _SMALL:
+        return _polish_small(ctx, seq, s, t, max_rounds)
     for _ in range(max_rounds):
         changed = False
         guard = 4 * len(seq) + 10
