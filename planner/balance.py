@@ -103,7 +103,7 @@ class _Memo:
     Pure: a hit returns exactly what the computation would.
     """
 
-    def __init__(self, ctx: SeqContext, edges: Sequence[int]):
+    def __init__(self, ctx: SeqContext, edges: Sequence[int], terminals: Sequence[int]):
         self.ctx = ctx
         self.edges = np.asarray(sorted(set(int(x) for x in edges)), dtype=np.int64)
         self.row = np.full(len(ctx.net.edges), -1, dtype=np.int64)
@@ -111,6 +111,13 @@ class _Memo:
         self.tables = len(self.edges) <= MEMO_TABLES
         self._seq: dict[tuple, dict] = {}
         self._polish: dict[tuple, list[int]] = {}
+        if self.tables:  # plain-Python distances among the required edges' ends and the robots' terminals
+            codes = np.concatenate((2 * self.edges, 2 * self.edges + 1))
+            verts = sorted({int(v) for v in ctx.A[codes]} | {int(v) for v in terminals})
+            self.loc = {v: i for i, v in enumerate(verts)}
+            self.Dl = ctx.D[np.ix_(verts, verts)].tolist()
+            self.Al = {int(c): self.loc[int(ctx.A[c])] for c in codes}
+            self.Cl = {int(e): float(ctx.C[2 * e]) for e in self.edges}
 
     def _entry(self, seq: Sequence[int], s: int, t: int) -> dict:
         key = (tuple(seq), s, t)
@@ -529,6 +536,52 @@ class _Descents:
             self._to[key] = self._to[end] = (end, tuple(st.L))
 
 
+def _place_arrays(st: _State, e: int, rng: random.Random, gaps: list) -> tuple[int, int, int]:
+    """Where the recreate step inserts edge e: (tour, gap, code), the gap that least raises the
+    longest tour, then the cheapest (ties broken by seeded noise, one draw per gap)."""
+    cur_max = max(st.L)
+    P = np.concatenate([g[0] for g in gaps])
+    Q = np.concatenate([g[1] for g in gaps])
+    cost, code = insertion_costs(st.ctx, P, Q, np.array([e]))  # one call over every tour's gaps
+    cost, code = cost[0], code[0]
+    sizes = [len(g[0]) for g in gaps]
+    owner = np.repeat(np.arange(len(sizes)), sizes)
+    start_of = np.concatenate(([0], np.cumsum(sizes)[:-1]))
+    L = np.asarray(st.L)[owner]
+    noise = np.array([rng.random() for _ in range(len(cost))]) * 1e-6
+    key_max = np.maximum(cur_max, L + cost)
+    g = int(np.lexsort((cost + noise, key_max))[0])
+    t = int(owner[g])
+    return t, g - int(start_of[t]), int(code[g])
+
+
+def _place_plain(st: _State, e: int, rng: random.Random, gaps: None) -> tuple[int, int, int]:
+    """:func:`_place_arrays` in plain Python on the memo's distances (small instances; same choice)."""
+    memo = st.memo
+    D, Al, c = memo.Dl, memo.Al, memo.Cl[e]
+    f, b = 2 * e, 2 * e + 1
+    fa, fb, ba, bb = Al[f], Al[b], Al[b], Al[f]
+    cur_max = max(st.L)
+    best, out = None, (0, 0, f)
+    end = memo.loc[st.end]
+    for t, q in enumerate(st.seqs):
+        Lt = st.L[t]
+        prev = memo.loc[st.starts[t]]
+        for p in range(len(q) + 1):
+            nxt = Al[q[p]] if p < len(q) else end
+            Dp = D[prev]
+            base = Dp[nxt]
+            cf = Dp[fa] + c + D[fb][nxt] - base
+            cb = Dp[ba] + c + D[bb][nxt] - base
+            cost, code = (cb, b) if cb < cf else (cf, f)
+            key = (max(cur_max, Lt + cost), cost + rng.random() * 1e-6)
+            if best is None or key < best:
+                best, out = key, (t, p, code)
+            if p < len(q):
+                prev = Al[q[p] ^ 1]
+    return out
+
+
 def _ruin_recreate(st: _State, rng: random.Random, near: _Near, eids: np.ndarray) -> None:
     ctx = st.ctx
     n_req = sum(len(q) for q in st.seqs)
@@ -556,24 +609,14 @@ def _ruin_recreate(st: _State, rng: random.Random, near: _Near, eids: np.ndarray
     rng.shuffle(todo)
     if rng.random() < 0.5:  # far edges first: they are the hardest to place
         todo.sort(key=lambda e: -float(min(ctx.D[st.starts[0], ctx.A[2 * e]], ctx.D[st.starts[0], ctx.B[2 * e]])))
-    gaps = [seq_gaps(ctx, q, s0, end) for q, s0 in zip(st.seqs, st.starts)]
+    place = _place_plain if memo.tables else _place_arrays
+    gaps = None if memo.tables else [seq_gaps(ctx, q, s0, end) for q, s0 in zip(st.seqs, st.starts)]
     for e in todo:
-        cur_max = max(st.L)
-        P = np.concatenate([g[0] for g in gaps])
-        Q = np.concatenate([g[1] for g in gaps])
-        cost, code = insertion_costs(ctx, P, Q, np.array([e]))  # one call over every tour's gaps
-        cost, code = cost[0], code[0]
-        sizes = [len(g[0]) for g in gaps]
-        owner = np.repeat(np.arange(len(sizes)), sizes)
-        start_of = np.concatenate(([0], np.cumsum(sizes)[:-1]))
-        L = np.asarray(st.L)[owner]
-        noise = np.array([rng.random() for _ in range(len(cost))]) * 1e-6
-        key_max = np.maximum(cur_max, L + cost)
-        g = int(np.lexsort((cost + noise, key_max))[0])
-        t = int(owner[g])
-        st.seqs[t].insert(g - int(start_of[t]), int(code[g]))
+        t, p, code = place(st, e, rng, gaps)
+        st.seqs[t].insert(p, code)
         st.L[t] = memo.cost(st.seqs[t], st.starts[t], end)
-        gaps[t] = seq_gaps(ctx, st.seqs[t], st.starts[t], end)
+        if gaps is not None:
+            gaps[t] = seq_gaps(ctx, st.seqs[t], st.starts[t], end)
         changed.add(t)
     for i in sorted(changed):
         st.repolish(i, near=near)
@@ -738,7 +781,7 @@ def improve_plan(
     k = len(groups)
     starts = [depot] * k
     all_req = [e for g in groups for e in g]
-    memo = _Memo(ctx, all_req)
+    memo = _Memo(ctx, all_req, [depot])
     states = [_State(ctx, [codes_of_tour(tr, g, net) for tr, g in zip(tours, groups)], starts, depot, memo)]
     input_key = (max(t.length for t in tours), sum(t.length for t in tours))
     if k > 1 and len(all_req) > 1:
@@ -782,7 +825,7 @@ def improve(
     tours = [route(net, sp, g, s, end) for g, s in zip(groups, starts)]
     input_key = (max(t.length for t in tours), sum(t.length for t in tours))
     st = _State(ctx, [codes_of_tour(tr, g, net) for tr, g in zip(tours, groups)], list(starts), end,
-                _Memo(ctx, [e for g in groups for e in g]))
+                _Memo(ctx, [e for g in groups for e in g], [*starts, end]))
     best = _search(ctx, [st], seed=seed, iterations=iterations, time_budget=time_budget, clock=clock, target=target)
     out = [[x >> 1 for x in q] for q in best.seqs]
     new_tours = [route(net, sp, g, s, end) for g, s in zip(out, starts)]
