@@ -6,7 +6,7 @@ connect, postman, refine, improve and lower bound (ms), the max tour and its
 gap to the lower bound; then the subdivision graph's ratios: total time, |V|
 and max tour (subdivision / ours).  The paper-like sparse mission at k = 5 is
 repeated and its median reported against the targets (graph + paper <= 200 ms,
-graph + improved <= 1 s); the largest mission at k = 10 is also run in a fresh
+graph + improved <= 200 ms, issue 10; wall and CPU time); the largest mission at k = 10 is also run in a fresh
 child process to measure its peak memory (target <= 30 s and <= 2 GB).
 
     python benchmarks/planning.py [--missions sparse,dense] [--ks 1,3,5,10] [--repeats 5]
@@ -55,11 +55,14 @@ def _prepare(builder, mission):
 
 
 def _run(builder, mission, k: int, method: str) -> dict:
+    c0 = time.process_time()
     graph, net, sp, g_ms, sp_ms = _prepare(builder, mission)
     t0 = time.perf_counter()
     plan = solve(net, sp, k, method=method, clock=time.perf_counter)
     total = g_ms + sp_ms + (time.perf_counter() - t0) * 1e3
+    cpu = (time.process_time() - c0) * 1e3
     return {
+        "cpu": cpu,
         "V": len(graph.vertices), "E": len(graph.edges), "ER": len(net.required),
         "graph": g_ms, "sp": sp_ms, **{p: plan.timings_ms.get(p, 0.0) for p in PHASES},
         "total": total, "max": plan.max_length, "lb": plan.lower_bound, "unreachable": len(plan.unreachable),
@@ -193,12 +196,14 @@ def main(argv: list[str] | None = None) -> int:
     names = {m.name: (m, p) for m, p in missions}
     if "sparse" in names:
         m, _ = names["sparse"]
-        for method, target in (("paper", 200.0), ("improved", 1000.0)):
-            totals = [_run(build_graph, m, 5, method)["total"] for _ in range(args.repeats)]
-            med = statistics.median(totals)
-            print(f"sparse k=5 graph+{method}: median {med:.0f} ms over {len(totals)} runs "
-                  f"(min {min(totals):.0f}, max {max(totals):.0f}); target <= {target:.0f} ms: "
-                  f"{'met' if med <= target else 'NOT met'}")
+        for method, target in (("paper", 200.0), ("improved", 200.0)):  # issue 10: improved too
+            runs = [_run(build_graph, m, 5, method) for _ in range(args.repeats)]
+            totals = [r["total"] for r in runs]
+            med, cpu = statistics.median(totals), statistics.median(r["cpu"] for r in runs)
+            # CPU time (process_time) as well: on a shared machine the wall clock includes waiting for a core
+            print(f"sparse k=5 graph+{method}: median {med:.0f} ms wall over {len(totals)} runs "
+                  f"(min {min(totals):.0f}, max {max(totals):.0f}), median {cpu:.0f} ms CPU, max tour "
+                  f"{runs[0]['max']:.2f}; target <= {target:.0f} ms: {'met' if med <= target else 'NOT met'}")
     largest, lpath = missions[-1]
     out = subprocess.run([sys.executable, __file__, "--memory-probe", str(lpath), "10"], capture_output=True, text=True, check=True)
     probe = json.loads(out.stdout.strip().splitlines()[-1])
