@@ -9,7 +9,10 @@ heuristic be measured on the standard arc-routing instances (``planner.carp``).
 All-pairs shortest paths are computed once per network with
 ``scipy.sparse.csgraph`` (C code) and kept as a read-only value; for each vertex
 pair the cheapest of its parallel edges is remembered, so a path can be turned
-back into edge ids.
+back into edge ids.  On site-scale networks (``SPANNER_MIN_EDGES`` edges or
+more) they run over a greedy ``SPANNER_STRETCH`` spanner (``planner.spanner``):
+every distance is then within 1 % of the exact one, and is still the length of
+a real walk of the network.
 """
 
 from __future__ import annotations
@@ -29,11 +32,21 @@ if TYPE_CHECKING:  # pragma: no cover
 
 __all__ = [
     "NetEdge", "Network", "ShortestPaths", "network_from_graph", "shortest_paths", "make_network",
-    "table_bytes", "MAX_TABLE_BYTES",
+    "table_bytes", "MAX_TABLE_BYTES", "SPANNER_STRETCH", "SPANNER_MIN_EDGES",
 ]
 
 MAX_TABLE_BYTES = 6 * 2**30
 """Default cap on the all-pairs table (``table_bytes``): 6 GiB, about 23,000 vertices."""
+
+
+SPANNER_STRETCH = 1.01
+"""Distance bound on site-scale networks: d <= d_spanner <= 1.01 d (issue 10 allows 1 %)."""
+
+SPANNER_MIN_EDGES = 200_000
+"""From this many edges on, shortest paths run over the spanner.  Measured on the
+generated fields (``benchmarks/planning.py --scale``): 300 objects have 93,000
+edges (exact Dijkstra about 1 s), 1,000 objects 579,000 (exact about 60 s; the
+spanner keeps 32 % of them and takes 0.4 s, Dijkstra over it about 13 s)."""
 
 
 def table_bytes(n_vertices: int) -> int:
@@ -137,12 +150,18 @@ class ShortestPaths:
     ----------
     dist : numpy.ndarray
         ``(n, n)`` float distances, ``inf`` where unreachable.
+    stretch : float
+        ``1.0`` when the distances are exact; otherwise the proven bound
+        ``exact <= dist <= stretch * exact`` (paths still follow real edges,
+        and ``dist`` is the sum of their costs).
     """
 
-    __slots__ = ("dist", "_pred", "_pair_keys", "_pair_edge", "_n", "_net")
+    __slots__ = ("dist", "stretch", "_pred", "_pair_keys", "_pair_edge", "_n", "_net")
 
-    def __init__(self, net: Network, dist: np.ndarray, pred: np.ndarray, pair_keys: np.ndarray, pair_edge: np.ndarray):
+    def __init__(self, net: Network, dist: np.ndarray, pred: np.ndarray, pair_keys: np.ndarray, pair_edge: np.ndarray,
+                 stretch: float = 1.0):
         self.dist = dist
+        self.stretch = stretch
         self.dist.setflags(write=False)
         self._pred = pred
         self._pred.setflags(write=False)
@@ -156,7 +175,8 @@ class ShortestPaths:
         return float(self.dist[a, b])
 
     def cheapest_edge(self, a: int, b: int) -> int:
-        """Id of the cheapest edge between ``a`` and ``b`` (``-1`` if none)."""
+        """Id of the cheapest edge between ``a`` and ``b`` (``-1`` if none) among
+        the edges the paths run over (all of them unless ``stretch > 1``)."""
         lo, hi = (a, b) if a < b else (b, a)
         key = lo * self._n + hi
         i = int(np.searchsorted(self._pair_keys, key))
@@ -185,11 +205,17 @@ class ShortestPaths:
         return [(self.cheapest_edge(x, y), x, y) for x, y in zip(vs, vs[1:])]
 
 
-def shortest_paths(net: Network, *, max_bytes: int | None = None) -> ShortestPaths:
+def shortest_paths(net: Network, *, max_bytes: int | None = None, stretch: float | None = None) -> ShortestPaths:
     """All-pairs shortest paths of ``net`` (Dijkstra or Floyd-Warshall in C, computed once).
 
     Self-loops never shorten a path and are ignored; of parallel edges only the
     cheapest one counts (and is the one a path is recovered through).
+
+    ``stretch`` > 1 runs them over a greedy spanner of ``net``
+    (``planner.spanner``): each distance is then at most ``stretch`` times the
+    exact one, and never below it.  ``None`` (the default) means exact below
+    ``SPANNER_MIN_EDGES`` edges and ``SPANNER_STRETCH`` from there on;
+    ``1.0`` is always exact.
 
     Raises
     ------
@@ -206,8 +232,16 @@ def shortest_paths(net: Network, *, max_bytes: int | None = None) -> ShortestPat
             f"more than the {max_bytes / 2**30:.1f} GiB allowed; split the site into smaller missions"
         )
     u, v, c = net._arrays
+    if stretch is None:
+        stretch = SPANNER_STRETCH if len(u) >= SPANNER_MIN_EDGES else 1.0
+    if stretch < 1.0:
+        raise PlannerError(f"stretch {stretch} is below 1; distances can only be exact (1) or bounded above")
     ids = np.arange(len(u), dtype=np.int64)
     keep = u != v
+    if stretch > 1.0:
+        from planner.spanner import spanner_edges  # numba: compiled on the first site-scale network
+
+        keep &= spanner_edges(n, u, v, c, stretch)
     u, v, c, ids = u[keep], v[keep], c[keep], ids[keep]
     lo = np.minimum(u, v)
     hi = np.maximum(u, v)
@@ -220,14 +254,18 @@ def shortest_paths(net: Network, *, max_bytes: int | None = None) -> ShortestPat
     sel = order[first]
     pair_keys = keys[sel]
     pair_edge = ids[sel]
-    mat = csr_matrix((c[sel], (lo[sel], hi[sel])), shape=(n, n))
+    # both directions stored, searched as directed: measured 35 % faster than
+    # csgraph's directed=False, which walks the matrix and its transpose
+    rows = np.concatenate([lo[sel], hi[sel]])
+    cols = np.concatenate([hi[sel], lo[sel]])
+    mat = csr_matrix((np.concatenate([c[sel], c[sel]]), (rows, cols)), shape=(n, n))
     if len(sel):
         # Dijkstra costs ~ n*m, Floyd-Warshall ~ n^3 with a smaller constant:
         # measured here FW wins above m ~ n^2 / 8 (1500 vertices, 1e6 edges: 2.1 s vs 7.3 s)
         method = "FW" if len(sel) > n * n / 8 else "D"
-        dist, pred = shortest_path(mat, method=method, directed=False, return_predecessors=True)
+        dist, pred = shortest_path(mat, method=method, directed=True, return_predecessors=True)
     else:
         dist = np.full((n, n), np.inf)
         np.fill_diagonal(dist, 0.0)
         pred = np.full((n, n), -9999, dtype=np.int32)
-    return ShortestPaths(net, np.ascontiguousarray(dist), pred, pair_keys, pair_edge)
+    return ShortestPaths(net, np.ascontiguousarray(dist), pred, pair_keys, pair_edge, float(stretch))
