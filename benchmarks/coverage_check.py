@@ -8,7 +8,7 @@ few runs, each cold: the memo of prepared objects is emptied before every run,
 so object preparation is in the figure (warm calls, as in plan revision, are
 faster).
 
-    python benchmarks/coverage.py [--repeat N]
+    python benchmarks/coverage_check.py [--repeat N]
 """
 
 from __future__ import annotations
