@@ -39,6 +39,7 @@ __all__ = [
     "base_config_dict",
     "router_config",
     "client_config",
+    "RETRY",
     "load_config",
     "make_config",
     "mission_slug",
@@ -103,7 +104,8 @@ CHANNELS: tuple[Channel, ...] = (
     Channel("commands", "supervisor", "CommandRecord"),
     Channel("control", "supervisor", "Control", robots_read="all"),
     Channel("core", "supervisor", "CoreRecord"),  # the mission core's event log (log check, a standby)
-    Channel("alive", "supervisor", None, discoverable=True),
+    Channel("alive", "supervisor", None, discoverable=True),  # held by the active supervisor only
+    Channel("role", "supervisor", "SupervisorRole", queried_by=("operator",)),  # every supervisor answers (failover)
 )
 _BY_AREA: dict[tuple[str, str], Channel] = {(c.area, c.name): c for c in CHANNELS}
 
@@ -135,19 +137,30 @@ def _base_config(mode: str) -> zenoh.Config:
     return conf
 
 
-def router_config(listen: list[str]) -> zenoh.Config:
-    """Router on ``listen`` endpoints, multicast scouting off, no outgoing connections."""
+RETRY = {"period_init_ms": 100, "period_max_ms": 500, "period_increase_factor": 2}
+"""Reconnection back-off of every built-in config.  Zenoh's default (1 s doubling to 4 s) left a
+client that lost its router for 2.5 s unconnected for up to 4 s more after the router was back:
+a ``--resume`` found no agent in its wait window."""
+
+
+def router_config(listen: list[str], connect: list[str] | None = None) -> zenoh.Config:
+    """Router on ``listen`` endpoints, multicast scouting off; ``connect``: other routers of a mesh
+    (retried for ever, so the routers of a mesh may start in any order)."""
     conf = _base_config("router")
     conf.insert_json5("listen/endpoints", json.dumps(list(listen)))
-    conf.insert_json5("connect/endpoints", "[]")
+    conf.insert_json5("connect/endpoints", json.dumps(list(connect or [])))
+    conf.insert_json5("connect/retry", json.dumps(RETRY))
+    conf.insert_json5("connect/exit_on_failure", json.dumps({"router": False, "peer": False, "client": False}))
     # The router keeps the endpoint: a restarted supervisor rebinds the same port.
     return conf
 
 
 def client_config(connect: list[str]) -> zenoh.Config:
-    """Client of the router at ``connect``; it keeps retrying when the router goes away."""
+    """Client of the first router of ``connect`` that answers.  When it loses that router it
+    reconnects to any of them (Zenoh's client reconnection, back-off :data:`RETRY`)."""
     conf = _base_config("client")
     conf.insert_json5("connect/endpoints", json.dumps(list(connect)))
+    conf.insert_json5("connect/retry", json.dumps(RETRY))
     conf.insert_json5("listen/endpoints", "[]")
     return conf
 
@@ -157,11 +170,13 @@ def load_config(path: str | Path) -> zenoh.Config:
     return zenoh.Config.from_file(str(path))
 
 
-def make_config(*, mode: str, endpoints: list[str], config_file: str | Path | None = None) -> zenoh.Config:
-    """``config_file`` if given, else the built-in router (listen) or client (connect) config."""
+def make_config(*, mode: str, endpoints: list[str], config_file: str | Path | None = None,
+                connect: list[str] | None = None) -> zenoh.Config:
+    """``config_file`` if given, else the built-in router (listen ``endpoints``, mesh ``connect``) or
+    client (connect ``endpoints``) config."""
     if config_file is not None:
         return load_config(config_file)
-    return router_config(endpoints) if mode == "router" else client_config(endpoints)
+    return router_config(endpoints, connect) if mode == "router" else client_config(endpoints)
 
 
 def mission_slug(name: str) -> str:

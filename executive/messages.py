@@ -54,6 +54,7 @@ __all__ = [
     "RobotStatus",
     "MissionStatus",
     "MissionEvent",
+    "SupervisorRole",
     "CommandRecord",
     "CoreRecord",
     "DECODERS",
@@ -76,7 +77,7 @@ RobotState = Literal[
     "home",  # tour finished, at its end vertex
 ]
 
-DropReason = Literal["garbage", "wrong_type", "unknown_robot", "stale_plan_seq", "wrong_key", "bad_graph", "bad_assignment"]
+DropReason = Literal["garbage", "wrong_type", "unknown_robot", "stale_plan_seq", "wrong_key", "bad_graph", "bad_assignment", "stale_epoch"]
 """Why a bus message was dropped (``bad_assignment``: an agent could not route it; it keeps its plan)."""
 
 
@@ -181,6 +182,8 @@ class AgentState(Message):
     """Object ids ignored by the operator, from the newest assignment the agent holds."""
     inspected: list[int] = []
     """Edges of the held graph already inspected when it replaced the previous one (Assignment.inspected)."""
+    epoch: int = 0
+    """The highest supervisor epoch the agent obeys (a resumed supervisor starts above it)."""
 
 
 # --- supervisor -> robots ----------------------------------------------------
@@ -216,6 +219,8 @@ class Assignment(Message):
     """The walk itself, (edge, from, to) steps, when it is not a routing result (keep-or-revise)."""
     length: float = 0.0
     """Length of the tour the supervisor predicts; the agent's TourReport must match it exactly."""
+    epoch: int = 0
+    """The supervisor epoch (term) that issued it: receivers order by (epoch, plan_seq) and ignore older epochs."""
 
 
 class GraphMessage(Message):
@@ -240,6 +245,8 @@ class Control(Message):
     seq: int
     paused: bool
     stamp: float = msgspec.field(default_factory=_now)
+    epoch: int = 0
+    """The supervisor epoch (term) that issued it: receivers order by (epoch, plan_seq) and ignore older epochs."""
 
 
 # --- operator commands (queries on bcov/M/supervisor/command) ------------------
@@ -330,6 +337,8 @@ class MissionStatus(Message):
     graph_digest: str
     stamp: float = msgspec.field(default_factory=_now)
     message: str = ""
+    epoch: int = 0
+    """The supervisor epoch (term) that issued it: receivers order by (epoch, plan_seq) and ignore older epochs."""
 
 
 class MissionEvent(Message):
@@ -352,6 +361,17 @@ class Reply(Message):
     message: str
     status: MissionStatus | None = None
     stamp: float = msgspec.field(default_factory=_now)
+    epoch: int = 0
+    """The supervisor epoch (term) that issued it: receivers order by (epoch, plan_seq) and ignore older epochs."""
+
+
+class SupervisorRole(Message):
+    """Reply of ``bcov/M/supervisor/role``: every supervisor of the mission (active or standby) answers it."""
+
+    pid: int
+    role: Literal["active", "standby", "stepped_down"]
+    epoch: int
+    stamp: float = msgspec.field(default_factory=_now)
 
 
 class CommandRecord(Message):
@@ -369,6 +389,8 @@ class CoreRecord(Message):
     seq: int
     event: CoreEvent
     stamp: float = msgspec.field(default_factory=_now)
+    epoch: int = 0
+    """The supervisor epoch (term) that issued it: receivers order by (epoch, plan_seq) and ignore older epochs."""
 
 
 # --- channels ------------------------------------------------------------------
@@ -389,6 +411,7 @@ _CHANNEL_TYPES: dict[str, Any] = {
     "events": MissionEvent,
     "commands": CommandRecord,
     "core": CoreRecord,
+    "role": SupervisorRole,
 }
 
 DECODERS: dict[str, msgspec.json.Decoder] = {name: msgspec.json.Decoder(tp) for name, tp in _CHANNEL_TYPES.items()}
@@ -420,13 +443,13 @@ def message_type(key: str) -> Any | None:
     return of_key(key)
 
 
-def assignment_message(o) -> Assignment:
-    """The wire form of a ``planner.mission_core.Order``."""
+def assignment_message(o, epoch: int = 0) -> Assignment:
+    """The wire form of a ``planner.mission_core.Order`` issued under supervisor epoch ``epoch``."""
     return Assignment(
         plan_seq=o.plan_seq, robot=o.robot, edges=list(o.edges), start_vertex=o.start_vertex, end_vertex=o.end_vertex,
         graph_digest=o.graph_digest, active=o.active, reason=o.reason, ignored=list(o.ignored), inspected=list(o.inspected),
         polish=o.polish, finishing=o.finishing, turn_back=o.turn_back,
-        given=[tuple(x) for x in o.given] if o.given is not None else None, length=o.length,
+        given=[tuple(x) for x in o.given] if o.given is not None else None, length=o.length, epoch=epoch,
     )
 
 

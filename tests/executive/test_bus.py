@@ -71,7 +71,7 @@ def test_acl_keys_come_from_the_table():
     readable = {c.name for c in bus.CHANNELS if c.robots_read}
     assert {ks.parse(k)[2] for k in keys["robot_reads"]} == readable
     assert ks.assign("r3") in keys["robot_reads"] and ks.assign("*") not in keys["robot_reads"]
-    assert keys["operator_queries"] == [ks.graph, ks.command, "bcov/*/supervisor/graph"]
+    assert keys["operator_queries"] == [ks.graph, ks.command, ks.supervisor("role"), "bcov/*/supervisor/graph"]
     assert keys["supervisor_queries"] == [ks.robots("state")]
     assert keys["discover_alive"] == ["bcov/*/supervisor/alive"]
 
