@@ -106,6 +106,8 @@ class Agent:
         self.robot_id = config.robot
         self.drops = DropCounter()
         self.plan_seq = -1
+        self.epoch = 0
+        """The highest supervisor epoch seen: orders, holds and final statuses of older epochs are ignored."""
         self.assignment: Assignment | None = None
         self.active = True
         self.state = "starting"
@@ -279,13 +281,20 @@ class Agent:
             self.on_status(msg)
 
     def on_control(self, msg: Control) -> None:
-        if msg.seq <= self.control_seq:
+        if msg.epoch < self.epoch:
+            self.drops.drop("stale_epoch")
+            return
+        if msg.epoch == self.epoch and msg.seq <= self.control_seq:
             self.drops.drop("stale_plan_seq")
             return
+        self.epoch = msg.epoch
         self.control_seq = msg.seq
         self.paused = msg.paused
 
     def on_status(self, msg: MissionStatus) -> None:
+        if msg.epoch < self.epoch:
+            self.drops.drop("stale_epoch")  # a deposed supervisor's status never ends the mission
+            return
         if msg.phase in ("finished", "aborted", "failed") and not self.mission_over:
             self.mission_over = True
             self.mission_over_at = time.monotonic()
@@ -298,7 +307,15 @@ class Agent:
         if a.robot != self.robot_id:
             self.drops.drop("wrong_key")
             return False
-        if a.plan_seq <= self.plan_seq:
+        if a.epoch < self.epoch:
+            self.drops.drop("stale_epoch")
+            return False
+        held = self.assignment
+        if a.epoch > self.epoch and held is not None and a.plan_seq == self.plan_seq and \
+                msgspec.structs.replace(a, epoch=held.epoch, stamp=held.stamp) == held:
+            self.epoch, self.assignment = a.epoch, a  # a new supervisor confirms the held plan: keep driving it
+            return True
+        if a.epoch == self.epoch and a.plan_seq <= self.plan_seq:
             self.drops.drop("stale_plan_seq")
             return False
         if a.graph_digest != self.digest:
@@ -315,6 +332,7 @@ class Agent:
                   file=sys.stderr, flush=True)
             return False
         self.plan_seq = a.plan_seq
+        self.epoch = a.epoch
         self.assignment = a
         self.active = a.active
         self.ignored = list(a.ignored)
@@ -561,6 +579,7 @@ class Agent:
             objects=list(self.objects),
             ignored=list(self.ignored),
             inspected=list(self.inspected_before),
+            epoch=self.epoch,
         )
 
     # ---------------------------------------------------------------- shutdown
