@@ -85,8 +85,11 @@ def register(app: typer.Typer) -> None:
         keep_or_revise: Optional[bool] = _KEEP,
         proximity: Optional[float] = typer.Option(None, "--proximity", help="Proximity radius suggested to agents (default 0.5 r_min)."),
         plan_on_join: bool = typer.Option(False, "--plan-on-join", help="Plan when the first agent shows up (a recorder started before it logs the whole event stream)."),
+        connect: list[str] = typer.Option([], "--connect", help="Attach as a client to these router endpoints (`bcov-mission router`) instead of running an embedded router."),
+        standby: bool = typer.Option(False, "--standby", help="Hot standby: follow the active supervisor and take over when it is lost."),
+        takeover_timeout: float = typer.Option(1.5, "--takeover-timeout", help="Seconds without a status or record from the active supervisor before a standby takes over."),
     ) -> None:
-        """Run the mission supervisor (embedded Zenoh router)."""
+        """Run the mission supervisor (embedded Zenoh router, or a client of `router`s with --connect)."""
         from executive.security import ROLE_SUPERVISOR, resolve_zenoh_config
         from executive.supervisor import SupervisorConfig, main
 
@@ -95,9 +98,35 @@ def register(app: typer.Typer) -> None:
         cfg = SupervisorConfig(
             mission=str(mission), listen=list(listen), zenoh_config=zconf,
             heartbeat_timeout=heartbeat_timeout, robots=robots, resume=resume, method=_method(method), keep_or_revise=keep_or_revise,
-            proximity=proximity, plan_on_join=plan_on_join,
+            proximity=proximity, plan_on_join=plan_on_join, connect=list(connect), standby=standby, takeover_timeout=takeover_timeout,
         )
+        if standby and resume:
+            fail("--standby and --resume exclude each other")
+        if takeover_timeout <= 0:
+            fail("--takeover-timeout must be positive")
         raise typer.Exit(main(cfg, stop))
+
+    @app.command("router")
+    @handles_errors
+    def router_cmd(
+        listen: list[str] = typer.Option(..., "--listen", help="Endpoint(s) this router listens on, e.g. tcp/127.0.0.1:7447."),
+        connect: list[str] = typer.Option([], "--connect", help="Other routers of the mesh (retried until they answer)."),
+        zenoh_config: Optional[Path] = _ZCONF,
+    ) -> None:
+        """Run a standalone Zenoh router (multicast scouting off); routers connect into a mesh."""
+        import zenoh
+
+        conf = busmod.make_config(mode="router", endpoints=list(listen), connect=list(connect),
+                                  config_file=str(zenoh_config) if zenoh_config else None)
+        stop = _stop_on_signals()
+        try:
+            session = zenoh.open(conf)
+        except Exception as exc:  # zenoh raises ZError (port in use, bad endpoint)
+            fail(f"router: cannot listen on {', '.join(listen)}: {exc}")
+        with session:
+            typer.echo(f"router: ready on {', '.join(listen)}" + (f", meshing with {', '.join(connect)}" if connect else ""))
+            while not stop.wait(0.5):
+                pass
 
     @app.command("agent")
     @handles_errors

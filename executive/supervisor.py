@@ -10,12 +10,22 @@ tick carries the time (losses by heartbeat timeout, queued joins, the end).
 Status is read from the core's state, with poses overlaid for display.
 With ``plan_on_join`` the mission is planned when the first agent's token (or a command) arrives.
 
+Failover (hot standby): a ``standby`` supervisor follows the active one's core-event stream (history
+from the active's ``core`` queryable, then live), replaying it through the same ``step``.  When the
+active's liveliness token drops (crash) or its status and records stop beyond ``takeover_timeout``
+(hang), it takes the next epoch (term), republishes the current orders under it (agents keep their
+tours: same plan), feeds the core what it heard from the robots meanwhile (tokens dropped, heartbeats,
+progress) and runs the loop.  Every assignment, hold, status, reply and record carries the epoch; a
+supervisor that sees a higher epoch than its own (a record, a status, or the ``role`` query it makes
+after a stall of its own loop) steps down and exits without publishing again.
+
 State is owned by the main loop thread; Zenoh callbacks only enqueue.
 """
 
 from __future__ import annotations
 
 import contextlib
+import os
 import queue
 import sys
 import threading
@@ -45,6 +55,7 @@ from executive.messages import (
     RobotRemove,
     RobotStatus,
     Status,
+    SupervisorRole,
     assignment_message,
     decode,
     encode,
@@ -69,7 +80,8 @@ class SupervisorConfig:
     """Keep-or-revise in revisions; None: on for "improved", off for "paper"."""
     join_timeout: float = 30.0
     """An initial robot that never shows up within this time is lost."""
-    resume_wait: float = 3.0
+    resume_wait: float = 20.0
+    """``--resume`` waits this long for the first agent's state (then until no new one answers for 1 s)."""
     linger: float = 1.0
     """Seconds the final status keeps being published before exit."""
     proximity: float | None = None
@@ -79,6 +91,14 @@ class SupervisorConfig:
     plan_on_join: bool = False
     """Plan when the first agent (or command) shows up, not at once: ``start`` launches its recorder
     before the agents, so the log then holds the whole event stream from ``Started``."""
+    connect: list[str] = field(default_factory=list)
+    """Router endpoints to attach to as a client (``bcov-mission router``); empty: run an embedded router on ``listen``."""
+    standby: bool = False
+    """Follow the active supervisor's core stream and take over when it is lost."""
+    takeover_timeout: float = 1.5
+    """A standby takes over when it has heard nothing from the active supervisor for this long (hang)."""
+    stall: float = 0.3
+    """A loop gap longer than this (s) means this process was frozen: ask who is active before acting."""
 
 
 _COMMAND_EVENTS = {
@@ -112,6 +132,22 @@ class Supervisor:
         self.poses: dict[str, tuple[float, float, float, str]] = {}
         self.revision_ms: list[float] = []
         self.last_reply: Reply | None = None
+        self.epoch = 0
+        self.role = "standby" if config.standby else "active"
+        self.max_epoch = 0
+        """The highest epoch seen on the bus (own included)."""
+        self.record_bytes: list[bytes] = []
+        """The encoded CoreRecords so far (served to a standby catching up)."""
+        self.stale_epoch = 0
+        """Records, statuses and role answers of an older epoch seen (and ignored)."""
+        self._token = None
+        self._follow: dict[int, CoreRecord] = {}
+        self._heard = time.monotonic()
+        self._active_gone = False
+        self._last_record_at = 0.0
+        self._t0_est = float("inf")
+        self._tokens: dict[str, bool] = {}
+        self._heard_robots: list[tuple] = []
 
     # ------------------------------------------------------------------ setup
     def load(self) -> None:
@@ -135,7 +171,11 @@ class Supervisor:
     def open(self) -> None:
         import zenoh
 
-        zconf = busmod.make_config(mode="router", endpoints=self.config.listen, config_file=self.config.zenoh_config)
+        cfg = self.config
+        if cfg.connect:
+            zconf = busmod.make_config(mode="client", endpoints=cfg.connect, config_file=cfg.zenoh_config)
+        else:
+            zconf = busmod.make_config(mode="router", endpoints=cfg.listen, config_file=cfg.zenoh_config)
         st = self._stack
         self.session = s = st.enter_context(zenoh.open(zconf))
         ks = self.ks
@@ -148,7 +188,27 @@ class Supervisor:
         for ch in ("heartbeat", "pose", "progress", "tour"):
             st.enter_context(s.declare_subscriber(ks.robots(ch), self._sample_cb(ch)))
         st.enter_context(s.liveliness().declare_subscriber(ks.robots("alive"), self._on_liveliness, history=True))
-        st.enter_context(s.liveliness().declare_token(ks.supervisor_alive))
+        st.enter_context(s.declare_queryable(ks.supervisor("role"), self._on_role_query))
+        st.enter_context(s.declare_queryable(ks.supervisor("core"), self._on_core_query))
+        remote = zenoh.Locality.REMOTE  # the other supervisors' records and statuses, not its own
+        st.enter_context(s.declare_subscriber(ks.supervisor("core"), self._sample_cb("sup_core"), allowed_origin=remote))
+        st.enter_context(s.declare_subscriber(ks.status, self._sample_cb("sup_status"), allowed_origin=remote))
+        st.enter_context(s.liveliness().declare_subscriber(ks.supervisor_alive, self._on_sup_liveliness, history=True))
+        if self.role == "active":
+            self.max_epoch = self.epoch = self._epoch_on_bus() + 1  # a new term if another supervisor is up (0 if none)
+            self._declare_token()
+
+    def _declare_token(self) -> None:
+        self._token = self._stack.enter_context(self.session.liveliness().declare_token(self.ks.supervisor_alive))
+
+    def _epoch_on_bus(self) -> int:
+        """The highest epoch another supervisor of this mission answers the role query with (-1: none)."""
+        best = -1
+        for payload in busmod.query(self.session, self.ks.supervisor("role"), timeout=0.5):
+            msg, _ = decode("role", payload)
+            if msg is not None and msg.pid != os.getpid():
+                best = max(best, msg.epoch)
+        return best
 
     def close(self) -> None:
         self._stack.close()
@@ -179,9 +239,26 @@ class Supervisor:
         kind = "alive" if sample.kind == zenoh.SampleKind.PUT else "gone"
         self.inbox.put((kind, str(sample.key_expr), b"", time.monotonic()))
 
+    def _on_sup_liveliness(self, sample) -> None:
+        import zenoh
+
+        kind = "sup_alive" if sample.kind == zenoh.SampleKind.PUT else "sup_gone"
+        self.inbox.put((kind, str(sample.key_expr), b"", time.monotonic()))
+
+    def _on_role_query(self, query) -> None:
+        with query:
+            query.reply(self.ks.supervisor("role"), encode(SupervisorRole(pid=os.getpid(), role=self.role, epoch=self.epoch)))  # type: ignore[arg-type]
+
+    def _on_core_query(self, query) -> None:
+        with query:
+            if self.role == "active":
+                for data in list(self.record_bytes):
+                    query.reply(self.ks.supervisor("core"), data)
+
     def _on_graph_query(self, query) -> None:
         with query:
-            query.reply(self.ks.graph, self.graph_bytes)
+            if self.role == "active":
+                query.reply(self.ks.graph, self.graph_bytes)
 
     def _on_assign_query(self, query) -> None:
         with query:
@@ -189,10 +266,13 @@ class Supervisor:
             if parsed is None or parsed[0] != "assign":
                 return
             payload = self.assignments.get(parsed[1])
-            if payload is not None:
+            if payload is not None and self.role == "active":
                 query.reply(self.ks.assign(parsed[1]), payload)
 
     def _on_command_query(self, query) -> None:
+        if self.role != "active":
+            with query:
+                return  # only the active supervisor answers operators
         payload = query.payload.to_bytes() if query.payload is not None else b""
         cmd, reason = decode("command", payload)
         if cmd is None:
@@ -244,9 +324,11 @@ class Supervisor:
     def _record(self, event) -> None:
         self._record_seq += 1
         self.records.append(event)
+        data = encode(CoreRecord(seq=self._record_seq, event=event, epoch=self.epoch))
+        self.record_bytes.append(data)
         pub = self._pubs.get("core")
-        if pub is not None:
-            busmod.put(pub, CoreRecord(seq=self._record_seq, event=event))
+        if pub is not None and self.role == "active":
+            pub.put(data)
 
     def _perform(self, actions: list) -> None:
         for a in actions:
@@ -255,10 +337,10 @@ class Supervisor:
                     self._publish_assignment(o)
                 case core.Republish(robot=name):
                     payload = self.assignments.get(name)
-                    if payload is not None and self.session is not None:
+                    if payload is not None and self.session is not None and self.role == "active":
                         self._assign_pub(name).put(payload)
                 case core.SetControl(seq=seq, paused=paused):
-                    self._put("control", Control(seq=seq, paused=paused))
+                    self._put("control", Control(seq=seq, paused=paused, epoch=self.epoch))
                 case core.Emit(kind=kind, robot=robot, detail=detail, plan_seq=seq, robots=robots):
                     self._put("events", MissionEvent(kind=kind, robot=robot, detail=detail, plan_seq=seq, robots=list(robots)))
                     print(f"[supervisor] {kind} {robot} {detail}".rstrip(), file=sys.stderr, flush=True)
@@ -269,7 +351,7 @@ class Supervisor:
 
     def _put(self, channel: str, msg) -> None:
         pub = self._pubs.get(channel)
-        if pub is not None:
+        if pub is not None and self.role == "active":
             busmod.put(pub, msg)
 
     def _assign_pub(self, robot: str):
@@ -279,26 +361,34 @@ class Supervisor:
         return pub
 
     def _publish_assignment(self, o: core.Order) -> None:
-        data = encode(assignment_message(o))
+        data = encode(assignment_message(o, self.epoch))
         self.assignments[o.robot] = data
-        if self.session is not None:
+        if self.session is not None and self.role == "active":
             self._assign_pub(o.robot).put(data)
 
     # ------------------------------------------------------------------ resume
     def resume_state(self) -> None:
         """``--resume``: gather the agents' states and hand them to the core."""
+        # Wait for the first agent as long as resume_wait, then until no new one answers for
+        # `settle` s: agents reconnect at their own pace (their back-off, bus.RETRY).
+        settle = 1.0
         deadline = time.monotonic() + self.config.resume_wait
         states: dict[str, Any] = {}
+        last_new = time.monotonic()
         while time.monotonic() < deadline:
             for payload in busmod.query(self.session, self.ks.robots("state"), timeout=1.0):
                 msg, reason = decode("state", payload)
                 if msg is None:
                     self.drops.drop(reason)
                     continue
+                if msg.robot not in states:
+                    last_new = time.monotonic()
                 states[msg.robot] = msg
-            if states and time.monotonic() > deadline - self.config.resume_wait / 2:
+            if states and time.monotonic() - last_new > settle:
                 break
             time.sleep(0.1)
+        # a resumed supervisor is a new term: above every epoch the agents obey
+        self.max_epoch = self.epoch = max([self.epoch] + [st.epoch + 1 for st in states.values()])
         if self.core is None:
             self.start(resume=True)
         fields = set(core.AgentReport.__struct_fields__)
@@ -311,9 +401,15 @@ class Supervisor:
     # ------------------------------------------------------------------ loop
     def run(self, stop: threading.Event) -> int:
         period = 1.0 / self.config.rate
+        last = time.monotonic()
         while not stop.is_set():
             now = time.monotonic()
+            if now - last > self.config.stall and self._epoch_on_bus() > self.epoch:
+                self._step_down("a higher epoch answered after a stall of this process")
+            last = now
             self._drain()
+            if self.role != "active":
+                return 3
             if self.core is None:
                 if now - self.t0 <= self.config.join_timeout:
                     stop.wait(period)
@@ -339,11 +435,16 @@ class Supervisor:
                 kind, key, payload, t = self.inbox.get_nowait()
             except queue.Empty:
                 return
-            if self.core is None and kind != "badcmd":  # plan_on_join: the first agent (or command) is here
+            if self.core is None and kind in ("command", "alive"):  # plan_on_join: the first agent (or command) is here
                 self.initial_plan()
             self._dispatch(kind, key, payload, t - self.t0)
 
     def _dispatch(self, kind: str, key, payload, t: float) -> None:
+        if kind.startswith("sup_"):
+            self._supervisor_sample(kind, payload)
+            return
+        if self.role != "active":
+            return
         if kind == "command":
             self._command(key, payload, t)
             return
@@ -398,6 +499,159 @@ class Supervisor:
                                   edges_done=tuple(msg.edges_done), from_vertex=msg.from_vertex, to_vertex=msg.to_vertex, x=msg.x, y=msg.y)
         return None
 
+    # -------------------------------------------------------------- failover
+    def _supervisor_sample(self, kind: str, payload: bytes) -> None:
+        """Another supervisor's record, status or token (an active one learns it is deposed)."""
+        if kind in ("sup_alive", "sup_gone"):
+            self._active_gone = kind == "sup_gone"
+            return
+        msg, reason = decode("core" if kind == "sup_core" else "status", payload)
+        if msg is None:
+            self.drops.drop(reason)
+            return
+        self.max_epoch = max(self.max_epoch, msg.epoch)
+        if self.role == "active":
+            if msg.epoch > self.epoch:
+                self._step_down(f"epoch {msg.epoch} is active")
+            elif msg.epoch < self.epoch:
+                self.stale_epoch += 1
+        elif self.role == "standby":
+            self._follow_sample(kind, msg)
+
+    def _step_down(self, why: str) -> None:
+        """Deposed: never publish, answer or hold the token again (the loop ends)."""
+        if self.role != "active":
+            return
+        self.role = "stepped_down"
+        if self._token is not None:
+            self._token.undeclare()
+            self._token = None
+        print(f"[supervisor] stepped down from epoch {self.epoch}: {why}", file=sys.stderr, flush=True)
+
+    def _follow_sample(self, kind: str, msg) -> None:
+        now = time.monotonic()
+        if msg.epoch < self.max_epoch:
+            self.stale_epoch += 1
+            return
+        self._heard = now
+        if kind != "sup_core":
+            return
+        self._last_record_at = now
+        self._t0_est = min(self._t0_est, now - msg.event.t)
+        self._heard_robots = []  # the active heard them before it recorded this
+        if msg.seq > self._record_seq:
+            self._follow[msg.seq] = msg
+        self._apply_followed()
+
+    def _apply_followed(self) -> None:
+        """Apply the followed records in order, from the first missing sequence number on."""
+        while self._record_seq + 1 in self._follow:
+            rec = self._follow.pop(self._record_seq + 1)
+            ev = rec.event
+            if isinstance(ev, core.Started):
+                graph = self._graph if ev.mission == self.mission else None
+                self.core, _ = core.start(ev, graph=graph, net=self._net if graph else None, sp=self._sp if graph else None)
+            elif self.core is None:
+                return
+            else:
+                try:
+                    self.core, _ = core.step(self.core, ev)
+                except Exception:  # noqa: BLE001 - the active skipped it too (not recorded)
+                    pass
+            self._record_seq = rec.seq
+            self.records.append(ev)
+            self.record_bytes.append(encode(rec))
+
+    def _catch_up(self) -> None:
+        for payload in busmod.query(self.session, self.ks.supervisor("core"), timeout=5.0):
+            msg, reason = decode("core", payload)
+            if msg is None:
+                self.drops.drop(reason)
+                continue
+            self.max_epoch = max(self.max_epoch, msg.epoch)
+            if msg.seq > self._record_seq:
+                self._follow.setdefault(msg.seq, msg)
+        self._apply_followed()
+
+    def follow(self, stop: threading.Event) -> bool:
+        """The standby's loop: follow the active supervisor; True once this one has taken over."""
+        period = 1.0 / self.config.rate
+        self._catch_up()
+        self._heard = time.monotonic()
+        next_catch_up = time.monotonic() + 1.0
+        print(f"[supervisor] standby (pid {os.getpid()}): following epoch {self.max_epoch}, {self._record_seq} records",
+              file=sys.stderr, flush=True)
+        while not stop.is_set():
+            while True:
+                try:
+                    kind, key, payload, t = self.inbox.get_nowait()
+                except queue.Empty:
+                    break
+                if kind.startswith("sup_"):
+                    self._supervisor_sample(kind, payload)
+                elif kind == "command":
+                    pass
+                else:
+                    self._heard_robot(kind, key, payload, t)
+            now = time.monotonic()
+            if self._follow and now >= next_catch_up:  # a gap in the sequence: ask for the history again
+                next_catch_up = now + 1.0
+                self._catch_up()
+            lost = self._active_gone or now - self._heard > self.config.takeover_timeout
+            if lost and self.core is not None and self.core.phase in core.TERMINAL_PHASES:
+                return False  # the mission ended: nothing to take over
+            if lost and self.core is not None:
+                self.take_over("liveliness token dropped" if self._active_gone else
+                               f"nothing heard for {now - self._heard:.2f} s")
+                return True
+            stop.wait(period)
+        return False
+
+    def _heard_robot(self, kind: str, key: str, payload: bytes, t: float) -> None:
+        """Robot samples heard while standing by: tokens always, the rest since the last record."""
+        parsed = self.ks.parse(key)
+        if parsed is None or parsed[0] != "robot":
+            return
+        if kind in ("alive", "gone"):
+            self._tokens[parsed[1]] = kind == "alive"
+        elif kind == "pose":
+            msg, _ = decode("pose", payload)
+            if msg is not None:
+                self.poses[msg.robot] = (msg.x, msg.y, msg.remaining, msg.state)
+            return
+        self._heard_robots.append((kind, key, payload, t))  # kept until the active's next record
+
+    def take_over(self, why: str) -> None:
+        """Become the active supervisor under the next epoch (see the module docstring)."""
+        old = self.max_epoch
+        self.epoch = self.max_epoch = old + 1
+        self.role = "active"
+        if self._t0_est != float("inf"):
+            self.t0 = self._t0_est
+        c = self.core
+        self._serve_graph(c.mission, c.graph, c.digest)
+        self._declare_token()
+        for o in c.orders.values():
+            self._publish_assignment(o)
+        self._put("control", Control(seq=c.control_seq, paused=c.paused, epoch=self.epoch))
+        self._put("events", MissionEvent(kind="takeover", detail=f"epoch {self.epoch} (pid {os.getpid()}) after epoch {old}: {why}",
+                                         plan_seq=c.plan_seq))
+        print(f"[supervisor] takeover: epoch {self.epoch} after epoch {old} ({why})", file=sys.stderr, flush=True)
+        # what the robots did while no supervisor was active
+        for name, r in list(c.robots.items()):
+            alive = self._tokens.get(name, False)
+            if r.token and not alive:
+                self.apply(core.Gone(t=self.now(), robot=name))
+            elif alive and not r.token:
+                self.apply(core.Joined(t=self.now(), robot=name))
+        for kind, key, payload, t in self._heard_robots:
+            if kind in ("heartbeat", "progress", "tour"):
+                ev = self.sample_event(kind, key, payload, t - self.t0)
+                if ev is not None:
+                    self.apply(ev)
+        self._heard_robots = []
+        self._next_status = 0.0
+
     # -------------------------------------------------------------- commands
     def _command(self, query, cmd, t: float) -> None:
         reply = self.handle_command(cmd, t)
@@ -411,15 +665,15 @@ class Supervisor:
         name = type(cmd).__name__
         if isinstance(cmd, Status):
             c = self.core
-            return Reply(ok=True, command=name, status=self.status(),
+            return Reply(ok=True, command=name, status=self.status(), epoch=self.epoch,
                          message=f"{c.phase}: {len(c.inspected & c.required)}/{len(c.required)} required edges inspected")
         make = _COMMAND_EVENTS.get(type(cmd))
         if make is None:
-            return Reply(ok=False, command=name, message="unknown command", status=self.status())
+            return Reply(ok=False, command=name, message="unknown command", status=self.status(), epoch=self.epoch)
         actions = self.apply(make(cmd, t))
         rep = next((a for a in actions if isinstance(a, core.CommandReply)), None)
         ok, message = (rep.ok, rep.message) if rep is not None else (False, "no reply from the mission core")
-        self.last_reply = Reply(ok=ok, command=name, message=message, status=self.status())
+        self.last_reply = Reply(ok=ok, command=name, message=message, status=self.status(), epoch=self.epoch)
         return self.last_reply
 
     # ---------------------------------------------------------------- status
@@ -442,7 +696,7 @@ class Supervisor:
             mission=c.mission.name, phase=c.phase, plan_seq=c.plan_seq, required=len(req), inspected=len(done),  # type: ignore[arg-type]
             coverage=(len(done) / len(req)) if req else 1.0, robots=robots, dropped=self.drops.as_dict(),
             uninspected_objects=c.uninspected_objects(), ignored=list(c.ignored), elapsed=time.monotonic() - self.t0,
-            graph_digest=c.digest, message=c.message,
+            graph_digest=c.digest, message=c.message, epoch=self.epoch,
         )
 
 
@@ -453,7 +707,10 @@ def main(config: SupervisorConfig, stop: threading.Event | None = None) -> int:
     stop = stop or threading.Event()
     with contextlib.closing(sup):
         sup.open()
-        if config.resume:
+        if config.standby:
+            if not sup.follow(stop):
+                return 0
+        elif config.resume:
             sup.resume_state()
         elif not config.plan_on_join:
             sup.initial_plan()

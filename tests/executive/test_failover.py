@@ -1,0 +1,123 @@
+"""Issue 12 Done-when 1-4, 6: hot-standby failover, epochs, router loss, resume (real processes)."""
+
+from __future__ import annotations
+
+import os
+import signal
+import time
+from pathlib import Path
+
+import pytest
+
+from executive import bus
+from tests.executive.procs import MISSIONS, Observer, cli, kill_all, popen
+
+pytestmark = pytest.mark.skipif(not hasattr(signal, "SIGSTOP"), reason="POSIX signals")
+
+
+class FailoverRun:
+    """Two routers in a mesh, an active and a standby supervisor (one per router), agents knowing both."""
+
+    def __init__(self, tmp: Path, mission: str = "sparse", robots: int = 3, time_scale: float = 50.0, takeover: float = 1.0) -> None:
+        from planner.mission import load
+
+        self.tmp = Path(tmp)
+        self.mission_path = MISSIONS / f"{mission}.toml"
+        self.mission = load(self.mission_path)
+        self.eps = [f"tcp/127.0.0.1:{bus.free_port()}" for _ in range(2)]
+        self.robots, self.time_scale, self.takeover = robots, time_scale, takeover
+        self.procs: list = []
+        self.routers: list = []
+        self.sups: list = []
+        self.agents: dict = {}
+        self.obs: Observer | None = None
+
+    def _spawn(self, name: str, *args: str):
+        p = popen(cli(*args), self.tmp / f"{name}.log")
+        self.procs.append(p)
+        return p
+
+    def connect(self, first: int) -> list[str]:
+        order = [self.eps[first], self.eps[1 - first]]
+        return [a for ep in order for a in ("--connect", ep)]
+
+    def start_supervisor(self, i: int, *extra: str):
+        p = self._spawn(f"supervisor{len(self.sups)}", "supervisor", str(self.mission_path), *self.connect(i), "--robots", str(self.robots),
+                        "--takeover-timeout", str(self.takeover), *extra)
+        self.sups.append(p)
+        return p
+
+    def start_agent(self, name: str, first: int):
+        self.agents[name] = self._spawn(name, "agent", name, *self.connect(first), "--mission", self.mission.name,
+                                        "--time-scale", str(self.time_scale))
+        return self.agents[name]
+
+    def __enter__(self) -> "FailoverRun":
+        for i in range(2):
+            self.routers.append(self._spawn(f"router{i}", "router", "--listen", self.eps[i], "--connect", self.eps[1 - i]))
+        self.obs = Observer(self.eps[1], self.mission.name)
+        self.start_supervisor(0)
+        self.obs.wait_for(lambda: self.obs.event("planned"), 60, "the initial plan")
+        self.start_supervisor(1, "--standby")
+        self.wait_log("supervisor1", "standby (pid", 30)
+        for i in range(self.robots):
+            self.start_agent(f"r{i + 1}", i % 2)
+        return self
+
+    def __exit__(self, *exc) -> None:
+        if self.obs is not None:
+            self.obs.close()
+        kill_all(self.procs)
+
+    def wait_log(self, name: str, text: str, timeout: float) -> None:
+        deadline = time.monotonic() + timeout
+        while text not in (self.tmp / f"{name}.log").read_text():
+            assert time.monotonic() < deadline, f"no {text!r} in {name}.log:\n{self.logs()}"
+            time.sleep(0.05)
+
+    def wait_end(self, timeout: float = 90.0):
+        self.obs.wait_for(lambda: self.obs.phase("finished", "aborted", "failed"), timeout, "the end of the mission")
+        return self.obs.status
+
+    def coverage_pct(self) -> float:
+        from planner.coverage import coverage
+        from planner.graph import build_graph
+
+        paths = self.obs.driven_paths(build_graph(self.mission))
+        return coverage(self.mission.objects, self.mission.sensor, paths).overall_pct
+
+    def logs(self) -> str:
+        return "\n".join(f"--- {p.name}\n{p.read_text()[-2500:]}" for p in sorted(self.tmp.glob("*.log")))
+
+
+def _finishes(obs, robot: str | None = None) -> int:
+    return sum(1 for p in obs.progress if p.event == "finish" and (robot is None or p.robot == robot))
+
+
+def _no_double_booking(obs) -> None:
+    """No two robots hold the same edge under the same (epoch, plan_seq)."""
+    held: dict[tuple[int, int, int], str] = {}
+    for a in obs.assignments:
+        if a.active:
+            for e in a.edges:
+                other = held.setdefault((a.epoch, a.plan_seq, e), a.robot)
+                assert other == a.robot, f"edge {e} held by {other} and {a.robot} under epoch {a.epoch}, plan_seq {a.plan_seq}"
+
+
+def test_standby_takes_over_a_killed_supervisor(tmp_path):
+    with FailoverRun(tmp_path) as run:
+        obs = run.obs
+        obs.wait_for(lambda: _finishes(obs) >= 6, 60, "robots driving")
+        n_tours = len(obs.tours)
+        run.sups[0].send_signal(signal.SIGKILL)
+        killed = time.monotonic()
+        take = obs.wait_for(lambda: obs.event("takeover"), 10, "the takeover")
+        assert time.monotonic() - killed < 1.0 + 0.5, take  # within 1 s (+ the observer's own delivery)
+        assert "epoch 1" in take.detail and "liveliness" in take.detail
+        st = run.wait_end(90)
+        assert st.phase == "finished" and st.coverage == 1.0, run.logs()
+        assert st.epoch == 1
+        _no_double_booking(obs)
+        assert run.coverage_pct() >= 99.9
+        # the new epoch confirmed the held plan: no agent routed again for it
+        assert not [t for t in obs.tours[n_tours:] if t.plan_seq <= take.plan_seq], obs.tours[n_tours:]
