@@ -141,6 +141,8 @@ class Supervisor:
         self.stale_epoch = 0
         """Records, statuses and role answers of an older epoch seen (and ignored)."""
         self._token = None
+        self._token_scope = contextlib.ExitStack()
+        """Holds the active role's liveliness token (released on step-down, before the session)."""
         self._follow: dict[int, CoreRecord] = {}
         self._heard = time.monotonic()
         self._active_gone = False
@@ -199,7 +201,7 @@ class Supervisor:
             self._declare_token()
 
     def _declare_token(self) -> None:
-        self._token = self._stack.enter_context(self.session.liveliness().declare_token(self.ks.supervisor_alive))
+        self._token = self._token_scope.enter_context(self.session.liveliness().declare_token(self.ks.supervisor_alive))
 
     def _epoch_on_bus(self) -> int:
         """The highest epoch another supervisor of this mission answers the role query with (-1: none)."""
@@ -211,6 +213,7 @@ class Supervisor:
         return best
 
     def close(self) -> None:
+        self._token_scope.close()
         self._stack.close()
         self.session = None
 
@@ -523,9 +526,8 @@ class Supervisor:
         if self.role != "active":
             return
         self.role = "stepped_down"
-        if self._token is not None:
-            self._token.undeclare()
-            self._token = None
+        self._token_scope.close()  # the active's token: a standby (or agents) learn it is gone
+        self._token = None
         print(f"[supervisor] stepped down from epoch {self.epoch}: {why}", file=sys.stderr, flush=True)
 
     def _follow_sample(self, kind: str, msg) -> None:

@@ -317,3 +317,28 @@ def test_agent_drives_through_an_injected_robot_seam(graph):
     a.on_assignment(_assign(graph, 1, _required(graph)))
     _drive(a)
     assert robot.odometer > 0 and a.state == "home"
+
+
+def test_the_highest_epoch_wins_and_a_new_epoch_confirming_the_plan_keeps_the_tour(graph):
+    from executive.messages import MissionStatus
+
+    a = _agent(graph)
+    req = _required(graph)
+    assert a.on_assignment(_assign(graph, 2, req[:2]))
+    _drive(a, until=lambda ag: ag.on_leg and ag.wp_i > 1)
+    n_reports = len([x for x in a.outbox if x[0] == "tour"])
+    leg, wp = a.leg_i, a.wp_i
+    same = msgspec.structs.replace(a.assignment, epoch=1, stamp=a.assignment.stamp + 1.0)
+    assert a.on_assignment(same) and a.epoch == 1  # the new supervisor confirms the held plan
+    assert (a.leg_i, a.wp_i) == (leg, wp) and len([x for x in a.outbox if x[0] == "tour"]) == n_reports  # no reroute
+    # the deposed supervisor's order, hold and final status are ignored, even with a higher plan_seq
+    assert not a.on_assignment(_assign(graph, 9, req))
+    a.on_control(Control(seq=99, paused=True))
+    st = MissionStatus(mission="test", phase="finished", plan_seq=9, required=0, inspected=0, coverage=1.0, robots=[], dropped={},
+                       uninspected_objects=[], ignored=[], elapsed=0.0, graph_digest=a.digest)
+    a.on_status(st)
+    assert a.plan_seq == 2 and not a.paused and not a.mission_over
+    assert a.drops.as_dict()["stale_epoch"] == 3
+    # under the new epoch, plan_seq orders again (and a newer epoch may restart the count)
+    assert a.on_assignment(msgspec.structs.replace(_assign(graph, 3, req), epoch=1)) and a.plan_seq == 3
+    assert a.on_assignment(msgspec.structs.replace(_assign(graph, 1, req[:1]), epoch=2)) and a.plan_seq == 1

@@ -121,3 +121,80 @@ def test_standby_takes_over_a_killed_supervisor(tmp_path):
         assert run.coverage_pct() >= 99.9
         # the new epoch confirmed the held plan: no agent routed again for it
         assert not [t for t in obs.tours[n_tours:] if t.plan_seq <= take.plan_seq], obs.tours[n_tours:]
+
+
+def test_agent_killed_in_the_same_second_as_the_supervisor_is_detected_and_replanned(tmp_path):
+    with FailoverRun(tmp_path) as run:
+        obs = run.obs
+        obs.wait_for(lambda: _finishes(obs, "r2") >= 2, 60, "r2 driving")
+        run.sups[0].send_signal(signal.SIGKILL)
+        run.agents["r2"].send_signal(signal.SIGKILL)
+        obs.wait_for(lambda: obs.event("takeover"), 10, "the takeover")
+        lost = obs.wait_for(lambda: obs.event("lost", "r2"), 10, "r2 lost")
+        assert lost.plan_seq >= 1
+        re = obs.wait_for(lambda: [e for e in obs.events if e.kind == "replanned" and e.plan_seq > lost.plan_seq], 15, "a revision without r2")
+        assert "r2" not in re[0].robots
+        st = run.wait_end(90)
+        assert st.phase == "finished" and st.coverage == 1.0, run.logs()
+        _no_double_booking(obs)
+        assert run.coverage_pct() >= 99.9
+
+
+def test_split_brain_the_frozen_supervisor_steps_down(tmp_path):
+    with FailoverRun(tmp_path) as run:
+        obs = run.obs
+        obs.wait_for(lambda: _finishes(obs) >= 4, 60, "robots driving")
+        old = run.sups[0]
+        os.kill(old.pid, signal.SIGSTOP)
+        try:
+            take = obs.wait_for(lambda: obs.event("takeover"), 10, "the takeover of the frozen supervisor")
+            assert "nothing heard" in take.detail
+            taken_at = time.time()
+        finally:
+            os.kill(old.pid, signal.SIGCONT)
+        run.wait_log("supervisor0", "stepped down from epoch 0", 10)
+        assert old.wait(10) == 3  # the deposed supervisor exits on its own
+        st = run.wait_end(90)
+        assert st.phase == "finished" and st.coverage == 1.0 and st.epoch == 1, run.logs()
+        late = [a for a in obs.assignments if a.epoch < 1 and a.stamp > taken_at]
+        assert not late, late  # the old epoch never publishes an order after the takeover
+        # every tour driven after the takeover answers an order of the new epoch
+        new = {(a.robot, a.plan_seq) for a in obs.assignments if a.epoch >= 1}
+        assert all((t.robot, t.plan_seq) in new for t in obs.tours if t.stamp > taken_at)
+        _no_double_booking(obs)
+        assert run.coverage_pct() >= 99.9
+
+
+def test_router_loss_agents_reconnect_through_the_other_router(tmp_path):
+    with FailoverRun(tmp_path) as run:
+        obs = run.obs  # on router 1
+        obs.wait_for(lambda: _finishes(obs) >= 4, 60, "robots driving")
+        run.routers[0].send_signal(signal.SIGKILL)  # r1 and r3 (and the active supervisor) were attached to it
+        killed = time.time()
+        for name in ("r1", "r3"):
+            back = obs.wait_for(lambda: name in obs.poses and obs.poses[name].stamp > killed + 0.05 and obs.poses[name], 5, f"{name} back")
+            assert back.stamp - killed < 2.0
+        st = run.wait_end(90)
+        assert st.phase == "finished" and st.coverage == 1.0, run.logs()
+        _no_double_booking(obs)
+        assert run.coverage_pct() >= 99.9
+
+
+@pytest.mark.parametrize("delay", [0.3, 3.0, 15.0])
+def test_resume_at_any_delay(tmp_path, delay):
+    from tests.executive.procs import MissionRun
+
+    with MissionRun(tmp_path, time_scale=20.0 if delay > 5 else 50.0) as run:
+        obs = run.obs
+        obs.wait_for(lambda: _finishes(obs) >= 4, 60, "robots driving")
+        run.supervisor.send_signal(signal.SIGKILL)
+        run.supervisor.wait(10)
+        time.sleep(delay)  # the outage itself is the scenario
+        run.start_supervisor("--resume")
+        resumed = obs.wait_for(lambda: obs.event("resumed"), 40, "the resumed supervisor")
+        assert set(resumed.robots) == {"r1", "r2", "r3"}, run.logs()
+        st = run.wait_end(120)
+        assert st.phase == "finished" and st.coverage == 1.0, run.logs()
+        assert st.epoch == 1  # a resumed supervisor is a new term
+        if delay < 1.0:  # longer outages: the observer (a client of the killed router) missed the progress of the gap
+            assert run.coverage_pct() >= 99.9
