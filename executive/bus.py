@@ -391,10 +391,17 @@ def put(publisher: zenoh.Publisher, msg: Any) -> None:
     publisher.put(encode(msg))
 
 
-def query(session: zenoh.Session, key: str, payload: bytes | None = None, timeout: float = 2.0) -> list[bytes]:
-    """Send a query and return the payloads of its OK replies (empty list if none came)."""
+def query(session: zenoh.Session, key: str, payload: bytes | None = None, timeout: float = 2.0,
+          every: bool = False) -> list[bytes]:
+    """Send a query and return the payloads of its OK replies (empty list if none came).
+    ``every``: ask every matching queryable and keep every reply (Zenoh's defaults ask the
+    best-matching one, which may be this session's own, and keep the latest reply per key: the
+    supervisors' ``role`` and ``core`` queries need them all)."""
     out: list[bytes] = []
     kwargs: dict[str, Any] = {"timeout": timeout}
+    if every:
+        kwargs["target"] = zenoh.QueryTarget.ALL
+        kwargs["consolidation"] = zenoh.ConsolidationMode.NONE
     if payload is not None:
         kwargs["payload"] = payload
     for reply in session.get(key, **kwargs):

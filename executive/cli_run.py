@@ -168,6 +168,9 @@ def register(app: typer.Typer) -> None:
         method: str = _METHOD,
         keep_or_revise: Optional[bool] = _KEEP,
         foxglove: Optional[str] = typer.Option(None, "--foxglove", help="[HOST:]PORT: serve the mission live to Foxglove (ws://, loopback unless HOST given; see `view`)."),
+        standby: bool = typer.Option(False, "--standby", help="Failover topology: two routers in a mesh (--listen and --standby-listen), an active and a hot-standby supervisor."),
+        standby_listen: Optional[str] = typer.Option(None, "--standby-listen", help="Endpoint of the second router with --standby (default: a free port on --listen's host)."),
+        takeover_timeout: float = typer.Option(1.5, "--takeover-timeout", help="With --standby: seconds of silence from the active supervisor before the standby takes over."),
     ) -> None:
         """Run a whole mission on this machine: supervisor, agents (and recorder) as child processes."""
         from executive.start import StartConfig, run_start
@@ -185,8 +188,10 @@ def register(app: typer.Typer) -> None:
             mission=str(mission), robots=robots, time_scale=time_scale, listen=listen, log=str(log) if log else None,
             heartbeat_timeout=heartbeat_timeout, proximity=proximity, live=False if plain else None, secure=secure,
             method=_method(method), keep_or_revise=keep_or_revise,
-            foxglove=foxglove,
+            foxglove=foxglove, standby=standby, standby_listen=standby_listen, takeover_timeout=takeover_timeout,
         )
+        if standby_listen and not standby:
+            fail("--standby-listen needs --standby")
         raise typer.Exit(run_start(cfg))
 
     # ---- operator commands -------------------------------------------------

@@ -1,4 +1,9 @@
-"""``bcov-mission start``: the supervisor, K agents and the recorder as real child processes on one machine."""
+"""``bcov-mission start``: the supervisor, K agents and the recorder as real child processes on one machine.
+
+With ``--standby`` the bus outlives every process: two ``bcov-mission router`` processes in a mesh
+(``listen`` and a second port), the active supervisor attached to the first and a hot standby to
+the second (each knowing both), agents alternating their first router, the recorder and ``start``'s
+own session clients of both.  Killing the active supervisor (or one router) does not stop the mission."""
 
 from __future__ import annotations
 
@@ -43,6 +48,26 @@ class StartConfig:
     auth and per-robot access control on the supervisor's router."""
     foxglove: str | None = None
     """``[HOST:]PORT``: also run ``bcov-mission view`` (live Foxglove WebSocket server) there."""
+    standby: bool = False
+    """Two routers in a mesh and a hot-standby supervisor (see the module docstring)."""
+    standby_listen: str | None = None
+    """The second router's endpoint (default: ``listen``'s host, a free port)."""
+    takeover_timeout: float = 1.5
+
+
+def mesh_endpoints(cfg: StartConfig) -> list[str]:
+    """The routers' endpoints of ``start --standby``: ``listen`` and the second one."""
+    if cfg.standby_listen:
+        return [cfg.listen, cfg.standby_listen]
+    proto, _, hostport = cfg.listen.partition("/")
+    host = hostport.rsplit(":", 1)[0]
+    return [cfg.listen, f"{proto}/{host}:{busmod.free_port()}"]
+
+
+def _connect_args(eps: list[str], first: int) -> list[str]:
+    """``--connect`` options naming every endpoint, ``eps[first]`` first (the one a client tries first)."""
+    order = eps[first:] + eps[:first]
+    return [a for ep in order for a in ("--connect", ep)]
 
 
 def child_command(*args: str) -> list[str]:
@@ -119,11 +144,16 @@ def run_start(cfg: StartConfig, stop: threading.Event | None = None) -> int:
     agents: list[str] = []
     t0 = time.time()
     events: list[str] = []
+    if cfg.standby and cfg.secure:
+        print("error: start --standby with --secure is not supported yet (the routers would need the ACL)", file=sys.stderr)
+        return 2
     creds = security.start_credentials(mission.name, k, cfg.listen) if cfg.secure else None
     cred_args = ["--credentials", str(creds)] if creds is not None else []
+    eps = mesh_endpoints(cfg) if cfg.standby else [cfg.listen]
+    sups = ["supervisor", "standby"] if cfg.standby else ["supervisor"]
 
     def spawn_agent(name: str) -> None:
-        argv = ["agent", name, "--connect", cfg.listen, "--mission", mission.name, "--time-scale", str(cfg.time_scale), *cred_args]
+        argv = ["agent", name, *_connect_args(eps, len(agents) % len(eps)), "--mission", mission.name, "--time-scale", str(cfg.time_scale), *cred_args]
         if cfg.proximity is not None:
             argv += ["--proximity", str(cfg.proximity)]
         kids.spawn(name, child_command(*argv))
@@ -135,7 +165,11 @@ def run_start(cfg: StartConfig, stop: threading.Event | None = None) -> int:
             print(line, flush=True)
 
     try:
-        sup_args = ["supervisor", cfg.mission, "--listen", cfg.listen, "--robots", str(k), "--heartbeat-timeout", str(cfg.heartbeat_timeout), *cred_args]
+        if cfg.standby:
+            for i, ep in enumerate(eps):
+                kids.spawn(f"router{i}", child_command("router", "--listen", ep, *_connect_args([e for e in eps if e != ep], 0)))
+        where = _connect_args(eps, 0) + ["--takeover-timeout", str(cfg.takeover_timeout)] if cfg.standby else ["--listen", cfg.listen]
+        sup_args = ["supervisor", cfg.mission, *where, "--robots", str(k), "--heartbeat-timeout", str(cfg.heartbeat_timeout), *cred_args]
         if cfg.proximity is not None:
             sup_args += ["--proximity", str(cfg.proximity)]
         sup_args += ["--method", cfg.method]
@@ -150,7 +184,7 @@ def run_start(cfg: StartConfig, stop: threading.Event | None = None) -> int:
                 raise RuntimeError("the supervisor did not start")
             try:
                 session = scope.enter_context(
-                    zenoh.open(security.config_for(security.ROLE_OPERATOR, creds) if creds else busmod.client_config([cfg.listen])))
+                    zenoh.open(security.config_for(security.ROLE_OPERATOR, creds) if creds else busmod.client_config(eps)))
             except Exception:
                 stop.wait(0.2)
         up = threading.Event()
@@ -162,7 +196,7 @@ def run_start(cfg: StartConfig, stop: threading.Event | None = None) -> int:
                     raise RuntimeError("the supervisor did not come up")
         rec_note = ""
         if cfg.log:
-            rec = kids.spawn("recorder", child_command("record", "--connect", cfg.listen, "-o", cfg.log, "--mission", cfg.mission, *cred_args))
+            rec = kids.spawn("recorder", child_command("record", *_connect_args(eps, 0), "-o", cfg.log, "--mission", cfg.mission, *cred_args))
             _wait_recorder_ready(rec, os.path.join(logdir, "recorder.log"), time.monotonic() + cfg.startup_timeout, stop)
             rec_note = f"; recorder (pid {rec.pid}) ready, writing {cfg.log}"
             # the supervisor plans on the first command (--plan-on-join); the agents start on a made plan
@@ -176,6 +210,12 @@ def run_start(cfg: StartConfig, stop: threading.Event | None = None) -> int:
             fox = kids.spawn("view", child_command("view", "--connect", cfg.listen, "--foxglove", cfg.foxglove, "--mission", cfg.mission, *cred_args))
             _wait_recorder_ready(fox, os.path.join(logdir, "view.log"), time.monotonic() + cfg.startup_timeout, stop, VIEW_READY.encode(), "view")
             rec_note += f"; Foxglove view (pid {fox.pid}) on {served_url(os.path.join(logdir, 'view.log'))}"
+        if cfg.standby:  # after the plan: it catches up from Started
+            argv = [x for x in sup_args if x != "--plan-on-join"]
+            argv[2:2 + 2 * len(eps)] = _connect_args(eps, 1)  # attached to the second router first
+            kids.spawn("standby", child_command(*argv, "--standby", *cfg.extra_supervisor_args))
+            rec_note += (f"; standby supervisor (pid {kids.procs['standby'].pid}); routers {', '.join(eps)} "
+                         f"(pids {', '.join(str(kids.procs[f'router{i}'].pid) for i in range(len(eps)))})")
         for i in range(k):
             spawn_agent(f"r{i + 1}")
         emit(f"[   0.00s] started supervisor and {k} agents (pids {', '.join(str(kids.procs[n].pid) for n in ['supervisor', *agents])}; logs in {logdir}){rec_note}")
@@ -187,7 +227,7 @@ def run_start(cfg: StartConfig, stop: threading.Event | None = None) -> int:
                     kind = None
                 if kind == "status":
                     st, _ = decode("status", payload)
-                    if st is not None:
+                    if st is not None and (final is None or st.epoch >= final.epoch):  # never a deposed supervisor's
                         final = st
                 elif kind == "events":
                     ev, _ = decode("events", payload)
@@ -201,7 +241,7 @@ def run_start(cfg: StartConfig, stop: threading.Event | None = None) -> int:
                 view.update(render(final, events))
                 if final is not None and final.phase in ("finished", "aborted", "failed"):
                     break
-                if sup.poll() is not None:
+                if all(kids.procs[n].poll() is not None for n in sups if n in kids.procs):
                     # supervisor gone without a final status: give the last status a moment
                     stop.wait(0.3)
                     while True:
@@ -211,21 +251,22 @@ def run_start(cfg: StartConfig, stop: threading.Event | None = None) -> int:
                             break
                         if kind == "status":
                             st, _ = decode("status", payload)
-                            final = st or final
+                            final = st if st is not None and (final is None or st.epoch >= final.epoch) else final
                     break
         # Let agents drive home and exit on the final status, then the supervisor.
         if final is not None and final.phase in ("finished", "aborted", "failed") and not interrupted.is_set():
             kids.wait_exit(agents, 10.0)
-            kids.wait_exit(["supervisor"], 5.0)
+            kids.wait_exit(sups, 5.0)
     except RuntimeError as exc:
         print(f"error: {exc} (logs in {logdir})", file=sys.stderr)
         return 2
     finally:
         scope.close()
         kids.stop(agents)
-        kids.stop(["supervisor"])
+        kids.stop(sups)
         kids.stop(["recorder"], signal.SIGINT, timeout=10.0)
         kids.stop(["view"])
+        kids.stop([n for n in kids.procs if n.startswith("router")])  # last: the others' bus
         if creds is not None:
             security.remove_credentials(creds)
         for s, h in old.items():

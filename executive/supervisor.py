@@ -206,7 +206,7 @@ class Supervisor:
     def _epoch_on_bus(self) -> int:
         """The highest epoch another supervisor of this mission answers the role query with (-1: none)."""
         best = -1
-        for payload in busmod.query(self.session, self.ks.supervisor("role"), timeout=0.5):
+        for payload in busmod.query(self.session, self.ks.supervisor("role"), timeout=0.5, every=True):
             msg, _ = decode("role", payload)
             if msg is not None and msg.pid != os.getpid():
                 best = max(best, msg.epoch)
@@ -565,7 +565,7 @@ class Supervisor:
             self.record_bytes.append(encode(rec))
 
     def _catch_up(self) -> None:
-        for payload in busmod.query(self.session, self.ks.supervisor("core"), timeout=5.0):
+        for payload in busmod.query(self.session, self.ks.supervisor("core"), timeout=5.0, every=True):
             msg, reason = decode("core", payload)
             if msg is None:
                 self.drops.drop(reason)

@@ -198,3 +198,61 @@ def test_resume_at_any_delay(tmp_path, delay):
         assert st.epoch == 1  # a resumed supervisor is a new term
         if delay < 1.0:  # longer outages: the observer (a client of the killed router) missed the progress of the gap
             assert run.coverage_pct() >= 99.9
+
+
+def test_start_standby_survives_the_supervisor_and_the_log_has_no_hole(tmp_path):
+    import re
+    import subprocess
+
+    from executive import messages as m
+    from executive.log_tools import _coverage_pct, driven_paths, read_log, typed_messages
+    from planner.mission import load
+    from tests.executive.procs import ROOT
+
+    mission = load(MISSIONS / "sparse.toml")
+    eps = [f"tcp/127.0.0.1:{bus.free_port()}" for _ in range(2)]
+    log = tmp_path / "run.mcap"
+    proc = subprocess.Popen(cli("start", str(MISSIONS / "sparse.toml"), "--standby", "--listen", eps[0], "--standby-listen", eps[1],
+                                "--plain", "--time-scale", "40", "--log", str(log), "--takeover-timeout", "1.0"),
+                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, cwd=ROOT, start_new_session=True)
+    obs = None
+    try:
+        first = proc.stdout.readline()
+        pids = [int(x) for x in re.search(r"pids ([\d, ]+);", first).group(1).split(", ")]
+        assert "standby supervisor (pid" in first, first
+        obs = Observer(eps[1], mission.name)
+        obs.wait_for(lambda: _finishes(obs) >= 6, 60, "robots driving")
+        os.kill(pids[0], signal.SIGKILL)  # the active supervisor
+        killed = time.monotonic()
+        obs.wait_for(lambda: obs.event("takeover"), 10, "the takeover")
+        assert time.monotonic() - killed < 1.5
+        out, _ = proc.communicate(timeout=120)
+        assert proc.returncode == 0, first + out
+        assert "coverage 100.0%" in out and "takeover" in out
+    finally:
+        if obs is not None:
+            obs.close()
+        if proc.poll() is None:
+            proc.send_signal(signal.SIGINT)  # start stops every child it spawned
+            try:
+                proc.wait(30)
+            except subprocess.TimeoutExpired:
+                proc.kill()
+                proc.wait(10)
+    rec = read_log(str(log))
+    # no hole: every robot's heartbeats are recorded through the failover (10 Hz; no gap over 0.5 s)
+    beats: dict[str, list[int]] = {}
+    for lm, hb in typed_messages(rec, m.Heartbeat):
+        beats.setdefault(hb.robot, []).append(lm.log_time)
+    assert set(beats) == {"r1", "r2", "r3"}
+    for robot, ts in beats.items():
+        ts.sort()
+        gap = max(b - a for a, b in zip(ts, ts[1:])) / 1e9
+        assert gap < 0.5, (robot, gap)
+    epochs = {cr.epoch for _, cr in typed_messages(rec, m.CoreRecord)}
+    assert epochs == {0, 1}
+    held: dict[tuple[int, int, int], str] = {}
+    for _, a in typed_messages(rec, m.Assignment):
+        for e in a.edges if a.active else ():
+            assert held.setdefault((a.epoch, a.plan_seq, e), a.robot) == a.robot, (a.epoch, a.plan_seq, e)
+    assert _coverage_pct(rec, mission, driven_paths(rec)) >= 99.9
