@@ -57,14 +57,20 @@ def _print_reply(reply, as_json: bool = False) -> None:
 
 def _send(cmd, connect: str, mission: Optional[str], zenoh_config: Optional[Path], as_json: bool = False,
           credentials: Optional[Path] = None) -> None:
-    from executive.operator import OperatorError, send_command
+    from executive.operator import OperatorError, send_command, supervisor_info
     from executive.security import ROLE_OPERATOR, resolve_zenoh_config
 
     zconf = resolve_zenoh_config(ROLE_OPERATOR, credentials, zenoh_config, connect=[connect])
     try:
         reply = send_command(cmd, connect=[connect], mission=mission, zenoh_config=zconf)
+        info = supervisor_info(connect=[connect], mission=mission, zenoh_config=zconf) if as_json and reply.status is not None else None
     except OperatorError as exc:
         fail(str(exc), 1)
+    if info is not None:  # status --json: the MissionStatus plus who is active (failover)
+        typer.echo(msgspec.json.encode({**msgspec.to_builtins(reply.status), "supervisor": info}).decode())
+        if not reply.ok:
+            raise typer.Exit(1)
+        return
     _print_reply(reply, as_json)
     if not reply.ok:
         raise typer.Exit(1)

@@ -9,7 +9,7 @@ from pathlib import Path
 from executive import bus as busmod
 from executive.messages import Reply, decode, encode
 
-__all__ = ["OperatorError", "resolve_mission", "send_command"]
+__all__ = ["OperatorError", "resolve_mission", "send_command", "supervisor_info"]
 
 
 class OperatorError(Exception):
@@ -55,8 +55,23 @@ def send_command(cmd, *, connect: list[str], mission: str | None = None, zenoh_c
     with session:
         slug = resolve_mission(session, mission)
         ks = busmod.KeySpace(slug)
-        for payload in busmod.query(session, ks.command, encode(cmd), timeout=timeout):
-            reply, _ = decode("reply", payload)
-            if reply is not None:
-                return reply
+        replies = [r for r, _ in (decode("reply", p) for p in busmod.query(session, ks.command, encode(cmd), timeout=timeout)) if r is not None]
+        if replies:
+            return max(replies, key=lambda r: r.epoch)  # only the active answers; a deposed one never outranks it
         raise OperatorError(f"no reply from the supervisor of mission {slug!r} on {ks.command} within {timeout:.0f} s")
+
+
+def supervisor_info(*, connect: list[str], mission: str | None = None, zenoh_config: str | None = None, timeout: float = 1.0) -> dict:
+    """``{"pid", "epoch", "role", "standby_pid"}`` of the mission's supervisors (their ``role`` answers):
+    the active one of the highest epoch, and the first standby's pid (None without one)."""
+    import zenoh
+
+    conf = busmod.make_config(mode="client", endpoints=connect, config_file=zenoh_config)
+    with zenoh.open(conf) as session:
+        ks = busmod.KeySpace(resolve_mission(session, mission))
+        roles = [m for m, _ in (decode("role", p) for p in busmod.query(session, ks.supervisor("role"), timeout=timeout, every=True)) if m is not None]
+    active = max((r for r in roles if r.role == "active"), key=lambda r: r.epoch, default=None)
+    standby = sorted(r.pid for r in roles if r.role == "standby")
+    out = {"pid": active.pid, "epoch": active.epoch, "role": active.role} if active else {"pid": None, "epoch": None, "role": None}
+    out["standby_pid"] = standby[0] if standby else None
+    return out

@@ -90,6 +90,19 @@ class FailoverRun:
         return "\n".join(f"--- {p.name}\n{p.read_text()[-2500:]}" for p in sorted(self.tmp.glob("*.log")))
 
 
+def _status_supervisor(run) -> dict:
+    """``status --json``'s supervisor block, through the second router (operator commands reach the active one)."""
+    import json
+    import subprocess
+
+    from tests.executive.procs import ROOT
+
+    res = subprocess.run(cli("status", "--json", "--connect", run.eps[1], "--mission", run.mission.name),
+                         capture_output=True, text=True, timeout=60, cwd=ROOT)
+    assert res.returncode == 0, res.stdout + res.stderr
+    return json.loads(res.stdout)["supervisor"]
+
+
 def _finishes(obs, robot: str | None = None) -> int:
     return sum(1 for p in obs.progress if p.event == "finish" and (robot is None or p.robot == robot))
 
@@ -108,12 +121,14 @@ def test_standby_takes_over_a_killed_supervisor(tmp_path):
     with FailoverRun(tmp_path) as run:
         obs = run.obs
         obs.wait_for(lambda: _finishes(obs) >= 6, 60, "robots driving")
+        assert _status_supervisor(run) == {"pid": run.sups[0].pid, "epoch": 0, "role": "active", "standby_pid": run.sups[1].pid}
         n_tours = len(obs.tours)
         run.sups[0].send_signal(signal.SIGKILL)
         killed = time.monotonic()
         take = obs.wait_for(lambda: obs.event("takeover"), 10, "the takeover")
         assert time.monotonic() - killed < 1.0 + 0.5, take  # within 1 s (+ the observer's own delivery)
         assert "epoch 1" in take.detail and "liveliness" in take.detail
+        assert _status_supervisor(run) == {"pid": run.sups[1].pid, "epoch": 1, "role": "active", "standby_pid": None}
         st = run.wait_end(90)
         assert st.phase == "finished" and st.coverage == 1.0, run.logs()
         assert st.epoch == 1
