@@ -603,14 +603,14 @@ def check_log(log: Log) -> CheckResult:
     confirmed = revisions = 0
     n = 0
     state = None
-    for ev, state, actions in core.replay([r.event for r in recs]):
+    for rec, (ev, state, actions) in zip(recs, core.replay([r.event for r in recs])):
         n += 1
         for act in actions:
             if isinstance(act, core.Emit) and act.kind == "replanned":
                 revisions += 1
             if not isinstance(act, core.Publish):
                 continue
-            want = m.assignment_message(act.order)
+            want = m.assignment_message(act.order, rec.epoch)  # under the epoch of the supervisor that applied it (failover)
             key = (want.robot, want.plan_seq)
             derived.add(key)
             got = recorded.get(key)

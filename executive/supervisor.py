@@ -407,9 +407,9 @@ class Supervisor:
         last = time.monotonic()
         while not stop.is_set():
             now = time.monotonic()
-            if now - last > self.config.stall and self._epoch_on_bus() > self.epoch:
-                self._step_down("a higher epoch answered after a stall of this process")
-            last = now
+            if now - last > self.config.stall:
+                self._after_stall(now - last, stop)
+            last = time.monotonic()
             self._drain()
             if self.role != "active":
                 return 3
@@ -520,6 +520,18 @@ class Supervisor:
                 self.stale_epoch += 1
         elif self.role == "standby":
             self._follow_sample(kind, msg)
+
+    def _after_stall(self, gap: float, stop: threading.Event) -> None:
+        """This process was frozen for ``gap`` s: ask who is active before acting.  Frozen longer
+        than a standby waits, it keeps asking (publishing nothing) for takeover_timeout + 1 s more:
+        after a long freeze its own link to the router may still be reconnecting."""
+        deadline = time.monotonic() + (self.config.takeover_timeout + 1.0 if gap > self.config.takeover_timeout else 0.0)
+        while True:
+            if self._epoch_on_bus() > self.epoch:
+                self._step_down(f"a higher epoch answered after a stall of {gap:.1f} s")
+                return
+            if time.monotonic() >= deadline or stop.wait(0.2):
+                return
 
     def _step_down(self, why: str) -> None:
         """Deposed: never publish, answer or hold the token again (the loop ends)."""

@@ -123,10 +123,11 @@ def test_standby_takes_over_a_killed_supervisor(tmp_path):
         obs.wait_for(lambda: _finishes(obs) >= 6, 60, "robots driving")
         assert _status_supervisor(run) == {"pid": run.sups[0].pid, "epoch": 0, "role": "active", "standby_pid": run.sups[1].pid}
         n_tours = len(obs.tours)
+        killed = time.time()
         run.sups[0].send_signal(signal.SIGKILL)
-        killed = time.monotonic()
         take = obs.wait_for(lambda: obs.event("takeover"), 10, "the takeover")
-        assert time.monotonic() - killed < 1.0 + 0.5, take  # within 1 s (+ the observer's own delivery)
+        print(f"takeover {take.stamp - killed:.3f} s after the SIGKILL")
+        assert take.stamp - killed < 1.0, take  # the standby's own clock: it took over within 1 s
         assert "epoch 1" in take.detail and "liveliness" in take.detail
         assert _status_supervisor(run) == {"pid": run.sups[1].pid, "epoch": 1, "role": "active", "standby_pid": None}
         st = run.wait_end(90)
@@ -220,7 +221,7 @@ def test_start_standby_survives_the_supervisor_and_the_log_has_no_hole(tmp_path)
     import subprocess
 
     from executive import messages as m
-    from executive.log_tools import _coverage_pct, driven_paths, read_log, typed_messages
+    from executive.log_tools import _coverage_pct, check_log, driven_paths, read_log, typed_messages
     from planner.mission import load
     from tests.executive.procs import ROOT
 
@@ -237,10 +238,11 @@ def test_start_standby_survives_the_supervisor_and_the_log_has_no_hole(tmp_path)
         assert "standby supervisor (pid" in first, first
         obs = Observer(eps[1], mission.name)
         obs.wait_for(lambda: _finishes(obs) >= 6, 60, "robots driving")
+        killed = time.time()
         os.kill(pids[0], signal.SIGKILL)  # the active supervisor
-        killed = time.monotonic()
-        obs.wait_for(lambda: obs.event("takeover"), 10, "the takeover")
-        assert time.monotonic() - killed < 1.5
+        take = obs.wait_for(lambda: obs.event("takeover"), 10, "the takeover")
+        print(f"takeover {take.stamp - killed:.3f} s after the SIGKILL (start --standby)")
+        assert take.stamp - killed < 1.0
         out, _ = proc.communicate(timeout=120)
         assert proc.returncode == 0, first + out
         assert "coverage 100.0%" in out and "takeover" in out
@@ -271,3 +273,5 @@ def test_start_standby_survives_the_supervisor_and_the_log_has_no_hole(tmp_path)
         for e in a.edges if a.active else ():
             assert held.setdefault((a.epoch, a.plan_seq, e), a.robot) == a.robot, (a.epoch, a.plan_seq, e)
     assert _coverage_pct(rec, mission, driven_paths(rec)) >= 99.9
+    chk = check_log(rec)  # the event stream continues across the failover: one replay re-derives every order
+    assert chk.difference == "" and chk.assignments > 0, chk
