@@ -77,7 +77,7 @@ RobotState = Literal[
     "home",  # tour finished, at its end vertex
 ]
 
-DropReason = Literal["garbage", "wrong_type", "unknown_robot", "stale_plan_seq", "wrong_key", "bad_graph", "bad_assignment", "stale_epoch"]
+DropReason = Literal["garbage", "wrong_type", "unknown_robot", "stale_plan_seq", "wrong_key", "bad_graph", "bad_assignment", "stale_epoch", "link_down"]
 """Why a bus message was dropped (``bad_assignment``: an agent could not route it; it keeps its plan)."""
 
 

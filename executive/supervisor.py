@@ -150,6 +150,10 @@ class Supervisor:
         self._t0_est = float("inf")
         self._tokens: dict[str, bool] = {}
         self._heard_robots: list[tuple] = []
+        self._held_gone: list[tuple[str, float]] = []
+        self._down: list[tuple[float, float]] = []
+        self._zids: tuple[str, ...] | None = None
+        """Monotonic intervals when this client supervisor had no router."""
 
     # ------------------------------------------------------------------ setup
     def load(self) -> None:
@@ -407,10 +411,21 @@ class Supervisor:
         last = time.monotonic()
         while not stop.is_set():
             now = time.monotonic()
-            if now - last > self.config.stall:
+            self._watch_link(now)
+            if not self._link_up():
+                # our own router is gone (a client of `router`s): what we do not hear now is not the
+                # robots' doing; wait for Zenoh to reattach us, then ask who is active, as after a freeze
+                down = now
+                self._down.append((down, float("inf")))
+                while not self._link_up() and not stop.wait(0.02):
+                    pass
+                self._down[-1] = (down, time.monotonic())
+                self._after_stall(self.config.takeover_timeout + time.monotonic() - down, stop)
+            elif now - last > self.config.stall:
                 self._after_stall(now - last, stop)
             last = time.monotonic()
             self._drain()
+            self._release_gone(time.monotonic())
             if self.role != "active":
                 return 3
             if self.core is None:
@@ -440,7 +455,26 @@ class Supervisor:
                 return
             if self.core is None and kind in ("command", "alive"):  # plan_on_join: the first agent (or command) is here
                 self.initial_plan()
+            if kind == "gone" and self.config.connect:
+                self._held_gone.append((key, t))  # judged once we know whether our own router went (_release_gone)
+                continue
             self._dispatch(kind, key, payload, t - self.t0)
+
+    _GONE_HOLD = 0.15
+    """A client supervisor holds a dropped robot token this long (s): when its own router goes, every
+    token vanishes at once, a moment before ``routers_zid()`` says so (reconnection takes >= 100 ms)."""
+
+    def _release_gone(self, now: float) -> None:
+        keep = []
+        for key, t in self._held_gone:
+            if now - t < self._GONE_HOLD:
+                keep.append((key, t))
+            elif not self._link_up() or any(a - 0.5 <= t <= b + 0.5 for a, b in self._down):
+                self.drops.drop("link_down")  # it vanished with our router: heartbeats judge that robot
+            else:
+                self._dispatch("gone", key, b"", t - self.t0)
+        self._held_gone = keep
+        self._down = [(a, b) for a, b in self._down if b > now - 5.0]
 
     def _dispatch(self, kind: str, key, payload, t: float) -> None:
         if kind.startswith("sup_"):
@@ -521,17 +555,33 @@ class Supervisor:
         elif self.role == "standby":
             self._follow_sample(kind, msg)
 
+    def _watch_link(self, now: float) -> None:
+        """Note when a client supervisor's router changes (Zenoh reattached it to another one, maybe
+        within milliseconds): robot tokens that vanished then went with our link, not with the robots."""
+        if not self.config.connect or self.session is None:
+            return
+        zids = tuple(sorted(str(z) for z in self.session.info.routers_zid()))
+        if zids != self._zids:
+            if self._zids is not None:
+                self._down.append((now, now))
+            self._zids = zids
+
+    def _link_up(self) -> bool:
+        """False while a client supervisor has no router (an embedded router is always up)."""
+        return not self.config.connect or self.session is None or bool(self.session.info.routers_zid())
+
     def _after_stall(self, gap: float, stop: threading.Event) -> None:
-        """This process was frozen for ``gap`` s: ask who is active before acting.  Frozen longer
-        than a standby waits, it keeps asking (publishing nothing) for takeover_timeout + 1 s more:
-        after a long freeze its own link to the router may still be reconnecting."""
+        """This process was frozen (or cut from its router) for ``gap`` s: ask who is active before
+        acting.  Frozen longer than a standby waits and with no other supervisor answering, it keeps
+        asking (publishing nothing) for takeover_timeout + 1 s more: its own link may still be reconnecting."""
         deadline = time.monotonic() + (self.config.takeover_timeout + 1.0 if gap > self.config.takeover_timeout else 0.0)
         while True:
-            if self._epoch_on_bus() > self.epoch:
+            other = self._epoch_on_bus()
+            if other > self.epoch:
                 self._step_down(f"a higher epoch answered after a stall of {gap:.1f} s")
                 return
-            if time.monotonic() >= deadline or stop.wait(0.2):
-                return
+            if other >= 0 or time.monotonic() >= deadline or stop.wait(0.2):
+                return  # a standby still answers under our epoch (or nobody came): carry on
 
     def _step_down(self, why: str) -> None:
         """Deposed: never publish, answer or hold the token again (the loop ends)."""
