@@ -104,3 +104,38 @@ def test_resume_rebuilds_the_edited_graph_from_the_agents(monkeypatch):
         assert set(c.required) == required
     finally:
         s.close()
+
+
+def test_a_standby_following_the_core_stream_holds_the_active_state_in_any_arrival_order():
+    """The standby's replica (issue 12): the active's CoreRecords, delivered out of order and with
+    duplicates, replay to the same state (fingerprint) and the same orders; stale epochs are ignored."""
+    import random
+
+    from executive.messages import CoreRecord, decode
+    from planner import mission_core as core
+
+    cfg = dict(mission=str(MISSIONS / "sparse.toml"), robots=2)
+    act = Supervisor(SupervisorConfig(**cfg))  # no session: nothing is published
+    act.load()
+    act.initial_plan()
+    for name in ("r1", "r2"):
+        _member(act, name)
+    act.apply(core.Tick(t=act.now() + 0.01))
+    act.apply(core.Gone(t=act.now(), robot="r2"))
+    act.apply(core.Tick(t=act.now() + 0.01))  # r2 lost: a revision
+    assert act.plan_seq >= 2
+    recs = [decode("core", b)[0] for b in act.record_bytes]
+    assert [r.seq for r in recs] == list(range(1, len(recs) + 1))
+    sb = Supervisor(SupervisorConfig(**cfg, standby=True))
+    sb.load()
+    mixed = recs + recs[: len(recs) // 2]
+    random.Random(3).shuffle(mixed)
+    for r in mixed:
+        sb._follow_sample("sup_core", r)
+        sb.max_epoch = max(sb.max_epoch, r.epoch)
+    assert sb.core.fingerprint() == act.core.fingerprint()
+    assert sb.core.orders == act.core.orders and sb._record_seq == len(recs)
+    # a record of an older epoch than the one followed is not applied
+    sb.max_epoch = 1
+    sb._follow_sample("sup_core", CoreRecord(seq=len(recs) + 1, event=core.Tick(t=99.0), epoch=0))
+    assert sb._record_seq == len(recs) and sb.stale_epoch == 1
