@@ -74,15 +74,21 @@ def _print_reply(reply, as_json: bool = False) -> None:
 
 def _send(cmd, connect: Optional[str], mission: Optional[str], zenoh_config: Optional[Path], as_json: bool = False,
           credentials: Optional[Path] = None) -> None:
-    from executive.operator import OperatorError, send_command
+    from executive.operator import OperatorError, send_command, supervisor_info
     from executive.security import ROLE_OPERATOR, resolve_zenoh_config
 
     connect, credentials = _follow_start(connect, mission, zenoh_config, credentials)
     zconf = resolve_zenoh_config(ROLE_OPERATOR, credentials, zenoh_config, connect=[connect])
     try:
         reply = send_command(cmd, connect=[connect], mission=mission, zenoh_config=zconf)
+        info = supervisor_info(connect=[connect], mission=mission, zenoh_config=zconf) if as_json and reply.status is not None else None
     except OperatorError as exc:
         fail(str(exc), 1)
+    if info is not None:  # status --json: the MissionStatus plus who is active (failover)
+        typer.echo(msgspec.json.encode({**msgspec.to_builtins(reply.status), "supervisor": info}).decode())
+        if not reply.ok:
+            raise typer.Exit(1)
+        return
     _print_reply(reply, as_json)
     if not reply.ok:
         raise typer.Exit(1)
@@ -118,8 +124,11 @@ def register(app: typer.Typer) -> None:
         proximity: Optional[float] = typer.Option(None, "--proximity", help="Proximity radius suggested to agents (default 0.5 r_min)."),
         plan_on_join: bool = typer.Option(False, "--plan-on-join", help="Plan when the first agent shows up (a recorder started before it logs the whole event stream)."),
         ros2: bool = _ROS2, ros_domain: Optional[int] = _ROS_DOMAIN, ros2_connect: Optional[str] = _ROS2_CONNECT,
+        connect: list[str] = typer.Option([], "--connect", help="Attach as a client to these router endpoints (`bcov-mission router`) instead of running an embedded router."),
+        standby: bool = typer.Option(False, "--standby", help="Hot standby: follow the active supervisor and take over when it is lost."),
+        takeover_timeout: float = typer.Option(1.5, "--takeover-timeout", help="Seconds without a status or record from the active supervisor before a standby takes over."),
     ) -> None:
-        """Run the mission supervisor (embedded Zenoh router)."""
+        """Run the mission supervisor (embedded Zenoh router, or a client of `router`s with --connect)."""
         from executive.security import ROLE_SUPERVISOR, resolve_zenoh_config
         from executive.supervisor import SupervisorConfig, main
 
@@ -130,8 +139,35 @@ def register(app: typer.Typer) -> None:
             heartbeat_timeout=heartbeat_timeout, robots=robots, resume=resume, method=_method(method), keep_or_revise=keep_or_revise,
             proximity=proximity, plan_on_join=plan_on_join,
             ros2=ros2_options(ros2, ros_domain, ros2_connect),
+            connect=list(connect), standby=standby, takeover_timeout=takeover_timeout,
         )
+        if standby and resume:
+            fail("--standby and --resume exclude each other")
+        if takeover_timeout <= 0:
+            fail("--takeover-timeout must be positive")
         raise typer.Exit(main(cfg, stop))
+
+    @app.command("router")
+    @handles_errors
+    def router_cmd(
+        listen: list[str] = typer.Option(..., "--listen", help="Endpoint(s) this router listens on, e.g. tcp/127.0.0.1:7447."),
+        connect: list[str] = typer.Option([], "--connect", help="Other routers of the mesh (retried until they answer)."),
+        zenoh_config: Optional[Path] = _ZCONF,
+    ) -> None:
+        """Run a standalone Zenoh router (multicast scouting off); routers connect into a mesh."""
+        import zenoh
+
+        conf = busmod.make_config(mode="router", endpoints=list(listen), connect=list(connect),
+                                  config_file=str(zenoh_config) if zenoh_config else None)
+        stop = _stop_on_signals()
+        try:
+            session = zenoh.open(conf)
+        except Exception as exc:  # zenoh raises ZError (port in use, bad endpoint)
+            fail(f"router: cannot listen on {', '.join(listen)}: {exc}")
+        with session:
+            typer.echo(f"router: ready on {', '.join(listen)}" + (f", meshing with {', '.join(connect)}" if connect else ""))
+            while not stop.wait(0.5):
+                pass
 
     @app.command("agent")
     @handles_errors
@@ -178,6 +214,9 @@ def register(app: typer.Typer) -> None:
         foxglove: Optional[str] = typer.Option(None, "--foxglove", help="[HOST:]PORT: serve the mission live to Foxglove (ws://, loopback unless HOST given; see `view`)."),
         ros2: bool = _ROS2, ros_domain: Optional[int] = _ROS_DOMAIN, ros2_connect: Optional[str] = _ROS2_CONNECT,
         world: Optional[Path] = _WORLD,
+        standby: bool = typer.Option(False, "--standby", help="Failover topology: two routers in a mesh (--listen and --standby-listen), an active and a hot-standby supervisor."),
+        standby_listen: Optional[str] = typer.Option(None, "--standby-listen", help="Endpoint of the second router with --standby (default: a free port on --listen's host)."),
+        takeover_timeout: float = typer.Option(1.5, "--takeover-timeout", help="With --standby: seconds of silence from the active supervisor before the standby takes over."),
     ) -> None:
         """Run a whole mission on this machine: supervisor, agents (and recorder) as child processes."""
         from executive.start import StartConfig, run_start
@@ -195,9 +234,11 @@ def register(app: typer.Typer) -> None:
             mission=str(mission), robots=robots, time_scale=time_scale, listen=listen, log=str(log) if log else None,
             heartbeat_timeout=heartbeat_timeout, proximity=proximity, live=False if plain else None, secure=secure,
             method=_method(method), keep_or_revise=keep_or_revise,
-            foxglove=foxglove,
+            foxglove=foxglove, standby=standby, standby_listen=standby_listen, takeover_timeout=takeover_timeout,
             ros2=ros2_options(ros2, ros_domain, ros2_connect), world=str(world) if world else None,
         )
+        if standby_listen and not standby:
+            fail("--standby-listen needs --standby")
         raise typer.Exit(run_start(cfg))
 
     # ---- operator commands -------------------------------------------------

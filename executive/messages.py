@@ -55,6 +55,7 @@ __all__ = [
     "RobotStatus",
     "MissionStatus",
     "MissionEvent",
+    "SupervisorRole",
     "CommandRecord",
     "CoreRecord",
     "DECODERS",
@@ -77,7 +78,7 @@ RobotState = Literal[
     "home",  # tour finished, at its end vertex
 ]
 
-DropReason = Literal["garbage", "wrong_type", "unknown_robot", "stale_plan_seq", "wrong_key", "bad_graph", "bad_assignment"]
+DropReason = Literal["garbage", "wrong_type", "unknown_robot", "stale_plan_seq", "wrong_key", "bad_graph", "bad_assignment", "stale_epoch", "link_down"]
 """Why a bus message was dropped (``bad_assignment``: an agent could not route it; it keeps its plan)."""
 
 
@@ -182,6 +183,8 @@ class AgentState(Message):
     """Object ids ignored by the operator, from the newest assignment the agent holds."""
     inspected: list[int] = []
     """Edges of the held graph already inspected when it replaced the previous one (Assignment.inspected)."""
+    epoch: int = 0
+    """The highest supervisor epoch the agent obeys (a resumed supervisor starts above it)."""
 
 
 class Detection(Message):
@@ -232,6 +235,8 @@ class Assignment(Message):
     """The walk itself, (edge, from, to) steps, when it is not a routing result (keep-or-revise)."""
     length: float = 0.0
     """Length of the tour the supervisor predicts; the agent's TourReport must match it exactly."""
+    epoch: int = 0
+    """The supervisor epoch (term) that issued it: receivers order by (epoch, plan_seq) and ignore older epochs."""
 
 
 class GraphMessage(Message):
@@ -258,6 +263,8 @@ class Control(Message):
     seq: int
     paused: bool
     stamp: float = msgspec.field(default_factory=_now)
+    epoch: int = 0
+    """The supervisor epoch (term) that issued it: receivers order by (epoch, plan_seq) and ignore older epochs."""
 
 
 # --- operator commands (queries on bcov/M/supervisor/command) ------------------
@@ -351,6 +358,7 @@ class MissionStatus(Message):
     graph_digest: Annotated[str, _unit("sha256 of the graph's canonical JSON [hex]")]
     stamp: Annotated[float, _unit("When it was published [Unix time, s]")] = msgspec.field(default_factory=_now)
     message: Annotated[str, _unit("Why the mission ended or failed, when it did [text]")] = ""
+    epoch: Annotated[int, _unit("The supervisor epoch (term) that issued it: receivers order by (epoch, plan_seq) and ignore older epochs [sequence number]")] = 0
 
 
 class MissionEvent(Message):
@@ -373,6 +381,17 @@ class Reply(Message):
     message: str
     status: MissionStatus | None = None
     stamp: float = msgspec.field(default_factory=_now)
+    epoch: int = 0
+    """The supervisor epoch (term) that issued it: receivers order by (epoch, plan_seq) and ignore older epochs."""
+
+
+class SupervisorRole(Message):
+    """Reply of ``bcov/M/supervisor/role``: every supervisor of the mission (active or standby) answers it."""
+
+    pid: int
+    role: Literal["active", "standby", "stepped_down"]
+    epoch: int
+    stamp: float = msgspec.field(default_factory=_now)
 
 
 class CommandRecord(Message):
@@ -390,6 +409,8 @@ class CoreRecord(Message):
     seq: int
     event: CoreEvent
     stamp: float = msgspec.field(default_factory=_now)
+    epoch: int = 0
+    """The supervisor epoch (term) that issued it: receivers order by (epoch, plan_seq) and ignore older epochs."""
 
 
 # --- channels ------------------------------------------------------------------
@@ -435,13 +456,13 @@ def message_type(key: str) -> Any | None:
     return of_key(key)
 
 
-def assignment_message(o) -> Assignment:
-    """The wire form of a ``planner.mission_core.Order``."""
+def assignment_message(o, epoch: int = 0) -> Assignment:
+    """The wire form of a ``planner.mission_core.Order`` issued under supervisor epoch ``epoch``."""
     return Assignment(
         plan_seq=o.plan_seq, robot=o.robot, edges=list(o.edges), start_vertex=o.start_vertex, end_vertex=o.end_vertex,
         graph_digest=o.graph_digest, active=o.active, reason=o.reason, ignored=list(o.ignored), inspected=list(o.inspected),
         polish=o.polish, finishing=o.finishing, turn_back=o.turn_back,
-        given=[tuple(x) for x in o.given] if o.given is not None else None, length=o.length,
+        given=[tuple(x) for x in o.given] if o.given is not None else None, length=o.length, epoch=epoch,
     )
 
 
