@@ -221,7 +221,7 @@ def test_start_standby_survives_the_supervisor_and_the_log_has_no_hole(tmp_path)
     import subprocess
 
     from executive import messages as m
-    from executive.log_tools import _coverage_pct, check_log, driven_paths, read_log, typed_messages
+    from executive.log_tools import _coverage_fraction, check_log, driven_paths, read_log, typed_messages
     from planner.mission import load
     from tests.executive.procs import ROOT
 
@@ -272,6 +272,6 @@ def test_start_standby_survives_the_supervisor_and_the_log_has_no_hole(tmp_path)
     for _, a in typed_messages(rec, m.Assignment):
         for e in a.edges if a.active else ():
             assert held.setdefault((a.epoch, a.plan_seq, e), a.robot) == a.robot, (a.epoch, a.plan_seq, e)
-    assert _coverage_pct(rec, mission, driven_paths(rec)) >= 99.9
+    assert _coverage_fraction(rec, mission, driven_paths(rec)) >= 0.999
     chk = check_log(rec)  # the event stream continues across the failover: one replay re-derives every order
     assert chk.difference == "" and chk.assignments > 0, chk
