@@ -66,6 +66,9 @@ __all__ = [
     "Resumed",
     "Tick",
     "CoreEvent",
+    "heartbeat_age",
+    "heartbeat_timeout",
+    "tick_may_revise",
     "Order",
     "Publish",
     "Republish",
@@ -153,12 +156,13 @@ class Gone(_Ev):
 
 
 class Beat(_Ev):
-    """A heartbeat."""
+    """A heartbeat; ``session``: the id of the agent process that sent it ("" unknown)."""
 
     robot: str
     state: str
     plan_seq: int
     dropped: int = 0
+    session: str = ""
 
 
 class Moved(_Ev):
@@ -248,7 +252,13 @@ class Resumed(_Ev):
 
 
 class Tick(_Ev):
-    """Timer: losses by heartbeat timeout, queued joins and losses revised, end of mission."""
+    """Timer: losses by heartbeat timeout, queued joins and losses revised, end of mission.
+
+    ``stall``: seconds the shell itself did not run just before ``t`` (its loop was starved,
+    frozen or busy).  Heartbeats that queued behind a stall are not the robots' fault, so no
+    robot is judged lost by timeout on a gap that began before ``t`` (:func:`heartbeat_age`)."""
+
+    stall: float = 0.0
 
 
 CoreEvent = Union[Started, Joined, Gone, Beat, Moved, Routed, RemoveRobot, AddRobots, IgnoreObjects, AddObjects,
@@ -339,7 +349,8 @@ class RobotRecord:
     """What the core knows about one robot (copied on every step)."""
 
     __slots__ = ("name", "status", "token", "last_hb", "seen", "created", "state", "hb_plan_seq", "assigned_seq", "tour",
-                 "group", "next_step", "on_leg", "vertex", "x", "y", "edges_done", "last_republish", "dropped", "predicted")
+                 "group", "next_step", "on_leg", "vertex", "x", "y", "edges_done", "last_republish", "dropped", "predicted",
+                 "jitter", "session", "held")
 
     def __init__(self, name: str, t: float, status: Member = Member.PENDING) -> None:
         self.name = name
@@ -363,6 +374,12 @@ class RobotRecord:
         self.dropped = 0
         self.predicted: Tour | None = None
         """The tour the core predicts for the order under ``assigned_seq`` (None: stand-down)."""
+        self.jitter = 0.0
+        """Decaying maximum of the gaps between its heartbeats (the timeout adapts to it)."""
+        self.session = ""
+        """Session id of the agent process this member is (the first one that heartbeats)."""
+        self.held: dict[int, frozenset[int]] = {}
+        """plan_seq -> required edges of the order it was given under that plan_seq."""
 
     def copy(self) -> "RobotRecord":
         new = RobotRecord.__new__(RobotRecord)
@@ -370,8 +387,8 @@ class RobotRecord:
             setattr(new, k, getattr(self, k))
         return new
 
-    def fresh(self, now: float, timeout: float) -> bool:
-        return self.token and now - self.last_hb <= timeout
+    def fresh(self, now: float, timeout: float, since: float = -math.inf) -> bool:
+        return self.token and now - max(self.last_hb, since) <= timeout
 
 
 class CoreState:
@@ -397,6 +414,8 @@ class CoreState:
         self.control_seq = 0
         self.pending_lost: frozenset[str] = frozenset()
         self.pending_join: tuple[str, ...] = ()
+        self.grace_from = -math.inf
+        """Time the shell last stalled (``Tick.stall``): heartbeat gaps are counted from here at most."""
         self.robots: dict[str, RobotRecord] = {}
         self.orders: dict[str, Order] = {}
         self.k = config.robots
@@ -488,6 +507,9 @@ class _Ctx:
     def publish(self, o: Order) -> None:
         o = msgspec.structs.replace(o, ignored=tuple(self.s.ignored))
         self.s.orders[o.robot] = o
+        if o.robot in self.s.robots:
+            r = self.w(o.robot)
+            r.held = {**r.held, o.plan_seq: frozenset(o.edges)}
         self.out.append(Publish(o))
 
     def control(self, paused: bool) -> None:
@@ -532,7 +554,7 @@ def step(state: CoreState, event) -> tuple[CoreState, list]:
     cx = _Ctx(state, event.t)
     match event:
         case Tick():
-            _tick(cx)
+            _tick(cx, event)
         case Joined(robot=name):
             _liveliness(cx, name, True)
         case Gone(robot=name):
@@ -762,12 +784,52 @@ def _done_and_home(s: CoreState, r: RobotRecord) -> bool:
             and not (set(r.group) & (s.required - s.inspected)))
 
 
+def heartbeat_timeout(s: CoreState, r: RobotRecord) -> float:
+    """The timeout for ``r``: the configured one, stretched to twice its observed heartbeat jitter
+    (a loaded host delays beats without the agent being hung), at most three times the configured one."""
+    to = s.config.heartbeat_timeout
+    return min(3.0 * to, max(to, 2.0 * r.jitter))
+
+
+def heartbeat_age(s: CoreState, r: RobotRecord, now: float) -> float:
+    """Seconds of heartbeat silence that count against ``r`` at ``now``: a gap is counted from the
+    last heartbeat, or from the end of the shell's last stall if that is later (``Tick.stall``)."""
+    return now - max(r.last_hb, s.grace_from)
+
+
+def _overdue(s: CoreState, r: RobotRecord, now: float) -> bool:
+    return heartbeat_age(s, r, now) > heartbeat_timeout(s, r)
+
+
+def tick_may_revise(s: CoreState, t: float) -> bool:
+    """True when a :class:`Tick` at ``t`` may revise the plan (losses or joins to act on): the shell
+    then steps it off its loop.  Never wrong the other way: a False tick only checks the end."""
+    if s.phase in TERMINAL_PHASES:
+        return False
+    if s.pending_lost or s.pending_join:
+        return True
+    now = max(s.now, t)
+    return any((r.status is Member.ACTIVE and _overdue(s, r, now))
+               or (r.status is Member.PENDING and not r.seen and now - r.created > s.config.join_timeout)
+               for r in s.robots.values())
+
+
 def _beat(cx: _Ctx, ev: Beat) -> None:
     s = cx.s
     r = s.robots.get(ev.robot)
     if r is None or r.status is Member.REQUESTED:
         return
+    if ev.session and r.session and ev.session != r.session:
+        if r.fresh(s.now, heartbeat_timeout(s, r), s.grace_from):
+            # one robot id, one live member: a second process with this id is refused, and told
+            cx.emit("duplicate", robot=ev.robot, detail=f"session {ev.session} refused: {ev.robot} is session {r.session}")
+            return
     r = cx.w(ev.robot)
+    if ev.session:
+        r.session = ev.session
+    if r.seen:
+        gap = ev.t - max(r.last_hb, s.grace_from)
+        r.jitter = max(gap, 0.98 * r.jitter)
     r.last_hb = ev.t
     r.seen = True
     r.state = ev.state
@@ -802,7 +864,10 @@ def _moved(cx: _Ctx, ev: Moved) -> None:
     if r is None or ev.plan_seq < s.graph_seq:
         return  # edge ids of the graph before add-object
     r = cx.w(ev.robot)
-    new = {e for e in ev.edges_done if 0 <= e < len(s.net.edges) and s.net.edges[e].required}
+    # credit only edges the robot was given, by an order under a plan_seq it was actually issued
+    # (a report under a plan_seq never issued to it, or naming edges it never held, credits nothing)
+    held = frozenset().union(*(g for q, g in r.held.items() if s.graph_seq <= q <= ev.plan_seq)) if ev.plan_seq in r.held else frozenset()
+    new = {e for e in ev.edges_done if e in held and 0 <= e < len(s.net.edges) and s.net.edges[e].required}
     r.edges_done = r.edges_done | new
     s.inspected = s.inspected | new
     r.x, r.y = ev.x, ev.y
@@ -841,15 +906,16 @@ def _routed(cx: _Ctx, ev: Routed) -> None:
 # -- tick ----------------------------------------------------------------------
 
 
-def _tick(cx: _Ctx) -> None:
+def _tick(cx: _Ctx, ev: Tick) -> None:
     s = cx.s
     now = s.now
+    if ev.stall > 0.0:
+        s.grace_from = max(s.grace_from, ev.t)
     if s.phase in TERMINAL_PHASES:
         s.pending_lost, s.pending_join = frozenset(), ()
         return
-    to = s.config.heartbeat_timeout
     for r in s.robots.values():
-        if r.status is Member.ACTIVE and r.name not in s.pending_lost and now - r.last_hb > to:
+        if r.status is Member.ACTIVE and r.name not in s.pending_lost and _overdue(s, r, now):
             s.pending_lost = s.pending_lost | {r.name}
             cx.emit("lost", robot=r.name, detail=f"no heartbeat for {now - r.last_hb:.2f} s")
         elif r.status is Member.PENDING and not r.seen and now - r.created > s.config.join_timeout:
@@ -883,8 +949,7 @@ def _check_end(cx: _Ctx) -> None:
     s = cx.s
     if s.phase not in ("running", "aborting", "paused"):
         return
-    to = s.config.heartbeat_timeout
-    alive = [r for r in s.robots.values() if r.fresh(s.now, to)]
+    alive = [r for r in s.robots.values() if r.fresh(s.now, heartbeat_timeout(s, r), s.grace_from)]
     home = all(r.state == "home" and r.hb_plan_seq >= r.assigned_seq for r in alive)
     if s.phase == "aborting":
         if home:
@@ -1085,6 +1150,7 @@ def _resumed(cx: _Ctx, ev: Resumed) -> None:
             end = first
         r.tour = Tour(first, end, steps, sum(s.net.edges[x.edge].cost for x in steps))
         r.group = tuple(st.assigned)
+        r.held = {**r.held, st.plan_seq: frozenset(st.assigned) | frozenset(st.edges_done)}
         r.next_step = 0
         r.on_leg = (steps[0].edge, steps[0].start, steps[0].end, st.plan_seq, 0) if (st.on_edge and steps) else None
         r.status = Member.ACTIVE if st.active else Member.STOOD_DOWN

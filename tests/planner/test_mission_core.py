@@ -63,8 +63,8 @@ def test_token_drop_of_a_robot_home_with_nothing_left_is_left_not_lost(lone):
 def test_token_drops_after_the_mission_finished_are_left(lone):
     s, _ = _start(lone)
     s, _ = _join(s, ["r1", "r2"], robot_state="home")
-    s, _ = _run(s, [core.Moved(t=0.2, robot="r1", plan_seq=1, tour_index=0, edge=0, event="finish", edges_done=tuple(sorted(s.required)),
-                               from_vertex=0, to_vertex=s.graph.depot), core.Tick(t=0.3)])
+    s, _ = _run(s, [core.Moved(t=0.2, robot=n, plan_seq=1, tour_index=0, edge=0, event="finish", edges_done=s.robots[n].group,
+                               from_vertex=0, to_vertex=s.graph.depot) for n in ("r1", "r2")] + [core.Tick(t=0.3)])
     assert s.phase == "finished"
     seq = s.plan_seq
     s, acts = _run(s, [core.Gone(t=0.4, robot="r1"), core.Gone(t=0.4, robot="r2"), core.Tick(t=0.5)])
