@@ -83,6 +83,11 @@ class AgentConfig:
     """Longest proximity wait, in mission seconds (divided by the time scale)."""
     resync_gap: float = 0.5
     """A tick gap longer than this (s) means the process was frozen: re-fetch the assignment first."""
+    hang_limit: float = 1.0
+    """The heartbeat thread stays silent once the control loop has not ticked for this long (s),
+    unless the loop is routing: a hung agent must still look hung."""
+    route_limit: float = 60.0
+    """Longest routing (s) the heartbeat thread covers for."""
 
 
 class _Adoption:
@@ -145,6 +150,11 @@ class Agent:
         self._shapes = None
         self.inspected_before: list[int] = []
         """Edges of the held graph inspected before it replaced the previous one (Assignment.inspected)."""
+        self.session_id = ""
+        """Zenoh session id, carried by every heartbeat (one robot id, one live member)."""
+        self._routing_since: float | None = None
+        self._hb_thread: threading.Thread | None = None
+        self._hb_stop = threading.Event()
 
     # the leg follower's position in the walk, and the proximity policy's peers
     legs = property(lambda self: self.follower.legs)
@@ -173,8 +183,9 @@ class Agent:
         mission = cfg.mission or self._discover_mission(deadline)
         self._ks = ks = busmod.KeySpace(mission)
         s, st = self._session, self._stack
-        for ch in ("heartbeat", "pose"):
-            self._pubs[ch] = st.enter_context(busmod.lossy_publisher(s, ks.robot(self.robot_id, ch)))
+        self.session_id = str(s.zid())
+        self._pubs["heartbeat"] = st.enter_context(busmod.lossy_publisher(s, ks.robot(self.robot_id, "heartbeat"), urgent=True))
+        self._pubs["pose"] = st.enter_context(busmod.lossy_publisher(s, ks.robot(self.robot_id, "pose")))
         for ch in ("progress", "tour"):
             self._pubs[ch] = st.enter_context(busmod.reliable_publisher(s, ks.robot(self.robot_id, ch)))
         st.enter_context(s.declare_subscriber(ks.assign(self.robot_id), self._on_assign_sample))
@@ -186,6 +197,10 @@ class Agent:
             if time.monotonic() > deadline:
                 raise AgentSetupError(f"no valid graph from the supervisor on {ks.graph}")
             time.sleep(0.1)
+        # One robot id, one live member: refuse to become a second one.
+        if any(r.ok is not None for r in s.liveliness().get(ks.alive(self.robot_id), timeout=1.0)):
+            raise AgentSetupError(f"robot id {self.robot_id} is already live in mission {mission} "
+                                  f"(token {ks.alive(self.robot_id)}); refusing to run a second agent with it")
         # Presence last: from here on the agent heartbeats at once (step() publishes on its first tick).
         st.enter_context(s.liveliness().declare_token(ks.alive(self.robot_id)))
         self._fetch_assignment()
@@ -286,6 +301,12 @@ class Agent:
         self.paused = msg.paused
 
     def on_status(self, msg: MissionStatus) -> None:
+        # only a status of the mission this agent holds ends it: its graph, and no older a plan
+        # than the one it holds (a replayed or stale final status from another run is ignored)
+        if msg.graph_digest != self.digest or msg.plan_seq < self.plan_seq:
+            if msg.phase in ("finished", "aborted", "failed"):
+                self.drops.drop("stale_plan_seq")
+            return
         if msg.phase in ("finished", "aborted", "failed") and not self.mission_over:
             self.mission_over = True
             self.mission_over_at = time.monotonic()
@@ -418,6 +439,25 @@ class Agent:
         now = time.monotonic() if now is None else now
         gap = 0.0 if self._last_tick is None else now - self._last_tick
         self._last_tick = now
+        self._routing_since = time.monotonic()  # queries and routing below: the heartbeat thread covers them
+        try:
+            self._handle_inbox(gap)
+        finally:
+            self._routing_since = None
+        dt = min(gap, 0.1)
+        if self.robot is not None and self.assignment is not None:
+            self._drive(now, dt)
+        if now >= self._next_pub:
+            self._next_pub = now + 1.0 / self.config.publish_hz
+            if self._hb_thread is None:
+                self._publish_heartbeat()
+            self._publish_pose()
+        if self.mission_over and (self.state == "home" or now - self.mission_over_at > 5.0):
+            return AgentStatus.SUCCESS
+        return AgentStatus.RUNNING
+
+    def _handle_inbox(self, gap: float) -> None:
+        """Messages of this tick (and, after a freeze, the current assignment fetched first)."""
         if gap > self.config.resync_gap and self._session is not None:
             # Frozen (SIGSTOP) or starved: we may have been declared lost; learn the current plan first.
             self.robot.stop() if self.robot else None
@@ -434,15 +474,6 @@ class Agent:
                 print(f"[agent {self.robot_id}] error handling {channel}: {exc!r}", file=sys.stderr, flush=True)
         if self._pending is not None:
             self.on_assignment(self._pending)
-        dt = min(gap, 0.1)
-        if self.robot is not None and self.assignment is not None:
-            self._drive(now, dt)
-        if now >= self._next_pub:
-            self._next_pub = now + 1.0 / self.config.publish_hz
-            self._publish_periodic()
-        if self.mission_over and (self.state == "home" or now - self.mission_over_at > 5.0):
-            return AgentStatus.SUCCESS
-        return AgentStatus.RUNNING
 
     def _hold_reason(self, now: float) -> str | None:
         if self.paused:
@@ -520,10 +551,38 @@ class Agent:
         )
 
     def _publish_periodic(self) -> None:
+        self._publish_heartbeat()
+        self._publish_pose()
+
+    def _publish_heartbeat(self) -> None:
         self._hb_seq += 1
         self._publish(
-            "heartbeat", Heartbeat(robot=self.robot_id, seq=self._hb_seq, state=self.state, plan_seq=self.plan_seq, dropped=self.drops.total())  # type: ignore[arg-type]
+            "heartbeat", Heartbeat(robot=self.robot_id, seq=self._hb_seq, state=self.state, plan_seq=self.plan_seq,  # type: ignore[arg-type]
+                                   dropped=self.drops.total(), session=self.session_id)
         )
+
+    def start_heartbeat(self) -> None:
+        """Heartbeat from a thread of its own, so that routing a large assignment never silences it
+        (it stays silent when the control loop is hung rather than routing: ``hang_limit``)."""
+        if self._hb_thread is not None:
+            return
+
+        def beat() -> None:
+            period = 1.0 / self.config.publish_hz
+            while not self._hb_stop.wait(period):
+                now = time.monotonic()
+                routing = self._routing_since
+                ticking = self._last_tick is not None and now - self._last_tick <= self.config.hang_limit
+                if ticking or (routing is not None and now - routing <= self.config.route_limit):
+                    try:
+                        self._publish_heartbeat()
+                    except Exception:  # noqa: BLE001 - the session is closing
+                        return
+
+        self._hb_thread = threading.Thread(target=beat, name=f"heartbeat-{self.robot_id}", daemon=True)
+        self._hb_thread.start()
+
+    def _publish_pose(self) -> None:
         if self.robot is not None:
             x, y = self.robot.position()
             self._publish(
@@ -568,6 +627,9 @@ class Agent:
         """Stop the robot and release every Zenoh declaration and the session (in reverse order)."""
         if self.robot is not None:
             self.robot.stop()
+        self._hb_stop.set()
+        if self._hb_thread is not None:
+            self._hb_thread.join(timeout=2.0)
         self._stack.close()
         self._pubs.clear()
         self._session = None
@@ -586,6 +648,7 @@ def main(config: AgentConfig, stop: threading.Event | None = None) -> int:
         agent.shutdown()
         return 2
     period = 1.0 / config.rate
+    agent.start_heartbeat()
     try:
         status = AgentStatus.RUNNING
         next_t = time.monotonic()

@@ -365,8 +365,13 @@ def reliable_publisher(session: zenoh.Session, key: str) -> zenoh.Publisher:
     )
 
 
-def lossy_publisher(session: zenoh.Session, key: str) -> zenoh.Publisher:
-    """Default (drop on congestion) publisher for periodic data: heartbeats, poses."""
+def lossy_publisher(session: zenoh.Session, key: str, *, urgent: bool = False) -> zenoh.Publisher:
+    """Default (drop on congestion) publisher for periodic data: heartbeats, poses.
+
+    ``urgent``: sent ahead of bulk data (Zenoh priority INTERACTIVE_HIGH, express: not batched),
+    for heartbeats, whose lateness the supervisor reads as a hung robot."""
+    if urgent:
+        return session.declare_publisher(key, priority=zenoh.Priority.INTERACTIVE_HIGH, express=True)
     return session.declare_publisher(key)
 
 

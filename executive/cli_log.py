@@ -137,11 +137,13 @@ def replay_cmd(
     connect: list[str] = typer.Option([busmod.DEFAULT_ENDPOINT], "--connect", help="Zenoh router endpoint(s)."),
     zenoh_config: Optional[Path] = typer.Option(None, "--zenoh-config", help="Zenoh JSON5 config (replaces the built-in)."),
     wait: float = typer.Option(2.0, "--wait", help="Seconds to wait for a subscriber before starting."),
+    into_live: bool = typer.Option(False, "--into-live",
+                                   help="Publish to the original keys, into a live mission (default: under replay/)."),
 ) -> None:
-    """Re-publish the recorded traffic on Zenoh to the original key expressions."""
+    """Re-publish the recorded traffic on Zenoh under replay/bcov/... (--into-live: the original keys)."""
     import zenoh
 
-    from executive.log_tools import read_log, replay
+    from executive.log_tools import REPLAY_PREFIX, read_log, replay
 
     if not speed > 0:
         fail(f"--speed must be positive, got {speed}")
@@ -149,10 +151,11 @@ def replay_cmd(
     conf = busmod.make_config(mode="client", endpoints=list(connect), config_file=zenoh_config)
     with zenoh.open(conf) as session:
         try:
-            n = replay(log, session, speed=speed, wait=wait)
+            n = replay(log, session, speed=speed, wait=wait, prefix="" if into_live else REPLAY_PREFIX)
         except KeyboardInterrupt:
             fail("replay interrupted", 130)
-    typer.echo(f"replayed {n} samples from {file} at {speed:g}x")
+    where = "into the live keys" if into_live else f"under {REPLAY_PREFIX}/"
+    typer.echo(f"replayed {n} samples from {file} at {speed:g}x {where}")
 
 
 @log_app.command("recover")

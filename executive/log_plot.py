@@ -240,8 +240,10 @@ def log_figure(log: Log) -> Figure:
         col = robot_colour(p.robot)
         label = (f"robot paths ({len(paths)})" if k == 0 else None) if many else \
             f"{p.robot} path{' (lost)' if p.partial else ''}"
-        ax.plot(xy[:, 0], xy[:, 1], "-", color=col, lw=1.7, alpha=0.95, zorder=5, solid_capstyle="round",
-                label=label, gid=f"path/{p.robot}")
+        for j, piece in enumerate(p.pieces()):  # a hole in the log is drawn as a hole
+            pxy = np.asarray(piece)
+            ax.plot(pxy[:, 0], pxy[:, 1], "-", color=col, lw=1.7, alpha=0.95, zorder=5, solid_capstyle="round",
+                    label=label if j == 0 else None, gid=f"path/{p.robot}" if j == 0 else f"path/{p.robot}/{j}")
         if p.partial:
             ax.plot([xy[-1, 0]], [xy[-1, 1]], marker="X", ms=14, color=col, mec="black", mew=1.2, ls="none",
                     zorder=8, gid=f"lost/{p.robot}")

@@ -197,6 +197,41 @@ def log_graph(log: Log) -> Any | None:
     return graphs[-1][1] if graphs else None
 
 
+# --- what the mission accepted ---------------------------------------------------------
+
+PATH_GAP_S = 2.0
+"""A robot's samples further apart than this (s) are a hole in the log: its path is split there,
+never joined by a straight line (poses come at 10 Hz)."""
+
+
+def _key_robot(topic: str) -> str | None:
+    parsed = bus.parse_key(topic)
+    return parsed[2] if parsed is not None and parsed[1] in ("robot", "assign") else None
+
+
+def issued_orders(log: Log) -> dict[str, set[int]] | None:
+    """robot -> the plan_seqs the mission issued to it: assignments on the robot's own key, under
+    plan_seq >= 1, on a graph the supervisor served (a recorded GraphMessage whose digest verifies).
+    Traffic from anyone else (fuzzing, a replay, a robot the mission never planned for) names
+    other robots, plan_seqs or graphs, and is not the mission's.  None when the log holds no order
+    at all (a recording of poses only): then nothing can be told apart and every sample is taken."""
+    graphs = {g.digest for _, g in typed_messages(log, m.GraphMessage) if m.graph_digest(g.graph) == g.digest}
+    out: dict[str, set[int]] = defaultdict(set)
+    for lm, a in typed_messages(log, m.Assignment):
+        if a.plan_seq >= 1 and a.graph_digest in graphs and _key_robot(lm.topic) == a.robot:
+            out[a.robot].add(a.plan_seq)
+    return dict(out) if out else None
+
+
+def _accepted(issued: dict[str, set[int]] | None, lm: LogMessage, robot: str, plan_seq: int) -> bool:
+    """A robot sample the mission accepts: on its own key, from a robot it planned for, under a
+    plan_seq it issued to that robot (-1: before its first order; its pose at the depot)."""
+    if issued is None:
+        return _key_robot(lm.topic) == robot
+    seqs = issued.get(robot)
+    return seqs is not None and _key_robot(lm.topic) == robot and (plan_seq in seqs or plan_seq == -1)
+
+
 # --- paths ---------------------------------------------------------------------------
 
 
@@ -209,6 +244,13 @@ class RobotPath:
     waypoints: list[tuple[float, float]]
     times: list[float]
     """log_time (seconds since the epoch) of each waypoint that came from a pose."""
+    breaks: list[int] = field(default_factory=list)
+    """Indices into ``waypoints`` where a new piece starts after a hole in the log (PATH_GAP_S)."""
+
+    def pieces(self) -> list[list[tuple[float, float]]]:
+        """The path split at its holes: each piece was driven; nothing is known between them."""
+        cuts = [0, *self.breaks, len(self.waypoints)]
+        return [self.waypoints[a:b] for a, b in zip(cuts, cuts[1:]) if b > a]
 
 
 def _lost_robots(log: Log) -> set[str]:
@@ -260,14 +302,18 @@ def driven_paths(log: Log, *, use_progress: bool = True) -> list[RobotPath]:
     polyline is what was driven.
     ``partial`` is True for a robot the supervisor declared lost."""
     lost = _lost_robots(log)
+    issued = issued_orders(log)
     edges_of = _graphs_by_plan_seq(log) if use_progress else (lambda seq: ())
     poses: dict[str, list[tuple[int, float, float]]] = defaultdict(list)
     for lm, p in typed_messages(log, m.Pose):
-        poses[p.robot].append((lm.log_time, p.x, p.y))
+        if _accepted(issued, lm, p.robot, p.plan_seq) and math.isfinite(p.x) and math.isfinite(p.y):
+            poses[p.robot].append((lm.log_time, p.x, p.y))
     windows: dict[str, list[tuple[int, int, list[tuple[float, float]]]]] = defaultdict(list)
     if use_progress:
         open_: dict[str, tuple[int, Any]] = {}
         for lm, pr in typed_messages(log, m.Progress):
+            if not _accepted(issued, lm, pr.robot, pr.plan_seq):
+                continue
             if pr.event == "start":
                 open_[pr.robot] = (lm.log_time, pr)
             elif pr.event == "finish":
@@ -294,24 +340,30 @@ def driven_paths(log: Log, *, use_progress: bool = True) -> list[RobotPath]:
         wins = sorted(windows.get(robot, []))
         # drop poses inside a finished edge's window, insert the edge polyline instead
         kept = [s for s in seq if not any(a <= s[0] <= b for a, b, _ in wins)]
-        kept += [(a, pts, False) for a, _b, pts in wins]
+        kept = [(t, t, pts, True) for t, pts, _ in kept] + [(a, b, pts, False) for a, b, pts in wins]
         kept.sort(key=lambda s: s[0])
         wps: list[tuple[float, float]] = []
         times: list[float] = []
-        for t, pts, from_pose in kept:
+        breaks: list[int] = []
+        last_t: int | None = None
+        for t, t_end, pts, from_pose in kept:
+            if last_t is not None and (t - last_t) / 1e9 > PATH_GAP_S and wps:
+                breaks.append(len(wps))  # a hole: the next piece starts here, no line across it
+            last_t = max(t_end, last_t or t_end)
             for p in pts:
-                if not wps or math.dist(wps[-1], p) > 1e-9:
+                if not wps or math.dist(wps[-1], p) > 1e-9 or (breaks and breaks[-1] == len(wps)):
                     wps.append(p)
                     if from_pose:
                         times.append(t / 1e9)
-        out.append(RobotPath(robot, robot in lost, wps, times))
+        out.append(RobotPath(robot, robot in lost, wps, times, breaks))
     return out
 
 
 def paths_json(paths: list[RobotPath]) -> dict[str, Any]:
     """The simulator's JSON shape: ``{"tours": [{"robot", "partial", "waypoints"}]}``."""
-    return {"tours": [{"robot": p.robot, "partial": p.partial, "waypoints": [[x, y] for x, y in p.waypoints]}
-                      for p in paths]}
+    return {"tours": [{"robot": p.robot, "partial": p.partial, "waypoints": [[x, y] for x, y in piece],
+                       **({"piece": i} if len(p.breaks) else {})}
+                      for p in paths for i, piece in enumerate(p.pieces() or [[]])]}
 
 
 # --- info ----------------------------------------------------------------------------
@@ -367,7 +419,7 @@ def _coverage_pct(log: Log, mission: Any, paths: list[RobotPath]) -> float | Non
     objects, ignored = site_objects(log, mission)
     try:
         return float(coverage([o for o in objects if o.id not in ignored], mission.sensor,
-                              [p.waypoints for p in paths if p.waypoints]).overall_pct)
+                              [piece for p in paths for piece in p.pieces()]).overall_pct)
     except PlannerError:
         return None
 
@@ -378,17 +430,14 @@ def log_info(log: Log) -> LogInfo:
     times = [lm.log_time for lm in log.messages]
     start = min(times) / 1e9 if times else 0.0
     end = max(times) / 1e9 if times else 0.0
-    robots: set[str] = set()
     missions: set[str] = set()
     for topic in log.channels:
         parts = topic.split("/")
         if parts[0] == "bcov" and len(parts) >= 3:
             missions.add(parts[1])
-            if parts[2] == "robot" and len(parts) >= 4:
-                robots.add(parts[3])
-            elif parts[2] == "assign" and len(parts) >= 4:
-                robots.add(parts[3])
-    plan_seqs = sorted({a.plan_seq for _lm, a in typed_messages(log, m.Assignment)})
+    issued = issued_orders(log) or {}  # robots and plans the mission issued; other traffic is not the mission
+    robots = set(issued)
+    plan_seqs = sorted(set().union(*issued.values())) if issued else []
     events = Counter(ev.kind for _lm, ev in typed_messages(log, m.MissionEvent))
     commands = [type(c.command).__name__ for _lm, c in typed_messages(log, m.CommandRecord)]
     counts = Counter(lm.topic for lm in log.messages)
@@ -490,14 +539,20 @@ def recover(path: str, output: str) -> RecoverResult:
 # --- replay --------------------------------------------------------------------------
 
 
+REPLAY_PREFIX = "replay"
+"""Key prefix a replay publishes under by default: ``replay/bcov/M/...`` reaches no live mission."""
+
+
 def replay(log: Log, session: Any, *, speed: float = 1.0, wait: float = 0.0,
            clock: Callable[[], float] = time.monotonic, sleep: Callable[[float], None] = time.sleep,
-           on_message: Callable[[LogMessage], None] | None = None, linger: float = 1.0) -> int:
+           on_message: Callable[[LogMessage], None] | None = None, linger: float = 1.0,
+           prefix: str = REPLAY_PREFIX) -> int:
     """Re-publish the recorded bus traffic (``bcov/...`` channels, and liveliness tokens
-    from ``/liveliness``) on ``session`` at ``speed`` times real time, to the original key
-    expressions, reliable with congestion control BLOCK.  ``wait``: seconds to wait for a
-    subscriber to match the first key before starting; ``linger``: seconds to keep going
-    after the last sample so the transmit queue empties.  Returns the samples published."""
+    from ``/liveliness``) on ``session`` at ``speed`` times real time, under ``prefix/``
+    (``""``: the original key expressions, into a live mission), reliable with congestion
+    control BLOCK.  ``wait``: seconds to wait for a subscriber to match the first key before
+    starting; ``linger``: seconds to keep going after the last sample so the transmit queue
+    empties.  Returns the samples published."""
     import json
 
     import zenoh
@@ -510,7 +565,11 @@ def replay(log: Log, session: Any, *, speed: float = 1.0, wait: float = 0.0,
         pubs: dict[str, Any] = {}
         tokens: dict[str, Any] = {}
 
+        def keyed(key: str) -> str:
+            return f"{prefix}/{key}" if prefix else key
+
         def publisher(key: str) -> Any:
+            key = keyed(key)
             p = pubs.get(key)
             if p is None:
                 p = pubs[key] = stack.enter_context(session.declare_publisher(
@@ -554,7 +613,7 @@ def replay(log: Log, session: Any, *, speed: float = 1.0, wait: float = 0.0,
                 if not isinstance(key, str):
                     continue
                 if kind == "put" and key not in tokens:
-                    tokens[key] = session.liveliness().declare_token(key)
+                    tokens[key] = session.liveliness().declare_token(keyed(key))
                 elif kind == "delete" and key in tokens:
                     tokens.pop(key).undeclare()
             else:

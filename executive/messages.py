@@ -101,6 +101,8 @@ class Heartbeat(Message):
     stamp: float = msgspec.field(default_factory=_now)
     dropped: int = 0
     """Bad messages this agent has dropped so far (garbage, wrong type, stale plan_seq, ...)."""
+    session: str = ""
+    """Zenoh session id of the agent process: one robot id is one live member."""
 
 
 class Pose(Message):

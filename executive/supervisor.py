@@ -15,6 +15,7 @@ State is owned by the main loop thread; Zenoh callbacks only enqueue.
 
 from __future__ import annotations
 
+import concurrent.futures
 import contextlib
 import queue
 import sys
@@ -112,6 +113,11 @@ class Supervisor:
         self.poses: dict[str, tuple[float, float, float, str]] = {}
         self.revision_ms: list[float] = []
         self.last_reply: Reply | None = None
+        self._job: tuple[core.CoreState, core.Tick, concurrent.futures.Future, float] | None = None
+        """A tick being stepped off the loop (it may revise): (base state, event, result, start)."""
+        self._pool: concurrent.futures.ThreadPoolExecutor | None = None
+        self.stalls: list[float] = []
+        """Seconds of each stall of the loop this supervisor noticed (told to the core as ``Tick.stall``)."""
 
     # ------------------------------------------------------------------ setup
     def load(self) -> None:
@@ -151,6 +157,8 @@ class Supervisor:
         st.enter_context(s.liveliness().declare_token(ks.supervisor_alive))
 
     def close(self) -> None:
+        if self._pool is not None:
+            self._pool.shutdown(wait=True)
         self._stack.close()
         self.session = None
 
@@ -200,6 +208,12 @@ class Supervisor:
             with query:
                 query.reply(self.ks.command, encode(Reply(ok=False, command="?", message=f"bad command ({reason})")))
             return
+        if isinstance(cmd, Status):
+            # answered here, from the state the loop holds now (an immutable value): a
+            # revision running on the loop's worker never delays it
+            with query:
+                query.reply(self.ks.command, encode(self.status_reply()))
+            return
         self.inbox.put(("command", query, cmd, time.monotonic()))
 
     # ----------------------------------------------------------- the core loop
@@ -231,15 +245,51 @@ class Supervisor:
             print(f"[supervisor] core_error {detail}", file=sys.stderr, flush=True)
             return []
         dt = (time.perf_counter() - t0) * 1000.0
-        if isinstance(event, core.Tick) and not actions and not before.pending_lost and not before.pending_join:
+        self._commit(before, event, state, actions, dt)
+        return actions
+
+    def _commit(self, before, event, state, actions: list, dt_ms: float) -> None:
+        if (isinstance(event, core.Tick) and not actions and not before.pending_lost and not before.pending_join
+                and not event.stall):
             self.core = state  # a tick that changed nothing is not recorded
-            return actions
+            return
         self._record(event)
         self.core = state
         if any(isinstance(a, core.Publish) and a.order.active for a in actions):
-            self.revision_ms.append(dt)
+            self.revision_ms.append(dt_ms)
         self._perform(actions)
-        return actions
+
+    def _tick(self, t: float, stall: float) -> None:
+        """Step a tick: at once when it only checks, on the worker when it may revise (the loop keeps
+        answering; samples wait in the inbox with their arrival times, so nothing is judged stale)."""
+        ev = core.Tick(t=t, stall=stall)
+        if not core.tick_may_revise(self.core, t):
+            self.apply(ev)
+            return
+        if self._pool is None:
+            self._pool = concurrent.futures.ThreadPoolExecutor(1, thread_name_prefix="revise")
+        self._job = (self.core, ev, self._pool.submit(core.step, self.core, ev), time.perf_counter())
+        self._finish_job(timeout=0.05)  # a small revision completes in the same iteration
+
+    def _finish_job(self, timeout: float = 0.0) -> bool:
+        """Apply the off-loop tick if it is done; True when no job is left."""
+        if self._job is None:
+            return True
+        base, ev, fut, t0 = self._job
+        try:
+            state, actions = fut.result(timeout=timeout)
+        except concurrent.futures.TimeoutError:
+            return False
+        except Exception:  # noqa: BLE001 - the same report as a core error on the loop
+            self._job = None
+            self.apply(ev)
+            return True
+        self._job = None
+        if self.core is not base:  # fenced: the state it started from changed meanwhile; step it again
+            self.apply(ev)
+            return True
+        self._commit(base, ev, state, actions, (time.perf_counter() - t0) * 1000.0)
+        return True
 
     def _record(self, event) -> None:
         self._record_seq += 1
@@ -260,6 +310,8 @@ class Supervisor:
                 case core.SetControl(seq=seq, paused=paused):
                     self._put("control", Control(seq=seq, paused=paused))
                 case core.Emit(kind=kind, robot=robot, detail=detail, plan_seq=seq, robots=robots):
+                    if kind == "duplicate":
+                        self.drops.drop("duplicate_robot")
                     self._put("events", MissionEvent(kind=kind, robot=robot, detail=detail, plan_seq=seq, robots=list(robots)))
                     print(f"[supervisor] {kind} {robot} {detail}".rstrip(), file=sys.stderr, flush=True)
                 case core.GraphChanged():
@@ -311,15 +363,33 @@ class Supervisor:
     # ------------------------------------------------------------------ loop
     def run(self, stop: threading.Event) -> int:
         period = 1.0 / self.config.rate
+        # a loop iteration this much longer than its period is a stall of ours (starved, frozen,
+        # or a long step), not the robots' silence: the next tick tells the core
+        stall_limit = max(0.2, 0.25 * self.config.heartbeat_timeout)
+        last = time.monotonic()
+        stall = 0.0
         while not stop.is_set():
             now = time.monotonic()
+            gap = now - last - period
+            last = now
+            if gap > stall_limit:
+                self.stalls.append(gap)
+                print(f"[supervisor] stalled {gap:.2f} s; heartbeat gaps before now are not judged", file=sys.stderr, flush=True)
+                stall = max(stall, gap)
+            if not self._finish_job():
+                stop.wait(period)
+                continue
             self._drain()
             if self.core is None:
                 if now - self.t0 <= self.config.join_timeout:
                     stop.wait(period)
                     continue
                 self.initial_plan()  # nobody came: plan anyway (the team is lost by join timeout)
-            self.apply(core.Tick(t=now - self.t0))
+            self._tick(time.monotonic() - self.t0, stall)
+            stall = 0.0
+            if self._job is not None:
+                stop.wait(period)
+                continue
             if now >= self._next_status:
                 self._next_status = now + 1.0 / self.config.status_hz
                 self._put("status", self.status())
@@ -378,7 +448,7 @@ class Supervisor:
             return None
         match kind:
             case "heartbeat":
-                return core.Beat(t=t, robot=name, state=msg.state, plan_seq=msg.plan_seq, dropped=msg.dropped)
+                return core.Beat(t=t, robot=name, state=msg.state, plan_seq=msg.plan_seq, dropped=msg.dropped, session=msg.session)
             case "pose":
                 self.poses[name] = (msg.x, msg.y, msg.remaining, msg.state)
                 return None
@@ -410,9 +480,7 @@ class Supervisor:
         t = self.now() if t is None else t
         name = type(cmd).__name__
         if isinstance(cmd, Status):
-            c = self.core
-            return Reply(ok=True, command=name, status=self.status(),
-                         message=f"{c.phase}: {len(c.inspected & c.required)}/{len(c.required)} required edges inspected")
+            return self.status_reply()
         make = _COMMAND_EVENTS.get(type(cmd))
         if make is None:
             return Reply(ok=False, command=name, message="unknown command", status=self.status())
@@ -423,18 +491,26 @@ class Supervisor:
         return self.last_reply
 
     # ---------------------------------------------------------------- status
-    def status(self) -> MissionStatus:
+    def status_reply(self) -> Reply:
         c = self.core
+        if c is None:
+            return Reply(ok=False, command="Status", message="planning: no mission state yet")
+        return Reply(ok=True, command="Status", status=self.status(c),
+                     message=f"{c.phase}: {len(c.inspected & c.required)}/{len(c.required)} required edges inspected")
+
+    def status(self, c: core.CoreState | None = None) -> MissionStatus:
+        c = self.core if c is None else c
         req = c.required
         done = c.inspected & req
         now = self.now()
         robots = []
+        poses = dict(self.poses)  # status may be read from a Zenoh thread while the loop writes poses
         for r in sorted(c.robots.values(), key=lambda x: (len(x.name), x.name)):
-            x, y, remaining, pstate = self.poses.get(r.name, (r.x, r.y, 0.0, r.state))
+            x, y, remaining, pstate = poses.get(r.name, (r.x, r.y, 0.0, r.state))
             state = pstate if r.status is core.Member.ACTIVE else r.status.value
             edge = r.on_leg[0] if r.on_leg else -1
             robots.append(
-                RobotStatus(robot=r.name, state=state, alive=r.fresh(now, self.config.heartbeat_timeout), plan_seq=r.hb_plan_seq,
+                RobotStatus(robot=r.name, state=state, alive=r.fresh(now, core.heartbeat_timeout(c, r), c.grace_from), plan_seq=r.hb_plan_seq,
                             edge=edge, remaining=remaining, assigned=len(set(r.group) - c.inspected) if r.status is core.Member.ACTIVE else 0,
                             done=len(r.edges_done), x=x, y=y, dropped=r.dropped)
             )

@@ -190,13 +190,16 @@ def test_plot_without_objects_in_the_log_draws_the_graph_and_names_the_objects(t
     assert {t.get_text() for t in fig.axes[0].texts} >= {lab[0] for lab in view.labels}
 
 
-def test_replay_republishes_the_recorded_traffic(fixture_log):
+@pytest.mark.parametrize("into_live", [False, True], ids=["under-replay-prefix", "into-live"])
+def test_replay_republishes_the_recorded_traffic(fixture_log, into_live):
+    """By default under replay/ (never into a live mission); --into-live to the original keys."""
     path, _traffic = fixture_log
+    pre = "" if into_live else "replay/"
     log = read_log(str(path))
     expected: dict[str, list[bytes]] = defaultdict(list)
     for lm in log.messages:
         if lm.topic.startswith("bcov/"):
-            expected[lm.topic].append(lm.data)
+            expected[pre + lm.topic].append(lm.data)
     total = sum(len(v) for v in expected.values())
     got: dict[str, list[bytes]] = defaultdict(list)
     tokens: list[tuple[str, str]] = []
@@ -213,9 +216,9 @@ def test_replay_republishes_the_recorded_traffic(fixture_log):
     with router() as ep:
         sub_s = zenoh.open(bus.client_config([ep]))
         try:
-            sub = sub_s.declare_subscriber("bcov/**", on_sample)
-            lsub = sub_s.liveliness().declare_subscriber("bcov/**", on_token)
-            res = _run("log", "replay", str(path), "--connect", ep, "--speed", "4", "--wait", "10")
+            sub = sub_s.declare_subscriber("**", on_sample)
+            lsub = sub_s.liveliness().declare_subscriber("**", on_token)
+            res = _run("log", "replay", str(path), "--connect", ep, "--speed", "4", "--wait", "10", *(["--into-live"] if into_live else []))
             assert res.exit_code == 0, res.output
             assert f"replayed {total + sum(lm.topic == '/liveliness' for lm in log.messages)} samples" in res.output
             wait_until(lambda: sum(len(v) for v in got.values()) >= total, what=f"replayed samples {total} {[(k, len(v), len(got[k])) for k, v in expected.items()]}")
@@ -224,7 +227,7 @@ def test_replay_republishes_the_recorded_traffic(fixture_log):
         finally:
             sub_s.close()
     assert dict(got) == dict(expected)  # same keys, same bytes, same order per key
-    assert ("bcov/fixture/robot/r2/alive", "put") in tokens and ("bcov/fixture/robot/r2/alive", "delete") in tokens
+    assert (pre + "bcov/fixture/robot/r2/alive", "put") in tokens and (pre + "bcov/fixture/robot/r2/alive", "delete") in tokens
 
 
 def test_replay_rejects_a_bad_speed(fixture_log):
