@@ -155,6 +155,9 @@ class Agent:
         self._routing_since: float | None = None
         self._hb_thread: threading.Thread | None = None
         self._hb_stop = threading.Event()
+        self._end_claim = False
+        self._graph_fetched = -math.inf
+        self._end_checked = -math.inf
 
     # the leg follower's position in the walk, and the proximity policy's peers
     legs = property(lambda self: self.follower.legs)
@@ -197,6 +200,10 @@ class Agent:
             if time.monotonic() > deadline:
                 raise AgentSetupError(f"no valid graph from the supervisor on {ks.graph}")
             time.sleep(0.1)
+        # Load the routing code now, not inside the first adoption (a cold import of the solver
+        # stack can hold the interpreter for a second on a loaded host, silencing the heartbeat).
+        import planner.krpp  # noqa: F401
+        import planner.mission_core  # noqa: F401
         # One robot id, one live member: refuse to become a second one.
         if any(r.ok is not None for r in s.liveliness().get(ks.alive(self.robot_id), timeout=1.0)):
             raise AgentSetupError(f"robot id {self.robot_id} is already live in mission {mission} "
@@ -308,8 +315,37 @@ class Agent:
                 self.drops.drop("stale_plan_seq")
             return
         if msg.phase in ("finished", "aborted", "failed") and not self.mission_over:
+            if self._session is not None:
+                self._end_claim = True  # confirmed with the supervisor itself before stopping (_confirm_end)
+                return
             self.mission_over = True
             self.mission_over_at = time.monotonic()
+
+    def _confirm_end(self) -> None:
+        """A final status came on the status key, where anyone can publish: stop only if the
+        supervisor says so when asked (its command queryable), or once no supervisor is alive."""
+        from executive.messages import Status
+
+        now = time.monotonic()
+        if not self._end_claim or self.mission_over or now - self._end_checked < 0.5:
+            return
+        self._end_checked = now
+        self._end_claim = False
+        self._graph_fetched = -math.inf
+        ended = None
+        for payload in busmod.query(self._session, self._ks.command, encode(Status()), timeout=1.0):
+            reply, _ = decode("reply", payload)
+            st = reply.status if reply is not None else None
+            if st is not None:
+                ended = st.phase in ("finished", "aborted", "failed") and st.graph_digest == self.digest
+                break
+        if ended is None:  # no answer (gone, or not ours to ask): only a supervisor that has left is believed
+            ended = not any(r.ok is not None for r in self._session.liveliness().get(self._ks.supervisor_alive, timeout=1.0))
+        if ended:
+            self.mission_over = True
+            self.mission_over_at = time.monotonic()
+        else:
+            self.drops.drop("unconfirmed_end")
 
     def on_assignment(self, a: Assignment) -> bool:
         """Adopt ``a`` if it is newer than the held plan; returns True when adopted.
@@ -323,7 +359,14 @@ class Agent:
             self.drops.drop("stale_plan_seq")
             return False
         if a.graph_digest != self.digest:
-            if self._session is None or not self._fetch_graph() or a.graph_digest != self.digest:
+            # an unknown graph: fetch the supervisor's, at most once a second (an order naming a
+            # graph nobody serves must not keep the control loop in queries)
+            now = time.monotonic()
+            if self._session is None or now - self._graph_fetched < 1.0:
+                self._pending = a
+                return False
+            self._graph_fetched = now
+            if not self._fetch_graph() or a.graph_digest != self.digest:
                 self._pending = a  # retried next tick
                 return False
         self._pending = None
@@ -474,6 +517,7 @@ class Agent:
                 print(f"[agent {self.robot_id}] error handling {channel}: {exc!r}", file=sys.stderr, flush=True)
         if self._pending is not None:
             self.on_assignment(self._pending)
+        self._confirm_end()
 
     def _hold_reason(self, now: float) -> str | None:
         if self.paused:

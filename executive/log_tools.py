@@ -225,11 +225,23 @@ def issued_orders(log: Log) -> dict[str, set[int]] | None:
 
 def _accepted(issued: dict[str, set[int]] | None, lm: LogMessage, robot: str, plan_seq: int) -> bool:
     """A robot sample the mission accepts: on its own key, from a robot it planned for, under a
-    plan_seq it issued to that robot (-1: before its first order; its pose at the depot)."""
+    plan_seq it issued to that robot (its poses before its first order, at the depot, are left out)."""
     if issued is None:
         return _key_robot(lm.topic) == robot
     seqs = issued.get(robot)
-    return seqs is not None and _key_robot(lm.topic) == robot and (plan_seq in seqs or plan_seq == -1)
+    return seqs is not None and _key_robot(lm.topic) == robot and plan_seq in seqs
+
+
+def _site_box(log: Log) -> tuple[float, float, float, float] | None:
+    """(xmin, ymin, xmax, ymax) of every recorded graph's waypoints, grown by half its size:
+    a pose outside it is not a robot of this site."""
+    pts = [p for _, g in typed_messages(log, m.GraphMessage) for e in g.graph.edges for p in e.waypoints]
+    pts += [(v.x, v.y) for _, g in typed_messages(log, m.GraphMessage) for v in g.graph.vertices]
+    if not pts:
+        return None
+    xs, ys = [p[0] for p in pts], [p[1] for p in pts]
+    pad = 0.5 * max(max(xs) - min(xs), max(ys) - min(ys), 1.0)
+    return min(xs) - pad, min(ys) - pad, max(xs) + pad, max(ys) + pad
 
 
 # --- paths ---------------------------------------------------------------------------
@@ -305,8 +317,9 @@ def driven_paths(log: Log, *, use_progress: bool = True) -> list[RobotPath]:
     issued = issued_orders(log)
     edges_of = _graphs_by_plan_seq(log) if use_progress else (lambda seq: ())
     poses: dict[str, list[tuple[int, float, float]]] = defaultdict(list)
+    box = _site_box(log) or (-math.inf, -math.inf, math.inf, math.inf)
     for lm, p in typed_messages(log, m.Pose):
-        if _accepted(issued, lm, p.robot, p.plan_seq) and math.isfinite(p.x) and math.isfinite(p.y):
+        if _accepted(issued, lm, p.robot, p.plan_seq) and box[0] <= p.x <= box[2] and box[1] <= p.y <= box[3]:
             poses[p.robot].append((lm.log_time, p.x, p.y))
     windows: dict[str, list[tuple[int, int, list[tuple[float, float]]]]] = defaultdict(list)
     if use_progress:

@@ -146,9 +146,19 @@ class MissionRun:
     """A supervisor and agents as real processes (context manager; everything killed by PID on exit)."""
 
     def __init__(self, tmp: Path, mission: str = "sparse", robots: int = 3, time_scale: float = 50.0,
-                 heartbeat_timeout: float = 1.0, supervisor_args: tuple[str, ...] = (), proximity: float | None = None) -> None:
+                 heartbeat_timeout: float = 1.0, supervisor_args: tuple[str, ...] = (), proximity: float | None = None,
+                 unique_name: bool = False) -> None:
+        """``unique_name``: run the mission under a name of its own (a copy of the file in ``tmp``), so
+        that agents of other runs on a shared machine, reconnecting to a port this run reuses, are
+        not of this mission (their robot ids would otherwise be live here)."""
         self.tmp = Path(tmp)
         self.mission_path = MISSIONS / f"{mission}.toml"
+        if unique_name:
+            import re
+
+            text = self.mission_path.read_text()
+            self.mission_path = self.tmp / f"{mission}.toml"
+            self.mission_path.write_text(re.sub(r'(?m)^name\s*=\s*"([^"]*)"', rf'name = "\1-{os.getpid()}"', text, count=1))
         from planner.mission import load
 
         self.mission = load(self.mission_path)

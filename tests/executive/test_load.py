@@ -30,7 +30,7 @@ def _hogs(n: int) -> list[subprocess.Popen]:
 def test_a_mission_under_two_cpu_hogs_loses_no_healthy_robot(tmp_path):
     hogs = _hogs(2)
     try:
-        with MissionRun(tmp_path, time_scale=25.0) as run:
+        with MissionRun(tmp_path, time_scale=25.0, unique_name=True) as run:
             st = run.wait_end(150)
             assert st.phase == "finished", run.logs()
             assert not _lost(run.obs), (_lost(run.obs), run.logs())
@@ -41,7 +41,7 @@ def test_a_mission_under_two_cpu_hogs_loses_no_healthy_robot(tmp_path):
 
 
 def test_a_supervisor_frozen_for_3_s_loses_no_healthy_robot(tmp_path):
-    with MissionRun(tmp_path, robots=4, time_scale=20.0) as run:
+    with MissionRun(tmp_path, robots=4, time_scale=20.0, unique_name=True) as run:
         obs = run.obs
         pid = run.supervisor.pid
         for n in (4, 12):  # twice: whether the backlog or the loop wins the race on waking varies
