@@ -161,13 +161,14 @@ def replay_cmd(
 @log_app.command("recover")
 @handles_errors
 def recover_cmd(file: Path = typer.Argument(..., help="A crashed or unfinished recording."),
+                parts: Optional[list[Path]] = typer.Argument(None, help="Further parts of the same run (a recorder `start` restarted)."),
                 out: Optional[Path] = typer.Option(None, "-o", "--output",
                                                    help="Recovered file (default FILE.recovered.mcap).")) -> None:
-    """Save every complete chunk of a crashed recording into a finished, indexed MCAP file."""
+    """Save every complete chunk of a crashed recording (and of its further parts) into one finished, indexed MCAP file."""
     from executive.log_tools import recover
 
     target = out or file.with_name(file.stem + ".recovered.mcap")
-    res = recover(str(file), str(target))
+    res = recover(str(file), str(target), [str(p) for p in parts or []])
     state = "the file was complete" if res.complete else f"{res.problem}; kept {res.bytes_kept} of {res.bytes_total} bytes"
     typer.echo(f"recovered {res.messages} messages in {res.channels} channels to {res.output} ({state})")
 

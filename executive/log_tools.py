@@ -16,7 +16,7 @@ import math
 import os
 import time
 from collections import Counter, defaultdict
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -515,38 +515,53 @@ class RecoverResult:
     bytes_total: int
 
 
-def recover(path: str, output: str) -> RecoverResult:
+def recover(path: str, output: str, parts: Sequence[str] = ()) -> RecoverResult:
     """Copy every complete record of ``path`` (every complete chunk of a crashed
-    recording) into a finished, indexed MCAP file ``output``."""
-    if os.path.abspath(path) == os.path.abspath(output):
+    recording) into a finished, indexed MCAP file ``output``; with ``parts`` (the files
+    of a recorder restarted by ``start``), their records too: one file, messages in
+    log_time order, the holes between the parts left as holes."""
+    paths = [path, *parts]
+    if any(os.path.abspath(p) == os.path.abspath(output) for p in paths):
         raise LogFileError(f"{output}: the output must differ from the input")
-    log = read_log(path, allow_incomplete=True)
-    if log.problem.startswith("corrupt") and not log.messages:
-        raise LogFileError(f"{path}: {log.problem}; nothing to recover")
+    logs = [read_log(p, allow_incomplete=True) for p in paths]
+    for p, log in zip(paths, logs):
+        if log.problem.startswith("corrupt") and not log.messages:
+            raise LogFileError(f"{p}: {log.problem}; nothing to recover")
+    first = logs[0]
     with open(output, "wb") as f:
         w = Writer(f, compression=CompressionType.NONE)
-        h = log.header
+        h = first.header
         w.start(profile=h.profile if h else "", library=h.library if h else "bcov-mission recover")
         sid: dict[str, int] = {}
-        for s in log.schemas:
-            if s.name not in sid:
-                sid[s.name] = w.register_schema(s.name, s.encoding, bytes(s.data))
         cid: dict[str, int] = {}
-        for c in log.channel_records:
-            schema_name = next((s.name for s in log.schemas if s.id == c.schema_id), None)
-            cid[c.topic] = w.register_channel(c.topic, c.message_encoding,
-                                              sid[schema_name] if schema_name else 0, dict(c.metadata))
-        for md in log.metadata_records:
-            w.add_metadata(md.name, dict(md.metadata))
-        for a in log.attachments:
-            w.add_attachment(a.create_time, a.log_time, a.name, a.media_type, bytes(a.data))
-        for lm in log.messages:
+        for log in logs:
+            for s in log.schemas:
+                if s.name not in sid:
+                    sid[s.name] = w.register_schema(s.name, s.encoding, bytes(s.data))
+            for c in log.channel_records:
+                if c.topic in cid:
+                    continue
+                schema_name = next((s.name for s in log.schemas if s.id == c.schema_id), None)
+                cid[c.topic] = w.register_channel(c.topic, c.message_encoding,
+                                                  sid[schema_name] if schema_name else 0, dict(c.metadata))
+        names: set[str] = set()
+        for log in logs:
+            for md in log.metadata_records:
+                if md.name not in names:
+                    names.add(md.name)
+                    w.add_metadata(md.name, dict(md.metadata))
+            for a in log.attachments:
+                w.add_attachment(a.create_time, a.log_time, a.name, a.media_type, bytes(a.data))
+        messages = sorted((lm for log in logs for lm in log.messages), key=lambda lm: lm.log_time)
+        for lm in messages:
             w.add_message(cid[lm.topic], log_time=lm.log_time, data=lm.data, publish_time=lm.publish_time)
-        w.add_metadata("recovered", {"source": path, "problem": log.problem or "none",
-                                     "bytes_kept": str(log.bytes_read), "bytes_total": str(os.path.getsize(path))})
+        w.add_metadata("recovered", {"source": ", ".join(paths), "problem": "; ".join(lg.problem for lg in logs if lg.problem) or "none",
+                                     "bytes_kept": str(sum(lg.bytes_read for lg in logs)),
+                                     "bytes_total": str(sum(os.path.getsize(p) for p in paths))})
         w.finish()
-    return RecoverResult(output, len(log.messages), len(log.channel_records), log.complete, log.problem,
-                         log.bytes_read, os.path.getsize(path))
+    return RecoverResult(output, len(messages), len(cid), all(lg.complete for lg in logs),
+                         "; ".join(lg.problem for lg in logs if lg.problem), sum(lg.bytes_read for lg in logs),
+                         sum(os.path.getsize(p) for p in paths))
 
 
 # --- replay --------------------------------------------------------------------------

@@ -117,6 +117,8 @@ def run_start(cfg: StartConfig, stop: threading.Event | None = None) -> int:
     session = None
     final = None
     agents: list[str] = []
+    log_parts: list[str] = []
+    """The files the recorder wrote, in order (a new part each time it had to be restarted)."""
     t0 = time.time()
     events: list[str] = []
     creds = security.start_credentials(mission.name, k, cfg.listen) if cfg.secure else None
@@ -162,8 +164,13 @@ def run_start(cfg: StartConfig, stop: threading.Event | None = None) -> int:
                     raise RuntimeError("the supervisor did not come up")
         rec_note = ""
         if cfg.log:
-            rec = kids.spawn("recorder", child_command("record", "--connect", cfg.listen, "-o", cfg.log, "--mission", cfg.mission, *cred_args))
-            _wait_recorder_ready(rec, os.path.join(logdir, "recorder.log"), time.monotonic() + cfg.startup_timeout, stop)
+            def spawn_recorder(path: str) -> subprocess.Popen:
+                log_parts.append(path)
+                p = kids.spawn("recorder", child_command("record", "--connect", cfg.listen, "-o", path, "--mission", cfg.mission, *cred_args))
+                _wait_recorder_ready(p, os.path.join(logdir, "recorder.log"), time.monotonic() + cfg.startup_timeout, stop)
+                return p
+
+            rec = spawn_recorder(cfg.log)
             rec_note = f"; recorder (pid {rec.pid}) ready, writing {cfg.log}"
             # the supervisor plans on the first command (--plan-on-join); the agents start on a made plan
             from executive.messages import Status, encode
@@ -201,6 +208,13 @@ def run_start(cfg: StartConfig, stop: threading.Event | None = None) -> int:
                 view.update(render(final, events))
                 if final is not None and final.phase in ("finished", "aborted", "failed"):
                     break
+                if cfg.log and rec.poll() is not None and not stop.is_set():
+                    # the recorder died: the log now has a hole; say so and record on in a new part
+                    died = rec.returncode
+                    part = _log_part(cfg.log, len(log_parts))
+                    emit(f"[{time.time() - t0:7.2f}s] recorder (pid {rec.pid}) died (code {died}); restarting on {part}")
+                    rec = spawn_recorder(part)
+                    emit(f"[{time.time() - t0:7.2f}s] recorder restarted (pid {rec.pid}), writing {part}")
                 if sup.poll() is not None:
                     # supervisor gone without a final status: give the last status a moment
                     stop.wait(0.3)
@@ -235,6 +249,12 @@ def run_start(cfg: StartConfig, stop: threading.Event | None = None) -> int:
     if interrupted.is_set():
         print("interrupted: every child process stopped", flush=True)
         return 130
+    if len(log_parts) > 1:
+        merged = _log_part(cfg.log, 0).replace(".mcap", "") + ".recovered.mcap"
+        print(f"log incomplete: the recorder died {len(log_parts) - 1} time(s); the log is in {len(log_parts)} parts "
+              f"with holes between them: {', '.join(log_parts)}; join them with "
+              f"`bcov-mission log recover {' '.join(log_parts)} -o {merged}` (child logs in {logdir})", flush=True)
+        return 3
     if final is not None and final.phase == "finished":
         import shutil
 
@@ -246,6 +266,14 @@ def run_start(cfg: StartConfig, stop: threading.Event | None = None) -> int:
 
 RECORDER_READY = b"recorder: ready"
 """The line ``bcov-mission record`` prints once its subscribers are declared (executive/recorder.py main)."""
+
+
+def _log_part(log: str, n: int) -> str:
+    """The file of part ``n`` of the log ``log`` (part 0 is ``log`` itself)."""
+    if n == 0:
+        return log
+    stem, ext = os.path.splitext(log)
+    return f"{stem}.part{n + 1}{ext or '.mcap'}"
 
 
 def _wait_recorder_ready(proc: subprocess.Popen, log_path: str, deadline: float, stop: threading.Event,
