@@ -496,6 +496,7 @@ class Agent:
                 self._publish_heartbeat()
             self._publish_pose()
         if self.mission_over and (self.state == "home" or now - self.mission_over_at > 5.0):
+            self._publish_pose()  # where it stopped: its heartbeat (own thread) may have said "home" before a pose did
             return AgentStatus.SUCCESS
         return AgentStatus.RUNNING
 
