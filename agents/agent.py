@@ -87,6 +87,11 @@ class AgentConfig:
     """executive.ros2.Ros2Options: also publish pose, path and tf as ROS 2 topics."""
     world: list = field(default_factory=list)
     """Ground truth of the simulation (``--world``): objects the sensor detects (``agents.sensor``)."""
+    hang_limit: float = 1.0
+    """The heartbeat thread stays silent once the control loop has not ticked for this long (s),
+    unless the loop is routing: a hung agent must still look hung."""
+    route_limit: float = 60.0
+    """Longest routing (s) the heartbeat thread covers for."""
 
 
 class _Adoption:
@@ -158,6 +163,14 @@ class Agent:
             self.sensor: Any = WorldSensor(config.world)
         else:
             self.sensor = None
+        self.session_id = ""
+        """Zenoh session id, carried by every heartbeat (one robot id, one live member)."""
+        self._routing_since: float | None = None
+        self._hb_thread: threading.Thread | None = None
+        self._hb_stop = threading.Event()
+        self._end_claim = False
+        self._graph_fetched = -math.inf
+        self._end_checked = -math.inf
 
     # the leg follower's position in the walk, and the proximity policy's peers
     legs = property(lambda self: self.follower.legs)
@@ -186,8 +199,9 @@ class Agent:
         mission = cfg.mission or self._discover_mission(deadline)
         self._ks = ks = busmod.KeySpace(mission)
         s, st = self._session, self._stack
-        for ch in ("heartbeat", "pose"):
-            self._pubs[ch] = st.enter_context(busmod.lossy_publisher(s, ks.robot(self.robot_id, ch)))
+        self.session_id = str(s.zid())
+        self._pubs["heartbeat"] = st.enter_context(busmod.lossy_publisher(s, ks.robot(self.robot_id, "heartbeat"), urgent=True))
+        self._pubs["pose"] = st.enter_context(busmod.lossy_publisher(s, ks.robot(self.robot_id, "pose")))
         for ch in ("progress", "tour", "detection"):
             self._pubs[ch] = st.enter_context(busmod.reliable_publisher(s, ks.robot(self.robot_id, ch)))
         st.enter_context(s.declare_subscriber(ks.assign(self.robot_id), self._on_assign_sample))
@@ -203,6 +217,14 @@ class Agent:
             if time.monotonic() > deadline:
                 raise AgentSetupError(f"no valid graph from the supervisor on {ks.graph}")
             time.sleep(0.1)
+        # Load the routing code now, not inside the first adoption (a cold import of the solver
+        # stack can hold the interpreter for a second on a loaded host, silencing the heartbeat).
+        import planner.krpp  # noqa: F401
+        import planner.mission_core  # noqa: F401
+        # One robot id, one live member: refuse to become a second one.
+        if any(r.ok is not None for r in s.liveliness().get(ks.alive(self.robot_id), timeout=1.0)):
+            raise AgentSetupError(f"robot id {self.robot_id} is already live in mission {mission} "
+                                  f"(token {ks.alive(self.robot_id)}); refusing to run a second agent with it")
         # Presence last: from here on the agent heartbeats at once (step() publishes on its first tick).
         st.enter_context(s.liveliness().declare_token(ks.alive(self.robot_id)))
         self._fetch_assignment()
@@ -311,9 +333,44 @@ class Agent:
         if msg.epoch < self.epoch:
             self.drops.drop("stale_epoch")  # a deposed supervisor's status never ends the mission
             return
+        # only a status of the mission this agent holds ends it: its graph, and no older a plan
+        # than the one it holds (a replayed or stale final status from another run is ignored)
+        if msg.graph_digest != self.digest or msg.plan_seq < self.plan_seq:
+            if msg.phase in busmod.TERMINAL_PHASES:
+                self.drops.drop("stale_plan_seq")
+            return
         if msg.phase in busmod.TERMINAL_PHASES and not self.mission_over:
+            if self._session is not None:
+                self._end_claim = True  # confirmed with the supervisor itself before stopping (_confirm_end)
+                return
             self.mission_over = True
             self.mission_over_at = time.monotonic()
+
+    def _confirm_end(self) -> None:
+        """A final status came on the status key, where anyone can publish: stop only if the
+        supervisor says so when asked (its command queryable), or once no supervisor is alive."""
+        from executive.messages import Status
+
+        now = time.monotonic()
+        if not self._end_claim or self.mission_over or now - self._end_checked < 0.5:
+            return
+        self._end_checked = now
+        self._end_claim = False
+        self._graph_fetched = -math.inf
+        ended = None
+        for payload in busmod.query(self._session, self._ks.command, encode(Status()), timeout=1.0):
+            reply, _ = decode("reply", payload)
+            st = reply.status if reply is not None else None
+            if st is not None:
+                ended = st.phase in ("finished", "aborted", "failed") and st.graph_digest == self.digest
+                break
+        if ended is None:  # no answer (gone, or not ours to ask): only a supervisor that has left is believed
+            ended = not any(r.ok is not None for r in self._session.liveliness().get(self._ks.supervisor_alive, timeout=1.0))
+        if ended:
+            self.mission_over = True
+            self.mission_over_at = time.monotonic()
+        else:
+            self.drops.drop("unconfirmed_end")
 
     def on_assignment(self, a: Assignment) -> bool:
         """Adopt ``a`` if it is newer than the held plan; returns True when adopted.
@@ -335,7 +392,14 @@ class Agent:
             self.drops.drop("stale_plan_seq")
             return False
         if a.graph_digest != self.digest:
-            if self._session is None or not self._fetch_graph() or a.graph_digest != self.digest:
+            # an unknown graph: fetch the supervisor's, at most once a second (an order naming a
+            # graph nobody serves must not keep the control loop in queries)
+            now = time.monotonic()
+            if self._session is None or now - self._graph_fetched < 1.0:
+                self._pending = a
+                return False
+            self._graph_fetched = now
+            if not self._fetch_graph() or a.graph_digest != self.digest:
                 self._pending = a  # retried next tick
                 return False
         self._pending = None
@@ -452,6 +516,26 @@ class Agent:
         now = time.monotonic() if now is None else now
         gap = 0.0 if self._last_tick is None else now - self._last_tick
         self._last_tick = now
+        self._routing_since = time.monotonic()  # queries and routing below: the heartbeat thread covers them
+        try:
+            self._handle_inbox(gap)
+        finally:
+            self._routing_since = None
+        dt = min(gap, 0.1)
+        if self.robot is not None and self.assignment is not None:
+            self._drive(now, dt)
+        if now >= self._next_pub:
+            self._next_pub = now + 1.0 / self.config.publish_hz
+            if self._hb_thread is None:
+                self._publish_heartbeat()
+            self._publish_pose()
+        if self.mission_over and (self.state == "home" or now - self.mission_over_at > 5.0):
+            self._publish_pose()  # where it stopped: its heartbeat (own thread) may have said "home" before a pose did
+            return AgentStatus.SUCCESS
+        return AgentStatus.RUNNING
+
+    def _handle_inbox(self, gap: float) -> None:
+        """Messages of this tick (and, after a freeze, the current assignment fetched first)."""
         if gap > self.config.resync_gap and self._session is not None:
             # Frozen (SIGSTOP) or starved: we may have been declared lost; learn the current plan first.
             self.robot.stop() if self.robot else None
@@ -468,15 +552,7 @@ class Agent:
                 print(f"[agent {self.robot_id}] error handling {channel}: {exc!r}", file=sys.stderr, flush=True)
         if self._pending is not None:
             self.on_assignment(self._pending)
-        dt = min(gap, 0.1)
-        if self.robot is not None and self.assignment is not None:
-            self._drive(now, dt)
-        if now >= self._next_pub:
-            self._next_pub = now + 1.0 / self.config.publish_hz
-            self._publish_periodic()
-        if self.mission_over and (self.state == "home" or now - self.mission_over_at > 5.0):
-            return AgentStatus.SUCCESS
-        return AgentStatus.RUNNING
+        self._confirm_end()
 
     def _hold_reason(self, now: float) -> str | None:
         if self.paused:
@@ -563,10 +639,38 @@ class Agent:
         )
 
     def _publish_periodic(self) -> None:
+        self._publish_heartbeat()
+        self._publish_pose()
+
+    def _publish_heartbeat(self) -> None:
         self._hb_seq += 1
         self._publish(
-            "heartbeat", Heartbeat(robot=self.robot_id, seq=self._hb_seq, state=self.state, plan_seq=self.plan_seq, dropped=self.drops.total())  # type: ignore[arg-type]
+            "heartbeat", Heartbeat(robot=self.robot_id, seq=self._hb_seq, state=self.state, plan_seq=self.plan_seq,  # type: ignore[arg-type]
+                                   dropped=self.drops.total(), session=self.session_id)
         )
+
+    def start_heartbeat(self) -> None:
+        """Heartbeat from a thread of its own, so that routing a large assignment never silences it
+        (it stays silent when the control loop is hung rather than routing: ``hang_limit``)."""
+        if self._hb_thread is not None:
+            return
+
+        def beat() -> None:
+            period = 1.0 / self.config.publish_hz
+            while not self._hb_stop.wait(period):
+                now = time.monotonic()
+                routing = self._routing_since
+                ticking = self._last_tick is not None and now - self._last_tick <= self.config.hang_limit
+                if ticking or (routing is not None and now - routing <= self.config.route_limit):
+                    try:
+                        self._publish_heartbeat()
+                    except Exception:  # noqa: BLE001 - the session is closing
+                        return
+
+        self._hb_thread = threading.Thread(target=beat, name=f"heartbeat-{self.robot_id}", daemon=True)
+        self._hb_thread.start()
+
+    def _publish_pose(self) -> None:
         if self.robot is not None:
             x, y = self.robot.position()
             self._publish(
@@ -612,6 +716,9 @@ class Agent:
         """Stop the robot and release every Zenoh declaration and the session (in reverse order)."""
         if self.robot is not None:
             self.robot.stop()
+        self._hb_stop.set()
+        if self._hb_thread is not None:
+            self._hb_thread.join(timeout=2.0)
         self._stack.close()
         self._pubs.clear()
         self._session = None
@@ -630,6 +737,7 @@ def main(config: AgentConfig, stop: threading.Event | None = None) -> int:
         agent.shutdown()
         return 2
     period = 1.0 / config.rate
+    agent.start_heartbeat()
     try:
         status = AgentStatus.RUNNING
         next_t = time.monotonic()

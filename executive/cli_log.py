@@ -140,11 +140,13 @@ def replay_cmd(
     connect: list[str] = typer.Option([busmod.DEFAULT_ENDPOINT], "--connect", help="Zenoh router endpoint(s)."),
     zenoh_config: Optional[Path] = typer.Option(None, "--zenoh-config", help="Zenoh JSON5 config (replaces the built-in)."),
     wait: float = typer.Option(2.0, "--wait", help="Seconds to wait for a subscriber before starting."),
+    into_live: bool = typer.Option(False, "--into-live",
+                                   help="Publish to the original keys, into a live mission (default: under replay/)."),
 ) -> None:
-    """Re-publish the recorded traffic on Zenoh to the original key expressions."""
+    """Re-publish the recorded traffic on Zenoh under replay/bcov/... (--into-live: the original keys)."""
     import zenoh
 
-    from executive.log_tools import read_log, replay
+    from executive.log_tools import REPLAY_PREFIX, read_log, replay
 
     if not speed > 0:
         fail(f"--speed must be positive, got {speed}")
@@ -152,22 +154,24 @@ def replay_cmd(
     conf = busmod.make_config(mode="client", endpoints=list(connect), config_file=zenoh_config)
     with zenoh.open(conf) as session:
         try:
-            n = replay(log, session, speed=speed, wait=wait)
+            n = replay(log, session, speed=speed, wait=wait, prefix="" if into_live else REPLAY_PREFIX)
         except KeyboardInterrupt:
             fail("replay interrupted", 130)
-    typer.echo(f"replayed {n} samples from {file} at {speed:g}x")
+    where = "into the live keys" if into_live else f"under {REPLAY_PREFIX}/"
+    typer.echo(f"replayed {n} samples from {file} at {speed:g}x {where}")
 
 
 @log_app.command("recover")
 @handles_errors
 def recover_cmd(file: Path = typer.Argument(..., help="A crashed or unfinished recording."),
+                parts: Optional[list[Path]] = typer.Argument(None, help="Further parts of the same run (a recorder `start` restarted)."),
                 out: Optional[Path] = typer.Option(None, "-o", "--output",
                                                    help="Recovered file (default FILE.recovered.mcap).")) -> None:
-    """Save every complete chunk of a crashed recording into a finished, indexed MCAP file."""
+    """Save every complete chunk of a crashed recording (and of its further parts) into one finished, indexed MCAP file."""
     from executive.log_tools import recover
 
     target = out or file.with_name(file.stem + ".recovered.mcap")
-    res = recover(str(file), str(target))
+    res = recover(str(file), str(target), [str(p) for p in parts or []])
     state = "the file was complete" if res.complete else f"{res.problem}; kept {res.bytes_kept} of {res.bytes_total} bytes"
     typer.echo(f"recovered {res.messages} messages in {res.channels} channels to {res.output} ({state})")
 
