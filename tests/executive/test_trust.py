@@ -150,4 +150,4 @@ def test_fuzzing_an_old_log_replayed_and_a_duplicate_id_change_nothing(tmp_path)
     pieces = [piece for p in paths for piece in p.pieces()]
     rep = coverage(run.mission.objects, run.mission.sensor, pieces)
     assert rep.overall_pct >= 99.9
-    assert info.coverage_recomputed is not None and info.coverage_recomputed >= 99.9
+    assert info.coverage_recomputed is not None and info.coverage_recomputed >= 0.999  # a fraction
