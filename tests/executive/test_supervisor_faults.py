@@ -53,6 +53,8 @@ def test_agent_frozen_then_continued(tmp_path):
             lost = obs.wait_for(lambda: obs.event("lost", "r3"), 10, "r3 lost by heartbeat timeout")
             assert "heartbeat" in lost.detail
             obs.wait_for(lambda: any(e.kind == "replanned" and "r3" not in e.robots for e in obs.events), 10, "revision without r3")
+            # the stand-down order may reach the observer just after the "replanned" event
+            obs.wait_for(lambda: any(a.robot == "r3" and not a.active for a in obs.assignments), 10, "r3 stood down")
             stood = max(a.plan_seq for a in obs.assignments if a.robot == "r3")
             assert not [a for a in obs.assignments if a.robot == "r3" and a.plan_seq == stood][0].active
         finally:
