@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import signal
-import threading
 from pathlib import Path
 from typing import Optional
 
@@ -16,6 +14,7 @@ from executive.ros2.cli import ROS2 as _ROS2
 from executive.ros2.cli import ROS2_CONNECT as _ROS2_CONNECT
 from executive.ros2.cli import ROS_DOMAIN as _ROS_DOMAIN
 from executive.ros2.cli import options as ros2_options
+from executive.signals import stop_on_signals
 
 __all__ = ["register"]
 
@@ -46,17 +45,6 @@ def _method(method: str) -> str:
     if method not in ("improved", "paper"):
         fail(f"--method must be improved or paper (got {method!r})")
     return method
-
-
-def _stop_on_signals() -> threading.Event:
-    stop = threading.Event()
-
-    def handler(signum, frame):  # noqa: ARG001
-        stop.set()
-
-    signal.signal(signal.SIGTERM, handler)
-    signal.signal(signal.SIGINT, handler)
-    return stop
 
 
 def _print_reply(reply, as_json: bool = False) -> None:
@@ -133,7 +121,7 @@ def register(app: typer.Typer) -> None:
         from executive.supervisor import SupervisorConfig, main
 
         zconf = resolve_zenoh_config(ROLE_SUPERVISOR, credentials, zenoh_config, listen=listen)
-        stop = _stop_on_signals()
+        stop = stop_on_signals()
         cfg = SupervisorConfig(
             mission=str(mission), listen=list(listen), zenoh_config=zconf,
             heartbeat_timeout=heartbeat_timeout, robots=robots, resume=resume, method=_method(method), keep_or_revise=keep_or_revise,
@@ -159,7 +147,7 @@ def register(app: typer.Typer) -> None:
 
         conf = busmod.make_config(mode="router", endpoints=list(listen), connect=list(connect),
                                   config_file=str(zenoh_config) if zenoh_config else None)
-        stop = _stop_on_signals()
+        stop = stop_on_signals()
         try:
             session = zenoh.open(conf)
         except Exception as exc:  # zenoh raises ZError (port in use, bad endpoint)
@@ -189,7 +177,7 @@ def register(app: typer.Typer) -> None:
         if time_scale <= 0:
             fail("--time-scale must be positive")
         zconf = resolve_zenoh_config(robot, credentials, zenoh_config, connect=connect)
-        stop = _stop_on_signals()
+        stop = stop_on_signals()
         cfg = AgentConfig(
             robot=robot, connect=list(connect), zenoh_config=zconf,
             mission=busmod.mission_slug(mission) if mission else None, time_scale=time_scale, proximity=proximity,

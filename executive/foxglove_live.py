@@ -26,7 +26,6 @@ from __future__ import annotations
 
 import contextlib
 import queue
-import signal
 import sys
 import threading
 import time
@@ -39,6 +38,7 @@ from executive import bus, scene
 from executive import messages as m
 from executive.mcap_schema import schema_bytes, schema_for
 from executive.recorder import EVENTS_TOPIC, SCENE_PLAN, SCENE_ROBOTS, Recorder, RecorderConfig
+from executive.signals import stop_on_signals
 
 __all__ = ["ViewConfig", "LiveView", "FoxgloveWriter", "SERVICES", "VIEW_READY", "parse_listen", "ws_url", "served_url", "main"]
 
@@ -308,13 +308,7 @@ class LiveView(Recorder):
 
 def main(config: ViewConfig, stop: threading.Event | None = None) -> int:
     """Serve until SIGINT/SIGTERM (or ``stop``)."""
-    stop = stop or threading.Event()
-    if threading.current_thread() is threading.main_thread():
-        def on_signal(signum: int, _frame: Any) -> None:
-            stop.set()
-
-        signal.signal(signal.SIGINT, on_signal)
-        signal.signal(signal.SIGTERM, on_signal)
+    stop = stop_on_signals(stop)
     view = LiveView(config)
     try:
         view.setup()

@@ -37,7 +37,6 @@ import math
 import os
 import queue
 import re
-import signal
 import sys
 import threading
 import time
@@ -55,6 +54,7 @@ from executive import messages as m
 from executive.foxglove_schemas import foxglove_schema_bytes
 from executive.mcap_schema import schema_bytes, schema_for
 from executive.security.redact import redact
+from executive.signals import stop_on_signals
 
 __all__ = [
     "RecorderConfig",
@@ -652,13 +652,7 @@ def _reject(name: str) -> Any:
 
 def main(config: RecorderConfig, stop: threading.Event | None = None) -> int:
     """Run the recorder until SIGINT/SIGTERM (or ``stop``); the file is always finished."""
-    stop = stop or threading.Event()
-    if threading.current_thread() is threading.main_thread():
-        def on_signal(signum: int, _frame: Any) -> None:
-            stop.set()
-
-        signal.signal(signal.SIGINT, on_signal)
-        signal.signal(signal.SIGTERM, on_signal)
+    stop = stop_on_signals(stop)
     rec = Recorder(config)
     try:
         rec.setup()

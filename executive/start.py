@@ -22,6 +22,7 @@ from executive import bus as busmod
 from executive import run_state, security
 from executive.live import LiveState, event_line, summary_lines
 from executive.messages import decode
+from executive.signals import restore_signals, set_on_signals
 
 __all__ = ["StartConfig", "run_start", "child_command"]
 
@@ -139,11 +140,7 @@ def run_start(cfg: StartConfig, stop: threading.Event | None = None) -> int:
     kids = _Children(logdir)
     interrupted = threading.Event()
 
-    def on_signal(signum, frame):  # noqa: ARG001
-        interrupted.set()
-        stop.set()
-
-    old = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)} if threading.current_thread() is threading.main_thread() else {}
+    old_handlers = set_on_signals(interrupted, stop)
     console = Console()
     inbox: queue.SimpleQueue = queue.SimpleQueue()
     scope = contextlib.ExitStack()  # the operator session and its declarations, closed in reverse order
@@ -323,8 +320,7 @@ def run_start(cfg: StartConfig, stop: threading.Event | None = None) -> int:
         if creds is not None:
             security.remove_credentials(creds)
         run_state.remove(state_path)
-        for s, h in old.items():
-            signal.signal(s, h)
+        restore_signals(old_handlers)
     for line in summary_lines(final):
         print(line, flush=True)
     if interrupted.is_set():
