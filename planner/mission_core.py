@@ -71,6 +71,9 @@ __all__ = [
     "Replan",
     "AgentReport",
     "Resumed",
+    "CutReported",
+    "CUT_TRAIL_TOLERANCE",
+    "cut_credit",
     "Tick",
     "CoreEvent",
     "heartbeat_age",
@@ -264,6 +267,32 @@ class Resumed(_Ev):
     agents: tuple[AgentReport, ...]
 
 
+class CutReported(_Ev):
+    """Beyond the paper (its Section V assumes a lost robot is gone): robot ``robot`` was cut from
+    the supervisor (a network partition), kept driving, and is back.  It reports the plan it was
+    following when it lost contact (``plan_seq``), the steps (edge, from, to) it finished since, in
+    driving order, and the positions it drove through meanwhile (``trail``).  ``vertex`` is where it
+    is free now (the end of ``on``, the leg it is driving, (-1, -1, -1) at a vertex).
+
+    An edge is credited when it was genuinely that robot's (:func:`_cut_report`): the session is the
+    member's, ``plan_seq`` is an order the mission issued to it on the current graph, the edge is a
+    required edge of that order's group, the steps form a walk, and the trail passes within
+    :data:`CUT_TRAIL_TOLERANCE` x r_min of the edge's ends and middle.  A lost or stood-down robot
+    then rejoins the plan from ``vertex``; credited edges other robots hold are revised away."""
+
+    robot: str
+    plan_seq: int
+    steps: tuple[tuple[int, int, int], ...] = ()
+    trail: tuple[tuple[float, float], ...] = ()
+    vertex: int = -1
+    on: tuple[int, int, int] = (-1, -1, -1)
+    session: str = ""
+
+
+CUT_TRAIL_TOLERANCE = 0.5
+"""How far (in units of the sensor's r_min) a reported trail may pass from an edge it claims."""
+
+
 class Tick(_Ev):
     """Timer: losses by heartbeat timeout, queued joins and losses revised, end of mission.
 
@@ -275,7 +304,7 @@ class Tick(_Ev):
 
 
 CoreEvent = Union[Started, Joined, Gone, Beat, Moved, Routed, RemoveRobot, AddRobots, IgnoreObjects, AddObjects,
-                  Pause, Resume, Abort, Replan, Resumed, Tick]
+                  Pause, Resume, Abort, Replan, Resumed, CutReported, Tick]
 _COMMANDS = (RemoveRobot, AddRobots, IgnoreObjects, AddObjects, Pause, Resume, Abort, Replan)
 
 
@@ -588,6 +617,8 @@ def step(state: CoreState, event) -> tuple[CoreState, list]:
             _routed(cx, event)
         case Resumed():
             _resumed(cx, event)
+        case CutReported():
+            _cut_report(cx, event)
         case AddObjects(detected_by=robot) if robot:
             _detected(cx, event)
         case Started():
@@ -928,6 +959,87 @@ def _routed(cx: _Ctx, ev: Routed) -> None:
     r = cx.w(ev.robot)
     r.tour = reported
     r.next_step = 0
+
+
+# -- partitions ----------------------------------------------------------------
+
+
+def cut_credit(s: CoreState, ev: CutReported) -> tuple[frozenset[int], list[str]]:
+    """The edges of ``ev`` that robot ``ev.robot`` genuinely inspected while cut, and why the
+    others are refused (see :class:`CutReported` for the rule)."""
+    from shapely import LineString, Point
+
+    r = s.robots.get(ev.robot)
+    if r is None or r.status in (Member.REQUESTED, Member.JOINING):
+        return frozenset(), [f"{ev.robot} is not a member"]
+    if ev.session and r.session and ev.session != r.session:
+        return frozenset(), [f"session {ev.session} is not {ev.robot}'s ({r.session})"]
+    if ev.plan_seq < s.graph_seq or ev.plan_seq not in r.held:
+        return frozenset(), [f"plan_seq {ev.plan_seq} was never issued to {ev.robot} on this graph"]
+    held = r.held[ev.plan_seq]
+    pts = [p for p in ev.trail if len(p) == 2 and all(math.isfinite(c) for c in p)]
+    trail = LineString(pts) if len(pts) >= 2 else (Point(pts[0]) if pts else None)
+    tol = CUT_TRAIL_TOLERANCE * s.mission.sensor.r_min
+    m = len(s.net.edges)
+    ok: set[int] = set()
+    why: list[str] = []
+    prev = None
+    for e, a, b in ev.steps:
+        walk = prev is None or a == prev
+        prev = b
+        if not 0 <= e < m or {a, b} != {s.graph.edges[e].u, s.graph.edges[e].v}:
+            why.append(f"step ({e}, {a}, {b}) is not an edge of the graph")
+            prev = None
+            continue
+        if not s.net.edges[e].required or e not in held:
+            continue  # driving other edges (connections, others' edges on the way) credits nothing
+        if not walk:
+            why.append(f"edge {e}: the steps do not make a walk")
+            continue
+        wps = s.graph.edges[e].waypoints
+        probe = [wps[0], wps[len(wps) // 2], wps[-1]] if wps else []
+        if trail is None or any(trail.distance(Point(p)) > tol for p in probe):
+            why.append(f"edge {e}: the trail does not pass along it")
+            continue
+        ok.add(e)
+    return frozenset(ok), why
+
+
+def _cut_report(cx: _Ctx, ev: CutReported) -> None:
+    s = cx.s
+    credited, why = cut_credit(s, ev)
+    if why:
+        cx.emit("credit_refused", robot=ev.robot, detail=f"plan_seq {ev.plan_seq}: " + "; ".join(why))
+    if ev.robot not in s.robots or s.robots[ev.robot].status in (Member.REQUESTED, Member.JOINING):
+        return
+    if ev.session and s.robots[ev.robot].session and ev.session != s.robots[ev.robot].session:
+        return
+    new = credited - s.inspected
+    r = cx.w(ev.robot)
+    r.edges_done = r.edges_done | credited
+    s.inspected = s.inspected | credited
+    if credited:
+        cx.emit("credited", robot=ev.robot,
+                detail=f"{len(credited)} edges inspected out of contact under plan_seq {ev.plan_seq}"
+                       f" ({len(new)} new): {' '.join(map(str, sorted(credited)))}")
+    if s.phase not in ("running", "paused"):
+        return
+    n_v = len(s.graph.vertices)
+    if r.status in (Member.LOST, Member.STOOD_DOWN) and r.token and ev.plan_seq in r.held and 0 <= ev.vertex < n_v:
+        # back from a partition: a member again, free at the vertex it reports (Section V from there)
+        e, a, b = ev.on
+        r.status = Member.ACTIVE
+        r.vertex, r.next_step, r.group = ev.vertex, 0, ()
+        r.tour = Tour(ev.vertex, ev.vertex, (), 0.0)
+        r.on_leg = (e, a, b, ev.plan_seq, -1) if 0 <= e < len(s.net.edges) and b == ev.vertex else None
+        s.pending_lost = s.pending_lost - {ev.robot}
+        cx.emit("rejoined", robot=ev.robot, detail=f"back from a partition at vertex {ev.vertex}")
+        _revise_now(cx, reason=f"{ev.robot} rejoined")
+        return
+    others = {x for o in s.members() if o.name != ev.robot for x in o.group}
+    if new & others:
+        # credited edges another robot still holds: revise them away (they are not driven again)
+        _revise_now(cx, reason=f"{ev.robot} inspected {len(new & others)} of others' edges out of contact")
 
 
 # -- tick ----------------------------------------------------------------------
