@@ -927,9 +927,12 @@ def _moved(cx: _Ctx, ev: Moved) -> None:
     held = frozenset().union(*(g for q, g in r.held.items() if s.graph_seq <= q <= ev.plan_seq)) if ev.plan_seq in r.held else frozenset()
     new = {e for e in ev.edges_done if e in held and 0 <= e < len(s.net.edges) and s.net.edges[e].required}
     r.edges_done = r.edges_done | new
+    fresh = frozenset(new - s.inspected)
     s.inspected = s.inspected | new
     r.x, r.y = ev.x, ev.y
     if ev.plan_seq < r.assigned_seq:
+        if r.status not in _IN_PLAN:
+            _revise_away(cx, ev.robot, fresh)  # a robot revised away (lost: a partition) reports work of its old plan
         return
     if ev.event == "start":
         r.on_leg = (ev.edge, ev.from_vertex, ev.to_vertex, ev.plan_seq, ev.tour_index)
@@ -1036,10 +1039,16 @@ def _cut_report(cx: _Ctx, ev: CutReported) -> None:
         cx.emit("rejoined", robot=ev.robot, detail=f"back from a partition at vertex {ev.vertex}")
         _revise_now(cx, reason=f"{ev.robot} rejoined")
         return
-    others = {x for o in s.members() if o.name != ev.robot for x in o.group}
-    if new & others:
-        # credited edges another robot still holds: revise them away (they are not driven again)
-        _revise_now(cx, reason=f"{ev.robot} inspected {len(new & others)} of others' edges out of contact")
+    _revise_away(cx, ev.robot, new)
+
+
+def _revise_away(cx: _Ctx, robot: str, new: frozenset[int]) -> None:
+    """Edges just credited to ``robot`` that another member still holds are revised away from it
+    (they are not driven again); nothing to do when nobody else holds them."""
+    s = cx.s
+    others = {x for o in s.members() if o.name != robot for x in o.group}
+    if new & others and s.phase in ("running", "paused"):
+        _revise_now(cx, reason=f"{robot} inspected {len(new & others)} of others' edges out of contact")
 
 
 # -- tick ----------------------------------------------------------------------

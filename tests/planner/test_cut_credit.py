@@ -121,3 +121,20 @@ def test_crediting_never_changes_its_input_state(cut_state):
     before = s.fingerprint()
     core.step(s, _report(s))
     assert s.fingerprint() == before
+
+
+def test_stale_progress_of_a_revised_away_robot_revises_its_credited_edges_away(cut_state):
+    """A short cut (no report, only its next Progress, cumulative): what it held is credited, and
+    the robots given those edges meanwhile are revised so that they do not drive them again."""
+    s = cut_state
+    ev = _report(s)
+    done = tuple(sorted(_required_held(s, ev) | s.robots["r1"].edges_done))
+    last = ev.steps[-1]
+    s2, acts = core.step(s, core.Moved(t=1.0, robot="r1", plan_seq=1, tour_index=4, edge=last[0], event="finish", edges_done=done,
+                                       from_vertex=last[1], to_vertex=last[2]))
+    new = set(done) - s.inspected
+    assert new and new <= s2.inspected
+    assert s2.plan_seq == s.plan_seq + 1 and s2.robots["r1"].status is core.Member.LOST
+    orders = [a.order for a in acts if isinstance(a, core.Publish)]
+    assert orders and not new & {e for o in orders for e in o.edges}
+    _no_double_booking(s2.orders.values())
