@@ -93,6 +93,7 @@ CHANNELS: tuple[Channel, ...] = (
     Channel("progress", "robot", "Progress"),
     Channel("tour", "robot", "TourReport"),
     Channel("detection", "robot", "Detection"),  # an object the plan does not know (issue 13, discovery)
+    Channel("cut", "robot", "CutReport"),  # back from a partition: what it inspected meanwhile (issue 12 pt 3)
     Channel("state", "robot", "AgentState", queried_by=("supervisor",)),
     Channel("alive", "robot", None),
     Channel("assign", "assign", "Assignment", robots_read="own", queried_by=("robot",)),

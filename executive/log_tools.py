@@ -365,8 +365,9 @@ def driven_paths(log: Log, *, use_progress: bool = True) -> list[RobotPath]:
                     if d1 < d0:
                         pts.reverse()
                 windows[pr.robot].append((st[0], lm.log_time, pts))
+    cut_pieces = _cut_pieces(log, issued, edges_of) if use_progress else {}
     out = []
-    for robot in sorted(set(poses) | set(windows), key=bus.robot_order):
+    for robot in sorted(set(poses) | set(windows) | set(cut_pieces), key=bus.robot_order):
         seq: list[tuple[int, list[tuple[float, float]], bool]] = []
         for t, x, y in poses.get(robot, []):
             seq.append((t, [(x, y)], True))
@@ -388,7 +389,36 @@ def driven_paths(log: Log, *, use_progress: bool = True) -> list[RobotPath]:
                     wps.append(p)
                     if from_pose:
                         times.append(t / 1e9)
+        for piece in cut_pieces.get(robot, []):
+            breaks.append(len(wps))  # driven while nobody heard it: a piece of its own
+            wps.extend(piece)
         out.append(RobotPath(robot, robot in lost, wps, times, breaks))
+    return out
+
+
+def _cut_pieces(log: Log, issued: dict[str, set[int]] | None, edges_of: Callable[[int], Any]) -> dict[str, list[list[tuple[float, float]]]]:
+    """robot -> what it drove while cut from the supervisor, from its CutReports (accepted as its
+    poses are: its own key, a plan_seq the mission issued it): the polylines of the edges it
+    finished, one piece per run of consecutive steps (a re-sent report counts once)."""
+    out: dict[str, list[list[tuple[float, float]]]] = defaultdict(list)
+    seen: set[tuple[str, str, int]] = set()
+    for lm, rep in typed_messages(log, m.CutReport):
+        if not _accepted(issued, lm, rep.robot, rep.plan_seq) or (rep.robot, rep.session, rep.seq) in seen:
+            continue
+        seen.add((rep.robot, rep.session, rep.seq))
+        edges = edges_of(rep.plan_seq)
+        piece: list[tuple[float, float]] = []
+        prev = None
+        for e, a, b in rep.steps:
+            if not 0 <= e < len(edges) or a not in (edges[e].u, edges[e].v):
+                continue
+            if prev is not None and a != prev and piece:
+                out[rep.robot].append(piece)
+                piece = []
+            piece.extend(driven_waypoints(edges[e], a))
+            prev = b
+        if piece:
+            out[rep.robot].append(piece)
     return out
 
 

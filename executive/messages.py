@@ -37,6 +37,7 @@ __all__ = [
     "Progress",
     "TourReport",
     "Detection",
+    "CutReport",
     "GraphMessage",
     "AgentState",
     "Control",
@@ -201,6 +202,35 @@ class Detection(Message):
     x: float
     y: float
     """Where the robot was when it first saw the object."""
+    stamp: float = msgspec.field(default_factory=_now)
+
+
+class CutReport(Message):
+    """``bcov/M/robot/R/cut``: the robot is back in contact after a partition (no supervisor status
+    heard for ``AgentConfig.contact_timeout``) and tells what it did meanwhile
+    (``planner.mission_core.CutReported``: the supervisor credits what it genuinely held).
+    Progress and Heartbeat do not carry it: they say what a robot holds now, not what it drove
+    under the plan it had when it lost contact, nor where it drove while nobody heard its poses."""
+
+    robot: str
+    epoch: int
+    """The supervisor epoch of the plan it was following when it lost contact."""
+    plan_seq: int
+    """The plan it was following when it lost contact."""
+    steps: list[tuple[int, int, int]]
+    """(edge, from_vertex, to_vertex) of every edge it finished since, in driving order."""
+    trail: list[tuple[float, float]]
+    """Its positions since it lost contact (decimated): the poses nobody received."""
+    vertex: int
+    """Where it is free now: the end of the leg it drives, or the vertex it is at."""
+    on: tuple[int, int, int] = (-1, -1, -1)
+    """The leg it is driving now (edge, from, to); (-1, -1, -1) at a vertex."""
+    cut_for: float = 0.0
+    """Seconds it was out of contact."""
+    session: str = ""
+    """Zenoh session id of the agent process (one robot id, one live member)."""
+    seq: int = 0
+    """The agent's count of partitions so far (a re-sent report repeats it)."""
     stamp: float = msgspec.field(default_factory=_now)
 
 

@@ -199,7 +199,7 @@ class Supervisor:
         st.enter_context(s.declare_queryable(ks.graph, self._on_graph_query))
         st.enter_context(s.declare_queryable(f"{ks.root}/assign/*", self._on_assign_query))
         st.enter_context(s.declare_queryable(ks.command, self._on_command_query))
-        for ch in ("heartbeat", "pose", "progress", "tour", "detection"):
+        for ch in ("heartbeat", "pose", "progress", "tour", "detection", "cut"):
             st.enter_context(s.declare_subscriber(ks.robots(ch), self._sample_cb(ch)))
         st.enter_context(s.liveliness().declare_subscriber(ks.robots("alive"), self._on_liveliness, history=True))
         if self.config.ros2 is not None:
@@ -606,6 +606,13 @@ class Supervisor:
                     return None
                 return core.Routed(t=t, robot=name, plan_seq=msg.plan_seq, start=msg.start, end=msg.end, edges=tuple(msg.edges),
                                    vertices=tuple(msg.vertices), length=msg.length)
+            case "cut":
+                if msg.epoch > self.epoch:
+                    self.drops.drop("stale_epoch")  # a plan of an epoch nobody issued yet: forged
+                    return None
+                return core.CutReported(t=t, robot=name, plan_seq=msg.plan_seq, steps=tuple(tuple(x) for x in msg.steps),
+                                        trail=tuple(tuple(p) for p in msg.trail), vertex=msg.vertex, on=tuple(msg.on),
+                                        session=msg.session)
             case "progress":
                 if msg.plan_seq < self.core.graph_seq:
                     self.drops.drop("stale_plan_seq")  # edge ids of the graph before add-object
@@ -789,7 +796,7 @@ class Supervisor:
             elif alive and not r.token:
                 self.apply(core.Joined(t=self.now(), robot=name))
         for kind, key, payload, t in self._heard_robots:
-            if kind in ("heartbeat", "progress", "tour"):
+            if kind in ("heartbeat", "progress", "tour", "cut"):
                 ev = self.sample_event(kind, key, payload, t - self.t0)
                 if ev is not None:
                     self.apply(ev)
