@@ -40,6 +40,7 @@ from executive.messages import (
     AgentState,
     Assignment,
     Control,
+    CutReport,
     DropCounter,
     GraphMessage,
     Heartbeat,
@@ -92,6 +93,9 @@ class AgentConfig:
     unless the loop is routing: a hung agent must still look hung."""
     route_limit: float = 60.0
     """Longest routing (s) the heartbeat thread covers for."""
+    contact_timeout: float = 1.0
+    """No supervisor status (2 Hz) for this long (s): out of contact (a partition).  It drives on,
+    keeps what it finishes and where it drives, and reports them when contact is back (CutReport)."""
 
 
 class _Adoption:
@@ -171,6 +175,13 @@ class Agent:
         self._end_claim = False
         self._graph_fetched = -math.inf
         self._end_checked = -math.inf
+        self._contact_at: float | None = None
+        """When the last supervisor status came (monotonic); None before the first."""
+        self._out_of_contact = False
+        self._since_contact = self._contact_record()
+        self._cut_report: CutReport | None = None
+        self._cut_sends: list[float] = []
+        self.cuts = 0
 
     # the leg follower's position in the walk, and the proximity policy's peers
     legs = property(lambda self: self.follower.legs)
@@ -202,7 +213,7 @@ class Agent:
         self.session_id = str(s.zid())
         self._pubs["heartbeat"] = st.enter_context(busmod.lossy_publisher(s, ks.robot(self.robot_id, "heartbeat"), urgent=True))
         self._pubs["pose"] = st.enter_context(busmod.lossy_publisher(s, ks.robot(self.robot_id, "pose")))
-        for ch in ("progress", "tour", "detection"):
+        for ch in ("progress", "tour", "detection", "cut"):
             self._pubs[ch] = st.enter_context(busmod.reliable_publisher(s, ks.robot(self.robot_id, ch)))
         st.enter_context(s.declare_subscriber(ks.assign(self.robot_id), self._on_assign_sample))
         st.enter_context(s.declare_subscriber(ks.control, self._on_control_sample))
@@ -333,6 +344,8 @@ class Agent:
         if msg.epoch < self.epoch:
             self.drops.drop("stale_epoch")  # a deposed supervisor's status never ends the mission
             return
+        if msg.graph_digest == self.digest:
+            self._contact(time.monotonic())
         # only a status of the mission this agent holds ends it: its graph, and no older a plan
         # than the one it holds (a replayed or stale final status from another run is ignored)
         if msg.graph_digest != self.digest or msg.plan_seq < self.plan_seq:
@@ -371,6 +384,47 @@ class Agent:
             self.mission_over_at = time.monotonic()
         else:
             self.drops.drop("unconfirmed_end")
+
+    # ------------------------------------------------------------ partitions
+    def _contact_record(self) -> dict:
+        """What it does from now until the next supervisor status: the plan it follows, the steps
+        it finishes and the positions it drives through (the content of a CutReport)."""
+        return {"epoch": self.epoch, "plan_seq": self.plan_seq, "steps": [], "trail": []}
+
+    def _contact(self, now: float) -> None:
+        """A supervisor status came: after a silence beyond ``contact_timeout`` (a partition), tell
+        the supervisor what was done meanwhile (re-sent twice: the first may beat its routes back)."""
+        rec = self._since_contact
+        if self._contact_at is not None and now - self._contact_at > self.config.contact_timeout:
+            self.cuts += 1
+            x, y = self.robot.position() if self.robot else (0.0, 0.0)
+            leg = self.legs[self.leg_i] if self.on_leg and self.leg_i < len(self.legs) else None
+            on = (leg.edge, leg.start, leg.end) if leg is not None and leg.edge >= 0 else (-1, -1, -1)
+            self._cut_report = CutReport(
+                robot=self.robot_id, epoch=rec["epoch"], plan_seq=rec["plan_seq"], steps=rec["steps"],
+                trail=rec["trail"] + [(x, y)], vertex=leg.end if leg is not None else self.vertex, on=on,
+                cut_for=now - self._contact_at, session=self.session_id, seq=self.cuts)
+            self._cut_sends = [now, now + 1.0, now + 2.0]
+            print(f"[agent {self.robot_id}] back in contact after {now - self._contact_at:.1f} s: reporting "
+                  f"{len(rec['steps'])} steps under plan_seq {rec['plan_seq']} (epoch {rec['epoch']})", file=sys.stderr, flush=True)
+        self._contact_at = now
+        self._out_of_contact = False
+        self._since_contact = self._contact_record()
+
+    def _watch_contact(self, now: float) -> None:
+        if self._cut_sends and now >= self._cut_sends[0]:
+            self._cut_sends.pop(0)
+            self._publish("cut", self._cut_report)
+        if self._contact_at is not None and not self._out_of_contact and now - self._contact_at > self.config.contact_timeout:
+            self._out_of_contact = True
+            print(f"[agent {self.robot_id}] out of contact: no supervisor status for {now - self._contact_at:.1f} s; "
+                  f"driving on under plan_seq {self._since_contact['plan_seq']}", file=sys.stderr, flush=True)
+
+    def _trail_point(self) -> None:
+        trail = self._since_contact["trail"]
+        trail.append(tuple(self.robot.position()))
+        if len(trail) > 4000:
+            del trail[1::2]  # bounded: keep every other point
 
     def on_assignment(self, a: Assignment) -> bool:
         """Adopt ``a`` if it is newer than the held plan; returns True when adopted.
@@ -416,6 +470,8 @@ class Agent:
         self.assignment = a
         self.active = a.active
         self.ignored = list(a.ignored)
+        if not self._out_of_contact:  # once cut, a report names the plan it had when contact was lost
+            self._since_contact["epoch"], self._since_contact["plan_seq"] = a.epoch, a.plan_seq
         self._commit(a, adopt)
         return True
 
@@ -524,6 +580,7 @@ class Agent:
         dt = min(gap, 0.1)
         if self.robot is not None and self.assignment is not None:
             self._drive(now, dt)
+        self._watch_contact(now)
         if now >= self._next_pub:
             self._next_pub = now + 1.0 / self.config.publish_hz
             if self._hb_thread is None:
@@ -578,6 +635,7 @@ class Agent:
             f.resume(self.robot)
         here = tuple(self.robot.position())
         self.robot.update(dt)
+        self._trail_point()
         self._sense(here)
         f.advance(self.robot, lambda leg: self._progress(leg, "start", 0.0), self._finished)
         self.robot.end_tick()
@@ -595,6 +653,10 @@ class Agent:
     def _finished(self, leg: Leg) -> None:
         if leg.required and leg.edge >= 0:
             self.edges_done.add(leg.edge)
+        if leg.edge >= 0:
+            self._since_contact["steps"].append((leg.edge, leg.start, leg.end))
+            if self._out_of_contact:
+                print(f"[agent {self.robot_id}] finished edge {leg.edge} out of contact", file=sys.stderr, flush=True)
         self.vertex = leg.end
         self._progress(leg, "finish", 1.0)
 
