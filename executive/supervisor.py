@@ -17,7 +17,10 @@ active's liveliness token drops (crash) or its status and records stop beyond ``
 tours: same plan), feeds the core what it heard from the robots meanwhile (tokens dropped, heartbeats,
 progress) and runs the loop.  Every assignment, hold, status, reply and record carries the epoch; a
 supervisor that sees a higher epoch than its own (a record, a status, or the ``role`` query it makes
-after a stall of its own loop) steps down and exits without publishing again.
+after a stall of its own loop) steps down and never publishes again: a client of routers follows the
+new active one as a standby from then on (``rejoin``), an embedded-router supervisor exits.
+A standby cut from the active one (a partition, not a crash) does not take over unless it reaches
+its own router and a strict majority of the robots in the plan (``_takeover_blocked``).
 
 State is owned by the main loop thread; Zenoh callbacks only enqueue.
 """
@@ -102,6 +105,8 @@ class SupervisorConfig:
     """A standby takes over when it has heard nothing from the active supervisor for this long (hang)."""
     stall: float = 0.3
     """A loop gap longer than this (s) means this process was frozen: ask who is active before acting."""
+    rejoin: bool = True
+    """A client supervisor (``connect``) deposed by a higher epoch becomes a standby again (False: it exits 3)."""
 
 
 _COMMAND_EVENTS = {
@@ -524,11 +529,16 @@ class Supervisor:
         return 0 if self.phase == "finished" else 1
 
     def _drain(self) -> None:
+        batch = []
         while True:
             try:
-                kind, key, payload, t = self.inbox.get_nowait()
+                batch.append(self.inbox.get_nowait())
             except queue.Empty:
-                return
+                break
+        # another supervisor's records and statuses first: a higher epoch deposes us before we act
+        # on what the robots said meanwhile (after a partition both arrive together)
+        batch.sort(key=lambda item: not item[0].startswith("sup_"))
+        for kind, key, payload, t in batch:
             if self.core is None and kind in ("command", "alive"):  # plan_on_join: the first agent (or command) is here
                 self.initial_plan()
             if kind == "gone" and self.config.connect:
@@ -668,6 +678,9 @@ class Supervisor:
                 self._step_down(f"a higher epoch answered after a stall of {gap:.1f} s")
                 return
             if other >= 0 or time.monotonic() >= deadline or stop.wait(0.2):
+                if other < 0 and gap > self.config.takeover_timeout:
+                    print(f"[supervisor] no other supervisor answers after a gap of {gap:.1f} s: carrying on under epoch {self.epoch}",
+                          file=sys.stderr, flush=True)
                 return  # a standby still answers under our epoch (or nobody came): carry on
 
     def _step_down(self, why: str) -> None:
@@ -727,6 +740,7 @@ class Supervisor:
     def follow(self, stop: threading.Event) -> bool:
         """The standby's loop: follow the active supervisor; True once this one has taken over."""
         period = 1.0 / self.config.rate
+        said: str | None = None
         self._catch_up()
         self._heard = time.monotonic()
         next_catch_up = time.monotonic() + 1.0
@@ -751,12 +765,48 @@ class Supervisor:
             lost = self._active_gone or now - self._heard > self.config.takeover_timeout
             if lost and self.core is not None and self.core.phase in core.TERMINAL_PHASES:
                 return False  # the mission ended: nothing to take over
-            if lost and self.core is not None:
+            blocked = self._takeover_blocked() if lost and self.core is not None else None
+            if lost and self.core is not None and blocked is None:
                 self.take_over("liveliness token dropped" if self._active_gone else
                                f"nothing heard for {now - self._heard:.2f} s")
                 return True
+            if blocked != said:
+                if blocked is not None:
+                    print(f"[supervisor] standby: the active is out of reach, not taking over: {blocked}", file=sys.stderr, flush=True)
+                said = blocked
             stop.wait(period)
         return False
+
+    def _takeover_blocked(self) -> str | None:
+        """Why this standby must not take over although the active is out of reach, or None.
+
+        A partition, not a crash: with its own router link down it reaches nobody; and the active
+        may well be alive on the other side unless this side holds a strict majority of the robots
+        in the plan (their liveliness tokens).  The robots are the witnesses; so at most one side of
+        a partition has an active supervisor (the active's own side keeps it)."""
+        if not self._link_up():
+            return "its own router link is down"
+        members = [r.name for r in self.core.members()]
+        seen = [n for n in members if self._tokens.get(n, False)]
+        if members and 2 * len(seen) <= len(members):
+            return f"it reaches {len(seen)} of the {len(members)} robots in the plan"
+        return None
+
+    def rejoin_as_standby(self) -> None:
+        """Deposed by a higher epoch: follow the new active one from its history (never publish)."""
+        self.role = "standby"
+        self._job = None
+        self.core = None
+        self._record_seq = 0
+        self.records, self.record_bytes, self._follow = [], [], {}
+        self._heard_robots, self._active_gone, self._ended_at = [], False, None
+        self._t0_est = float("inf")
+        self._tokens = {}
+        for reply in self.session.liveliness().get(self.ks.robots("alive"), timeout=1.0):
+            if reply.ok is not None:
+                parsed = self.ks.parse(str(reply.ok.key_expr))
+                if parsed is not None:
+                    self._tokens[parsed[1]] = True
 
     def _heard_robot(self, kind: str, key: str, payload: bytes, t: float) -> None:
         """Robot samples heard while standing by: tokens always, the rest since the last record."""
@@ -877,4 +927,12 @@ def main(config: SupervisorConfig, stop: threading.Event | None = None) -> int:
             sup.resume_state()
         elif not config.plan_on_join:
             sup.initial_plan()
-        return sup.run(stop)
+        while True:
+            rc = sup.run(stop)
+            if rc != 3 or not (config.rejoin and config.connect) or stop.is_set():
+                return rc
+            # stepped down (a higher epoch is active): a standby again, not an exit
+            sup.rejoin_as_standby()
+            print(f"[supervisor] standby again (pid {os.getpid()}) after epoch {sup.epoch}", file=sys.stderr, flush=True)
+            if not sup.follow(stop):
+                return 0
