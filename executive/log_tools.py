@@ -718,12 +718,29 @@ class CheckResult:
         return not self.difference
 
 
+def _fenced(records) -> list:
+    """The one event stream of a mission across failovers, in seq order: a record of epoch e stands
+    unless a higher epoch took over at or before its seq (a deposed supervisor that went on for a
+    moment after a partition healed forked the stream; its records, like its orders, are ignored)."""
+    recs = list(records)
+    first: dict[int, int] = {}
+    for r in recs:
+        first[r.epoch] = min(first.get(r.epoch, r.seq), r.seq)
+    by_seq: dict[int, Any] = {}
+    for r in recs:
+        if any(e > r.epoch and q <= r.seq for e, q in first.items()):
+            continue
+        if r.seq not in by_seq or r.epoch > by_seq[r.seq].epoch:
+            by_seq[r.seq] = r
+    return [by_seq[q] for q in sorted(by_seq)]
+
+
 def check_log(log: Log) -> CheckResult:
     """Re-derive every order of a recorded mission from its event log (``bcov/M/supervisor/core``)
     through ``planner.mission_core`` and confirm each recorded Assignment; stop at the first difference."""
     from planner import mission_core as core
 
-    recs = sorted((r for _, r in typed_messages(log, m.CoreRecord)), key=lambda r: r.seq)
+    recs = _fenced(r for _, r in typed_messages(log, m.CoreRecord))
     if not recs:
         return CheckResult(0, 0, 0, "the log holds no mission core events (bcov/M/supervisor/core)")
     for i, r in enumerate(recs):
