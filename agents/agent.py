@@ -178,7 +178,9 @@ class Agent:
         self._contact_at: float | None = None
         """When the last supervisor status came (monotonic); None before the first."""
         self._out_of_contact = False
-        self._since_contact = self._contact_record()
+        self._reported = False
+        """A CutReport was made since the last supervisor status."""
+        self._plan_record = self._new_plan_record()
         self._cut_report: CutReport | None = None
         self._cut_sends: list[float] = []
         self.cuts = 0
@@ -386,30 +388,35 @@ class Agent:
             self.drops.drop("unconfirmed_end")
 
     # ------------------------------------------------------------ partitions
-    def _contact_record(self) -> dict:
-        """What it does from now until the next supervisor status: the plan it follows, the steps
-        it finishes and the positions it drives through (the content of a CutReport)."""
+    def _new_plan_record(self) -> dict:
+        """What it does under the plan it holds, from adopting it on: the steps it finishes and the
+        positions it drives through (the content of a CutReport)."""
         return {"epoch": self.epoch, "plan_seq": self.plan_seq, "steps": [], "trail": []}
 
+    def _report_cut(self, now: float, why: str) -> None:
+        """Tell the supervisor what it did under the plan it followed when contact was lost (sent
+        three times, 1 s apart: the first may beat the routes back; the supervisor is idempotent)."""
+        rec = self._plan_record
+        self.cuts += 1
+        self._reported = True
+        x, y = self.robot.position() if self.robot else (0.0, 0.0)
+        leg = self.legs[self.leg_i] if self.on_leg and self.leg_i < len(self.legs) else None
+        on = (leg.edge, leg.start, leg.end) if leg is not None and leg.edge >= 0 else (-1, -1, -1)
+        self._cut_report = CutReport(
+            robot=self.robot_id, epoch=rec["epoch"], plan_seq=rec["plan_seq"], steps=list(rec["steps"]),
+            trail=rec["trail"] + [(x, y)], vertex=leg.end if leg is not None else self.vertex, on=on,
+            cut_for=now - self._contact_at if self._contact_at is not None else 0.0, session=self.session_id, seq=self.cuts)
+        self._cut_sends = [now, now + 1.0, now + 2.0]
+        print(f"[agent {self.robot_id}] {why}: reporting {len(rec['steps'])} steps under plan_seq {rec['plan_seq']} "
+              f"(epoch {rec['epoch']})", file=sys.stderr, flush=True)
+
     def _contact(self, now: float) -> None:
-        """A supervisor status came: after a silence beyond ``contact_timeout`` (a partition), tell
-        the supervisor what was done meanwhile (re-sent twice: the first may beat its routes back)."""
-        rec = self._since_contact
-        if self._contact_at is not None and now - self._contact_at > self.config.contact_timeout:
-            self.cuts += 1
-            x, y = self.robot.position() if self.robot else (0.0, 0.0)
-            leg = self.legs[self.leg_i] if self.on_leg and self.leg_i < len(self.legs) else None
-            on = (leg.edge, leg.start, leg.end) if leg is not None and leg.edge >= 0 else (-1, -1, -1)
-            self._cut_report = CutReport(
-                robot=self.robot_id, epoch=rec["epoch"], plan_seq=rec["plan_seq"], steps=rec["steps"],
-                trail=rec["trail"] + [(x, y)], vertex=leg.end if leg is not None else self.vertex, on=on,
-                cut_for=now - self._contact_at, session=self.session_id, seq=self.cuts)
-            self._cut_sends = [now, now + 1.0, now + 2.0]
-            print(f"[agent {self.robot_id}] back in contact after {now - self._contact_at:.1f} s: reporting "
-                  f"{len(rec['steps'])} steps under plan_seq {rec['plan_seq']} (epoch {rec['epoch']})", file=sys.stderr, flush=True)
+        """A supervisor status came: after a silence beyond ``contact_timeout`` (a partition), report."""
+        if self._contact_at is not None and now - self._contact_at > self.config.contact_timeout and not self._reported:
+            self._report_cut(now, f"back in contact after {now - self._contact_at:.1f} s")
         self._contact_at = now
         self._out_of_contact = False
-        self._since_contact = self._contact_record()
+        self._reported = False
 
     def _watch_contact(self, now: float) -> None:
         if self._cut_sends and now >= self._cut_sends[0]:
@@ -418,12 +425,12 @@ class Agent:
         if self._contact_at is not None and not self._out_of_contact and now - self._contact_at > self.config.contact_timeout:
             self._out_of_contact = True
             print(f"[agent {self.robot_id}] out of contact: no supervisor status for {now - self._contact_at:.1f} s; "
-                  f"driving on under plan_seq {self._since_contact['plan_seq']}", file=sys.stderr, flush=True)
+                  f"driving on under plan_seq {self._plan_record['plan_seq']}", file=sys.stderr, flush=True)
 
     def _trail_point(self) -> None:
-        trail = self._since_contact["trail"]
+        trail = self._plan_record["trail"]
         trail.append(tuple(self.robot.position()))
-        if len(trail) > 4000:
+        if len(trail) > 2000:
             del trail[1::2]  # bounded: keep every other point
 
     def on_assignment(self, a: Assignment) -> bool:
@@ -465,13 +472,15 @@ class Agent:
             print(f"[agent {self.robot_id}] cannot route plan_seq {a.plan_seq} ({type(exc).__name__}: {exc}); keeping plan_seq {self.plan_seq}",
                   file=sys.stderr, flush=True)
             return False
+        if not a.active and a.reason == "lost" and self.plan_seq >= 1 and not self._reported:
+            # revised away as lost (a cut too short for it to notice, or a freeze): it still did its work
+            self._report_cut(time.monotonic(), f"stood down as lost under plan_seq {a.plan_seq}")
         self.plan_seq = a.plan_seq
         self.epoch = a.epoch
         self.assignment = a
         self.active = a.active
         self.ignored = list(a.ignored)
-        if not self._out_of_contact:  # once cut, a report names the plan it had when contact was lost
-            self._since_contact["epoch"], self._since_contact["plan_seq"] = a.epoch, a.plan_seq
+        self._plan_record = self._new_plan_record()
         self._commit(a, adopt)
         return True
 
@@ -654,7 +663,7 @@ class Agent:
         if leg.required and leg.edge >= 0:
             self.edges_done.add(leg.edge)
         if leg.edge >= 0:
-            self._since_contact["steps"].append((leg.edge, leg.start, leg.end))
+            self._plan_record["steps"].append((leg.edge, leg.start, leg.end))
             if self._out_of_contact:
                 print(f"[agent {self.robot_id}] finished edge {leg.edge} out of contact", file=sys.stderr, flush=True)
         self.vertex = leg.end
