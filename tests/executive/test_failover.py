@@ -169,7 +169,7 @@ def test_split_brain_the_frozen_supervisor_steps_down(tmp_path):
         finally:
             os.kill(old.pid, signal.SIGCONT)
         run.wait_log("supervisor0", "stepped down from epoch 0", 10)
-        assert old.wait(10) == 3  # the deposed supervisor exits on its own
+        run.wait_log("supervisor0", "standby again", 10)  # deposed: it follows the new active one, publishing nothing
         st = run.wait_end(90)
         assert st.phase == "finished" and st.coverage == 1.0 and st.epoch == 1, run.logs()
         late = [a for a in obs.assignments if a.epoch < 1 and a.stamp > taken_at]
@@ -178,6 +178,7 @@ def test_split_brain_the_frozen_supervisor_steps_down(tmp_path):
         new = {(a.robot, a.plan_seq) for a in obs.assignments if a.epoch >= 1}
         assert all((t.robot, t.plan_seq) in new for t in obs.tours if t.stamp > taken_at)
         _no_double_booking(obs)
+        assert old.wait(30) == 0  # the standby it became saw the mission end
         assert run.coverage_pct() >= 99.9
 
 

@@ -71,13 +71,14 @@ def test_an_agent_cut_from_its_router_drives_on_and_is_credited_when_healed(tmp_
         obs.wait_for(lambda: obs.event("planned"), 60, "the initial plan")
         obs.wait_for(lambda: _finishes(obs, "r1") >= 1, 60, "r1 driving")
         n_before = _finishes(obs, "r1")
+        r1_log = tmp_path / "r1.log"
+        seen = _count(r1_log, "out of contact\n")  # (a supervisor stall may have put some there already)
         proxy.cut()
         lost = obs.wait_for(lambda: obs.event("lost", "r1"), 10, "r1 declared lost")
         obs.wait_for(lambda: [e for e in obs.events if e.kind == "replanned" and e.plan_seq > lost.plan_seq and "r1" not in e.robots],
                      10, "a revision without r1")
-        r1_log = tmp_path / "r1.log"
         deadline = time.monotonic() + 30
-        while _count(r1_log, "out of contact\n") < 2:  # "finished edge N out of contact"
+        while _count(r1_log, "out of contact\n") < seen + 2:  # "finished edge N out of contact"
             assert time.monotonic() < deadline, run.logs()
             assert run.agents["r1"].poll() is None, run.logs()
             time.sleep(0.05)
@@ -108,3 +109,122 @@ def test_an_agent_cut_from_its_router_drives_on_and_is_credited_when_healed(tmp_
     assert chk.difference == "" and chk.assignments > 0, chk
     # the recorded paths (r1's cut-time driving comes from its report) cover every boundary
     assert _recorded_coverage(log, run.mission) >= 99.9
+
+
+class MeshRun:
+    """Two routers whose only mesh link is ``mesh`` (a proxy: router1 -> router0), the active supervisor
+    on router0 (``sup_link``: through a proxy of its own), a standby on router1, agents on one router
+    each (``sides``), the recorder and the observer on router0."""
+
+    def __init__(self, tmp: Path, sides: dict[str, int], time_scale: float = 25.0) -> None:
+        src = MissionRun(tmp, unique_name=True)  # a mission name of its own (a shared machine)
+        self.tmp, self.mission_path, self.mission = Path(tmp), src.mission_path, src.mission
+        self.eps = [f"tcp/127.0.0.1:{bus.free_port()}" for _ in range(2)]
+        self.sides, self.time_scale = sides, time_scale
+        self.procs: list = []
+        self.stack = contextlib.ExitStack()
+
+    def spawn(self, name: str, *args: str):
+        p = popen(cli(*args), self.tmp / f"{name}.log")
+        self.procs.append(p)
+        return p
+
+    def __enter__(self) -> "MeshRun":
+        st = self.stack
+        st.callback(kill_all, self.procs)
+        self.routers = [self.spawn("router0", "router", "--listen", self.eps[0])]
+        self.mesh = st.enter_context(TcpProxy.to(self.eps[0]))
+        self.routers.append(self.spawn("router1", "router", "--listen", self.eps[1], "--connect", self.mesh.endpoint))
+        self.sup_link = st.enter_context(TcpProxy.to(self.eps[0]))
+        self.obs = Observer(self.eps[0], self.mission.name)
+        st.callback(self.obs.close)
+        self.rec_path = self.tmp / "run.mcap"
+        st.enter_context(running_recorder(self.rec_path, self.eps[0], mission=str(self.mission_path)))
+        args = ("--robots", str(len(self.sides)), "--takeover-timeout", "1.0")
+        self.sups = [self.spawn("supervisor0", "supervisor", str(self.mission_path), "--connect", self.sup_link.endpoint, *args, "--plan-on-join")]
+        self.agents = {name: self.spawn(name, "agent", name, "--connect", self.eps[side], "--mission", self.mission.name,
+                                        "--time-scale", str(self.time_scale)) for name, side in self.sides.items()}
+        self.obs.wait_for(lambda: self.obs.event("planned"), 60, "the initial plan")
+        self.sups.append(self.spawn("supervisor1", "supervisor", str(self.mission_path), "--connect", self.eps[1], *args, "--standby"))
+        self.wait_log("supervisor1", "standby (pid", 30)
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.stack.close()
+
+    def wait_log(self, name: str, text: str, timeout: float, count: int = 1) -> None:
+        deadline = time.monotonic() + timeout
+        while _count(self.tmp / f"{name}.log", text) < count:
+            assert time.monotonic() < deadline, f"no {text!r} (x{count}) in {name}.log:\n{self.logs()}"
+            time.sleep(0.05)
+
+    def supervisors(self) -> dict:
+        """``status --json``'s supervisor block, asked through router1."""
+        import json
+        import subprocess
+
+        from tests.executive.procs import ROOT
+
+        res = subprocess.run(cli("status", "--json", "--connect", self.eps[1], "--mission", self.mission.name),
+                             capture_output=True, text=True, timeout=60, cwd=ROOT)
+        assert res.returncode == 0, res.stdout + res.stderr
+        return json.loads(res.stdout)["supervisor"]
+
+    def logs(self) -> str:
+        return "\n".join(f"--- {p.name}\n{p.read_text()[-2500:]}" for p in sorted(self.tmp.glob("*.log")))
+
+
+def _check_recording(run: MeshRun, epochs: set[int]) -> None:
+    log = read_log(str(run.rec_path))
+    assert {cr.epoch for _, cr in typed_messages(log, m.CoreRecord)} == epochs
+    _no_double_booking([a for _, a in typed_messages(log, m.Assignment)])
+    chk = check_log(log)
+    assert chk.difference == "" and chk.assignments > 0, chk
+    assert _recorded_coverage(log, run.mission) >= 99.9
+
+
+def test_a_standby_cut_from_the_active_never_becomes_a_second_active(tmp_path):
+    """The mesh link cut: the standby's side holds one robot of three, so it does not take over; the
+    active revises that robot away, which drives on and is credited and rejoins when the link heals."""
+    with MeshRun(tmp_path, {"r1": 0, "r2": 0, "r3": 1}) as run:
+        obs = run.obs
+        obs.wait_for(lambda: _finishes(obs, "r3") >= 1, 60, "r3 driving")
+        seen = _count(run.tmp / "r3.log", "out of contact\n")
+        run.mesh.cut()
+        obs.wait_for(lambda: obs.event("lost", "r3"), 10, "r3 lost to the active")
+        run.wait_log("supervisor1", "not taking over: it reaches 1 of the 3 robots", 10)
+        run.wait_log("r3", "out of contact\n", 30, count=seen + 2)
+        run.mesh.heal()
+        credited = obs.wait_for(lambda: obs.event("credited", "r3"), 20, "r3's edges credited")
+        obs.wait_for(lambda: obs.event("rejoined", "r3"), 20, "r3 rejoined")
+        assert run.supervisors() == {"pid": run.sups[0].pid, "epoch": 0, "role": "active", "standby_pid": run.sups[1].pid}
+        obs.wait_for(lambda: obs.phase("finished", "aborted", "failed"), 90, "the end of the mission")
+        assert obs.status.phase == "finished" and obs.status.coverage == 1.0, run.logs()
+        assert not obs.event("takeover"), run.logs()
+        assert run.sups[0].wait(30) == 0 and run.sups[1].wait(30) == 0, run.logs()
+    assert _credited_edges(credited)
+    _check_recording(run, {0})
+
+
+def test_an_active_cut_from_its_router_steps_down_on_heal_and_stands_by_again(tmp_path):
+    """Split brain across a partition: the active's own link cut, the standby (with every robot)
+    takes over; healed, the old one finds the higher epoch, never publishes again, and follows as the
+    standby to the end."""
+    with MeshRun(tmp_path, {"r1": 0, "r2": 1, "r3": 0}) as run:
+        obs = run.obs
+        obs.wait_for(lambda: sum(1 for p in obs.progress if p.event == "finish") >= 4, 60, "robots driving")
+        run.sup_link.cut()
+        take = obs.wait_for(lambda: obs.event("takeover"), 10, "the takeover")
+        taken_at = time.time()
+        assert "epoch 1" in take.detail
+        run.sup_link.heal()
+        run.wait_log("supervisor0", "stepped down from epoch 0", 15)
+        run.wait_log("supervisor0", "standby again", 15)
+        run.wait_log("supervisor0", "standby (pid", 15)
+        assert run.supervisors() == {"pid": run.sups[1].pid, "epoch": 1, "role": "active", "standby_pid": run.sups[0].pid}
+        obs.wait_for(lambda: obs.phase("finished", "aborted", "failed"), 90, "the end of the mission")
+        assert obs.status.phase == "finished" and obs.status.coverage == 1.0 and obs.status.epoch == 1, run.logs()
+        late = [a for a in obs.assignments if a.epoch < 1 and a.stamp > taken_at]
+        assert not late, late  # the old epoch never publishes an order after the takeover
+        assert run.sups[0].wait(30) == 0 and run.sups[1].wait(30) == 0, run.logs()
+    _check_recording(run, {0, 1})
