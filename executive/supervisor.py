@@ -741,6 +741,7 @@ class Supervisor:
         """The standby's loop: follow the active supervisor; True once this one has taken over."""
         period = 1.0 / self.config.rate
         said: str | None = None
+        hold_until = 0.0
         self._catch_up()
         self._heard = time.monotonic()
         next_catch_up = time.monotonic() + 1.0
@@ -766,7 +767,11 @@ class Supervisor:
             if lost and self.core is not None and self.core.phase in core.TERMINAL_PHASES:
                 return False  # the mission ended: nothing to take over
             blocked = self._takeover_blocked() if lost and self.core is not None else None
-            if lost and self.core is not None and blocked is None:
+            if blocked is not None:
+                # a partition: once it heals, the robots' tokens may come back before the active is
+                # heard again (its status comes at 2 Hz): give it takeover_timeout to be heard
+                hold_until = now + self.config.takeover_timeout
+            if lost and self.core is not None and blocked is None and now >= hold_until:
                 self.take_over("liveliness token dropped" if self._active_gone else
                                f"nothing heard for {now - self._heard:.2f} s")
                 return True
