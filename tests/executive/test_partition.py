@@ -142,11 +142,11 @@ class MeshRun:
         st.enter_context(running_recorder(self.rec_path, self.eps[0], mission=str(self.mission_path)))
         args = ("--robots", str(len(self.sides)), "--takeover-timeout", "1.0")
         self.sups = [self.spawn("supervisor0", "supervisor", str(self.mission_path), "--connect", self.sup_link.endpoint, *args, "--plan-on-join")]
+        self.sups.append(self.spawn("supervisor1", "supervisor", str(self.mission_path), "--connect", self.eps[1], *args, "--standby"))
+        self.wait_log("supervisor1", "standby (pid", 60)  # it follows the stream from Started (planned on the first join)
         self.agents = {name: self.spawn(name, "agent", name, "--connect", self.eps[side], "--mission", self.mission.name,
                                         "--time-scale", str(self.time_scale)) for name, side in self.sides.items()}
         self.obs.wait_for(lambda: self.obs.event("planned"), 60, "the initial plan")
-        self.sups.append(self.spawn("supervisor1", "supervisor", str(self.mission_path), "--connect", self.eps[1], *args, "--standby"))
-        self.wait_log("supervisor1", "standby (pid", 30)
         return self
 
     def __exit__(self, *exc) -> None:
@@ -165,8 +165,11 @@ class MeshRun:
 
         from tests.executive.procs import ROOT
 
-        res = subprocess.run(cli("status", "--json", "--connect", self.eps[1], "--mission", self.mission.name),
-                             capture_output=True, text=True, timeout=60, cwd=ROOT)
+        for _ in range(3):  # just after a heal the command route across the mesh may still be coming back
+            res = subprocess.run(cli("status", "--json", "--connect", self.eps[1], "--mission", self.mission.name),
+                                 capture_output=True, text=True, timeout=60, cwd=ROOT)
+            if res.returncode == 0:
+                break
         assert res.returncode == 0, res.stdout + res.stderr
         return json.loads(res.stdout)["supervisor"]
 
@@ -189,6 +192,7 @@ def test_a_standby_cut_from_the_active_never_becomes_a_second_active(tmp_path):
     with MeshRun(tmp_path, {"r1": 0, "r2": 0, "r3": 1}) as run:
         obs = run.obs
         obs.wait_for(lambda: _finishes(obs, "r3") >= 1, 60, "r3 driving")
+        e0 = obs.wait_for(lambda: obs.status, 10, "a status").epoch  # (the standby was up first: the active took the next epoch)
         seen = _count(run.tmp / "r3.log", "out of contact\n")
         run.mesh.cut()
         obs.wait_for(lambda: obs.event("lost", "r3"), 10, "r3 lost to the active")
@@ -197,13 +201,13 @@ def test_a_standby_cut_from_the_active_never_becomes_a_second_active(tmp_path):
         run.mesh.heal()
         credited = obs.wait_for(lambda: obs.event("credited", "r3"), 20, "r3's edges credited")
         obs.wait_for(lambda: obs.event("rejoined", "r3"), 20, "r3 rejoined")
-        assert run.supervisors() == {"pid": run.sups[0].pid, "epoch": 0, "role": "active", "standby_pid": run.sups[1].pid}
+        assert run.supervisors() == {"pid": run.sups[0].pid, "epoch": e0, "role": "active", "standby_pid": run.sups[1].pid}
         obs.wait_for(lambda: obs.phase("finished", "aborted", "failed"), 90, "the end of the mission")
-        assert obs.status.phase == "finished" and obs.status.coverage == 1.0, run.logs()
+        assert obs.status.phase == "finished" and obs.status.coverage == 1.0 and obs.status.epoch == e0, run.logs()
         assert not obs.event("takeover"), run.logs()
         assert run.sups[0].wait(30) == 0 and run.sups[1].wait(30) == 0, run.logs()
     assert _credited_edges(credited)
-    _check_recording(run, {0})
+    _check_recording(run, {e0})
 
 
 def test_an_active_cut_from_its_router_steps_down_on_heal_and_stands_by_again(tmp_path):
@@ -213,18 +217,19 @@ def test_an_active_cut_from_its_router_steps_down_on_heal_and_stands_by_again(tm
     with MeshRun(tmp_path, {"r1": 0, "r2": 1, "r3": 0}) as run:
         obs = run.obs
         obs.wait_for(lambda: sum(1 for p in obs.progress if p.event == "finish") >= 4, 60, "robots driving")
+        e0 = obs.wait_for(lambda: obs.status, 10, "a status").epoch
         run.sup_link.cut()
         take = obs.wait_for(lambda: obs.event("takeover"), 10, "the takeover")
         taken_at = time.time()
-        assert "epoch 1" in take.detail
+        assert f"epoch {e0 + 1} " in take.detail
         run.sup_link.heal()
-        run.wait_log("supervisor0", "stepped down from epoch 0", 15)
+        run.wait_log("supervisor0", f"stepped down from epoch {e0}", 15)
         run.wait_log("supervisor0", "standby again", 15)
         run.wait_log("supervisor0", "standby (pid", 15)
-        assert run.supervisors() == {"pid": run.sups[1].pid, "epoch": 1, "role": "active", "standby_pid": run.sups[0].pid}
+        assert run.supervisors() == {"pid": run.sups[1].pid, "epoch": e0 + 1, "role": "active", "standby_pid": run.sups[0].pid}
         obs.wait_for(lambda: obs.phase("finished", "aborted", "failed"), 90, "the end of the mission")
-        assert obs.status.phase == "finished" and obs.status.coverage == 1.0 and obs.status.epoch == 1, run.logs()
-        late = [a for a in obs.assignments if a.epoch < 1 and a.stamp > taken_at]
+        assert obs.status.phase == "finished" and obs.status.coverage == 1.0 and obs.status.epoch == e0 + 1, run.logs()
+        late = [a for a in obs.assignments if a.epoch <= e0 and a.stamp > taken_at]
         assert not late, late  # the old epoch never publishes an order after the takeover
         assert run.sups[0].wait(30) == 0 and run.sups[1].wait(30) == 0, run.logs()
-    _check_recording(run, {0, 1})
+    _check_recording(run, {e0, e0 + 1})
