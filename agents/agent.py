@@ -347,7 +347,8 @@ class Agent:
             self.drops.drop("stale_epoch")  # a deposed supervisor's status never ends the mission
             return
         if msg.graph_digest == self.digest:
-            self._contact(time.monotonic())
+            mine = next((r for r in msg.robots if r.robot == self.robot_id), None)
+            self._contact(time.monotonic(), revised_away=mine is None or mine.state in ("lost", "stood_down"))
         # only a status of the mission this agent holds ends it: its graph, and no older a plan
         # than the one it holds (a replayed or stale final status from another run is ignored)
         if msg.graph_digest != self.digest or msg.plan_seq < self.plan_seq:
@@ -410,9 +411,12 @@ class Agent:
         print(f"[agent {self.robot_id}] {why}: reporting {len(rec['steps'])} steps under plan_seq {rec['plan_seq']} "
               f"(epoch {rec['epoch']})", file=sys.stderr, flush=True)
 
-    def _contact(self, now: float) -> None:
-        """A supervisor status came: after a silence beyond ``contact_timeout`` (a partition), report."""
-        if self._contact_at is not None and now - self._contact_at > self.config.contact_timeout and not self._reported:
+    def _contact(self, now: float, revised_away: bool = True) -> None:
+        """A supervisor status came: after a silence beyond ``contact_timeout`` (a partition) that got it
+        revised away (its row says lost), report.  Still a member (the supervisor only stalled, or took
+        over), its progress reached the bus or credits it now (cumulative): nothing to report."""
+        if (self._contact_at is not None and now - self._contact_at > self.config.contact_timeout and not self._reported
+                and revised_away):
             self._report_cut(now, f"back in contact after {now - self._contact_at:.1f} s")
         self._contact_at = now
         self._out_of_contact = False
