@@ -21,6 +21,15 @@ Ours: ``planner.graph.build_graph`` (the default graph) with
 ``planner.krpp.solve`` (method "improved"); with ``--paper`` also the paper's
 graph (``graph="paper"``).  Ratios < 1 mean ours is shorter.
 
+Breakdown columns: ``req/lp`` our required length over the loops' total;
+``ideal`` = 1 - (loops - required) / (k * blind), the ratio ours would reach if
+the length the cover saves were shared evenly by the k robots and our travel
+(depot trips and deadheading) were no longer than the blind baseline's
+straight-line travel, which no obstacle-avoiding tour beats by much: where it is
+above 0.9 the target needs travel shorter than the baseline's; ``dead`` and
+``own`` split our longest tour into deadheading (depot trips included) and the
+required length it serves; ``max/LB`` our longest tour over our lower bound.
+
 Missions: every shipped ``missions/*.toml`` at its team size, field-120 at
 k = 1..10 against the subdivision graph, and ``--fields`` seeded random dense
 fields: ``tests.common.random_mission(Random(seed), n, tight=True)`` with
@@ -30,6 +39,7 @@ sit just above the 2*r_min minimum and every r_max region overlaps several
 others: one or a few inspection regions made of close clusters.
 
     python benchmarks/baselines.py [--fields 20] [--seconds 1.0] [--ks 1..10]
+    python benchmarks/baselines.py --only dense,dense-s3 --no-sub --no-field120   # a quick subset
 
 Needs the ``bench`` extra (``pip install -e '.[bench]'``: ortools).
 """
@@ -58,22 +68,45 @@ from planner.network import network_from_graph, shortest_paths  # noqa: E402
 from planner.shapes import shapes_of  # noqa: E402
 from planner.subdivision import subdivision_graph  # noqa: E402
 
-from tests.common import random_mission  # noqa: E402
+from tests.common import SHIPPED_MISSIONS, random_mission  # noqa: E402
 
 SCALE = 100.0
 """OR-Tools works on integers: lengths in 1/100 of a unit."""
 
 
-def _max_tour(net, sp, k: int, budget: float | None) -> float:
-    """Longest tour of ``solve`` (method "improved"), its balance phase capped at ``budget`` seconds if given."""
+def _plan(net, sp, k: int, budget: float | None):
+    """``solve`` (method "improved"), its balance phase capped at ``budget`` seconds if given."""
     if budget is None:
-        return solve(net, sp, k, method="improved").max_length
-    return solve(net, sp, k, method="improved", time_budget=budget, clock=time.perf_counter).max_length
+        return solve(net, sp, k, method="improved")
+    return solve(net, sp, k, method="improved", time_budget=budget, clock=time.perf_counter)
+
+
+def _max_tour(net, sp, k: int, budget: float | None) -> float:
+    return _plan(net, sp, k, budget).max_length
+
+
+def _ours_plan(mission, k: int, budget: float | None, graph: str = "cover"):
+    net = network_from_graph(build_graph(mission, graph=graph))
+    return net, _plan(net, shortest_paths(net), k, budget)
 
 
 def _ours(mission, k: int, budget: float | None, graph: str = "cover") -> float:
-    net = network_from_graph(build_graph(mission, graph=graph))
-    return _max_tour(net, shortest_paths(net), k, budget)
+    return _ours_plan(mission, k, budget, graph)[1].max_length
+
+
+def _breakdown(net, plan) -> tuple[float, float, float]:
+    """Our plan's required length (all tours), and the longest tour's deadhead
+    (its driven non-required or repeated length) and its required length."""
+    required = float(sum(net.edges[e].cost for e in net.required))
+    longest = max(plan.tours, key=lambda t: t.length)
+    served: set[int] = set()
+    own = 0.0
+    for s in longest.steps:
+        e = net.edges[s.edge]
+        if e.required and s.edge not in served:
+            served.add(s.edge)
+            own += e.cost
+    return required, longest.length - own, own
 
 
 _SUB: dict[bytes, tuple] = {}
@@ -163,7 +196,7 @@ def _blind(mission, k: int, seconds: float) -> float:
     service = np.array([0.0] + [r.length for r in rings])
     routes = _min_max_routes(dist, service, k, seconds)
     return max((sum(service[i] for i in seq) + sum(dist[a, b] for a, b in zip([0, *seq], [*seq, 0]))
-                for seq in routes), default=0.0)
+                for seq in routes), default=0.0), float(service.sum())
 
 
 def _honest(mission, k: int, seconds: float, sub) -> float:
@@ -209,32 +242,45 @@ def main(argv: list[str] | None = None) -> int:
                     help="OR-Tools search time per instance of up to 40 objects, proportionally more above")
     ap.add_argument("--ks", default="1,2,3,4,5,6,7,8,9,10", help="k values for field-120 against the subdivision graph")
     ap.add_argument("--paper", action="store_true", help="also show the paper's graph (graph='paper')")
+    ap.add_argument("--only", default="", help="comma-separated case names to run (e.g. dense,dense-s3); default all")
+    ap.add_argument("--no-field120", action="store_true", help="skip the field-120 k=1..10 table")
+    ap.add_argument("--no-sub", action="store_true", help="skip the subdivision-graph columns of the case table")
     ap.add_argument("--budget", type=float, default=5.0,
                     help="seconds of balance phase for both ours and the subdivision graph on missions of more "
                          "than 50 objects (default iterations on the subdivision graph's ~1,700 required edges take minutes)")
     args = ap.parse_args(argv)
     t_start = time.perf_counter()
-    cases = [(load(p), None) for p in sorted((ROOT / "missions").glob("*.toml"))]
-    cases += [(random_mission(random.Random(s), 12 + s % 9, tight=True), s) for s in range(args.fields)]
+    only = {x for x in args.only.split(",") if x}
+    cases = [(load(p), None) for p in SHIPPED_MISSIONS if not only or load(p).name in only]
+    cases += [(random_mission(random.Random(s), 12 + s % 9, tight=True), s) for s in range(args.fields)
+              if not only or f"dense-s{s}" in only]
     print("max tour of ours vs one S_min loop per object (OR-Tools min-max, "
           f"{args.seconds:g} s search per 40 objects) and vs the subdivision graph; ratio = ours / baseline")
     hdr = (f"{'mission':16} {'n':>4} {'k':>3} {'ours':>8} {'blind':>8} {'honest':>8} {'sub':>8} "
-           f"{'/blind':>7} {'/honest':>7} {'/sub':>6}" + (f" {'paper':>8} {'p/blind':>7}" if args.paper else ""))
+           f"{'/blind':>7} {'/honest':>7} {'/sub':>6} {'req/lp':>6} {'ideal':>6} {'dead':>7} {'own':>7} {'max/LB':>6}"
+           + (f" {'paper':>8} {'p/blind':>7}" if args.paper else ""))
     print(hdr)
     print("-" * len(hdr))
-    worst_blind, worst_sub, multi = 0.0, 0.0, 0
+    worst_blind, worst_sub, multi, met = 0.0, 0.0, 0, 0
     for mission, seed in cases:
         k = mission.team.robots
         name = mission.name if seed is None else f"dense-s{seed}"
         budget = args.budget if len(mission.objects) > 50 else None
-        ours = _ours(mission, k, budget)
+        net, plan = _ours_plan(mission, k, budget)
+        ours = plan.max_length
+        required, dead, own = _breakdown(net, plan)
         search = args.seconds * max(1.0, len(mission.objects) / 40.0)
-        blind = _blind(mission, k, search)
-        sub = _subdivision(mission)
-        honest = _honest(mission, k, search, sub)
-        s = _max_tour(sub[1], sub[2], k, budget)
+        blind, loops = _blind(mission, k, search)
+        if args.no_sub:
+            honest = s = math.nan
+        else:
+            sub = _subdivision(mission)
+            honest = _honest(mission, k, search, sub)
+            s = _max_tour(sub[1], sub[2], k, budget)
         line = (f"{name:16} {len(mission.objects):4d} {k:3d} {_fmt(ours)} {_fmt(blind)} {_fmt(honest)} {_fmt(s)} "
-                f"{ours / blind:7.3f} {ours / honest:7.3f} {ours / s:6.3f}")
+                f"{ours / blind:7.3f} {ours / honest:7.3f} {ours / s:6.3f} {required / loops:6.3f} "
+                f"{1.0 - (loops - required) / (k * blind):6.3f} "
+                f"{_fmt(dead)[1:]} {_fmt(own)[1:]} {ours / plan.lower_bound:6.3f}")
         if args.paper:
             p = _ours(mission, k, budget, "paper")
             line += f" {_fmt(p)} {p / blind:7.3f}"
@@ -242,11 +288,13 @@ def main(argv: list[str] | None = None) -> int:
         if len(mission.objects) > 1:
             multi += 1
             worst_blind = max(worst_blind, ours / blind)
-        worst_sub = max(worst_sub, ours / s)
-    print(f"\nmulti-object cases: {multi}; worst ours/blind-loops {worst_blind:.3f} (target <= 0.9: "
+            met += ours / blind <= 0.9
+        if math.isfinite(s):
+            worst_sub = max(worst_sub, ours / s)
+    print(f"\nmulti-object cases: {multi}, {met} of them <= 0.9; worst ours/blind-loops {worst_blind:.3f} (target <= 0.9: "
           f"{'met' if worst_blind <= 0.9 else 'NOT met'})")
     field = ROOT / "missions" / "field-120.toml"
-    if field.exists():
+    if field.exists() and not args.no_field120:
         mission = load(field)
         sub = _subdivision(mission)
         print(f"\nfield-120 ({len(mission.objects)} objects): ours vs subdivision graph, method improved, "
