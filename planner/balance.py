@@ -735,8 +735,11 @@ def _search(
         ck, bk = cand.key(), best.key()
         since_best += 1
         if _better(ck, bk):
+            # patience counts rounds since the longest tour last got shorter: a shorter
+            # total alone (the tie-break) keeps the best plan but does not extend the search
+            if ck[0] < bk[0] - EPS:
+                since_best = 0
             best = cand.copy()
-            since_best = 0
             if done():
                 break
         if _better(ck, cur.key()) or ck[0] <= bk[0] * 1.02 + EPS:

@@ -74,7 +74,7 @@ def solve(
     iterations : int, optional
         Budget of perturbation rounds of the balance phase (default: by size,
         :func:`planner.balance.default_iterations`, with early stops when the
-        lower bound is reached or nothing improved for a third of the rounds).
+        lower bound is reached or the longest tour has not got shorter for half the rounds).
     time_budget : float, optional
         Seconds for the balance phase's search; needs ``clock``.  Anytime:
         every phase of the search looks at the clock and, once the budget
