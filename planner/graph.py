@@ -445,7 +445,10 @@ def _construct(
         de = np.array([gvg.nodes[b] for _, b, _ in direct])
         bad = segments_near(ds, de, tree, r_min * (1.0 - 5e-4))
         direct = [d for d, bd in zip(direct, bad) if not bd]
-    selected, plans = _plan_boundaries(shapes, tree, rings, gvg, cand, direct, by_object, r_min, r_max)
+    if graph == "paper":
+        selected, plans = _plan_boundaries(shapes, tree, rings, gvg, cand, direct, by_object, r_min, r_max)
+    else:  # the cover graph chooses its own required edges (below): the paper's split is not needed
+        selected, plans = [], [[] for _ in shapes]
     lap("coverage_split")
 
     for t in selected:
