@@ -10,9 +10,18 @@ S_min loop per object (GVG pieces running midway between objects that are
 already seen from elsewhere, tangent edges that only connect).
 
 Here the candidates are all the curves the paper's construction offers (GVG
-chains, every tangent and direct edge) and the S_min curve of every object cut
+chains, every tangent and direct edge), the S_min curve of every object cut
 into short pieces (at the tangent points, the four cardinal points and
-regularly in between).  What each candidate inspects is computed exactly with
+regularly in between), and the two outer common tangents of every pair of
+S_min curves less than 2 r_min apart (issue 10: "any other candidate worth
+adding").  With the outer arcs, those two segments close one curve around the
+pair that inspects the facing sides from the gap's two mouths, so a cover can
+be a closed loop around a tight pair instead of both loops minus their facing
+arcs, whose loose ends the router then has to pair by deadheading (measured
+with benchmarks/baselines.py on the 20 seeded dense fields and the shipped
+missions: mean longest tour / loops baseline 0.924 -> 0.914, dense 0.855 ->
+0.834; not everywhere: field-120 at k = 6 and a fixed 120 rounds, 2494 -> 2531,
+with 4.6% less required length).  What each candidate inspects is computed exactly with
 ``planner.coverage.inspected_intervals_each`` (Section II), each object's
 boundary is cut into the elementary intervals of those inspected arcs, and a
 minimum-cost cover is solved per inspection region as a small integer
@@ -41,17 +50,27 @@ from __future__ import annotations
 from typing import Hashable, NamedTuple, Sequence
 
 import numpy as np
+import shapely
 from scipy.optimize import Bounds, LinearConstraint, milp
 from scipy.sparse import csr_matrix, hstack, identity
+from scipy.spatial import ConvexHull
 
 from planner.coverage import inspected_intervals_each
-from planner.geometry import polyline_length, ring_slice
+from planner.geometry import polyline_length, ring_slice, segments_near
 from planner.gvg import Gvg
 from planner.mission import Sensor, SiteObject
+from planner.shapes import shapes_of
 
 __all__ = ["CoverEdge", "cover_edges"]
 
 Key = Hashable
+
+MIP_GAP = 5e-3
+"""Relative optimality gap of the cover's integer program.  With the common
+tangents among the candidates, HiGHS's branch and bound at 1e-3 took up to 6.5 s
+on a 24-object field with r_max 50 (tests/planner/test_graph.py's random fields)
+and 2.4 s at 5e-3, for a cover 0.05% longer; on the other fields measured the
+cover was the same."""
 
 
 class CoverEdge(NamedTuple):
@@ -84,7 +103,41 @@ def _ring_splits(ring: np.ndarray, must: set[int], piece: float) -> list[int]:
     return sorted(must | set(regular.tolist()))
 
 
-def _candidates(groups, rings, anchors, gvg: Gvg, tangents, directs, piece: float) -> list[_Cand]:
+def _bridges(objects, groups, rings, r_min: float, reach: float) -> list[tuple[int, int, int, int]]:
+    """Outer common tangents of neighbouring S_min curves: ``(a, ia, b, ib)``, the
+    segment from ring index ia of object a to ring index ib of object b.
+
+    Two S_min curves whose gap is below ``reach`` (same inspection region) give
+    the two segments where the convex hull of both curves passes from one to the
+    other.  With the outer arcs they make one closed curve around the pair, so a
+    cover can inspect the facing sides from the gap's two mouths instead of
+    driving both facing arcs and deadheading between their ends.  Segments that
+    come closer than r_min to an object are dropped."""
+    region_of = {j: gi for gi, g in enumerate(groups) for j in g}
+    geoms = np.array([shapely.LinearRing(r) for r in rings], dtype=object)
+    tree = shapely.STRtree(geoms)
+    left, right = tree.query(geoms, predicate="dwithin", distance=reach)
+    out: list[tuple[int, int, int, int]] = []
+    for a, b in zip(left.tolist(), right.tolist()):
+        if a >= b or region_of[a] != region_of[b]:
+            continue
+        pts = np.vstack([rings[a], rings[b]])
+        hull = ConvexHull(pts).vertices  # counter-clockwise
+        na = len(rings[a])
+        for x, y in zip(hull, np.roll(hull, -1)):
+            if (x < na) != (y < na):
+                p, q = (x, y) if x < na else (y, x)
+                out.append((a, int(p), b, int(q - na)))
+    if out:
+        shapes = shapes_of(list(objects))
+        starts = np.array([rings[a][ia] for a, ia, _, _ in out])
+        ends = np.array([rings[b][ib] for _, _, b, ib in out])
+        bad = segments_near(starts, ends, shapely.STRtree(shapes), r_min * (1.0 - 5e-4))
+        out = [x for x, bd in zip(out, bad) if not bd]
+    return out
+
+
+def _candidates(groups, rings, anchors, gvg: Gvg, tangents, directs, piece: float, bridges=()) -> list[_Cand]:
     region_of = {j: gi for gi, g in enumerate(groups) for j in g}
     out: list[_Cand] = []
     for c in gvg.chains:
@@ -97,6 +150,11 @@ def _candidates(groups, rings, anchors, gvg: Gvg, tangents, directs, piece: floa
     for a, b, j in directs:
         pts = np.array([gvg.nodes[a], gvg.nodes[b]])
         out.append(_Cand(("gvg", a), ("gvg", b), "direct", (j,), pts, region_of[j]))
+    for a, ia, b, ib in bridges:
+        must[a].add(ia)
+        must[b].add(ib)
+        pts = np.array([rings[a][ia], rings[b][ib]])
+        out.append(_Cand(("ring", a, ia), ("ring", b, ib), "tangent", (a, b), pts, region_of[a]))
     for j, ring in enumerate(rings):
         cuts = _ring_splits(ring, must[j], piece)
         for k, a in enumerate(cuts):
@@ -146,8 +204,8 @@ def _coverage_matrix(objects, sensor, members: Sequence[int], cands: Sequence[_C
 
 
 def _solve_region(n_rows, rows, cols, cands: Sequence[_Cand], odd_cost: float) -> np.ndarray:
-    """Minimum ``length + odd_cost * (odd-degree vertices)`` cover (HiGHS
-    branch and bound, deterministic: no time limit); returns chosen flags."""
+    """Minimum ``length + odd_cost * (odd-degree vertices)`` cover, within MIP_GAP
+    (HiGHS branch and bound, deterministic: no time limit); returns chosen flags."""
     n = len(cands)
     length = np.array([polyline_length(c.points) for c in cands])
     if n_rows == 0:
@@ -169,7 +227,7 @@ def _solve_region(n_rows, rows, cols, cands: Sequence[_Cand], odd_cost: float) -
     cost = np.concatenate([length, np.zeros(m), np.full(m, odd_cost)])
     ub = np.concatenate([np.ones(n), np.floor(deg / 2.0), np.ones(m)]) if m else np.ones(n)
     res = milp(cost, constraints=constraints, integrality=np.ones(n + 2 * m), bounds=Bounds(0.0, ub),
-               options={"mip_rel_gap": 1e-3})
+               options={"mip_rel_gap": MIP_GAP})
     if res.x is None:  # cannot happen (choosing every candidate is feasible); be safe anyway
         return np.ones(n, dtype=bool)
     return res.x[:n] > 0.5
@@ -242,6 +300,7 @@ def cover_edges(
     *,
     odd_cost: float | None = None,
     piece: float | None = None,
+    bridge: float | None = None,
 ) -> list[CoverEdge]:
     """The required edges of the cover graph (beyond the paper; see the module docstring).
 
@@ -256,6 +315,8 @@ def cover_edges(
     directs : ``(gvg node, gvg node, object)`` direct candidates (Section III).
     odd_cost : price of an odd-degree vertex (default 0: length only; see the module docstring).
     piece : S_min curves are cut about every ``piece`` of arc length (default ``2 * r_min``).
+    bridge : S_min curves closer than this get their outer common tangents as candidates
+        (default ``min(2 r_min, r_max - r_min)``; 0: none).
 
     Returns
     -------
@@ -266,7 +327,9 @@ def cover_edges(
     r_min = sensor.r_min
     odd_cost = 0.0 if odd_cost is None else odd_cost
     piece = 2.0 * r_min if piece is None else piece
-    cands = _candidates(groups, rings, anchors, gvg, tangents, directs, piece)
+    bridge = min(2.0 * r_min, sensor.r_max - r_min) if bridge is None else bridge
+    bridges = _bridges(objects, groups, rings, r_min, bridge) if bridge > 0 else []
+    cands = _candidates(groups, rings, anchors, gvg, tangents, directs, piece, bridges)
     chosen: list[_Cand] = []
     for gi, members in enumerate(groups):
         mine = [c for c in cands if c.region == gi]

@@ -252,12 +252,14 @@ def _loops_length(m: Mission) -> float:
 @pytest.mark.parametrize("name", ["dense", "sparse"])
 def test_cover_is_no_longer_than_the_paper_edges_or_the_loops(name):
     """The paper's E_R and the S_min loops are both covers out of the candidates, so the
-    minimum cover is no longer than either (up to the solver's 0.1% optimality gap)."""
+    minimum cover is no longer than either (up to the solver's optimality gap, MIP_GAP)."""
+    from planner.cover import MIP_GAP
+
     m = load(f"missions/{name}.toml")
     cover, paper = build_graph(m), build_graph(m, graph="paper")
     check_all(m, cover)
-    assert _required_length(cover) <= _required_length(paper) * 1.001
-    assert _required_length(cover) <= _loops_length(m) * 1.001
+    assert _required_length(cover) <= _required_length(paper) * (1 + MIP_GAP)
+    assert _required_length(cover) <= _loops_length(m) * (1 + MIP_GAP)
 
 
 def test_cover_on_a_tight_pair_needs_less_than_two_loops():
