@@ -53,7 +53,9 @@ def kill_all(procs: list[subprocess.Popen]) -> None:
 class Observer:
     """A client session recording status, events, progress, tours and poses."""
 
-    def __init__(self, endpoint: str, mission: str) -> None:
+    def __init__(self, endpoint: str, mission: str, connect_timeout: float = 20.0) -> None:
+        """``connect_timeout``: how long to retry while the router is not up yet (a supervisor
+        loading a large mission starts its router late)."""
         self.ks = bus.KeySpace(mission)
         self.cond = threading.Condition()
         self.events: list[Any] = []
@@ -63,7 +65,7 @@ class Observer:
         self.assignments: list[Any] = []
         self.poses: dict[str, Any] = {}
         self.session = None
-        deadline = time.monotonic() + 20
+        deadline = time.monotonic() + connect_timeout
         while self.session is None:
             try:
                 self.session = zenoh.open(bus.client_config([endpoint]))

@@ -9,6 +9,7 @@ import subprocess
 
 from executive import bus
 from tests.executive.procs import MISSIONS, ROOT, Observer, cli, kill_all
+from tests.executive.test_live_equals_plan import check_live_equals_plan, plan_json_tours
 
 
 def _pids(line: str) -> list[int]:
@@ -73,31 +74,11 @@ def test_start_sparse_three_robots_full_coverage(tmp_path):
         # robot's first tour (plan_seq 1), a pose at the depot and its "joined" event
         _check_log_has_the_start(log, mission.name, depot)
         assert "recorder (pid" in lines[0] and "ready" in lines[0], lines[0]
-        _check_live_equals_plan(log, mission, 3, "paper")
+        check_live_equals_plan(log, plan_json_tours(MISSIONS / "sparse.toml", "paper"), "paper")
     finally:
         if obs is not None:
             obs.close()
         kill_all([p])
-
-
-def _check_live_equals_plan(log_path, mission, k, method):
-    """Issue 11, live equals plan: with no events the TourReports are the tours of `plan --json`
-    (sparse k = 3 under --method paper drove 496.9 against a planned 500.2 when agents always polished)."""
-    import pytest
-
-    from executive.cli_plan import plan_mission
-    from executive.log_tools import read_log, typed_messages
-    from executive.messages import CoreRecord, TourReport
-
-    log = read_log(str(log_path))
-    reports = {t.robot: t for _, t in typed_messages(log, TourReport) if t.plan_seq == 1}
-    _, plan, _ = plan_mission(mission, k, method)
-    assert {r: reports[r].length for r in reports} == pytest.approx({f"r{i + 1}": t.length for i, t in enumerate(plan.tours)}, rel=1e-9)
-    kinds = [type(rec.event).__name__ for _, rec in typed_messages(log, CoreRecord)]
-    assert kinds[0] == "Started" and kinds.count("Routed") == k  # the event log holds the reports, none mismatched
-    from executive.messages import MissionEvent
-
-    assert not [e for _, e in typed_messages(log, MissionEvent) if e.kind == "tour_mismatch"]
 
 
 def test_start_ctrl_c_stops_every_child(tmp_path):
