@@ -26,10 +26,11 @@ import pytest
 
 from executive import bus
 from executive.foxglove_live import SERVICES, parse_listen, ws_url
+from tests.common import SHARED
 
 ROOT = Path(__file__).resolve().parents[2]
 CLIENT = Path(__file__).with_name("foxglove_client.js")
-VALIDATOR = ROOT.parent / "shared" / "tools" / "validate_mcap.py"
+VALIDATOR = SHARED / "tools" / "validate_mcap.py"  # optional: without it only the official-schema check is left out
 NPM_PACKAGES = ("@foxglove/ws-protocol@0.8.0", "ws@8.18.0")
 
 

@@ -317,7 +317,8 @@ BANDS = [(5.0, 25.0), (5.0, 25.0), (5.0, 8.0), (2.0, 30.0), (5.0, 50.0)]
 
 
 RANDOM_FIELDS = 200
-CHUNKS = 4
+CHUNKS = 8
+"""Parametrized chunks of the random fields: each stays well inside the per-test timeout on a loaded machine, and they spread over pytest-xdist workers."""
 
 
 def _random_specs(count: int, seed: int) -> list[tuple[int, int, int]]:
@@ -345,7 +346,7 @@ def test_random_specs_span_the_issue_range():
 @pytest.mark.parametrize("chunk", range(CHUNKS))
 def test_random_fields(chunk):
     """200 seeded random missions in all (1-30 circles, ellipses and convex polygons; half of
-    them with gaps near 2 r_min; narrow, default and wide sensor bands), a quarter per chunk:
+    them with gaps near 2 r_min; narrow, default and wide sensor bands), an eighth per chunk:
     the graph builds, E_R inspects 100%, required polylines keep the band, E_R ∪ E_C is connected."""
     failures = []
     for k, m in _random_missions(RANDOM_FIELDS, 20061, chunk, CHUNKS):
