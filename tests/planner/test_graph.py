@@ -318,7 +318,7 @@ BANDS = [(5.0, 25.0), (5.0, 25.0), (5.0, 8.0), (2.0, 30.0), (5.0, 50.0)]
 
 RANDOM_FIELDS = 200
 CHUNKS = 8
-"""Parametrized chunks of the random fields: each stays well inside the per-test timeout on a loaded machine, and they spread over pytest-xdist workers."""
+"""Parametrized chunks of the random fields: each stays well inside the per-test timeout (300 s) on a loaded machine."""
 
 
 def _random_specs(count: int, seed: int) -> list[tuple[int, int, int]]:
