@@ -23,7 +23,9 @@ Construction (Williams & Burdick, ICRA 2006, Section III), one module per step:
 6. the depot vertex, and the connectivity edges: the complete graph on the
    vertices minus every straight segment that meets an object (on large sites
    found by ``planner.visibility.free_pairs`` without testing all V^2 / 2
-   segments; the same edges).
+   segments; the same edges).  Beyond the paper, on site-scale graphs they are
+   thinned to a 1 % greedy spanner (``CONNECT_SPANNER_MIN``; the graph's
+   ``stretch``).
 
 That is ``graph="paper"``.  The default, ``graph="cover"`` (beyond the paper),
 replaces the required edges of steps 4-5 by the cheapest cover out of all the
@@ -51,6 +53,7 @@ from planner.geometry import (
     tangent_indices,
 )
 from planner.mission import Mission
+from planner.spanner import SPANNER_MIN_EDGES, SPANNER_STRETCH, path_spanner_edges
 from planner.regions import inspection_regions, multiview_regions, region_hulls
 from planner.shapes import shapes_of
 from planner.visibility import free_pairs
@@ -103,13 +106,19 @@ def driven_waypoints(edge: Edge, start: int) -> list[tuple[float, float]]:
 
 
 class InspectionGraph(msgspec.Struct, frozen=True):
-    """Vertex ids are their indices in ``vertices``; edge ids their indices in ``edges``."""
+    """Vertex ids are their indices in ``vertices``; edge ids their indices in ``edges``.
+
+    ``stretch`` is 1 when the connectivity edges are every free vertex pair
+    (Section III); on a site-scale graph they are a greedy spanner of those
+    (``CONNECT_SPANNER_MIN``), and shortest paths over the graph are then
+    within ``stretch`` of those over the complete free-pair graph."""
 
     vertices: tuple[Vertex, ...]
     edges: tuple[Edge, ...]
     depot: int
     inspection_regions: int
     multiview_regions: int
+    stretch: float = 1.0
 
 
 # --------------------------------------------------------------------------
@@ -348,12 +357,39 @@ than the z-buffer of ``planner.visibility.free_pairs`` there; same pairs)."""
 
 
 def _free_pairs(xy: np.ndarray, objects, shapes) -> tuple[np.ndarray, np.ndarray]:
-    """The connectivity edges: every vertex pair whose straight segment meets no object."""
+    """Every vertex pair whose straight segment meets no object (the connectivity of Section III)."""
     if len(xy) > _DIRECT_TEST_MAX:
         return free_pairs(xy, objects, shapes)
     iu, iv = np.triu_indices(len(xy), k=1)
     blocked = segments_cross_objects(xy[iu], xy[iv], objects, shapes)
     return iu[~blocked], iv[~blocked]
+
+
+CONNECT_SPANNER_MIN = SPANNER_MIN_EDGES
+"""From this many edges on (required plus free pairs) the connectivity edges
+are thinned to a greedy path spanner of stretch ``SPANNER_STRETCH``
+(``planner.spanner.path_spanner_edges``, required edges always kept): the
+1,000-object field's 1,346,514 free pairs become 65,644 edges, every graph
+distance provably within 1 % of the complete graph's, and the graph, its
+network and every process holding them (supervisor, agents) get 20x smaller.
+Below it (every shipped mission, so the paper's |V| / |E| comparison) all
+free pairs are kept."""
+
+
+def _connectivity(xy: np.ndarray, required, objects, shapes) -> tuple[np.ndarray, np.ndarray, float]:
+    """The connectivity edges ``(iu, iv)`` and the distance stretch they keep (Section III)."""
+    iu, iv = _free_pairs(xy, objects, shapes)
+    if len(iu) + len(required) < CONNECT_SPANNER_MIN:
+        return iu, iv, 1.0
+    ru = np.array([e[0] for e in required], dtype=np.int64)
+    rv = np.array([e[1] for e in required], dtype=np.int64)
+    rc = np.array([polyline_length(e[4]) for e in required], dtype=float)
+    fc = np.hypot(xy[iv, 0] - xy[iu, 0], xy[iv, 1] - xy[iu, 1])
+    keep = path_spanner_edges(
+        len(xy), np.concatenate([ru, iu]), np.concatenate([rv, iv]), np.concatenate([rc, fc]), SPANNER_STRETCH, xy,
+        np.arange(len(ru) + len(iu)) < len(ru),
+    )[len(ru):]
+    return iu[keep], iv[keep], SPANNER_STRETCH
 
 
 def _construct(
@@ -479,7 +515,7 @@ def _construct(
     lap("boundary")
 
     xy = np.asarray(b.xy, dtype=float)
-    iu, iv = _free_pairs(xy, objects, shapes)
+    iu, iv, stretch = _connectivity(xy, b.edges, objects, shapes)
     lap("connectivity")
 
     vertices = tuple(Vertex(i, x, y) for i, (x, y) in enumerate(b.xy))
@@ -493,7 +529,7 @@ def _construct(
         Edge(base + k, int(u), int(v), False, "connect", float(c), (), (b.xy[u], b.xy[v]))
         for k, (u, v, c) in enumerate(zip(iu.tolist(), iv.tolist(), lengths.tolist()))
     )
-    graph = InspectionGraph(tuple(vertices), tuple(edges), depot, len(groups), len(mv))
+    graph = InspectionGraph(tuple(vertices), tuple(edges), depot, len(groups), len(mv), stretch)
     lap("assemble")
     return graph, timings
 

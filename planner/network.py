@@ -26,6 +26,7 @@ from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import shortest_path
 
 from planner.errors import PlannerError
+from planner.spanner import SPANNER_MIN_EDGES, SPANNER_STRETCH
 
 if TYPE_CHECKING:  # pragma: no cover
     from planner.graph import InspectionGraph
@@ -37,16 +38,6 @@ __all__ = [
 
 MAX_TABLE_BYTES = 6 * 2**30
 """Default cap on the all-pairs table (``table_bytes``): 6 GiB, about 23,000 vertices."""
-
-
-SPANNER_STRETCH = 1.01
-"""Distance bound on site-scale networks: d <= d_spanner <= 1.01 d (issue 10 allows 1 %)."""
-
-SPANNER_MIN_EDGES = 200_000
-"""From this many edges on, shortest paths run over the spanner.  Measured on the
-generated fields (``benchmarks/planning.py --scale``): 300 objects have 93,000
-edges (exact Dijkstra about 1 s), 1,000 objects 579,000 (exact about 60 s; the
-spanner keeps 32 % of them and takes 0.4 s, Dijkstra over it about 13 s)."""
 
 
 def table_bytes(n_vertices: int) -> int:
@@ -68,12 +59,16 @@ class NetEdge(msgspec.Struct, frozen=True, gc=False):
 class Network(msgspec.Struct, frozen=True, dict=True):
     """Undirected multigraph: vertices ``0..n_vertices-1``, edge id == index.
 
-    Parallel edges and self-loops are allowed.
+    Parallel edges and self-loops are allowed.  ``stretch`` > 1 says the
+    network is already a spanner of the one its distances are meant for (a
+    site-scale inspection graph, ``InspectionGraph.stretch``): its shortest
+    paths are within that factor of those, and are not thinned again.
     """
 
     n_vertices: int
     edges: tuple[NetEdge, ...]
     depot: int
+    stretch: float = 1.0
 
     @functools.cached_property
     def required(self) -> tuple[int, ...]:
@@ -138,6 +133,7 @@ def network_from_graph(graph: InspectionGraph) -> Network:
         len(graph.vertices),
         tuple(NetEdge(e.id, e.u, e.v, float(e.cost), bool(e.required)) for e in graph.edges),
         graph.depot,
+        float(graph.stretch),
     )
     _validate(net)
     return net
@@ -153,7 +149,10 @@ class ShortestPaths:
     stretch : float
         ``1.0`` when the distances are exact; otherwise the proven bound
         ``exact <= dist <= stretch * exact`` (paths still follow real edges,
-        and ``dist`` is the sum of their costs).
+        and ``dist`` is the sum of their costs).  ``exact`` is the distance
+        the network stands for: over its own edges, or, for a network that is
+        already a spanner (``Network.stretch``), over the complete
+        connectivity of Section III that it thins.
     """
 
     __slots__ = ("dist", "stretch", "_pred", "_pair_keys", "_pair_edge", "_n", "_net")
@@ -214,8 +213,11 @@ def shortest_paths(net: Network, *, max_bytes: int | None = None, stretch: float
     ``stretch`` > 1 runs them over a greedy spanner of ``net``
     (``planner.spanner``): each distance is then at most ``stretch`` times the
     exact one, and never below it.  ``None`` (the default) means exact below
-    ``SPANNER_MIN_EDGES`` edges and ``SPANNER_STRETCH`` from there on;
-    ``1.0`` is always exact.
+    ``SPANNER_MIN_EDGES`` edges and ``SPANNER_STRETCH`` from there on; on a
+    network that is already a spanner (``net.stretch > 1``, the site-scale
+    inspection graphs) it means exact over its edges.  ``1.0`` is always
+    exact over the edges of ``net``.  The result's ``stretch`` is the bound
+    against the distances ``net`` stands for: ``net.stretch`` times this one.
 
     Raises
     ------
@@ -233,7 +235,7 @@ def shortest_paths(net: Network, *, max_bytes: int | None = None, stretch: float
         )
     u, v, c = net._arrays
     if stretch is None:
-        stretch = SPANNER_STRETCH if len(u) >= SPANNER_MIN_EDGES else 1.0
+        stretch = SPANNER_STRETCH if len(u) >= SPANNER_MIN_EDGES and net.stretch == 1.0 else 1.0
     if stretch < 1.0:
         raise PlannerError(f"stretch {stretch} is below 1; distances can only be exact (1) or bounded above")
     ids = np.arange(len(u), dtype=np.int64)
@@ -268,4 +270,4 @@ def shortest_paths(net: Network, *, max_bytes: int | None = None, stretch: float
         dist = np.full((n, n), np.inf)
         np.fill_diagonal(dist, 0.0)
         pred = np.full((n, n), -9999, dtype=np.int32)
-    return ShortestPaths(net, np.ascontiguousarray(dist), pred, pair_keys, pair_edge, float(stretch))
+    return ShortestPaths(net, np.ascontiguousarray(dist), pred, pair_keys, pair_edge, float(stretch) * net.stretch)

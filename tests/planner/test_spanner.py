@@ -6,6 +6,7 @@ import math
 import random
 from pathlib import Path
 
+import networkx as nx
 import numpy as np
 import pytest
 
@@ -13,7 +14,7 @@ from planner.errors import PlannerError
 from planner.graph import build_graph
 from planner.mission import load
 from planner.network import SPANNER_STRETCH, make_network, network_from_graph, shortest_paths
-from planner.spanner import spanner_edges
+from planner.spanner import path_spanner_edges, spanner_edges
 
 MISSIONS = Path(__file__).resolve().parents[2] / "missions"
 
@@ -104,3 +105,77 @@ def test_spanner_bound_on_shipped_sites(name):
     u, v, c = net._arrays
     assert spanner_edges(net.n_vertices, u, v, c, SPANNER_STRETCH).sum() < len(u)
     _check_bound(net, SPANNER_STRETCH)
+
+
+def _geometric_xy(seed: int, n: int = 90, blocked: float = 0.3):
+    """``_geometric`` with its points: curved required edges (1.3x their chord), straight free pairs."""
+    rng = random.Random(seed)
+    pts = [(rng.uniform(0, 100), rng.uniform(0, 100)) for _ in range(n)]
+    net = _geometric(seed, n, blocked)
+    return net, np.array(pts)
+
+
+@pytest.mark.parametrize("seed,stretch", [(0, 1.01), (1, 1.01), (2, 1.1), (4, 1.5)])
+def test_path_spanner_distances_within_stretch_of_networkx(seed, stretch):
+    net, xy = _geometric_xy(seed)
+    u, v, c = net._arrays
+    req = np.array([e.required for e in net.edges])
+    keep = path_spanner_edges(net.n_vertices, u, v, c, stretch, xy, req)
+    assert keep[req].all() and 0 < keep.sum() < len(keep)
+    full, thin = nx.Graph(), nx.Graph()
+    full.add_nodes_from(range(net.n_vertices))
+    thin.add_nodes_from(range(net.n_vertices))
+    for e, k in zip(net.edges, keep):
+        for g in (full, thin) if k else (full,):
+            if not g.has_edge(e.u, e.v) or g[e.u][e.v]["weight"] > e.cost:
+                g.add_edge(e.u, e.v, weight=e.cost)
+    d = dict(nx.all_pairs_dijkstra_path_length(full))
+    a = dict(nx.all_pairs_dijkstra_path_length(thin))
+    ratios = [a[x][y] / d[x][y] for x in d for y in d[x] if x != y]
+    assert len(ratios) == sum(len(a[x]) - 1 for x in a)  # same pairs reachable
+    assert min(ratios) >= 1 - 1e-12 and max(ratios) <= stretch * (1 + 1e-12)
+    if stretch >= 1.1:
+        assert max(ratios) > 1 + 1e-9  # the bound is not met trivially
+    # sparser than the two-hop rule, which it refines
+    assert keep.sum() <= spanner_edges(net.n_vertices, u, v, c, stretch).sum()
+
+
+def test_path_spanner_every_dropped_edge_has_a_kept_path_and_bad_positions_only_cost_edges():
+    net, xy = _geometric_xy(5, n=60, blocked=0.2)
+    u, v, c = net._arrays
+    s = 1.05
+    for pos in (xy, xy[::-1].copy()):  # wrong positions: the estimate is no bound, the result still holds
+        keep = path_spanner_edges(net.n_vertices, u, v, c, s, pos)
+        g = nx.Graph()
+        g.add_nodes_from(range(net.n_vertices))
+        for x, y, w in zip(u[keep], v[keep], c[keep]):
+            if not g.has_edge(x, y) or g[x][y]["weight"] > w:
+                g.add_edge(int(x), int(y), weight=float(w))
+        for e in np.flatnonzero(~keep):
+            assert nx.dijkstra_path_length(g, int(u[e]), int(v[e])) <= s * c[e] * (1 + 1e-12)
+
+
+def test_site_scale_graph_is_a_spanner_of_the_complete_free_pair_graph(monkeypatch):
+    """The graph's thinned connectivity (``CONNECT_SPANNER_MIN``, forced low here):
+    same vertices and required edges, far fewer edges, every distance within
+    ``stretch`` of the complete graph's, and shortest paths report that stretch."""
+    import planner.graph as graph_mod
+
+    mission = load(MISSIONS / "dense.toml")
+    full = build_graph(mission)
+    monkeypatch.setattr(graph_mod, "CONNECT_SPANNER_MIN", 0)
+    thin = build_graph(mission)
+    assert full.stretch == 1.0 and thin.stretch == SPANNER_STRETCH
+    assert full.vertices == thin.vertices
+    req = [e for e in full.edges if e.required]
+    assert [e for e in thin.edges if e.required] == req
+    assert len(thin.edges) < 0.5 * len(full.edges)
+    ends = {(e.u, e.v) for e in full.edges if not e.required}
+    assert all((e.u, e.v) in ends for e in thin.edges if not e.required)  # a subset of the free pairs
+    exact = shortest_paths(network_from_graph(full))
+    approx = shortest_paths(network_from_graph(thin))
+    assert exact.stretch == 1.0 and approx.stretch == SPANNER_STRETCH
+    d, a = exact.dist, approx.dist
+    assert np.array_equal(np.isinf(d), np.isinf(a))
+    fin = np.isfinite(d)
+    assert np.all(a[fin] >= d[fin] * (1 - 1e-12)) and np.all(a[fin] <= SPANNER_STRETCH * d[fin] * (1 + 1e-12))
