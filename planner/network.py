@@ -7,17 +7,22 @@ flag, so the planner runs on this small value type.  That is also what lets the
 heuristic be measured on the standard arc-routing instances (``planner.carp``).
 
 All-pairs shortest paths are computed once per network with
-``scipy.sparse.csgraph`` (C code) and kept as a read-only value; for each vertex
+``scipy.sparse.csgraph`` (C code; from ``COMPILED_DIJKSTRA_MIN`` vertices on a
+numba Dijkstra on every core) and kept as a read-only value; for each vertex
 pair the cheapest of its parallel edges is remembered, so a path can be turned
 back into edge ids.  On site-scale networks (``SPANNER_MIN_EDGES`` edges or
 more) they run over a greedy ``SPANNER_STRETCH`` spanner (``planner.spanner``):
 every distance is then within 1 % of the exact one, and is still the length of
-a real walk of the network.
+a real walk of the network.  Site-scale inspection graphs come already thinned
+(``planner.graph.CONNECT_SPANNER_MIN``, ``Network.stretch``) and are searched
+exactly.
 """
 
 from __future__ import annotations
 
 import functools
+import os
+from concurrent.futures import ThreadPoolExecutor
 from typing import TYPE_CHECKING
 
 import msgspec
@@ -35,6 +40,15 @@ __all__ = [
     "NetEdge", "Network", "ShortestPaths", "network_from_graph", "shortest_paths", "make_network",
     "table_bytes", "MAX_TABLE_BYTES", "SPANNER_STRETCH", "SPANNER_MIN_EDGES",
 ]
+
+COMPILED_DIJKSTRA_MIN = 3000
+"""From this many vertices on, the all-pairs Dijkstra runs compiled (numba, a binary
+heap) on every core, in blocks of rows: on the 1,000-object field (6,369 vertices,
+69,870 edges) 11.6 s CPU against scipy's 14.2 s, and the wall time divided by the
+cores.  Below it scipy's is as fast and numba's import and compile are not paid."""
+
+_ROW_BLOCK = 256
+"""Source rows per task of the compiled Dijkstra."""
 
 MAX_TABLE_BYTES = 6 * 2**30
 """Default cap on the all-pairs table (``table_bytes``): 6 GiB, about 23,000 vertices."""
@@ -265,9 +279,104 @@ def shortest_paths(net: Network, *, max_bytes: int | None = None, stretch: float
         # Dijkstra costs ~ n*m, Floyd-Warshall ~ n^3 with a smaller constant:
         # measured here FW wins above m ~ n^2 / 8 (1500 vertices, 1e6 edges: 2.1 s vs 7.3 s)
         method = "FW" if len(sel) > n * n / 8 else "D"
-        dist, pred = shortest_path(mat, method=method, directed=True, return_predecessors=True)
+        if method == "D" and n >= COMPILED_DIJKSTRA_MIN:
+            dist, pred = _compiled_all_pairs(mat)
+        else:
+            dist, pred = shortest_path(mat, method=method, directed=True, return_predecessors=True)
     else:
         dist = np.full((n, n), np.inf)
         np.fill_diagonal(dist, 0.0)
         pred = np.full((n, n), -9999, dtype=np.int32)
     return ShortestPaths(net, np.ascontiguousarray(dist), pred, pair_keys, pair_edge, float(stretch) * net.stretch)
+
+
+def _dijkstra_rows(indptr, indices, data, s0, s1, dist, pred):  # pragma: no cover - compiled by numba
+    """Rows s0..s1-1 of the distance and predecessor tables (binary-heap Dijkstra, lazy deletion)."""
+    n = len(indptr) - 1
+    m = len(indices)
+    hk = np.empty(m + 1)
+    hv = np.empty(m + 1, dtype=np.int32)
+    done = np.zeros(n, dtype=np.bool_)
+    for s in range(s0, s1):
+        row = dist[s]
+        prow = pred[s]
+        for i in range(n):
+            row[i] = np.inf
+            prow[i] = -9999
+            done[i] = False
+        row[s] = 0.0
+        hk[0] = 0.0
+        hv[0] = s
+        hn = 1
+        while hn > 0:
+            f = hk[0]
+            p = hv[0]
+            hn -= 1
+            if hn > 0:
+                kk = hk[hn]
+                vv = hv[hn]
+                i = 0
+                while True:
+                    l = 2 * i + 1
+                    if l >= hn:
+                        break
+                    mm = l
+                    if l + 1 < hn and hk[l + 1] < hk[l]:
+                        mm = l + 1
+                    if hk[mm] < kk:
+                        hk[i] = hk[mm]
+                        hv[i] = hv[mm]
+                        i = mm
+                    else:
+                        break
+                hk[i] = kk
+                hv[i] = vv
+            if done[p]:
+                continue
+            done[p] = True
+            for k in range(indptr[p], indptr[p + 1]):
+                q = indices[k]
+                nd = f + data[k]
+                if nd < row[q]:
+                    row[q] = nd
+                    prow[q] = p
+                    i = hn
+                    hn += 1
+                    while i > 0:
+                        par = (i - 1) >> 1
+                        if hk[par] > nd:
+                            hk[i] = hk[par]
+                            hv[i] = hv[par]
+                            i = par
+                        else:
+                            break
+                    hk[i] = nd
+                    hv[i] = q
+
+
+_compiled_rows = None
+
+
+def _compiled_all_pairs(mat: csr_matrix) -> tuple[np.ndarray, np.ndarray]:
+    """All-pairs Dijkstra of ``mat`` (directed CSR, both directions stored) on every core:
+    the same distances as ``scipy.sparse.csgraph.shortest_path`` (predecessors may differ on ties)."""
+    global _compiled_rows
+    if _compiled_rows is None:
+        from numba import njit  # loaded only for networks large enough to need it
+
+        _compiled_rows = njit(cache=True, nogil=True)(_dijkstra_rows)
+    n = mat.shape[0]
+    indptr = mat.indptr.astype(np.int64)
+    indices = mat.indices.astype(np.int32)
+    data = np.ascontiguousarray(mat.data, dtype=np.float64)
+    dist = np.empty((n, n))
+    pred = np.empty((n, n), dtype=np.int32)
+    blocks = [(s, min(n, s + _ROW_BLOCK)) for s in range(0, n, _ROW_BLOCK)]
+    workers = min(os.cpu_count() or 1, len(blocks))
+    if workers <= 1:
+        for s0, s1 in blocks:
+            _compiled_rows(indptr, indices, data, s0, s1, dist, pred)
+    else:  # the compiled code releases the GIL (nogil): threads run it in parallel
+        with ThreadPoolExecutor(workers) as pool:
+            list(pool.map(lambda b: _compiled_rows(indptr, indices, data, b[0], b[1], dist, pred), blocks))
+    return dist, pred

@@ -75,3 +75,46 @@ def test_dist_is_read_only():
     sp = shortest_paths(_random(0))
     with pytest.raises(ValueError):
         sp.dist[0, 1] = 0.0
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_compiled_dijkstra_matches_scipy_and_networkx(seed, monkeypatch):
+    """The numba all-pairs Dijkstra of large networks (``COMPILED_DIJKSTRA_MIN``, forced
+    low here, blocks of a few rows so several threads share the table): the same
+    distances as scipy's, and paths that are real walks of that length."""
+    import numpy as np
+
+    import planner.network as network
+
+    rng = random.Random(seed)
+    n = 60
+    # two components (the last 10 vertices apart), parallel edges, zero costs, self-loops
+    edges = [(i, rng.randrange(i), rng.uniform(0.5, 10), False) for i in range(1, 50)]
+    edges += [(i, rng.randrange(50, i), rng.uniform(0.5, 10), False) for i in range(51, n)]
+    edges += [(a, b, rng.choice([0.0, rng.uniform(0, 10)]), rng.random() < 0.3)
+              for a, b in ((rng.randrange(50), rng.randrange(50)) for _ in range(150))]
+    net = make_network(n, edges, 0)
+    ref = shortest_paths(net)
+    monkeypatch.setattr(network, "COMPILED_DIJKSTRA_MIN", 0)
+    monkeypatch.setattr(network, "_ROW_BLOCK", 7)
+    sp = shortest_paths(net)
+    assert np.array_equal(np.isinf(sp.dist), np.isinf(ref.dist))
+    fin = np.isfinite(ref.dist)
+    assert np.allclose(sp.dist[fin], ref.dist[fin], rtol=1e-12, atol=1e-12)
+    g = nx.MultiGraph()
+    g.add_nodes_from(range(n))
+    for e in net.edges:
+        g.add_edge(e.u, e.v, weight=e.cost)
+    nxd = dict(nx.all_pairs_dijkstra_path_length(g))
+    for a in range(0, n, 3):
+        for b in range(n):
+            if b not in nxd[a]:
+                assert not fin[a, b]
+                continue
+            assert sp.distance(a, b) == pytest.approx(nxd[a][b], abs=1e-9)
+            total, cur = 0.0, a
+            for eid, x, y in sp.path_edges(a, b):
+                e = net.edges[eid]
+                assert x == cur and {x, y} == {e.u, e.v}
+                total, cur = total + e.cost, y
+            assert cur == b and total == pytest.approx(sp.distance(a, b), abs=1e-9)
