@@ -14,10 +14,12 @@ child process to measure its peak memory (target <= 30 s and <= 2 GB).
 Scale rows (issue 10): generated fields like a port or tank farm (r_min 3,
 r_max 15, mixed objects of about 12 m, 1,000 objects on a 2.6 km square, the
 side growing with sqrt(objects)), each in a fresh child process: time of
-every phase (load, each graph step, shortest paths, each kRPP phase) and the
-peak RSS of the whole run.
+every phase (load, each graph step, shortest paths, each kRPP phase), wall
+and CPU, the peak RSS of the whole run, max tour / lower bound, and the
+coverage of the tours by ``planner.coverage`` (checked after the timing).
+Targets (issue 10): 300 x 20 <= 15 s; 1,000 x 100 <= 60 s and <= 2 GB; 3,000 x 200 <= 5 min.
 
-    python benchmarks/planning.py --scale 300,1000,3000 [--scale-method paper|improved|none]
+    python benchmarks/planning.py --scale 300,1000,3000 [--scale-method improved|paper|none]
                                   [--scale-robots 20,100,200] [--scale-timeout 900]
 """
 
@@ -34,11 +36,13 @@ import sys
 import time
 from pathlib import Path
 
-from planner.graph import build_graph
-from planner.krpp import solve
-from planner.mission import load
-from planner.network import network_from_graph, shortest_paths
-from planner.subdivision import subdivision_graph
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # this checkout's planner, not an installed copy
+
+from planner.graph import build_graph  # noqa: E402
+from planner.krpp import solve  # noqa: E402
+from planner.mission import load  # noqa: E402
+from planner.network import network_from_graph, shortest_paths  # noqa: E402
+from planner.subdivision import subdivision_graph  # noqa: E402
 
 MISSIONS = Path(__file__).resolve().parents[1] / "missions"
 PHASES = ("partition", "connect", "postman", "refine", "improve", "lower_bound")
@@ -97,34 +101,48 @@ def scale_field(n_objects: int, robots: int, seed: int = 1) -> str:
     return gen.to_toml(f"field-{n_objects}", objects, 3.0, 15.0, robots, 2.0, f"scale field, seed {seed}, side {side:.0f} m")
 
 
+def _cpu() -> float:
+    """CPU seconds of this process so far (user + system, all threads): on the shared machine
+    the wall clock also counts the time spent waiting for a core."""
+    r = resource.getrusage(resource.RUSAGE_SELF)
+    return r.ru_utime + r.ru_stime
+
+
 def _scale_probe(n_objects: int, robots: int, method: str) -> None:
+    from planner.coverage import coverage
     from planner.graph import build_graph_timed
     from planner.mission import loads
+    from planner.tour import tour_waypoints
 
     text = scale_field(n_objects, robots)
     row: dict = {"objects": n_objects, "robots": robots}
-    t0 = time.perf_counter()
+    c0, t0 = _cpu(), time.perf_counter()
     mission = loads(text, f"<field-{n_objects}>")
     t1 = time.perf_counter()
     graph, steps = build_graph_timed(mission, time.perf_counter)
-    t2 = time.perf_counter()
+    t2, c2 = time.perf_counter(), _cpu()
     net = network_from_graph(graph)
     sp = shortest_paths(net)
-    t3 = time.perf_counter()
+    t3, c3 = time.perf_counter(), _cpu()
     row.update(V=len(graph.vertices), E=len(graph.edges), ER=len(net.required), load=t1 - t0, graph=t2 - t1,
-               steps=steps, sp=t3 - t2)
+               steps=steps, sp=t3 - t2, stretch=sp.stretch, cpu_graph=c2 - c0, cpu_sp=c3 - c2)
     if method != "none":
         plan = solve(net, sp, robots, method=method, clock=time.perf_counter)
-        row.update(plan=time.perf_counter() - t3, phases={k: v / 1e3 for k, v in plan.timings_ms.items()},
-                   max=plan.max_length, lb=plan.lower_bound)
-    row["wall"] = time.perf_counter() - t0
+        t4, c4 = time.perf_counter(), _cpu()
+        row.update(plan=t4 - t3, cpu_plan=c4 - c3, phases={k: v / 1e3 for k, v in plan.timings_ms.items()},
+                   max=plan.max_length, lb=plan.lower_bound, unreachable=len(plan.unreachable))
+        row["wall"], row["cpu"] = t4 - t0, c4 - c0  # the `plan` figure: load, graph, shortest paths, kRPP
+        report = coverage(mission.objects, mission.sensor, [tour_waypoints(graph, t) for t in plan.tours if t.steps])
+        row.update(coverage_pct=report.overall_pct, intrusions=len(report.intrusions), check=time.perf_counter() - t4)
+    else:
+        row["wall"], row["cpu"] = t3 - t0, c3 - c0
     row["peak_rss_mb"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
     print(json.dumps(row))
 
 
 def _scale_rows(sizes: list[int], robots: list[int], method: str, timeout: float) -> None:
     print(f"scale rows: generated fields (r_min 3, r_max 15, {SCALE_SIDE_1000:.0f} m square at 1,000 objects), "
-          f"method {method}, one fresh process each; times in s")
+          f"method {method}, one fresh process each; times in s (wall; cpu = user + system of the process)")
     for n, k in zip(sizes, robots):
         try:
             out = subprocess.run([sys.executable, __file__, "--scale-probe", str(n), str(k), method],
@@ -136,15 +154,17 @@ def _scale_rows(sizes: list[int], robots: list[int], method: str, timeout: float
             print(f"{n:5d} objects, k = {k}: failed: {(exc.stderr or '').strip().splitlines()[-1:]}")
             continue
         r = json.loads(out.stdout.strip().splitlines()[-1])
-        slow = sorted(r["steps"].items(), key=lambda kv: -kv[1])[:3]
+        slow = sorted(r["steps"].items(), key=lambda kv: -kv[1])[:4]
         line = (f"{n:5d} objects, k = {k:3d}: |V| {r['V']}, |E| {r['E']}, |E_R| {r['ER']} | load {r['load']:.2f}, "
-                f"graph {r['graph']:.2f} (" + ", ".join(f"{name} {t:.2f}" for name, t in slow) + f"), "
-                f"shortest paths {r['sp']:.2f}")
+                f"graph {r['graph']:.2f} (" + ", ".join(f"{name} {t:.2f}" for name, t in slow) + f"; cpu {r['cpu_graph']:.1f}), "
+                f"shortest paths {r['sp']:.2f} (cpu {r['cpu_sp']:.1f}, stretch {r['stretch']:g})")
         if "plan" in r:
             gap = 100.0 * (r["max"] - r["lb"]) / r["lb"] if r["lb"] else float("nan")
-            line += (f", plan {r['plan']:.2f} (" + ", ".join(f"{name} {t:.2f}" for name, t in r["phases"].items())
-                     + f"), max/lb {r['max'] / r['lb'] if r['lb'] else float('nan'):.2f} (gap {gap:.0f}%)")
-        line += f" | wall {r['wall']:.1f}, peak RSS {r['peak_rss_mb']:.0f} MB"
+            line += (f", kRPP {r['plan']:.2f} (" + ", ".join(f"{name} {t:.2f}" for name, t in r["phases"].items())
+                     + f"; cpu {r['cpu_plan']:.1f}), max/lb {r['max'] / r['lb'] if r['lb'] else float('nan'):.3f} "
+                     f"(gap {gap:.1f}%), coverage {r['coverage_pct']:.3f}% by planner.coverage, "
+                     f"{r['intrusions']} intrusions, {r['unreachable']} unreachable")
+        line += f" | total wall {r['wall']:.1f}, cpu {r['cpu']:.1f}, peak RSS {r['peak_rss_mb']:.0f} MB"
         print(line, flush=True)
 
 
@@ -157,7 +177,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--memory-probe", nargs=2, metavar=("MISSION", "K"), help=argparse.SUPPRESS)
     ap.add_argument("--scale", default="", help="only the scale rows, for these object counts (e.g. 300,1000,3000)")
     ap.add_argument("--scale-robots", default="", help="robots per scale row (default: objects/10, at most 200)")
-    ap.add_argument("--scale-method", default="paper", choices=("paper", "improved", "none"))
+    ap.add_argument("--scale-method", default="improved", choices=("paper", "improved", "none"))
     ap.add_argument("--scale-timeout", type=float, default=900.0, help="seconds per scale row")
     ap.add_argument("--scale-probe", nargs=3, metavar=("N", "K", "METHOD"), help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
