@@ -22,6 +22,7 @@ from executive import bus as busmod
 from executive import run_state, security
 from executive.live import LiveState, event_line, summary_lines
 from executive.messages import decode
+from executive.progress import PhaseTail, Progress
 
 __all__ = ["StartConfig", "run_start", "child_command"]
 
@@ -207,7 +208,14 @@ def run_start(cfg: StartConfig, stop: threading.Event | None = None) -> int:
         deadline = time.monotonic() + cfg.startup_timeout
         step(f"setting up {mission.name}: supervisor (pid {sup.pid}) loading the mission and starting its router on {cfg.listen}"
              f"{' with per-run credentials' if creds else ''}; then {'the recorder and ' if cfg.log else ''}{k} agents")
+        # the supervisor's set-up phases (graph steps, shortest paths, plan) from its log, on a
+        # terminal's stderr: on a large site they take a while (closed before the live view)
+        setup = contextlib.ExitStack()
+        scope.callback(setup.close)
+        phases = PhaseTail(os.path.join(logdir, "supervisor.log"), setup.enter_context(Progress()))
+        phases.progress.phase("supervisor: graph")
         while session is None:
+            phases.poll()
             if sup.poll() is not None or time.monotonic() > deadline or stop.is_set():
                 raise RuntimeError("the supervisor did not start")
             try:
@@ -220,8 +228,10 @@ def run_start(cfg: StartConfig, stop: threading.Event | None = None) -> int:
         scope.enter_context(session.declare_subscriber(ks.events, lambda s: inbox.put(("events", s.payload.to_bytes()))))
         with session.liveliness().declare_subscriber(ks.supervisor_alive, lambda s: up.set(), history=True):
             while not up.wait(0.1):
+                phases.poll()
                 if sup.poll() is not None or time.monotonic() > deadline or stop.is_set():
                     raise RuntimeError("the supervisor did not come up")
+        phases.poll()
         rec_note = ""
         if cfg.log:
             def spawn_recorder(path: str) -> subprocess.Popen:
@@ -249,6 +259,8 @@ def run_start(cfg: StartConfig, stop: threading.Event | None = None) -> int:
             kids.spawn("standby", child_command(*argv, "--standby", *cfg.extra_supervisor_args))
             rec_note += (f"; standby supervisor (pid {kids.procs['standby'].pid}); routers {', '.join(eps)} "
                          f"(pids {', '.join(str(kids.procs[f'router{i}'].pid) for i in range(len(eps)))})")
+        phases.poll()
+        setup.close()  # the spinner stops before the live view starts
         for i in range(k):
             spawn_agent(f"r{i + 1}")
         emit(f"[   0.00s] started supervisor and {k} agents (pids {', '.join(str(kids.procs[n].pid) for n in ['supervisor', *agents])}; logs in {logdir}){rec_note}")

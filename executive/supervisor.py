@@ -165,15 +165,22 @@ class Supervisor:
 
     # ------------------------------------------------------------------ setup
     def load(self) -> None:
-        from planner.graph import build_graph
+        from executive.progress import phase_line
+        from planner.graph import build_graph_timed
         from planner.mission import load
         from planner.network import network_from_graph, shortest_paths
 
         self.mission = load(self.config.mission)
         self.ks = busmod.KeySpace(self.mission.name)
-        self._graph = build_graph(self.mission, graph="paper" if self.config.method == "paper" else "cover")
+        # each set-up phase is told on stderr as it ends: `start` shows them on a large site
+        self._graph, _ = build_graph_timed(self.mission, time.perf_counter,
+                                           lambda name, s: print(phase_line(f"graph: {name}", s), file=sys.stderr, flush=True),
+                                           graph="paper" if self.config.method == "paper" else "cover")
+        t0 = time.perf_counter()
         self._net = network_from_graph(self._graph)
         self._sp = shortest_paths(self._net)
+        print(phase_line(f"shortest paths ({len(self._graph.vertices)} vertices, {len(self._graph.edges)} edges)",
+                         time.perf_counter() - t0), file=sys.stderr, flush=True)
         self.k = self.config.robots or self.mission.team.robots
         self._serve_graph(self.mission, self._graph, core.graph_digest(self._graph))
 
@@ -319,6 +326,10 @@ class Supervisor:
         state, actions = core.start(ev, graph=self._graph, net=self._net, sp=self._sp)
         if not resume:
             self.revision_ms.append((time.perf_counter() - t0) * 1000.0)
+            from executive.progress import phase_line
+
+            print(phase_line(f"plan: {self.k} robots, method {self.config.method}", time.perf_counter() - t0),
+                  file=sys.stderr, flush=True)
         self._record(ev)
         self.core = state
         self._perform(actions)

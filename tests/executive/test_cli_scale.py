@@ -58,3 +58,34 @@ def test_a_site_whose_table_does_not_fit_is_one_line_and_exit_2(monkeypatch):
     assert result.exit_code == 2
     lines = result.stderr.strip().splitlines()
     assert len(lines) == 1 and "all-pairs shortest-path table needs" in lines[0], result.stderr
+
+
+def test_start_shows_the_supervisors_phase_lines_as_they_are_written(tmp_path):
+    """``start`` follows the supervisor's log (``PhaseTail``): whole phase lines only, each once, in order."""
+    from executive.progress import PhaseTail, phase_line
+
+    log = tmp_path / "supervisor.log"
+    out = _Tty()
+    with Progress(stream=out) as p:
+        tail = PhaseTail(str(log), p)
+        assert tail.poll() == 0  # no file yet
+        with open(log, "w") as f:
+            f.write("router up\n" + phase_line("graph: shapes", 0.25) + "\n" + phase_line("graph: gvg", 1.5)[:-2])
+        assert tail.poll() == 1
+        with open(log, "a") as f:
+            f.write(" s\n" + phase_line("shortest paths (9 vertices, 20 edges)", 3.0) + "\n")
+        assert tail.poll() == 2 and tail.poll() == 0
+    text = out.getvalue()
+    at = [text.index(s) for s in ("graph: shapes ", "graph: gvg ", "shortest paths (9 vertices, 20 edges) ")]
+    assert at == sorted(at) and "router up" not in text, text
+    assert all(s in text for s in ("0.25 s", "1.50 s", "3.00 s")) and text.count("graph: gvg") == 1, text
+
+
+def test_the_supervisor_tells_each_set_up_phase_on_stderr(capfd):
+    from executive.progress import PHASE_PREFIX
+    from executive.supervisor import Supervisor, SupervisorConfig
+
+    Supervisor(SupervisorConfig(mission=str(SPARSE))).load()
+    lines = [x for x in capfd.readouterr().err.splitlines() if x.startswith(PHASE_PREFIX)]
+    assert [x[len(PHASE_PREFIX):].rsplit(" ", 2)[0] for x in lines[:-1]] == [f"graph: {s}" for s in GRAPH_STEPS]
+    assert lines[-1].startswith(PHASE_PREFIX + "shortest paths (") and lines[-1].endswith(" s")
