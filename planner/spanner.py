@@ -24,14 +24,15 @@ network and their lengths are the sums of real edge costs.
 ``path_spanner_edges`` is the classical greedy spanner: an edge is dropped
 when *any* path of kept edges joins its ends within ``stretch * cost(a, b)``
 (a bound holding for the same reason: the replacement is made of kept edges
-only).  It needs vertex positions: each check is an A* search pruned at the
-bound, with the straight distance to ``b`` as the estimate, so it only looks
-inside a thin ellipse with foci ``a`` and ``b`` (at 1.01 its minor axis is
-0.14 of the edge).  A dropped edge is always backed by a path found, never by
-the estimate, so the bound does not depend on the estimate being a lower
-bound.  On the generated 1,000-object field (6,369 vertices, 1,346,514 free
-pairs) it keeps 65,644 edges in about 7 s, against 400,000 for the two-hop
-rule, and all-pairs Dijkstra over them takes a third of the time.
+only).  It needs vertex positions: each check is a best-first search from
+``a`` (the vertex nearest to ``b`` first), pruned where the cost so far plus
+the straight distance to ``b`` passes the bound, so it only looks inside a
+thin ellipse with foci ``a`` and ``b`` (at 1.01 its minor axis is 0.14 of the
+edge).  A dropped edge is always backed by a path found, never by the
+estimate, so the bound does not depend on the estimate being a lower bound.
+On the generated 1,000-object field (6,369 vertices, 1,346,514 free pairs) it
+keeps 65,644 edges, against about 400,000 for the two-hop rule, and the
+all-pairs Dijkstra over them takes a third of the time.
 """
 
 from __future__ import annotations
@@ -110,6 +111,7 @@ def _path_greedy(order, u, v, c, n, stretch, x, y, forced):  # pragma: no cover 
     hk = np.empty(start[n] + 1)
     hv = np.empty(start[n] + 1, dtype=np.int64)
     mark = np.full(n, np.inf)
+    done_g = np.full(n, np.inf)
     for e in range(len(u)):
         if forced[e] and u[e] != v[e]:
             a = u[e]
@@ -147,17 +149,17 @@ def _path_greedy(order, u, v, c, n, stretch, x, y, forced):  # pragma: no cover 
             continue
         bx = x[b]
         by = y[b]
-        # A* from a to b, pruned at bound (heuristic: straight distance; any path found is real)
+        # best-first search from a towards b (nearest to b first), pruned where
+        # cost so far + straight distance to b passes the bound; any path found is real
         nt = 0
         g[a] = 0.0
         touched[nt] = a
         nt += 1
         hn = 1
-        hk[0] = np.sqrt((x[a] - bx) ** 2 + (y[a] - by) ** 2)
+        hk[0] = 0.0
         hv[0] = a
         found = False
         while hn > 0:
-            f = hk[0]
             p = hv[0]
             hn -= 1
             if hn > 0:  # sift down the last item from the root
@@ -180,14 +182,13 @@ def _path_greedy(order, u, v, c, n, stretch, x, y, forced):  # pragma: no cover 
                         break
                 hk[i] = kk
                 hv[i] = vv
-            if f > bound:
-                break
             if p == b:
                 found = True
                 break
             gp = g[p]
-            if gp + 1e-9 * f < f - np.sqrt((x[p] - bx) ** 2 + (y[p] - by) ** 2):
-                continue  # stale
+            if done_g[p] <= gp:
+                continue  # already expanded at this cost
+            done_g[p] = gp
             for k in range(start[p], start[p] + fill[p]):
                 q = nbr[k]
                 nd = gp + nbc[k]
@@ -200,7 +201,7 @@ def _path_greedy(order, u, v, c, n, stretch, x, y, forced):  # pragma: no cover 
                     h2 = dx * dx + dy * dy
                     if h2 > rem * rem:
                         continue
-                    fq = nd + np.sqrt(h2)
+                    fq = np.sqrt(h2)
                     if g[q] == np.inf:
                         touched[nt] = q
                         nt += 1
@@ -219,6 +220,7 @@ def _path_greedy(order, u, v, c, n, stretch, x, y, forced):  # pragma: no cover 
                     hv[i] = q
         for t in range(nt):
             g[touched[t]] = np.inf
+            done_g[touched[t]] = np.inf
         if found:
             continue
         keep[e] = True
