@@ -44,7 +44,7 @@ __all__ = [
 COMPILED_DIJKSTRA_MIN = 3000
 """From this many vertices on, the all-pairs Dijkstra runs compiled (numba, a binary
 heap) on every core, in blocks of rows: on the 1,000-object field (6,369 vertices,
-69,870 edges) 11.6 s CPU against scipy's 14.2 s, and the wall time divided by the
+65,644 edges) 11.6 s CPU against scipy's 14.2 s, and the wall time divided by the
 cores.  Below it scipy's is as fast and numba's import and compile are not paid."""
 
 _ROW_BLOCK = 256
