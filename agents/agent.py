@@ -180,21 +180,26 @@ class Agent:
     peers = property(lambda self: self.policy.peers)
 
     # ------------------------------------------------------------------ setup
-    def setup(self) -> None:
-        """Connect, find the mission, declare the token, fetch the graph and the assignment."""
+    def setup(self, session: Any = None) -> None:
+        """Connect, find the mission, declare the token, fetch the graph and the assignment.
+        ``session``: an open Zenoh session shared with other agents (``agents.fleet``); the
+        agent declares on it and never closes it."""
         import zenoh
 
         cfg = self.config
         from executive.security import explain_open_failure, redact
 
-        try:
-            zconf = busmod.make_config(mode="client", endpoints=cfg.connect, config_file=cfg.zenoh_config)
-        except Exception as exc:  # zenoh raises ZError
-            raise AgentSetupError(f"bad Zenoh config {cfg.zenoh_config}: {redact(str(exc))}") from None
-        try:
-            self._session = self._stack.enter_context(zenoh.open(zconf))
-        except Exception as exc:  # zenoh raises ZError
-            raise AgentSetupError(explain_open_failure(zconf, exc)) from None
+        if session is not None:
+            self._session = session
+        else:
+            try:
+                zconf = busmod.make_config(mode="client", endpoints=cfg.connect, config_file=cfg.zenoh_config)
+            except Exception as exc:  # zenoh raises ZError
+                raise AgentSetupError(f"bad Zenoh config {cfg.zenoh_config}: {redact(str(exc))}") from None
+            try:
+                self._session = self._stack.enter_context(zenoh.open(zconf))
+            except Exception as exc:  # zenoh raises ZError
+                raise AgentSetupError(explain_open_failure(zconf, exc)) from None
         deadline = time.monotonic() + cfg.setup_timeout
         mission = cfg.mission or self._discover_mission(deadline)
         self._ks = ks = busmod.KeySpace(mission)
@@ -205,9 +210,7 @@ class Agent:
         for ch in ("progress", "tour", "detection"):
             self._pubs[ch] = st.enter_context(busmod.reliable_publisher(s, ks.robot(self.robot_id, ch)))
         st.enter_context(s.declare_subscriber(ks.assign(self.robot_id), self._on_assign_sample))
-        st.enter_context(s.declare_subscriber(ks.control, self._on_control_sample))
-        st.enter_context(s.declare_subscriber(ks.status, self._on_status_sample))
-        st.enter_context(s.declare_subscriber(ks.robots("pose"), self._on_pose_sample))
+        self._subscribe_shared(s, st, ks)
         st.enter_context(s.declare_queryable(ks.state(self.robot_id), self._on_state_query))
         if cfg.ros2 is not None:
             from executive.ros2.bridge import AgentBridge
@@ -229,6 +232,12 @@ class Agent:
         st.enter_context(s.liveliness().declare_token(ks.alive(self.robot_id)))
         self._fetch_assignment()
 
+    def _subscribe_shared(self, s: Any, st: contextlib.ExitStack, ks: busmod.KeySpace) -> None:
+        """The keys every agent hears (control, status, peers' poses); a fleet subscribes once for all."""
+        st.enter_context(s.declare_subscriber(ks.control, self._on_control_sample))
+        st.enter_context(s.declare_subscriber(ks.status, self._on_status_sample))
+        st.enter_context(s.declare_subscriber(ks.robots("pose"), self._on_pose_sample))
+
     def _discover_mission(self, deadline: float) -> str:
         while time.monotonic() < deadline:
             for reply in self._session.liveliness().get("bcov/*/supervisor/alive", timeout=1.0):
@@ -239,7 +248,7 @@ class Agent:
         raise AgentSetupError("no supervisor found (no bcov/*/supervisor/alive token); give --mission or check --connect")
 
     def _fetch_graph(self) -> bool:
-        for payload in busmod.query(self._session, self._ks.graph, timeout=2.0):
+        for payload in self._graph_replies():
             msg, reason = decode("graph", payload)
             if msg is None:
                 self.drops.drop(reason)
@@ -253,6 +262,10 @@ class Agent:
         for payload in busmod.query(self._session, self._ks.assign(self.robot_id), timeout=1.0):
             self._inbox.put(("assign", payload))
 
+    def _graph_replies(self) -> list[bytes]:
+        """The supervisor's graph replies (a fleet asks once for all its members)."""
+        return busmod.query(self._session, self._ks.graph, timeout=2.0)
+
     def set_graph(self, msg: GraphMessage) -> bool:
         """Adopt a graph after verifying its digest (False and a drop if it does not match)."""
         from planner.network import network_from_graph, shortest_paths
@@ -261,8 +274,7 @@ class Agent:
             self.drops.drop("bad_graph")
             return False
         self.graph = msg.graph
-        self.net = network_from_graph(msg.graph)
-        self.sp = shortest_paths(self.net)
+        self.net, self.sp = _routing_tables(msg.digest, msg.graph, network_from_graph, shortest_paths)
         self.digest = msg.digest
         self.objects = list(msg.objects)
         self._shapes = None
@@ -658,10 +670,7 @@ class Agent:
         def beat() -> None:
             period = 1.0 / self.config.publish_hz
             while not self._hb_stop.wait(period):
-                now = time.monotonic()
-                routing = self._routing_since
-                ticking = self._last_tick is not None and now - self._last_tick <= self.config.hang_limit
-                if ticking or (routing is not None and now - routing <= self.config.route_limit):
+                if self.heartbeat_covers(time.monotonic()):
                     try:
                         self._publish_heartbeat()
                     except Exception:  # noqa: BLE001 - the session is closing
@@ -669,6 +678,17 @@ class Agent:
 
         self._hb_thread = threading.Thread(target=beat, name=f"heartbeat-{self.robot_id}", daemon=True)
         self._hb_thread.start()
+
+    def heartbeat_covers(self, now: float) -> bool:
+        """True when a heartbeat outside ``step()`` is honest: the loop ticked within ``hang_limit``
+        or is routing (within ``route_limit``); a hung agent must still look hung."""
+        routing = self._routing_since
+        ticking = self._last_tick is not None and now - self._last_tick <= self.config.hang_limit
+        return ticking or (routing is not None and now - routing <= self.config.route_limit)
+
+    def has_work(self) -> bool:
+        """True when the next ``step()`` handles messages (it may route or query the bus)."""
+        return not self._inbox.empty() or self._pending is not None or self._end_claim
 
     def _publish_pose(self) -> None:
         if self.robot is not None:
@@ -722,6 +742,22 @@ class Agent:
         self._stack.close()
         self._pubs.clear()
         self._session = None
+
+
+_TABLES: dict[str, tuple] = {}
+_TABLES_LOCK = threading.Lock()
+
+
+def _routing_tables(digest: str, graph: Any, network_from_graph: Any, shortest_paths: Any) -> tuple:
+    """(network, all-pairs shortest paths) of a graph, computed once per digest in this process
+    (the agents of a fleet share them; they are read-only).  The two newest graphs are kept."""
+    with _TABLES_LOCK:
+        if digest not in _TABLES:
+            net = network_from_graph(graph)
+            _TABLES[digest] = (net, shortest_paths(net))
+            while len(_TABLES) > 2:
+                _TABLES.pop(next(iter(_TABLES)))
+        return _TABLES[digest]
 
 
 def main(config: AgentConfig, stop: threading.Event | None = None) -> int:
