@@ -686,8 +686,11 @@ class Agent:
         ticking = self._last_tick is not None and now - self._last_tick <= self.config.hang_limit
         return ticking or (routing is not None and now - routing <= self.config.route_limit)
 
-    def has_work(self) -> bool:
-        """True when the next ``step()`` handles messages (it may route or query the bus)."""
+    def has_work(self, now: float) -> bool:
+        """True when the next ``step()`` at ``now`` handles messages or resyncs after a gap
+        (it may route, or query the bus)."""
+        if self._last_tick is not None and now - self._last_tick > self.config.resync_gap:
+            return True
         return not self._inbox.empty() or self._pending is not None or self._end_claim
 
     def _publish_pose(self) -> None:
