@@ -197,6 +197,43 @@ def register(app: typer.Typer) -> None:
         )
         raise typer.Exit(main(cfg, stop))
 
+    @app.command("fleet")
+    @handles_errors
+    def fleet_cmd(
+        robots: int = typer.Option(..., "--robots", help="Number of simulated agents in this process."),
+        connect: list[str] = typer.Option([busmod.DEFAULT_ENDPOINT], "--connect", help="Router endpoint(s)."),
+        zenoh_config: Optional[Path] = _ZCONF,
+        mission: Optional[str] = typer.Option(None, "--mission", help="Mission name (default: discovered from the supervisor)."),
+        id_prefix: str = typer.Option("r", "--id-prefix", help="Robot ids are PREFIX<first>..PREFIX<first+N-1>."),
+        first: int = typer.Option(1, "--first", help="Index of the first robot id."),
+        time_scale: float = typer.Option(1.0, "--time-scale", help="Simulated speed multiplier."),
+        proximity: Optional[float] = typer.Option(None, "--proximity", help="Proximity radius (0 disables; default from the supervisor)."),
+        rate: float = typer.Option(20.0, "--rate", help="Control ticks per second of the shared tick loop."),
+        workers: int = typer.Option(4, "--workers", help="Threads stepping members that route or query."),
+        crash: list[str] = typer.Option([], "--fail", help="ROBOT@SECONDS: simulated crash of a member (its token and "
+                                       "declarations dropped) that many seconds after its first assignment; repeatable."),
+        world: Optional[Path] = _WORLD,
+    ) -> None:
+        """Run N simulated agents in one process (one Zenoh session, one tick loop, a routing pool)."""
+        from agents.agent import AgentConfig
+        from agents.fleet import FleetConfig, FleetError, main, member_ids, parse_fail
+
+        if robots < 1:
+            fail(f"--robots must be at least 1 (got {robots})")
+        if time_scale <= 0 or rate <= 0 or workers < 1:
+            fail("--time-scale and --rate must be positive, --workers at least 1")
+        try:
+            fails = parse_fail(list(crash), member_ids(id_prefix, first, robots))
+        except FleetError as exc:
+            fail(str(exc))
+        stop = _stop_on_signals()
+        acfg = AgentConfig(
+            robot="", connect=list(connect), zenoh_config=str(zenoh_config) if zenoh_config else None,
+            mission=busmod.mission_slug(mission) if mission else None, time_scale=time_scale, proximity=proximity,
+            rate=rate, world=_world_objects(world),
+        )
+        raise typer.Exit(main(FleetConfig(robots=robots, agent=acfg, id_prefix=id_prefix, first=first, workers=workers, fail=fails), stop))
+
     @app.command("start")
     @handles_errors
     def start_cmd(

@@ -1,0 +1,361 @@
+"""A fleet: N simulated agents in one process (issue 12 pt 6), each the same ``agents.agent.Agent``
+behind its own ``PointRobot`` seam (Williams & Burdick ICRA 2006, Sections IV-A.2-4, IV-B, V).
+
+What the members share, so that 100-500 of them fit in one process:
+- one Zenoh session (each member still declares its own liveliness token, publishers, assignment
+  subscriber and state queryable on it, so the supervisor detects the loss of each robot alone);
+- one subscriber each for control, status and every robot's pose, decoded once and handed to each
+  member (poses go into a grid index: a member's proximity check reads the cells around it only);
+- the graph query, and the routing tables of each graph (``agents.agent._routing_tables``);
+- bounded threads: one tick loop steps every idle member (kinematics, heartbeat, pose); a member
+  with messages to handle (it may route, or query the bus) steps on a worker pool instead, and
+  while it is there the tick loop heartbeats for it (``Agent.heartbeat_covers``), so routing never
+  silences a heartbeat.
+
+``fail`` simulates the crash of a member, for tests and benchmarks: ``(robot, seconds)`` drops
+every declaration of that member (its token first among them, as a killed process would) that many
+seconds after it adopted its first assignment; it publishes nothing more.
+"""
+
+from __future__ import annotations
+
+import concurrent.futures
+import contextlib
+import math
+import queue
+import sys
+import threading
+import time
+from collections import Counter
+from dataclasses import dataclass, field, replace
+from typing import Any
+
+import msgspec
+
+from agents.agent import Agent, AgentConfig, AgentSetupError, AgentStatus
+from executive import bus as busmod
+from executive.messages import decode
+
+__all__ = ["FleetConfig", "Fleet", "FleetError", "PeerIndex", "parse_fail", "member_ids", "main"]
+
+
+class FleetError(ValueError):
+    """A bad fleet option (``--fail``, ``--robots``)."""
+
+
+@dataclass
+class FleetConfig:
+    robots: int
+    agent: AgentConfig
+    """The members' common config (its ``robot`` is ignored; ``rate`` is the fleet's tick rate)."""
+    id_prefix: str = "r"
+    first: int = 1
+    """Members are ``{id_prefix}{first}`` .. ``{id_prefix}{first + robots - 1}``."""
+    workers: int = 4
+    """Threads that step members with messages to handle (routing)."""
+    fail: list[tuple[str, float]] = field(default_factory=list)
+    """(robot, seconds after its first assignment): simulated crashes."""
+
+
+def member_ids(prefix: str, first: int, n: int) -> list[str]:
+    return [f"{prefix}{i}" for i in range(first, first + n)]
+
+
+def parse_fail(specs: list[str], ids: list[str]) -> list[tuple[str, float]]:
+    """``ROBOT@SECONDS`` options, checked against the fleet's ids."""
+    out = []
+    for spec in specs:
+        robot, sep, t = spec.partition("@")
+        try:
+            seconds = float(t)
+        except ValueError:
+            seconds = math.nan
+        if not sep or not math.isfinite(seconds) or seconds < 0:
+            raise FleetError(f"--fail {spec!r}: expected ROBOT@SECONDS, e.g. r7@12.5 (seconds after its first assignment)")
+        if robot not in ids:
+            raise FleetError(f"--fail {spec!r}: {robot} is not a member of this fleet ({ids[0]}..{ids[-1]})")
+        out.append((robot, seconds))
+    return out
+
+
+class PeerIndex:
+    """Every robot's newest pose (``(Pose, time seen)``), bucketed on a grid of ``cell`` units so that
+    the peers within ``cell`` of a point are found in its 3x3 cells (Section IV-B's radius <= cell)."""
+
+    def __init__(self, cell: float) -> None:
+        self.cell = max(float(cell), 1e-6)
+        self._lock = threading.Lock()
+        self._at: dict[str, tuple[int, int]] = {}
+        self._cells: dict[tuple[int, int], dict[str, tuple[Any, float]]] = {}
+
+    def _key(self, x: float, y: float) -> tuple[int, int]:
+        return (math.floor(x / self.cell), math.floor(y / self.cell))
+
+    def put(self, pose: Any, seen: float) -> None:
+        k = self._key(pose.x, pose.y)
+        with self._lock:
+            old = self._at.get(pose.robot)
+            if old is not None and old != k:
+                self._cells[old].pop(pose.robot, None)
+            self._at[pose.robot] = k
+            self._cells.setdefault(k, {})[pose.robot] = (pose, seen)
+
+    def near(self, x: float, y: float) -> list[tuple[str, tuple[Any, float]]]:
+        i, j = self._key(x, y)
+        with self._lock:
+            return [item for di in (-1, 0, 1) for dj in (-1, 0, 1) for item in self._cells.get((i + di, j + dj), {}).items()]
+
+    def __len__(self) -> int:
+        return len(self._at)
+
+
+class _Peers:
+    """A member's view of the index, as ``ProximityPolicy.peers``: the others near its robot."""
+
+    def __init__(self, index: PeerIndex, member: Agent) -> None:
+        self._index, self._member = index, member
+
+    def items(self) -> list[tuple[str, tuple[Any, float]]]:
+        robot = self._member.robot
+        if robot is None:
+            return []
+        x, y = robot.position()
+        return [(rid, v) for rid, v in self._index.near(x, y) if rid != self._member.robot_id]
+
+    def __len__(self) -> int:
+        return len(self._index)
+
+
+class _Member(Agent):
+    """An agent of a fleet: the fleet's subscriptions and graph replies feed it."""
+
+    def __init__(self, config: AgentConfig, fleet: "Fleet") -> None:
+        super().__init__(config)
+        self.fleet = fleet
+        self.policy.peers = _Peers(fleet.peers, self)
+        self.first_assigned: float | None = None
+
+    def _subscribe_shared(self, s: Any, st: contextlib.ExitStack, ks: busmod.KeySpace) -> None:
+        pass  # Fleet._subscribe_shared hands each member the decoded control and status, and the pose index
+
+    def _graph_replies(self) -> list[bytes]:
+        return self.fleet.graph_replies(self._session, self._ks)
+
+    def handle(self, channel: str, payload: Any) -> None:
+        if isinstance(payload, msgspec.Struct):  # decoded once by the fleet for every member
+            self.on_control(payload) if channel == "control" else self.on_status(payload)
+        else:
+            super().handle(channel, payload)
+
+    def on_assignment(self, a: Any) -> bool:
+        adopted = super().on_assignment(a)
+        if adopted and self.first_assigned is None:
+            self.first_assigned = time.monotonic()
+        return adopted
+
+    def _publish(self, channel: str, msg: Any) -> None:
+        super()._publish(channel, msg)
+        self.fleet.count(channel)
+
+    def deliver(self, channel: str, msg: Any) -> None:
+        self._inbox.put((channel, msg))
+
+
+class Fleet:
+    """``robots`` members on one session; ``run(stop)`` until every member is done or ``stop``."""
+
+    def __init__(self, config: FleetConfig) -> None:
+        self.config = config
+        self.ids = member_ids(config.id_prefix, config.first, config.robots)
+        self.peers = PeerIndex(1.0)
+        self.members: dict[str, _Member] = {}
+        self.sent: Counter = Counter()
+        """Messages published by the members, per channel."""
+        self._count_lock = threading.Lock()
+        self._graph_lock = threading.Lock()
+        self._graph: tuple[float, list[bytes]] = (-math.inf, [])
+        self._ks: busmod.KeySpace | None = None
+        self._done: queue.SimpleQueue = queue.SimpleQueue()
+        """(robot, member set up | None if it failed | AgentStatus of a step on the pool)."""
+
+    # -------------------------------------------------------------- shared feeds
+    def count(self, channel: str) -> None:
+        with self._count_lock:
+            self.sent[channel] += 1
+
+    def graph_replies(self, session: Any, ks: busmod.KeySpace) -> list[bytes]:
+        """The supervisor's graph replies, asked at most once a second for the whole fleet."""
+        with self._graph_lock:
+            at, replies = self._graph
+            if time.monotonic() - at > 1.0 or not replies:
+                replies = busmod.query(session, ks.graph, timeout=2.0)
+                self._graph = (time.monotonic(), replies)
+            return replies
+
+    def _subscribe_shared(self, s: Any, st: contextlib.ExitStack, ks: busmod.KeySpace) -> None:
+        def broadcast(channel: str):
+            def cb(sample: Any) -> None:
+                msg, reason = decode(channel, sample.payload.to_bytes())
+                for m in list(self.members.values()):
+                    if msg is None:
+                        m.drops.drop(reason)
+                    else:
+                        m.deliver(channel, msg)
+
+            return cb
+
+        def on_pose(sample: Any) -> None:
+            msg, _ = decode("pose", sample.payload.to_bytes())
+            parsed = ks.parse(str(sample.key_expr))
+            if msg is not None and parsed is not None and parsed[1] == msg.robot:
+                self.peers.put(msg, time.monotonic())
+
+        st.enter_context(s.declare_subscriber(ks.control, broadcast("control")))
+        st.enter_context(s.declare_subscriber(ks.status, broadcast("status")))
+        st.enter_context(s.declare_subscriber(ks.robots("pose"), on_pose))
+
+    # -------------------------------------------------------------------- run
+    def run(self, stop: threading.Event) -> int:
+        """0 when every member finished, 1 if one failed, 2 when set-up failed (a line on stderr)."""
+        import zenoh
+
+        from executive.security import explain_open_failure, redact
+
+        acfg = self.config.agent
+        with contextlib.ExitStack() as st:
+            try:
+                zconf = busmod.make_config(mode="client", endpoints=acfg.connect, config_file=acfg.zenoh_config)
+            except Exception as exc:  # zenoh raises ZError
+                return _setup_failed(f"bad Zenoh config {acfg.zenoh_config}: {redact(str(exc))}")
+            try:
+                session = st.enter_context(zenoh.open(zconf))
+            except Exception as exc:  # zenoh raises ZError
+                return _setup_failed(explain_open_failure(zconf, exc))
+            st.callback(self._shutdown_members)  # after the pool's last step, before the session closes
+            pool = concurrent.futures.ThreadPoolExecutor(self.config.workers, thread_name_prefix="fleet")
+            st.callback(pool.shutdown, wait=True, cancel_futures=True)
+            first = _Member(replace(acfg, robot=self.ids[0]), self)
+            try:
+                first.setup(session)  # finds the mission (discovery if not given) and the graph
+            except AgentSetupError as exc:
+                first.shutdown()
+                return _setup_failed(str(exc))
+            self._ks = first._ks
+            self.peers = PeerIndex(max(first.proximity * 1.2, 1e-3))  # the cells hold the proximity radius
+            first.policy.peers = _Peers(self.peers, first)
+            self._subscribe_shared(session, st, self._ks)
+            self.members[first.robot_id] = first
+            print(f"fleet: {self.config.robots} agents joining mission {self._ks.mission} ({self.ids[0]}..{self.ids[-1]}) "
+                  f"on one session {session.zid()}", file=sys.stderr, flush=True)
+            return self._loop(session, pool, stop)
+
+    def _loop(self, session: Any, pool: Any, stop: threading.Event) -> int:
+        """The tick loop; members set up on the pool join it as they come up (each heartbeats at once)."""
+        period = 1.0 / self.config.agent.rate
+        beat_period = 1.0 / self.config.agent.publish_hz
+        done = self._done
+        busy: dict[str, float] = {}
+        """Members stepping on the pool -> when the tick loop last heartbeat for them."""
+        fails = dict(self.config.fail)
+        mcfg = replace(self.config.agent, mission=self._ks.mission)
+        failed = False
+        setup_error: list[str] = []
+        joining = len(self.ids) - 1
+
+        def up(rid: str) -> None:
+            m = _Member(replace(mcfg, robot=rid), self)
+            try:
+                m.setup(session)
+            except AgentSetupError as exc:
+                m.shutdown()
+                setup_error.append(str(exc))
+                m = None
+            done.put((rid, m))
+
+        def on_pool(m: _Member) -> None:
+            try:
+                status = m.step()
+            except Exception as exc:  # noqa: BLE001 - one member's bug must not stop the fleet
+                print(f"[fleet] {m.robot_id}: {type(exc).__name__}: {exc}", file=sys.stderr, flush=True)
+                status = AgentStatus.FAILURE
+            done.put((m.robot_id, status))
+
+        for rid in self.ids[1:]:
+            pool.submit(up, rid)
+        next_t = time.monotonic()
+        while (self.members or joining) and not stop.is_set():
+            if setup_error:
+                return _setup_failed(setup_error[0])
+            now = time.monotonic()
+            finished: list[tuple[str, AgentStatus]] = []
+            while True:
+                try:
+                    rid, result = done.get_nowait()
+                except queue.Empty:
+                    break
+                if isinstance(result, _Member):
+                    joining -= 1
+                    self.members[rid] = result
+                elif result is None:
+                    joining -= 1
+                else:
+                    busy.pop(rid, None)
+                    finished.append((rid, result))
+            for rid, m in list(self.members.items()):
+                if rid in busy:
+                    if now - busy[rid] >= beat_period and m.heartbeat_covers(now):
+                        busy[rid] = now
+                        m._publish_heartbeat()
+                    continue
+                t_fail = fails.get(rid)
+                if t_fail is not None and m.first_assigned is not None and now - m.first_assigned >= t_fail:
+                    print(f"[fleet] {rid}: simulated crash ({t_fail:g} s after its first assignment): "
+                          f"its token and declarations are dropped", file=sys.stderr, flush=True)
+                    self._drop(rid)
+                    continue
+                if m.has_work(now):
+                    busy[rid] = now
+                    pool.submit(on_pool, m)
+                    continue
+                finished.append((rid, m.step(now)))
+            for rid, status in finished:
+                if status is not AgentStatus.RUNNING and rid in self.members:
+                    failed |= status is AgentStatus.FAILURE
+                    self._drop(rid)
+            next_t += period
+            delay = next_t - time.monotonic()
+            if delay > 0:
+                stop.wait(delay)
+            else:
+                next_t = time.monotonic()  # behind: tick at once, never in a burst
+        return 1 if failed else 0
+
+    def _drop(self, rid: str) -> None:
+        m = self.members.pop(rid, None)
+        if m is not None:
+            m.shutdown()
+
+    def _shutdown_members(self) -> None:
+        while True:  # members whose set-up ended after the loop did
+            try:
+                rid, result = self._done.get_nowait()
+            except queue.Empty:
+                break
+            if isinstance(result, _Member):
+                self.members.setdefault(rid, result)
+        for rid in list(self.members):
+            self._drop(rid)
+
+
+def _setup_failed(message: str) -> int:
+    print(f"error: fleet: {message}", file=sys.stderr, flush=True)
+    return 2
+
+
+def main(config: FleetConfig, stop: threading.Event | None = None) -> int:
+    """Run the fleet (``Fleet.run``); prints what the members published on exit."""
+    fleet = Fleet(config)
+    code = fleet.run(stop or threading.Event())
+    sent = ", ".join(f"{ch} {n}" for ch, n in sorted(fleet.sent.items()))
+    print(f"fleet: published {sent or 'nothing'}", file=sys.stderr, flush=True)
+    return code
