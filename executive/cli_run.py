@@ -254,6 +254,8 @@ def register(app: typer.Typer) -> None:
         standby: bool = typer.Option(False, "--standby", help="Failover topology: two routers in a mesh (--listen and --standby-listen), an active and a hot-standby supervisor."),
         standby_listen: Optional[str] = typer.Option(None, "--standby-listen", help="Endpoint of the second router with --standby (default: a free port on --listen's host)."),
         takeover_timeout: float = typer.Option(1.5, "--takeover-timeout", help="With --standby: seconds of silence from the active supervisor before the standby takes over."),
+        fleet: Optional[bool] = typer.Option(None, "--fleet/--no-fleet", help="Run the agents as one `fleet` process "
+                                             "(default: when more than 20, unless --secure or --ros2)."),
     ) -> None:
         """Run a whole mission on this machine: supervisor, agents (and recorder) as child processes."""
         from executive.start import StartConfig, run_start
@@ -272,7 +274,7 @@ def register(app: typer.Typer) -> None:
             heartbeat_timeout=heartbeat_timeout, proximity=proximity, live=False if plain else None, secure=secure,
             method=_method(method), keep_or_revise=keep_or_revise,
             foxglove=foxglove, standby=standby, standby_listen=standby_listen, takeover_timeout=takeover_timeout,
-            ros2=ros2_options(ros2, ros_domain, ros2_connect), world=str(world) if world else None,
+            ros2=ros2_options(ros2, ros_domain, ros2_connect), world=str(world) if world else None, fleet=fleet,
         )
         if standby_listen and not standby:
             fail("--standby-listen needs --standby")

@@ -57,6 +57,20 @@ class StartConfig:
     standby_listen: str | None = None
     """The second router's endpoint (default: ``listen``'s host, a free port)."""
     takeover_timeout: float = 1.5
+    fleet: bool | None = None
+    """Run the agents as one ``bcov-mission fleet`` process; None: when there are more than
+    :data:`FLEET_THRESHOLD` of them (and neither ``secure`` nor ``ros2``, which need a session per robot)."""
+
+
+FLEET_THRESHOLD = 20
+"""``start`` runs more agents than this as one fleet process (``agents.fleet``)."""
+
+
+def uses_fleet(cfg: StartConfig, k: int) -> bool:
+    """Whether ``start`` runs its ``k`` agents as one fleet process."""
+    if cfg.fleet is not None:
+        return cfg.fleet
+    return k > FLEET_THRESHOLD and not cfg.secure and cfg.ros2 is None
 
 
 def mesh_endpoints(cfg: StartConfig) -> list[str]:
@@ -154,6 +168,10 @@ def run_start(cfg: StartConfig, stop: threading.Event | None = None) -> int:
     """The files the recorder wrote, in order (a new part each time it had to be restarted)."""
     t0 = time.time()
     events: list[str] = []
+    if uses_fleet(cfg, k) and (cfg.secure or cfg.ros2 is not None):
+        print("error: start --fleet with --secure or --ros2 is not supported (a fleet shares one session; "
+              "those need one per robot)", file=sys.stderr)
+        return 2
     if cfg.standby and cfg.secure:
         print("error: start --standby with --secure is not supported yet (the routers would need the ACL)", file=sys.stderr)
         return 2
@@ -173,6 +191,15 @@ def run_start(cfg: StartConfig, stop: threading.Event | None = None) -> int:
             argv += ["--world", os.path.abspath(cfg.world)]
         kids.spawn(name, child_command(*argv))
         agents.append(name)
+
+    def spawn_fleet() -> None:
+        argv = ["fleet", "--robots", str(k), *_connect_args(eps, 0), "--mission", mission.name, "--time-scale", str(cfg.time_scale)]
+        if cfg.proximity is not None:
+            argv += ["--proximity", str(cfg.proximity)]
+        if cfg.world:
+            argv += ["--world", os.path.abspath(cfg.world)]
+        kids.spawn("fleet", child_command(*argv))
+        agents.append("fleet")
 
     def emit(line: str) -> None:
         events.append(line)
@@ -249,9 +276,12 @@ def run_start(cfg: StartConfig, stop: threading.Event | None = None) -> int:
             kids.spawn("standby", child_command(*argv, "--standby", *cfg.extra_supervisor_args))
             rec_note += (f"; standby supervisor (pid {kids.procs['standby'].pid}); routers {', '.join(eps)} "
                          f"(pids {', '.join(str(kids.procs[f'router{i}'].pid) for i in range(len(eps)))})")
-        for i in range(k):
-            spawn_agent(f"r{i + 1}")
-        emit(f"[   0.00s] started supervisor and {k} agents (pids {', '.join(str(kids.procs[n].pid) for n in ['supervisor', *agents])}; logs in {logdir}){rec_note}")
+        if uses_fleet(cfg, k):
+            spawn_fleet()
+        else:
+            for i in range(k):
+                spawn_agent(f"r{i + 1}")
+        emit(f"[   0.00s] started supervisor and {k} agents{' in one fleet process' if agents == ['fleet'] else ''} (pids {', '.join(str(kids.procs[n].pid) for n in ['supervisor', *agents])}; logs in {logdir}){rec_note}")
         state_path = run_state.write(run_state.new_state(cfg.listen, mission.name, str(creds) if creds else None))
         step(f"router up on {cfg.listen}, operator session open{rec_note}; {k} agents spawned; waiting for them to join"
              f"{' (operator commands follow this run by default)' if state_path else ''}")
