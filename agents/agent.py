@@ -537,7 +537,9 @@ class Agent:
         if self.robot is not None and self.assignment is not None:
             self._drive(now, dt)
         if now >= self._next_pub:
-            self._next_pub = now + 1.0 / self.config.publish_hz
+            # a fixed-rate schedule: late ticks do not stretch the period (publish_hz holds on average)
+            period = 1.0 / self.config.publish_hz
+            self._next_pub = self._next_pub + period if self._next_pub + period > now else now + period
             if self._hb_thread is None:
                 self._publish_heartbeat()
             self._publish_pose()
