@@ -248,7 +248,7 @@ class Agent:
         raise AgentSetupError("no supervisor found (no bcov/*/supervisor/alive token); give --mission or check --connect")
 
     def _fetch_graph(self) -> bool:
-        for payload in self._graph_replies():
+        for payload in busmod.query(self._session, self._ks.graph, timeout=2.0):
             msg, reason = decode("graph", payload)
             if msg is None:
                 self.drops.drop(reason)
@@ -262,15 +262,11 @@ class Agent:
         for payload in busmod.query(self._session, self._ks.assign(self.robot_id), timeout=1.0):
             self._inbox.put(("assign", payload))
 
-    def _graph_replies(self) -> list[bytes]:
-        """The supervisor's graph replies (a fleet asks once for all its members)."""
-        return busmod.query(self._session, self._ks.graph, timeout=2.0)
-
     def set_graph(self, msg: GraphMessage) -> bool:
         """Adopt a graph after verifying its digest (False and a drop if it does not match)."""
         from planner.network import network_from_graph, shortest_paths
 
-        if graph_digest(msg.graph) != msg.digest:
+        if not self._digest_ok(msg):
             self.drops.drop("bad_graph")
             return False
         self.graph = msg.graph
@@ -290,6 +286,10 @@ class Agent:
         if self.vertex < 0:
             self.vertex = msg.graph.depot
         return True
+
+    def _digest_ok(self, msg: GraphMessage) -> bool:
+        """The graph hashes to its digest (a fleet checks it once for all its members)."""
+        return graph_digest(msg.graph) == msg.digest
 
     # ------------------------------------------------------------- callbacks
     def _on_assign_sample(self, sample) -> None:
