@@ -138,8 +138,15 @@ class _Member(Agent):
     def _subscribe_shared(self, s: Any, st: contextlib.ExitStack, ks: busmod.KeySpace) -> None:
         pass  # Fleet._subscribe_shared hands each member the decoded control and status, and the pose index
 
-    def _graph_replies(self) -> list[bytes]:
-        return self.fleet.graph_replies(self._session, self._ks)
+    def _fetch_graph(self) -> bool:
+        msg = self.fleet.graph_message(self._session, self._ks)
+        if msg is None:
+            return False
+        self.set_graph(msg)
+        return self.graph is not None and self.digest == msg.digest
+
+    def _digest_ok(self, msg: Any) -> bool:
+        return msg is self.fleet.verified_graph or super()._digest_ok(msg)
 
     def handle(self, channel: str, payload: Any) -> None:
         if isinstance(payload, msgspec.Struct):  # decoded once by the fleet for every member
@@ -173,7 +180,9 @@ class Fleet:
         """Messages published by the members, per channel."""
         self._count_lock = threading.Lock()
         self._graph_lock = threading.Lock()
-        self._graph: tuple[float, list[bytes]] = (-math.inf, [])
+        self._graph_at = -math.inf
+        self.verified_graph: Any = None
+        """The newest graph message whose digest the fleet checked (members skip the check for it)."""
         self._ks: busmod.KeySpace | None = None
         self._done: queue.SimpleQueue = queue.SimpleQueue()
         """(robot, member set up | None if it failed | AgentStatus of a step on the pool)."""
@@ -183,14 +192,20 @@ class Fleet:
         with self._count_lock:
             self.sent[channel] += 1
 
-    def graph_replies(self, session: Any, ks: busmod.KeySpace) -> list[bytes]:
-        """The supervisor's graph replies, asked at most once a second for the whole fleet."""
+    def graph_message(self, session: Any, ks: busmod.KeySpace) -> Any:
+        """The supervisor's graph, decoded and checked against its digest once for the whole fleet
+        (asked again at most once a second, when a member needs another); None if no valid one came."""
+        from executive.messages import graph_digest
+
         with self._graph_lock:
-            at, replies = self._graph
-            if time.monotonic() - at > 1.0 or not replies:
-                replies = busmod.query(session, ks.graph, timeout=2.0)
-                self._graph = (time.monotonic(), replies)
-            return replies
+            if time.monotonic() - self._graph_at > 1.0 or self.verified_graph is None:
+                self._graph_at = time.monotonic()
+                for payload in busmod.query(session, ks.graph, timeout=2.0):
+                    msg, _ = decode("graph", payload)
+                    if msg is not None and graph_digest(msg.graph) == msg.digest:
+                        self.verified_graph = msg
+                        break
+            return self.verified_graph
 
     def _subscribe_shared(self, s: Any, st: contextlib.ExitStack, ks: busmod.KeySpace) -> None:
         def broadcast(channel: str):
