@@ -19,6 +19,7 @@ seconds after it adopted its first assignment; it publishes nothing more.
 
 from __future__ import annotations
 
+import collections
 import concurrent.futures
 import contextlib
 import math
@@ -26,7 +27,6 @@ import queue
 import sys
 import threading
 import time
-from collections import Counter
 from dataclasses import dataclass, field, replace
 from typing import Any
 
@@ -176,7 +176,7 @@ class Fleet:
         self.ids = member_ids(config.id_prefix, config.first, config.robots)
         self.peers = PeerIndex(1.0)
         self.members: dict[str, _Member] = {}
-        self.sent: Counter = Counter()
+        self.sent: collections.Counter = collections.Counter()
         """Messages published by the members, per channel."""
         self._count_lock = threading.Lock()
         self._graph_lock = threading.Lock()
@@ -184,6 +184,10 @@ class Fleet:
         self.verified_graph: Any = None
         """The newest graph message whose digest the fleet checked (members skip the check for it)."""
         self._ks: busmod.KeySpace | None = None
+        self.ticks: collections.deque = collections.deque(maxlen=100_000)
+        """Duration of each pass of the tick loop (s)."""
+        self.pool_steps: collections.deque = collections.deque(maxlen=100_000)
+        """Duration of each step on the pool (s): routing, queries."""
         self._done: queue.SimpleQueue = queue.SimpleQueue()
         """(robot, member set up | None if it failed | AgentStatus of a step on the pool)."""
 
@@ -269,8 +273,8 @@ class Fleet:
         period = 1.0 / self.config.agent.rate
         beat_period = 1.0 / self.config.agent.publish_hz
         done = self._done
-        busy: dict[str, float] = {}
-        """Members stepping on the pool -> when the tick loop last heartbeat for them."""
+        busy: dict[str, list[float]] = {}
+        """Members handed to the pool (queued or stepping) -> [since, when the tick loop last heartbeat for them]."""
         fails = dict(self.config.fail)
         mcfg = replace(self.config.agent, mission=self._ks.mission)
         failed = False
@@ -288,11 +292,13 @@ class Fleet:
             done.put((rid, m))
 
         def on_pool(m: _Member) -> None:
+            t0 = time.monotonic()
             try:
                 status = m.step()
             except Exception as exc:  # noqa: BLE001 - one member's bug must not stop the fleet
                 print(f"[fleet] {m.robot_id}: {type(exc).__name__}: {exc}", file=sys.stderr, flush=True)
                 status = AgentStatus.FAILURE
+            self.pool_steps.append(time.monotonic() - t0)
             done.put((m.robot_id, status))
 
         for rid in self.ids[1:]:
@@ -318,8 +324,11 @@ class Fleet:
                     finished.append((rid, result))
             for rid, m in list(self.members.items()):
                 if rid in busy:
-                    if now - busy[rid] >= beat_period and m.heartbeat_covers(now):
-                        busy[rid] = now
+                    # queued behind other members, or routing: the fleet's own delay, never a hang of the
+                    # member (a hung fleet stops this loop, and so every heartbeat), up to route_limit
+                    since, beat = busy[rid]
+                    if now - beat >= beat_period and now - since <= m.config.route_limit:
+                        busy[rid][1] = now
                         m._publish_heartbeat()
                     continue
                 t_fail = fails.get(rid)
@@ -329,7 +338,7 @@ class Fleet:
                     self._drop(rid)
                     continue
                 if m.has_work(now):
-                    busy[rid] = now
+                    busy[rid] = [now, now]
                     pool.submit(on_pool, m)
                     continue
                 finished.append((rid, m.step(now)))
@@ -337,6 +346,7 @@ class Fleet:
                 if status is not AgentStatus.RUNNING and rid in self.members:
                     failed |= status is AgentStatus.FAILURE
                     self._drop(rid)
+            self.ticks.append(time.monotonic() - now)
             next_t += period
             delay = next_t - time.monotonic()
             if delay > 0:
@@ -373,4 +383,9 @@ def main(config: FleetConfig, stop: threading.Event | None = None) -> int:
     code = fleet.run(stop or threading.Event())
     sent = ", ".join(f"{ch} {n}" for ch, n in sorted(fleet.sent.items()))
     print(f"fleet: published {sent or 'nothing'}", file=sys.stderr, flush=True)
+    for what, xs in (("tick loop passes", fleet.ticks), ("steps on the pool", fleet.pool_steps)):
+        if xs:
+            xs = sorted(xs)
+            print(f"fleet: {len(xs)} {what}: p50 {xs[len(xs) // 2] * 1e3:.1f} ms, p95 {xs[int(len(xs) * 0.95)] * 1e3:.1f} ms, "
+                  f"max {xs[-1] * 1e3:.1f} ms, total {sum(xs):.1f} s", file=sys.stderr, flush=True)
     return code
