@@ -10,8 +10,13 @@
    secure (auth + per-robot access control), in the same run, one client session per
    simulated agent in both modes (benchmarks/executive_secure.py ``secure_vs_plain``).
    On by default; ``--no-secure`` skips it.
+4. The fleet figures of issue 12 pt 6 (benchmarks/executive_fleet.py ``fleet_section``): loss ->
+   every survivor on its new tour with 100 robots on field-120, supervisor CPU with 100 robots,
+   the recorder at 500 robots, a whole field-120 mission with 50 robots; the agents in ``fleet``
+   processes.  ``--fleet-only`` prints just these (about 4 minutes on 2 cores); ``--no-fleet`` skips them.
 
     python benchmarks/executive.py [--mission missions/sparse.toml] [--trials 20] [--agents 50] [--seconds 20] [--no-secure]
+                                   [--fleet-only | --no-fleet]
 """
 
 from __future__ import annotations
@@ -301,11 +306,19 @@ def main() -> None:
     ap.add_argument("--secure", action=argparse.BooleanOptionalAction, default=True,
                     help="also measure secure mode against plain in this run (default: on)")
     ap.add_argument("--secure-trials", type=int, default=None, help="trials per mode for the comparison (default: --trials)")
+    ap.add_argument("--fleet", action=argparse.BooleanOptionalAction, default=True, help="the fleet figures of issue 12 (default: on)")
+    ap.add_argument("--fleet-only", action="store_true", help="only the fleet figures")
+    ap.add_argument("--fleet-parts", default="loss,recorder,mission", help="which fleet figures (re-measure one)")
     args = ap.parse_args()
     import tempfile
 
     logdir = Path(args.logdir or tempfile.mkdtemp(prefix="bcov-bench-"))
     logdir.mkdir(parents=True, exist_ok=True)
+    if args.fleet_only:
+        from benchmarks.executive_fleet import fleet_section
+
+        fleet_section(logdir, parts=tuple(args.fleet_parts.split(",")))
+        return
     print(f"replanning latency on {args.mission}, {args.robots} agents, {args.trials} trials (logs in {logdir})")
     lat = latency(args.mission, args.trials, args.robots, args.time_scale, logdir) if args.trials > 0 else []
     if len(lat) >= 2:
@@ -315,6 +328,10 @@ def main() -> None:
     print(f"supervisor CPU: {pct:.1f}% of one core (target < 30%)")
     if args.secure:
         secure_section(args, logdir)
+    if args.fleet:
+        from benchmarks.executive_fleet import fleet_section
+
+        fleet_section(logdir, parts=tuple(args.fleet_parts.split(",")))
 
 
 def secure_section(args, logdir: Path) -> dict:
