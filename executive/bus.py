@@ -142,6 +142,21 @@ client that lost its router for 2.5 s unconnected for up to 4 s more after the r
 a ``--resume`` found no agent in its wait window."""
 
 
+WIDE_TX_QUEUE = 16
+"""Batches per priority (the most Zenoh allows) in the transmit queue of a router's links and of a fleet's session (Zenoh's
+default: 2).  Heartbeats are express (one batch each): with two slots a link to a subscriber that
+lags for a moment (a Python callback waiting for its interpreter) fills at once, the router waits
+``wait_before_drop`` per message and then drops, and the sender backs up too.  Measured with 500
+robots at 10 Hz (benchmarks/executive_fleet.py): 30-40% of the heartbeats lost."""
+
+
+def widen_tx_queue(conf: zenoh.Config, batches: int = WIDE_TX_QUEUE) -> zenoh.Config:
+    """Give every priority of ``conf``'s transmit queue ``batches`` batches."""
+    prios = ("control", "real_time", "interactive_high", "interactive_low", "data_high", "data", "data_low", "background")
+    conf.insert_json5("transport/link/tx/queue/size", json.dumps({p: batches for p in prios}))
+    return conf
+
+
 def router_config(listen: list[str], connect: list[str] | None = None) -> zenoh.Config:
     """Router on ``listen`` endpoints, multicast scouting off; ``connect``: other routers of a mesh
     (retried for ever, so the routers of a mesh may start in any order)."""
@@ -151,7 +166,7 @@ def router_config(listen: list[str], connect: list[str] | None = None) -> zenoh.
     conf.insert_json5("connect/retry", json.dumps(RETRY))
     conf.insert_json5("connect/exit_on_failure", json.dumps({"router": False, "peer": False, "client": False}))
     # The router keeps the endpoint: a restarted supervisor rebinds the same port.
-    return conf
+    return widen_tx_queue(conf)
 
 
 def client_config(connect: list[str]) -> zenoh.Config:
@@ -379,13 +394,15 @@ def reliable_publisher(session: zenoh.Session, key: str) -> zenoh.Publisher:
     )
 
 
-def lossy_publisher(session: zenoh.Session, key: str, *, urgent: bool = False) -> zenoh.Publisher:
+def lossy_publisher(session: zenoh.Session, key: str, *, urgent: bool = False, express: bool = True) -> zenoh.Publisher:
     """Default (drop on congestion) publisher for periodic data: heartbeats, poses.
 
-    ``urgent``: sent ahead of bulk data (Zenoh priority INTERACTIVE_HIGH, express: not batched),
-    for heartbeats, whose lateness the supervisor reads as a hung robot."""
+    ``urgent``: sent ahead of bulk data (Zenoh priority INTERACTIVE_HIGH, and ``express``: not
+    batched), for heartbeats, whose lateness the supervisor reads as a hung robot.  A fleet's
+    session batches them (``express=False``): hundreds of express messages a tick, a batch each,
+    overflow the link's queue (``widen_tx_queue``)."""
     if urgent:
-        return session.declare_publisher(key, priority=zenoh.Priority.INTERACTIVE_HIGH, express=True)
+        return session.declare_publisher(key, priority=zenoh.Priority.INTERACTIVE_HIGH, express=express)
     return session.declare_publisher(key)
 
 
