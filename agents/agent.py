@@ -205,7 +205,8 @@ class Agent:
         self._ks = ks = busmod.KeySpace(mission)
         s, st = self._session, self._stack
         self.session_id = str(s.zid())
-        self._pubs["heartbeat"] = st.enter_context(busmod.lossy_publisher(s, ks.robot(self.robot_id, "heartbeat"), urgent=True))
+        self._pubs["heartbeat"] = st.enter_context(busmod.lossy_publisher(s, ks.robot(self.robot_id, "heartbeat"), urgent=True,
+                                                                          express=session is None))  # a fleet's link batches them
         self._pubs["pose"] = st.enter_context(busmod.lossy_publisher(s, ks.robot(self.robot_id, "pose")))
         for ch in ("progress", "tour", "detection"):
             self._pubs[ch] = st.enter_context(busmod.reliable_publisher(s, ks.robot(self.robot_id, ch)))
