@@ -39,6 +39,10 @@ from executive.messages import decode
 __all__ = ["FleetConfig", "Fleet", "FleetError", "PeerIndex", "parse_fail", "member_ids", "main"]
 
 
+SETUP_THREADS = 16
+"""Members set up at once (``Agent.setup``: queries and a liveliness check, mostly waiting)."""
+
+
 class FleetError(ValueError):
     """A bad fleet option (``--fail``, ``--robots``)."""
 
@@ -188,6 +192,8 @@ class Fleet:
         """Duration of each pass of the tick loop (s)."""
         self.pool_steps: collections.deque = collections.deque(maxlen=100_000)
         """Duration of each step on the pool (s): routing, queries."""
+        self._shared: queue.SimpleQueue = queue.SimpleQueue()
+        """Decoded control and status messages, for every member."""
         self._done: queue.SimpleQueue = queue.SimpleQueue()
         """(robot, member set up | None if it failed | AgentStatus of a step on the pool)."""
 
@@ -215,11 +221,11 @@ class Fleet:
         def broadcast(channel: str):
             def cb(sample: Any) -> None:
                 msg, reason = decode(channel, sample.payload.to_bytes())
-                for m in list(self.members.values()):
-                    if msg is None:
+                if msg is not None:
+                    self._shared.put((channel, msg))  # the tick loop hands it to every member
+                else:
+                    for m in list(self.members.values()):
                         m.drops.drop(reason)
-                    else:
-                        m.deliver(channel, msg)
 
             return cb
 
@@ -244,6 +250,8 @@ class Fleet:
         with contextlib.ExitStack() as st:
             try:
                 zconf = busmod.make_config(mode="client", endpoints=acfg.connect, config_file=acfg.zenoh_config)
+                if acfg.zenoh_config is None:
+                    _fleet_link(zconf)
             except Exception as exc:  # zenoh raises ZError
                 return _setup_failed(f"bad Zenoh config {acfg.zenoh_config}: {redact(str(exc))}")
             try:
@@ -253,6 +261,10 @@ class Fleet:
             st.callback(self._shutdown_members)  # after the pool's last step, before the session closes
             pool = concurrent.futures.ThreadPoolExecutor(self.config.workers, thread_name_prefix="fleet")
             st.callback(pool.shutdown, wait=True, cancel_futures=True)
+            # set-ups mostly wait for replies (graph, liveliness, assignment): more of them at once, and
+            # never in the way of a member that routes
+            joins = concurrent.futures.ThreadPoolExecutor(min(SETUP_THREADS, self.config.robots), thread_name_prefix="fleet-join")
+            st.callback(joins.shutdown, wait=True, cancel_futures=True)
             first = _Member(replace(acfg, robot=self.ids[0]), self)
             try:
                 first.setup(session)  # finds the mission (discovery if not given) and the graph
@@ -266,10 +278,10 @@ class Fleet:
             self.members[first.robot_id] = first
             print(f"fleet: {self.config.robots} agents joining mission {self._ks.mission} ({self.ids[0]}..{self.ids[-1]}) "
                   f"on one session {session.zid()}", file=sys.stderr, flush=True)
-            return self._loop(session, pool, stop)
+            return self._loop(session, pool, joins, stop)
 
-    def _loop(self, session: Any, pool: Any, stop: threading.Event) -> int:
-        """The tick loop; members set up on the pool join it as they come up (each heartbeats at once)."""
+    def _loop(self, session: Any, pool: Any, joins: Any, stop: threading.Event) -> int:
+        """The tick loop; members set up on ``joins`` join it as they come up (each heartbeats at once)."""
         period = 1.0 / self.config.agent.rate
         beat_period = 1.0 / self.config.agent.publish_hz
         done = self._done
@@ -302,7 +314,7 @@ class Fleet:
             done.put((m.robot_id, status))
 
         for rid in self.ids[1:]:
-            pool.submit(up, rid)
+            joins.submit(up, rid)
         next_t = time.monotonic()
         while (self.members or joining) and not stop.is_set():
             if setup_error:
@@ -322,6 +334,19 @@ class Fleet:
                 else:
                     busy.pop(rid, None)
                     finished.append((rid, result))
+            while True:
+                try:
+                    channel, msg = self._shared.get_nowait()
+                except queue.Empty:
+                    break
+                for rid, m in self.members.items():
+                    # handled at once by an idle member (cheap: no routing, at most an end claim that makes
+                    # it step on the pool next); a member on the pool finds it in its inbox
+                    try:
+                        m.deliver(channel, msg) if rid in busy else m.handle(channel, msg)
+                    except Exception as exc:  # noqa: BLE001 - a bad message must never stop the robot
+                        m.drops.drop("wrong_type")
+                        print(f"[fleet] {rid}: error handling {channel}: {exc!r}", file=sys.stderr, flush=True)
             for rid, m in list(self.members.items()):
                 if rid in busy:
                     # queued behind other members, or routing: the fleet's own delay, never a hang of the
@@ -370,6 +395,19 @@ class Fleet:
                 self.members.setdefault(rid, result)
         for rid in list(self.members):
             self._drop(rid)
+
+
+FLEET_WAIT_BEFORE_DROP_US = 20_000
+"""How long the fleet waits for room in its transmit queue before its lossy publishers drop (Zenoh's
+default 1 ms).  One link carries every member's express heartbeat (a batch each) and one tick
+publishes hundreds of them; on a loaded host the transmit thread is not scheduled within 1 ms."""
+
+
+def _fleet_link(conf: Any) -> None:
+    import json
+
+    busmod.widen_tx_queue(conf)  # the most Zenoh allows (16)
+    conf.insert_json5("transport/link/tx/queue/congestion_control/drop/wait_before_drop", json.dumps(FLEET_WAIT_BEFORE_DROP_US))
 
 
 def _setup_failed(message: str) -> int:
