@@ -46,7 +46,8 @@ def machine() -> str:
             model = next((ln.split(":", 1)[1].strip() for ln in f if ln.startswith("model name")), model)
     except OSError:
         pass
-    return f"{model}, {os.cpu_count()} logical cores, {platform.python_implementation()} {platform.python_version()}"
+    load = ", load average %.1f" % os.getloadavg()[0] if hasattr(os, "getloadavg") else ""
+    return f"{model}, {os.cpu_count()} logical cores, {platform.python_implementation()} {platform.python_version()}{load}"
 
 
 class LossFigures(NamedTuple):
@@ -67,7 +68,7 @@ def _fleet(ep: str, mission: str, robots: int, time_scale: float, log: Path, *ex
 
 
 def loss_and_cpu(robots: int, losses: int, time_scale: float, logdir: Path, *, first_loss: float = 18.0,
-                 spacing: float = 4.0, cpu_window: float = 8.0) -> LossFigures:
+                 spacing: float = 5.0, cpu_window: float = 8.0) -> LossFigures:
     """Figures 1 and 2 in one mission (see the module docstring)."""
     from planner.mission import load
 
@@ -108,14 +109,24 @@ def loss_and_cpu(robots: int, losses: int, time_scale: float, logdir: Path, *, f
         revision: list[float] = []
         survivors: list[int] = []
         for v in victims:
+            rev = None
             try:
                 lost = w.wait(lambda: [e for e in w.events if e.kind == "lost" and e.robot == v], first_loss + spacing * losses + 30)[0]
                 rev = w.wait(lambda: [e for e in w.events if e.kind == "replanned" and e.stamp >= lost.stamp and v not in e.robots], 30)[0]
                 alive = set(rev.robots)
-                tours = w.wait(lambda: (lambda got: got if set(got) >= alive else None)(
-                    {t.robot: t for t in w.tours if t.plan_seq >= rev.plan_seq and t.robot in alive}), 30)
+
+                def adopted():
+                    # a survivor lost before it adopted (the next victim, on a loaded host) is not waited for
+                    gone = {e.robot for e in w.events if e.kind == "lost"}
+                    got = {t.robot: t for t in w.tours if t.plan_seq >= rev.plan_seq and t.robot in alive}
+                    return got if set(got) >= alive - gone else None
+
+                tours = w.wait(adopted, 30)
             except TimeoutError:
-                print(f"  loss of {v}: timed out (logs in {logdir})", flush=True)
+                seen = {t.robot for t in w.tours if rev is not None and t.plan_seq >= rev.plan_seq}
+                missing = sorted(set(rev.robots) - seen) if rev is not None else []
+                print(f"  loss of {v}: timed out ({'no revision' if rev is None else f'no new tour from {missing[:10]}'}; "
+                      f"logs in {logdir})", flush=True)
                 continue
             out.append((max(t.stamp for t in tours.values()) - lost.stamp) * 1000.0)
             revision.append((rev.stamp - lost.stamp) * 1000.0)
@@ -249,6 +260,7 @@ def fleet_section(logdir: Path, *, loss_robots: int = 100, losses: int = 8, reco
     p95 = percentile(lat, 95, method="inclusive") if lat else float("nan")
     lost_msgs = {ch: rf.published.get(ch, 0) - rf.recorded.get(ch, 0) for ch in ("heartbeat", "pose")}
     st = lf.status_ms
+    print(f"\nmachine: {machine()} (at the end)")
     print(f"\n| measure | target | measured |\n|---|---|---|")
     print(f"| loss -> every survivor on its new tour, p95, {loss_robots} robots on field-120 | <= 300 ms | "
           f"p95 {p95:.0f} ms, p50 {statistics.median(lat) if lat else float('nan'):.0f} ms, max {max(lat) if lat else float('nan'):.0f} ms "

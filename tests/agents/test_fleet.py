@@ -95,3 +95,14 @@ def test_a_fleet_loses_one_member_and_the_others_complete_the_mission(tmp_path):
         log = (tmp_path / "fleet.log").read_text()
         assert "r3: simulated crash" in log
         assert "fleet: published heartbeat" in log
+
+
+def test_start_runs_a_fleet_above_the_threshold_unless_told_or_secure():
+    from executive.start import FLEET_THRESHOLD, StartConfig, uses_fleet
+
+    cfg = StartConfig(mission="m.toml")
+    assert not uses_fleet(cfg, FLEET_THRESHOLD)
+    assert uses_fleet(cfg, FLEET_THRESHOLD + 1)
+    assert not uses_fleet(StartConfig(mission="m.toml", secure=True), 100)  # one session cannot be 100 robots' credentials
+    assert uses_fleet(StartConfig(mission="m.toml", fleet=True), 2)
+    assert not uses_fleet(StartConfig(mission="m.toml", fleet=False), 100)
