@@ -4,13 +4,15 @@ behind its own ``PointRobot`` seam (Williams & Burdick ICRA 2006, Sections IV-A.
 What the members share, so that 100-500 of them fit in one process:
 - one Zenoh session (each member still declares its own liveliness token, publishers, assignment
   subscriber and state queryable on it, so the supervisor detects the loss of each robot alone);
-- one subscriber each for control, status and every robot's pose, decoded once and handed to each
-  member (poses go into a grid index: a member's proximity check reads the cells around it only);
-- the graph query, and the routing tables of each graph (``agents.agent._routing_tables``);
+- one subscriber each for control, status and every robot's pose, decoded once: the tick loop hands
+  control and status to every member; poses go into a grid index, and a member's proximity check
+  reads the cells around it only;
+- the graph (fetched, and its digest checked, once) and its routing tables (``agents.agent._routing_tables``);
 - bounded threads: one tick loop steps every idle member (kinematics, heartbeat, pose); a member
-  with messages to handle (it may route, or query the bus) steps on a worker pool instead, and
-  while it is there the tick loop heartbeats for it (``Agent.heartbeat_covers``), so routing never
-  silences a heartbeat.
+  with an order or a query to handle steps on a worker pool instead, and while it waits there or
+  routes, the tick loop heartbeats for it (up to ``route_limit``: the delay is the fleet's, and a hung
+  fleet stops the loop and so every heartbeat); set-ups run on a pool of their own;
+- one link: its transmit queue widened, the members' heartbeats batched rather than express.
 
 ``fail`` simulates the crash of a member, for tests and benchmarks: ``(robot, seconds)`` drops
 every declaration of that member (its token first among them, as a killed process would) that many
@@ -305,11 +307,7 @@ class Fleet:
 
         def on_pool(m: _Member) -> None:
             t0 = time.monotonic()
-            try:
-                status = m.step()
-            except Exception as exc:  # noqa: BLE001 - one member's bug must not stop the fleet
-                print(f"[fleet] {m.robot_id}: {type(exc).__name__}: {exc}", file=sys.stderr, flush=True)
-                status = AgentStatus.FAILURE
+            status = self._step(m, None)
             self.pool_steps.append(time.monotonic() - t0)
             done.put((m.robot_id, status))
 
@@ -366,7 +364,7 @@ class Fleet:
                     busy[rid] = [now, now]
                     pool.submit(on_pool, m)
                     continue
-                finished.append((rid, m.step(now)))
+                finished.append((rid, self._step(m, now)))
             for rid, status in finished:
                 if status is not AgentStatus.RUNNING and rid in self.members:
                     failed |= status is AgentStatus.FAILURE
@@ -379,6 +377,14 @@ class Fleet:
             else:
                 next_t = time.monotonic()  # behind: tick at once, never in a burst
         return 1 if failed else 0
+
+    @staticmethod
+    def _step(m: _Member, now: float | None) -> AgentStatus:
+        try:
+            return m.step(now)
+        except Exception as exc:  # noqa: BLE001 - one member's bug must not stop the fleet
+            print(f"[fleet] {m.robot_id}: {type(exc).__name__}: {exc}", file=sys.stderr, flush=True)
+            return AgentStatus.FAILURE
 
     def _drop(self, rid: str) -> None:
         m = self.members.pop(rid, None)
