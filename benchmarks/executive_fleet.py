@@ -261,7 +261,7 @@ def fleet_section(logdir: Path, *, loss_robots: int = 100, losses: int = 8, reco
     lost_msgs = {ch: rf.published.get(ch, 0) - rf.recorded.get(ch, 0) for ch in ("heartbeat", "pose")}
     st = lf.status_ms
     print(f"\nmachine: {machine()} (at the end)")
-    print(f"\n| measure | target | measured |\n|---|---|---|")
+    print("\n| measure | target | measured |\n|---|---|---|")
     print(f"| loss -> every survivor on its new tour, p95, {loss_robots} robots on field-120 | <= 300 ms | "
           f"p95 {p95:.0f} ms, p50 {statistics.median(lat) if lat else float('nan'):.0f} ms, max {max(lat) if lat else float('nan'):.0f} ms "
           f"over {len(lat)} losses ({min(lf.survivors, default=0)}-{max(lf.survivors, default=0)} survivors; the supervisor's revision "
