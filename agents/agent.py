@@ -193,34 +193,38 @@ class Agent:
     peers = property(lambda self: self.policy.peers)
 
     # ------------------------------------------------------------------ setup
-    def setup(self) -> None:
-        """Connect, find the mission, declare the token, fetch the graph and the assignment."""
+    def setup(self, session: Any = None) -> None:
+        """Connect, find the mission, declare the token, fetch the graph and the assignment.
+        ``session``: an open Zenoh session shared with other agents (``agents.fleet``); the
+        agent declares on it and never closes it."""
         import zenoh
 
         cfg = self.config
         from executive.security import explain_open_failure, redact
 
-        try:
-            zconf = busmod.make_config(mode="client", endpoints=cfg.connect, config_file=cfg.zenoh_config)
-        except Exception as exc:  # zenoh raises ZError
-            raise AgentSetupError(f"bad Zenoh config {cfg.zenoh_config}: {redact(str(exc))}") from None
-        try:
-            self._session = self._stack.enter_context(zenoh.open(zconf))
-        except Exception as exc:  # zenoh raises ZError
-            raise AgentSetupError(explain_open_failure(zconf, exc)) from None
+        if session is not None:
+            self._session = session
+        else:
+            try:
+                zconf = busmod.make_config(mode="client", endpoints=cfg.connect, config_file=cfg.zenoh_config)
+            except Exception as exc:  # zenoh raises ZError
+                raise AgentSetupError(f"bad Zenoh config {cfg.zenoh_config}: {redact(str(exc))}") from None
+            try:
+                self._session = self._stack.enter_context(zenoh.open(zconf))
+            except Exception as exc:  # zenoh raises ZError
+                raise AgentSetupError(explain_open_failure(zconf, exc)) from None
         deadline = time.monotonic() + cfg.setup_timeout
         mission = cfg.mission or self._discover_mission(deadline)
         self._ks = ks = busmod.KeySpace(mission)
         s, st = self._session, self._stack
         self.session_id = str(s.zid())
-        self._pubs["heartbeat"] = st.enter_context(busmod.lossy_publisher(s, ks.robot(self.robot_id, "heartbeat"), urgent=True))
+        self._pubs["heartbeat"] = st.enter_context(busmod.lossy_publisher(s, ks.robot(self.robot_id, "heartbeat"), urgent=True,
+                                                                          express=session is None))  # a fleet's link batches them
         self._pubs["pose"] = st.enter_context(busmod.lossy_publisher(s, ks.robot(self.robot_id, "pose")))
         for ch in ("progress", "tour", "detection", "cut"):
             self._pubs[ch] = st.enter_context(busmod.reliable_publisher(s, ks.robot(self.robot_id, ch)))
         st.enter_context(s.declare_subscriber(ks.assign(self.robot_id), self._on_assign_sample))
-        st.enter_context(s.declare_subscriber(ks.control, self._on_control_sample))
-        st.enter_context(s.declare_subscriber(ks.status, self._on_status_sample))
-        st.enter_context(s.declare_subscriber(ks.robots("pose"), self._on_pose_sample))
+        self._subscribe_shared(s, st, ks)
         st.enter_context(s.declare_queryable(ks.state(self.robot_id), self._on_state_query))
         if cfg.ros2 is not None:
             from executive.ros2.bridge import AgentBridge
@@ -241,6 +245,12 @@ class Agent:
         # Presence last: from here on the agent heartbeats at once (step() publishes on its first tick).
         st.enter_context(s.liveliness().declare_token(ks.alive(self.robot_id)))
         self._fetch_assignment()
+
+    def _subscribe_shared(self, s: Any, st: contextlib.ExitStack, ks: busmod.KeySpace) -> None:
+        """The keys every agent hears (control, status, peers' poses); a fleet subscribes once for all."""
+        st.enter_context(s.declare_subscriber(ks.control, self._on_control_sample))
+        st.enter_context(s.declare_subscriber(ks.status, self._on_status_sample))
+        st.enter_context(s.declare_subscriber(ks.robots("pose"), self._on_pose_sample))
 
     def _discover_mission(self, deadline: float) -> str:
         while time.monotonic() < deadline:
@@ -270,12 +280,11 @@ class Agent:
         """Adopt a graph after verifying its digest (False and a drop if it does not match)."""
         from planner.network import network_from_graph, shortest_paths
 
-        if graph_digest(msg.graph) != msg.digest:
+        if not self._digest_ok(msg):
             self.drops.drop("bad_graph")
             return False
         self.graph = msg.graph
-        self.net = network_from_graph(msg.graph)
-        self.sp = shortest_paths(self.net)
+        self.net, self.sp = _routing_tables(msg.digest, msg.graph, network_from_graph, shortest_paths)
         self.digest = msg.digest
         self.objects = list(msg.objects)
         self._shapes = None
@@ -291,6 +300,10 @@ class Agent:
         if self.vertex < 0:
             self.vertex = msg.graph.depot
         return True
+
+    def _digest_ok(self, msg: GraphMessage) -> bool:
+        """The graph hashes to its digest (a fleet checks it once for all its members)."""
+        return graph_digest(msg.graph) == msg.digest
 
     # ------------------------------------------------------------- callbacks
     def _on_assign_sample(self, sample) -> None:
@@ -595,7 +608,9 @@ class Agent:
             self._drive(now, dt)
         self._watch_contact(now)
         if now >= self._next_pub:
-            self._next_pub = now + 1.0 / self.config.publish_hz
+            # a fixed-rate schedule: late ticks do not stretch the period (publish_hz holds on average)
+            period = 1.0 / self.config.publish_hz
+            self._next_pub = self._next_pub + period if self._next_pub + period > now else now + period
             if self._hb_thread is None:
                 self._publish_heartbeat()
             self._publish_pose()
@@ -733,10 +748,7 @@ class Agent:
         def beat() -> None:
             period = 1.0 / self.config.publish_hz
             while not self._hb_stop.wait(period):
-                now = time.monotonic()
-                routing = self._routing_since
-                ticking = self._last_tick is not None and now - self._last_tick <= self.config.hang_limit
-                if ticking or (routing is not None and now - routing <= self.config.route_limit):
+                if self.heartbeat_covers(time.monotonic()):
                     try:
                         self._publish_heartbeat()
                     except Exception:  # noqa: BLE001 - the session is closing
@@ -744,6 +756,20 @@ class Agent:
 
         self._hb_thread = threading.Thread(target=beat, name=f"heartbeat-{self.robot_id}", daemon=True)
         self._hb_thread.start()
+
+    def heartbeat_covers(self, now: float) -> bool:
+        """True when a heartbeat outside ``step()`` is honest: the loop ticked within ``hang_limit``
+        or is routing (within ``route_limit``); a hung agent must still look hung."""
+        routing = self._routing_since
+        ticking = self._last_tick is not None and now - self._last_tick <= self.config.hang_limit
+        return ticking or (routing is not None and now - routing <= self.config.route_limit)
+
+    def has_work(self, now: float) -> bool:
+        """True when the next ``step()`` at ``now`` handles messages or resyncs after a gap
+        (it may route, or query the bus)."""
+        if self._last_tick is not None and now - self._last_tick > self.config.resync_gap:
+            return True
+        return not self._inbox.empty() or self._pending is not None or self._end_claim
 
     def _publish_pose(self) -> None:
         if self.robot is not None:
@@ -797,6 +823,22 @@ class Agent:
         self._stack.close()
         self._pubs.clear()
         self._session = None
+
+
+_TABLES: dict[str, tuple] = {}
+_TABLES_LOCK = threading.Lock()
+
+
+def _routing_tables(digest: str, graph: Any, network_from_graph: Any, shortest_paths: Any) -> tuple:
+    """(network, all-pairs shortest paths) of a graph, computed once per digest in this process
+    (the agents of a fleet share them; they are read-only).  The two newest graphs are kept."""
+    with _TABLES_LOCK:
+        if digest not in _TABLES:
+            net = network_from_graph(graph)
+            _TABLES[digest] = (net, shortest_paths(net))
+            while len(_TABLES) > 2:
+                _TABLES.pop(next(iter(_TABLES)))
+        return _TABLES[digest]
 
 
 def main(config: AgentConfig, stop: threading.Event | None = None) -> int:
