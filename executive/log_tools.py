@@ -774,7 +774,7 @@ def check_log(log: Log) -> CheckResult:
                 if getattr(got, f) != getattr(want, f):
                     return CheckResult(n, confirmed, revisions, f"{where}: {key[0]} plan_seq {key[1]}: {f} recorded {getattr(got, f)!r}, re-derived {getattr(want, f)!r}")
             confirmed += 1
-    extra = sorted(set(recorded) - derived, key=lambda k: (k[1], _natural(k[0])))
+    extra = sorted(set(recorded) - derived, key=lambda k: (k[1], bus.robot_order(k[0])))
     if extra:
         robot, seq = extra[0]
         return CheckResult(n, confirmed, revisions, f"the log holds an assignment for {robot} plan_seq {seq} that the core does not derive")

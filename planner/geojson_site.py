@@ -240,7 +240,7 @@ def loads_site(text: str, source: str = "<site>") -> Site:
         pts = [coords] if kind in ("depot", "circle") else coords
         spans.append((len(flat), len(flat) + len(pts)))
         flat.extend(p[:2] for p in pts)
-    for (i, _oid, _kind, _c), (a, b) in zip(parts, spans):
+    for (i, _oid, _what, _c), (a, b) in zip(parts, spans):
         for p in flat[a:b]:
             if not all(math.isfinite(c) for c in p):
                 raise MissionError(f"{source}: {_label(i, coll.features[i])}: position {list(p)} is not finite")

@@ -149,10 +149,14 @@ def _break(kind: str) -> tuple[dict, str]:
         feats.append({"type": "Feature", "id": "gate-2", "properties": {"role": "depot"},
                       "geometry": copy.deepcopy(feats[0]["geometry"])})
         return d, rf"two depots: features\[0\] 'gate' and features\[{len(feats) - 1}\] 'gate-2'"
+    if kind == "depot-polygon":
+        feats[0]["geometry"] = copy.deepcopy(feats[k]["geometry"])
+        return d, r"features\[0\] 'gate': the depot must be a Point, not a Polygon"
     raise AssertionError(kind)
 
 
-BAD = ("non-convex", "holes", "multipolygon", "self-intersecting", "crs", "too-close", "no-depot", "two-depots")
+BAD = ("non-convex", "holes", "multipolygon", "self-intersecting", "crs", "too-close", "no-depot", "two-depots",
+       "depot-polygon")
 
 
 @pytest.mark.parametrize("kind", BAD)
