@@ -29,7 +29,7 @@ from planner.graph import build_graph
 from planner.krpp import route, solve
 from planner.mission import Mission
 from planner.network import network_from_graph, shortest_paths
-from tests.common import CIRCLE, ROOT, SQUARE, mission_from, shared_path
+from tests.common import CIRCLE, SQUARE, mission_from, shared_path
 
 VALIDATOR = "tools/validate_mcap.py"
 SCHEMAS_DIR = "tools/foxglove_schemas"

@@ -4,7 +4,6 @@ client process against an in-process secured router on a free loopback port)."""
 from __future__ import annotations
 
 import json
-import os
 import socket
 import stat
 import subprocess

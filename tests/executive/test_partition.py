@@ -8,7 +8,6 @@ standby cut from the active supervisor never becomes a second active one."""
 from __future__ import annotations
 
 import contextlib
-import re
 import signal
 import time
 from pathlib import Path

@@ -8,7 +8,6 @@ the README's copy step made, and run there; the operator runs where ``creds`` is
 
 from __future__ import annotations
 
-import json
 import os
 import re
 import signal

@@ -6,7 +6,6 @@ assignment and abort the mission.  Needs the security integration in the CLI
 
 from __future__ import annotations
 
-import os
 import re
 import signal
 import subprocess
