@@ -347,10 +347,9 @@ class Agent:
             self.mission_over_at = time.monotonic()
 
     def _confirm_end(self) -> None:
-        """A final status came on the status key, where anyone can publish: stop only if the
-        supervisor says so when asked (its command queryable), or once no supervisor is alive."""
-        from executive.messages import Status
-
+        """A final status came on the status key, where anyone can publish without the ACL: stop
+        only if the supervisor says so when asked (its status queryable, which a robot may query
+        under the ACL too), or once no supervisor is alive."""
         now = time.monotonic()
         if not self._end_claim or self.mission_over or now - self._end_checked < 0.5:
             return
@@ -358,12 +357,11 @@ class Agent:
         self._end_claim = False
         self._graph_fetched = -math.inf
         ended = None
-        for payload in busmod.query(self._session, self._ks.command, encode(Status()), timeout=1.0):
-            reply, _ = decode("reply", payload)
-            st = reply.status if reply is not None else None
-            if st is not None:
-                ended = st.phase in ("finished", "aborted", "failed") and st.graph_digest == self.digest
-                break
+        replies = busmod.query(self._session, self._ks.status, timeout=1.0, every=True)
+        answers = [st for st in (decode("status", p)[0] for p in replies) if st is not None and st.epoch >= self.epoch]
+        if answers:  # a standby does not answer; of two actives (a split), the newer term's
+            st = max(answers, key=lambda x: x.epoch)
+            ended = st.phase in busmod.TERMINAL_PHASES and st.graph_digest == self.digest
         if ended is None:  # no answer (gone, or not ours to ask): only a supervisor that has left is believed
             ended = not any(r.ok is not None for r in self._session.liveliness().get(self._ks.supervisor_alive, timeout=1.0))
         if ended:

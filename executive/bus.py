@@ -98,7 +98,9 @@ CHANNELS: tuple[Channel, ...] = (
     Channel("assign", "assign", "Assignment", robots_read="own", queried_by=("robot",)),
     Channel("graph", "supervisor", "GraphMessage", queried_by=("robot", "operator", "recorder"), discoverable=True),
     Channel("command", "supervisor", "Command", queried_by=("operator",)),  # replies are Reply
-    Channel("status", "supervisor", "MissionStatus", robots_read="all"),
+    # robots confirm a final status with its sender (anyone may put on the key without the ACL):
+    # a query on the key itself, not a Status command (commands are the operator's alone)
+    Channel("status", "supervisor", "MissionStatus", robots_read="all", queried_by=("robot",)),
     Channel("events", "supervisor", "MissionEvent"),
     Channel("commands", "supervisor", "CommandRecord"),
     Channel("control", "supervisor", "Control", robots_read="all"),

@@ -199,6 +199,7 @@ class Supervisor:
         st.enter_context(s.declare_queryable(ks.graph, self._on_graph_query))
         st.enter_context(s.declare_queryable(f"{ks.root}/assign/*", self._on_assign_query))
         st.enter_context(s.declare_queryable(ks.command, self._on_command_query))
+        st.enter_context(s.declare_queryable(ks.status, self._on_status_query))
         for ch in ("heartbeat", "pose", "progress", "tour", "detection"):
             st.enter_context(s.declare_subscriber(ks.robots(ch), self._sample_cb(ch)))
         st.enter_context(s.liveliness().declare_subscriber(ks.robots("alive"), self._on_liveliness, history=True))
@@ -289,6 +290,13 @@ class Supervisor:
             payload = self.assignments.get(parsed[1])
             if payload is not None and self.role == "active":
                 query.reply(self.ks.assign(parsed[1]), payload)
+
+    def _on_status_query(self, query) -> None:
+        """The current status, for an agent confirming a final status it heard (agents/agent.py)."""
+        c = self.core  # read once: the loop may replace it meanwhile (an immutable value)
+        with query:
+            if self.role == "active" and c is not None:
+                query.reply(self.ks.status, encode(self.status(c)))
 
     def _on_command_query(self, query) -> None:
         if self.role != "active":
