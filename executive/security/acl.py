@@ -49,8 +49,9 @@ def access_control(prefix: str, robots: Iterable[str], *, tls: bool = False) -> 
     * robot ``rN`` may put, delete, declare liveliness tokens and queryables,
       and reply, only under ``PREFIX/robot/rN/**``; it receives its own
       assignment, every robot's pose (proximity, Section IV-B), the
-      supervisor's control and status; it may query the graph and its own
-      assignment, and watch the supervisor's liveliness (also by the
+      supervisor's control and status; it may query the graph, its own
+      assignment and the status (to confirm a final status with its sender:
+      never a command, so a robot cannot pause, replan or abort), and watch the supervisor's liveliness (also by the
       cross-mission discovery key ``bcov/*/supervisor/alive``); it answers
       the supervisor's ``PREFIX/robot/*/state`` queries;
     * only the supervisor may publish assignments or supervisor keys, declare

@@ -96,6 +96,7 @@ class Bus:
             self.router.declare_queryable(f"{P}/supervisor/command", self._answer(b"command-ok")),
             self.router.declare_queryable(f"{P}/supervisor/graph", self._answer(b"graph")),
             self.router.declare_queryable(f"{P}/assign/*", self._answer(b"assignment")),
+            self.router.declare_queryable(f"{P}/supervisor/status", self._answer(b"status")),
             self.router.liveliness().declare_token(f"{P}/supervisor/alive"),
         ]
         self.tokens.wait_for(f"{P}/supervisor/alive")
@@ -313,6 +314,8 @@ def test_only_the_operator_can_query_commands(bus):
     assert _replies(recorder, f"{P}/supervisor/graph") == [b"graph"]
     assert _replies(r1, f"{P}/supervisor/command") == []
     assert _replies(recorder, f"{P}/supervisor/command") == []
+    # A robot confirms a final status by asking the status key (agents/agent.py), not by a command.
+    assert _replies(r1, f"{P}/supervisor/status") == [b"status"]
     # A robot may fetch its own assignment, not another's.
     assert _replies(r1, f"{P}/assign/r1") == [b"assignment"]
     assert _replies(r1, f"{P}/assign/r2") == []
