@@ -22,6 +22,7 @@ import zenoh
 from executive import messages as m
 from executive import security as sec
 from executive.bus import KeySpace, free_port
+from tests.executive.recorder_support import validate_strict
 
 ROOT = Path(__file__).resolve().parents[2]
 MISSION = ROOT / "missions" / "sparse.toml"
@@ -101,24 +102,73 @@ def _scan_for_secrets(paths: list[Path], texts: list[str], secrets: list[str]) -
     return leaks
 
 
-def test_start_secure_completes_with_full_coverage(tmp_path):
-    port = free_port()
-    log = tmp_path / "secure.mcap"
-    run = subprocess.run(
-        _cli("start", str(MISSION), "--robots", "3", "--time-scale", "50", "--plain", "--secure",
-             "--listen", f"tcp/127.0.0.1:{port}", "--log", str(log)),
-        cwd=ROOT, capture_output=True, text=True, timeout=180,
-    )
-    assert run.returncode == 0, run.stdout[-2000:] + run.stderr[-2000:]
-    assert "coverage 100.0%" in run.stdout
-    from executive.log_tools import log_info, read_log
+SECURE_ROBOTS = ("r1", "r2", "r3")
+PLAIN_LOG_CHANNELS = {
+    *(f"bcov/sparse/robot/{r}/{ch}" for r in SECURE_ROBOTS for ch in ("heartbeat", "pose", "progress", "tour")),
+    *(f"bcov/sparse/assign/{r}" for r in SECURE_ROBOTS),
+    *(f"bcov/sparse/supervisor/{ch}" for ch in ("graph", "status", "events", "core", "commands", "control")),
+    "/scene/site", "/scene/plan", "/scene/robots", "/events", "/tf", "/liveliness", "/recorder/stats",
+}
+"""What the recorder of a plain ``start missions/sparse.toml --robots 3`` with a pause and a resume
+writes (measured): a secure run must record the same channels."""
 
-    info = log_info(read_log(str(log)))
+
+def test_start_secure_records_what_a_plain_run_does(tmp_path):
+    port = free_port()
+    endpoint = f"tcp/127.0.0.1:{port}"
+    log = tmp_path / "secure.mcap"
+    start = subprocess.Popen(
+        _cli("start", str(MISSION), "--robots", "3", "--time-scale", "50", "--plain", "--secure",
+             "--listen", endpoint, "--log", str(log)),
+        cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, start_new_session=True,
+    )
+    lines: list[str] = []
+    reader = threading.Thread(target=lambda: lines.extend(start.stdout), daemon=True)  # type: ignore[arg-type]
+    reader.start()
+    outputs: list[str] = []
+    try:
+        deadline = time.monotonic() + 90
+        creds = None
+        while creds is None or not any("joined r3" in x for x in lines):
+            assert time.monotonic() < deadline and start.poll() is None, "".join(lines)
+            found = [re.search(r"status --credentials (\S+)\)", x) for x in list(lines)]
+            creds = next((f.group(1) for f in found if f), None)
+            time.sleep(0.05)
+        # The operator commands a secure run through the printed credentials folder.
+        for command, expect in (("pause", "ok: paused"), ("resume", "ok: resumed")):
+            run = subprocess.run(_cli(command, "--credentials", creds, "--connect", endpoint, "--mission", "sparse"),
+                                 cwd=ROOT, capture_output=True, text=True, timeout=60)
+            outputs += [run.stdout, run.stderr]
+            assert run.returncode == 0 and run.stdout.startswith(expect), (run.stdout, run.stderr)
+        code = start.wait(timeout=120)
+    finally:
+        if start.poll() is None:
+            start.kill()
+            start.wait(10)
+        reader.join(timeout=10)
+        start.stdout.close()  # type: ignore[union-attr]
+    out = "".join(lines)
+    assert code == 0, out[-3000:]
+    assert "coverage 100.0%" in out
+    # The agents confirmed the end with the supervisor (a robot may ask the status key, not command)
+    # and left while it was up: their "left" events are in the output and the log, as in a plain run.
+    assert all(f"left {r}: mission finished" in out for r in SECURE_ROBOTS), out[-3000:]
+    from executive.log_tools import check_log, log_info, read_log
+
+    recorded = read_log(str(log))
+    info = log_info(recorded)
     assert info.coverage_status == pytest.approx(1.0)  # a fraction in MissionStatus
-    for robot in ("r1", "r2", "r3"):
-        assert info.channels.get(f"bcov/sparse/robot/{robot}/progress", 0) > 0  # the recorder heard the robots
+    assert set(info.channels) == PLAIN_LOG_CHANNELS, set(info.channels) ^ PLAIN_LOG_CHANNELS
+    assert info.channels["bcov/sparse/supervisor/control"] == 2 and info.channels["bcov/sparse/supervisor/commands"] == 2
+    assert info.events.get("left") == len(SECURE_ROBOTS) and info.events.get("joined") == len(SECURE_ROBOTS), info.events
+    assert info.events.get("finished") == 1, info.events
+    # `log check` replays the mission core's records against the recorded assignments.
+    checked = check_log(recorded)
+    assert checked.ok and checked.assignments == len(SECURE_ROBOTS), checked
     # its credentials were temporary: nothing in the log or the output looks like a password or a key
-    assert _scan_for_secrets([log], [run.stdout, run.stderr], []) == []
+    assert _scan_for_secrets([log], [out, *outputs], []) == []
+    strict = validate_strict(log)  # last: skips when ../shared is absent
+    assert strict.returncode == 0, strict.stdout[-3000:] + strict.stderr[-2000:]
 
 
 def test_impostor_r1_cannot_act_as_r2_or_command(tmp_path):
@@ -193,7 +243,7 @@ def test_impostor_r1_cannot_act_as_r2_or_command(tmp_path):
         as_robot = subprocess.run(_cli("status", "--zenoh-config", str(creds / "r3.json5"), "--mission", "sparse",
                                        "--connect", endpoint), cwd=ROOT, capture_output=True, text=True, timeout=60)
         outputs += [as_robot.stdout, as_robot.stderr]
-        assert as_robot.returncode == 1 and "no reply" in as_robot.stderr
+        assert as_robot.returncode == 1 and "no reply" in as_robot.stderr, (as_robot.returncode, as_robot.stdout, as_robot.stderr)
 
         assert finished.wait(120), "mission did not finish"
         token.undeclare()
