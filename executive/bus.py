@@ -95,7 +95,8 @@ CHANNELS: tuple[Channel, ...] = (
     Channel("detection", "robot", "Detection"),  # an object the plan does not know (issue 13, discovery)
     Channel("state", "robot", "AgentState", queried_by=("supervisor",)),
     Channel("alive", "robot", None),
-    Channel("assign", "assign", "Assignment", robots_read="own", queried_by=("robot",)),
+    # a robot fetches its own; a recorder or view started late, every robot's plan in force
+    Channel("assign", "assign", "Assignment", robots_read="own", queried_by=("robot", "recorder", "operator")),
     Channel("graph", "supervisor", "GraphMessage", queried_by=("robot", "operator", "recorder"), discoverable=True),
     Channel("command", "supervisor", "Command", queried_by=("operator",)),  # replies are Reply
     # robots confirm a final status with its sender (anyone may put on the key without the ACL):

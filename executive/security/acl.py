@@ -58,7 +58,9 @@ def access_control(prefix: str, robots: Iterable[str], *, tls: bool = False) -> 
       queryables there and reply (when it is a client of a separate router;
       the embedded router's own session is not filtered);
     * only the operator may query ``PREFIX/supervisor/command``;
-    * the recorder reads everything (and may fetch the graph) and writes nothing.
+    * the recorder reads everything (and may fetch the graph and every robot's
+      assignment: one started late still logs the plan in force) and writes
+      nothing; so does the operator role, which the live view uses.
     """
     ks = KeySpace.from_root(prefix)
     shared = acl_keys(ks, "*")

@@ -319,6 +319,9 @@ def test_only_the_operator_can_query_commands(bus):
     # A robot may fetch its own assignment, not another's.
     assert _replies(r1, f"{P}/assign/r1") == [b"assignment"]
     assert _replies(r1, f"{P}/assign/r2") == []
+    # A recorder or a view (operator) started late fetches every robot's plan in force (recorder.py).
+    for reader in (recorder, operator):
+        assert _replies(reader, f"{P}/assign/r1") == [b"assignment"] and _replies(reader, f"{P}/assign/r2") == [b"assignment"]
 
 
 def test_robot_cannot_answer_operator_commands(bus):
