@@ -171,6 +171,22 @@ def test_start_secure_records_what_a_plain_run_does(tmp_path):
     assert strict.returncode == 0, strict.stdout[-3000:] + strict.stderr[-2000:]
 
 
+def _operator_command(session, ks: KeySpace, cmd) -> m.Reply:
+    replies = [m.decode("reply", r.ok.payload.to_bytes())[0] for r in session.get(ks.command, payload=m.encode(cmd), timeout=10.0) if r.ok]
+    assert replies and replies[0] is not None, f"no reply to {cmd}"
+    return replies[0]
+
+
+def _recorded_topics(path: Path) -> set[str]:
+    """The topics of the messages in ``path`` so far (the recorder flushes a chunk every 0.5 s)."""
+    from executive.log_tools import LogFileError, read_log
+
+    try:
+        return {lm.topic for lm in read_log(str(path), allow_incomplete=True).messages}
+    except LogFileError:  # not even a header yet
+        return set()
+
+
 def test_impostor_r1_cannot_act_as_r2_or_command(tmp_path):
     port = free_port()
     endpoint = f"tcp/127.0.0.1:{port}"
@@ -215,6 +231,20 @@ def test_impostor_r1_cannot_act_as_r2_or_command(tmp_path):
             assert time.monotonic() < deadline and not finished.is_set(), "mission did not get going"
             time.sleep(0.1)
 
+        # A recorder started late (the plan was published before it subscribed) still logs every
+        # robot's assignment in force: it fetches them (the recorder role may query assign/*).  The
+        # robots hold meanwhile, so their tokens (which trigger the fetch) outlive its start-up, and
+        # the mission cannot finish (and its router go) before the impostor and the commands below.
+        assert _operator_command(watcher, ks, m.Pause()).ok
+        late_log = tmp_path / "late.mcap"
+        procs.spawn("late-recorder", _cli("record", "--credentials", str(creds), "--mission", str(MISSION),
+                                          "-o", str(late_log)))
+        late_keys = {ks.assign(r) for r in ("r1", "r2", "r3")}
+        deadline = time.monotonic() + 60
+        while not (late_log.exists() and late_keys <= _recorded_topics(late_log)):
+            assert time.monotonic() < deadline and procs.procs["late-recorder"].poll() is None, "late recorder lacks the plan"
+            time.sleep(0.2)
+
         # The impostor: authenticated as r1, acting as r2 and as the supervisor/operator.
         imp = zenoh.open(sec.config_for("r1", creds))
         sessions.append(imp)
@@ -245,6 +275,7 @@ def test_impostor_r1_cannot_act_as_r2_or_command(tmp_path):
         outputs += [as_robot.stdout, as_robot.stderr]
         assert as_robot.returncode == 1 and "no reply" in as_robot.stderr, (as_robot.returncode, as_robot.stdout, as_robot.stderr)
 
+        assert _operator_command(watcher, ks, m.Resume()).ok
         assert finished.wait(120), "mission did not finish"
         token.undeclare()
         final = statuses[-1]
@@ -262,11 +293,12 @@ def test_impostor_r1_cannot_act_as_r2_or_command(tmp_path):
     from executive.log_tools import log_info, read_log
 
     recorded = read_log(str(log))
-    forged_in_log = [lm.topic for lm in recorded.messages if b"12345.5" in lm.data]
+    late = read_log(str(late_log))
+    forged_in_log = [lm.topic for log_ in (recorded, late) for lm in log_.messages if b"12345.5" in lm.data]
     assert forged_in_log == []
     info = log_info(recorded)
     assert info.phase == "finished"
     assert info.coverage_recomputed == pytest.approx(1.0, abs=1e-4)  # a fraction, from the driven paths
     # No password or private key in any log, MCAP or output of the run.
-    files = [log, *sorted(tmp_path.glob("*.log"))]
+    files = [log, late_log, *sorted(tmp_path.glob("*.log"))]
     assert _scan_for_secrets(files, outputs, secrets) == []
