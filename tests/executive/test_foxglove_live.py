@@ -209,6 +209,17 @@ def test_a_stalled_client_loses_old_messages_and_blocks_no_log_call():
     assert closed or 0 < counts.get("/flood", 0) < sent, (counts, closed)
 
 
+def _plan_tours(messages_path: Path) -> set[str]:
+    """The /scene/plan entities the client received that draw a tour (a line of 2+ points)."""
+    tours = set()
+    for line in messages_path.read_text().splitlines():
+        rec = json.loads(line)
+        if rec["topic"] == "/scene/plan":
+            tours |= {e["id"] for e in json.loads(rec["data"])["entities"]
+                      if any(len(ln["points"]) >= 2 for ln in e.get("lines", []))}
+    return tours
+
+
 def test_parse_listen():
     assert parse_listen("8765") == ("127.0.0.1", 8765)
     assert parse_listen("0.0.0.0:9000") == ("0.0.0.0", 9000)
@@ -289,9 +300,16 @@ def test_live_viewer_on_start(tmp_path):
           f"({stalled_counts.get('/scene/robots', 0)} of {a_robots} /scene/robots), closed: {stalled_closed}")
     # channels and schemas: the scene layers, /events and the raw bus channels, each valid
     per_topic = _validate(tmp_path / "messages.jsonl")
+    # under --secure too (the view is the operator role): the plans (assign/*, fetched if the view
+    # came up after they were sent), the control and the command records of the pause and resume
     for topic in ("/scene/site", "/scene/plan", "/scene/robots", "/events", "/tf",
-                  "bcov/lone/supervisor/status", "bcov/lone/robot/r1/pose", "bcov/lone/robot/r1/tour"):
+                  "bcov/lone/supervisor/status", "bcov/lone/robot/r1/pose", "bcov/lone/robot/r1/tour",
+                  "bcov/lone/assign/r1", "bcov/lone/assign/r2"):
         assert per_topic.get(topic, 0) >= 1, (topic, sorted(per_topic))
+    for topic in ("bcov/lone/supervisor/control", "bcov/lone/supervisor/commands"):
+        assert per_topic.get(topic, 0) >= 2, (topic, sorted(per_topic))
+    # the plan layer shows every robot's tour as a line
+    assert _plan_tours(tmp_path / "messages.jsonl") >= {"tour/r1", "tour/r2"}
     assert set(SERVICES) == {"status", "pause", "resume", "replan", "ignore", "robot_add", "robot_remove", "abort"}
 
 
