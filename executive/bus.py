@@ -354,7 +354,7 @@ def acl_keys(ks: KeySpace, robot: str) -> dict[str, list[str]]:
         return robot if ch.robots_read == "own" or ch.area == "assign" else "*"
 
     def queries(role: Role) -> list[str]:
-        out = [ks.key(c, who(c)) for c in CHANNELS if role in c.queried_by]
+        out = [ks.key(c, who(c) if role == "robot" else "*") for c in CHANNELS if role in c.queried_by]
         return out + [anyk.key(c) for c in CHANNELS if role in c.queried_by and c.discoverable and role != "robot"]
 
     return {
