@@ -125,7 +125,6 @@ def test_start_secure_records_what_a_plain_run_does(tmp_path):
     lines: list[str] = []
     reader = threading.Thread(target=lambda: lines.extend(start.stdout), daemon=True)  # type: ignore[arg-type]
     reader.start()
-    outputs: list[str] = []
     try:
         deadline = time.monotonic() + 90
         creds = None
@@ -134,12 +133,13 @@ def test_start_secure_records_what_a_plain_run_does(tmp_path):
             found = [re.search(r"status --credentials (\S+)\)", x) for x in list(lines)]
             creds = next((f.group(1) for f in found if f), None)
             time.sleep(0.05)
-        # The operator commands a secure run through the printed credentials folder.
-        for command, expect in (("pause", "ok: paused"), ("resume", "ok: resumed")):
-            run = subprocess.run(_cli(command, "--credentials", creds, "--connect", endpoint, "--mission", "sparse"),
-                                 cwd=ROOT, capture_output=True, text=True, timeout=60)
-            outputs += [run.stdout, run.stderr]
-            assert run.returncode == 0 and run.stdout.startswith(expect), (run.stdout, run.stderr)
+        # The operator commands a secure run through the printed credentials folder (in-process:
+        # the CLI's `--credentials DIR` is run by the test below and the README test).
+        with zenoh.open(sec.config_for("operator", creds)) as operator:
+            ks = KeySpace("sparse")
+            for cmd, expect in ((m.Pause(), "paused"), (m.Resume(), "resumed")):
+                reply = _operator_command(operator, ks, cmd)
+                assert reply.ok and reply.message.startswith(expect), reply
         code = start.wait(timeout=120)
     finally:
         if start.poll() is None:
@@ -166,7 +166,7 @@ def test_start_secure_records_what_a_plain_run_does(tmp_path):
     checked = check_log(recorded)
     assert checked.ok and checked.assignments == len(SECURE_ROBOTS), checked
     # its credentials were temporary: nothing in the log or the output looks like a password or a key
-    assert _scan_for_secrets([log], [out, *outputs], []) == []
+    assert _scan_for_secrets([log], [out], []) == []
     strict = validate_strict(log)  # last: skips when ../shared is absent
     assert strict.returncode == 0, strict.stdout[-3000:] + strict.stderr[-2000:]
 
