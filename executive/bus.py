@@ -96,10 +96,13 @@ CHANNELS: tuple[Channel, ...] = (
     Channel("cut", "robot", "CutReport"),  # back from a partition: what it inspected meanwhile (issue 12 pt 3)
     Channel("state", "robot", "AgentState", queried_by=("supervisor",)),
     Channel("alive", "robot", None),
-    Channel("assign", "assign", "Assignment", robots_read="own", queried_by=("robot",)),
+    # a robot fetches its own; a recorder or view started late, every robot's plan in force
+    Channel("assign", "assign", "Assignment", robots_read="own", queried_by=("robot", "recorder", "operator")),
     Channel("graph", "supervisor", "GraphMessage", queried_by=("robot", "operator", "recorder"), discoverable=True),
     Channel("command", "supervisor", "Command", queried_by=("operator",)),  # replies are Reply
-    Channel("status", "supervisor", "MissionStatus", robots_read="all"),
+    # robots confirm a final status with its sender (anyone may put on the key without the ACL):
+    # a query on the key itself, not a Status command (commands are the operator's alone)
+    Channel("status", "supervisor", "MissionStatus", robots_read="all", queried_by=("robot",)),
     Channel("events", "supervisor", "MissionEvent"),
     Channel("commands", "supervisor", "CommandRecord"),
     Channel("control", "supervisor", "Control", robots_read="all"),
@@ -367,7 +370,7 @@ def acl_keys(ks: KeySpace, robot: str) -> dict[str, list[str]]:
         return robot if ch.robots_read == "own" or ch.area == "assign" else "*"
 
     def queries(role: Role) -> list[str]:
-        out = [ks.key(c, who(c)) for c in CHANNELS if role in c.queried_by]
+        out = [ks.key(c, who(c) if role == "robot" else "*") for c in CHANNELS if role in c.queried_by]
         return out + [anyk.key(c) for c in CHANNELS if role in c.queried_by and c.discoverable and role != "robot"]
 
     return {
