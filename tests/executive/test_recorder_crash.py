@@ -20,7 +20,8 @@ import zenoh
 from executive import bus
 from executive import messages as m
 from executive.log_tools import LogFileError, read_log
-from tests.executive.recorder_support import ROOT, router, validate_strict, wait_until
+from tests.common import ROOT
+from tests.executive.recorder_support import router, validate_strict, wait_until
 
 _CLI = [sys.executable, "-c", "import sys; from executive.cli import main; sys.argv[0] = 'bcov-mission'; main()"]
 

@@ -18,7 +18,8 @@ from typer.testing import CliRunner
 from executive import bus
 from executive.cli import app
 from executive.log_tools import read_log
-from tests.executive.recorder_support import ROOT, validate_strict
+from tests.common import ROOT
+from tests.executive.recorder_support import validate_strict
 
 MISSION = ROOT / "missions" / "sparse.toml"
 

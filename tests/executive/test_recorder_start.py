@@ -20,7 +20,8 @@ from executive import bus
 from executive.log_tools import LogFileError, read_log
 from planner.coverage import coverage
 from planner.mission import load
-from tests.executive.recorder_support import ROOT, validate_strict
+from tests.common import ROOT
+from tests.executive.recorder_support import validate_strict
 
 MISSION = ROOT / "missions" / "sparse.toml"
 
