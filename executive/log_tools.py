@@ -365,7 +365,7 @@ def driven_paths(log: Log, *, use_progress: bool = True) -> list[RobotPath]:
                     if d1 < d0:
                         pts.reverse()
                 windows[pr.robot].append((st[0], lm.log_time, pts))
-    cut_pieces = _cut_pieces(log, issued, edges_of) if use_progress else {}
+    cut_pieces = _cut_pieces(log, issued, edges_of, box) if use_progress else {}
     out = []
     for robot in sorted(set(poses) | set(windows) | set(cut_pieces), key=bus.robot_order):
         seq: list[tuple[int, list[tuple[float, float]], bool]] = []
@@ -396,10 +396,13 @@ def driven_paths(log: Log, *, use_progress: bool = True) -> list[RobotPath]:
     return out
 
 
-def _cut_pieces(log: Log, issued: dict[str, set[int]] | None, edges_of: Callable[[int], Any]) -> dict[str, list[list[tuple[float, float]]]]:
+def _cut_pieces(log: Log, issued: dict[str, set[int]] | None, edges_of: Callable[[int], Any],
+                box: tuple[float, float, float, float]) -> dict[str, list[list[tuple[float, float]]]]:
     """robot -> what it drove while cut from the supervisor, from its CutReports (accepted as its
     poses are: its own key, a plan_seq the mission issued it): the polylines of the edges it
-    finished, one piece per run of consecutive steps (a re-sent report counts once)."""
+    finished, one piece per run of consecutive steps (a re-sent report counts once), and its
+    trail, the positions nobody received (on the site), as a piece of its own: the edge it was
+    half-way along when the link healed has no recorded start, and only its trail shows that half."""
     out: dict[str, list[list[tuple[float, float]]]] = defaultdict(list)
     seen: set[tuple[str, str, int]] = set()
     for lm, rep in typed_messages(log, m.CutReport):
@@ -419,6 +422,9 @@ def _cut_pieces(log: Log, issued: dict[str, set[int]] | None, edges_of: Callable
             prev = b
         if piece:
             out[rep.robot].append(piece)
+        trail = [(x, y) for x, y in rep.trail if box[0] <= x <= box[2] and box[1] <= y <= box[3]]
+        if len(trail) >= 2:
+            out[rep.robot].append(trail)
     return out
 
 

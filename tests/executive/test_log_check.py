@@ -124,8 +124,12 @@ def test_log_paths_after_add_object_follow_the_poses(eventful_log):
     for p in driven_paths(log):
         pts = raw[p.robot]
         # the poses are samples of the same walk: each lies on the drawn path, and the path never
-        # strays from the poses by more than a chord's sagitta (10 Hz samples cut the S_min arcs)
+        # strays from the poses by more than a chord's sagitta (10 Hz samples cut the S_min arcs).
+        # A stretch of the walk between two samples stays within half its length of them, so a
+        # pose gap (a loaded machine) widens the bound by half the longest stretch between samples
         drawn, sampled = LineString(p.waypoints), LineString(pts.waypoints)
         assert max(drawn.distance(Point(q)) for q in pts.waypoints) < 0.5, p.robot
-        assert max(sampled.distance(Point(q)) for q in p.waypoints) < 5.0, p.robot
+        along = [drawn.project(Point(q)) for q in pts.waypoints]
+        stretch = max((abs(b - a) for a, b in zip(along, along[1:])), default=0.0)
+        assert max(sampled.distance(Point(q)) for q in p.waypoints) < max(5.0, stretch / 2 + 0.5), (p.robot, stretch)
         assert 0.9 * length(pts) <= length(p) <= 1.25 * length(pts) + 1.0, (p.robot, length(p), length(pts))
