@@ -29,6 +29,7 @@ from __future__ import annotations
 import functools
 import math
 import random
+import time
 from pathlib import Path
 from typing import Sequence
 
@@ -293,3 +294,16 @@ def planned(name: str = "sparse", k: int = 3, method: str = "paper"):
     net = network_from_graph(graph)
     sp = shortest_paths(net)
     return mission, graph, net, sp, solve(net, sp, k, method=method)
+
+
+def wait_until(pred, timeout: float = 20.0, what="condition", every: float = 0.01) -> None:
+    """Poll ``pred`` until it is true; AssertionError naming ``what`` after ``timeout`` seconds.
+
+    The one poll loop of the tests, for state that has no event to wait on (a child's log file or
+    output, the CLI's reply, a server's subscriptions).  ``pred`` may itself assert (a child that
+    died); ``what`` may be a callable, built only on failure (a child's logs)."""
+    deadline = time.monotonic() + timeout
+    while not pred():
+        if time.monotonic() > deadline:
+            raise AssertionError(f"timed out after {timeout:g} s waiting for {what() if callable(what) else what}")
+        time.sleep(every)

@@ -29,7 +29,7 @@ from planner.graph import build_graph
 from planner.krpp import route, solve
 from planner.mission import Mission
 from planner.network import network_from_graph, shortest_paths
-from tests.common import CIRCLE, SQUARE, mission_from, shared_path
+from tests.common import CIRCLE, SQUARE, mission_from, shared_path, wait_until  # noqa: F401 (used by the recorder tests)
 
 VALIDATOR = "tools/validate_mcap.py"
 SCHEMAS_DIR = "tools/foxglove_schemas"
@@ -84,14 +84,6 @@ def running_recorder(output: str | Path, endpoint: str, **kw: Any) -> Iterator[R
         stop.set()
         th.join(timeout=30)
         rec.shutdown()
-
-
-def wait_until(pred, timeout: float = 20.0, what: str = "condition") -> None:
-    deadline = time.monotonic() + timeout
-    while not pred():
-        if time.monotonic() > deadline:
-            raise AssertionError(f"timed out waiting for {what}")
-        time.sleep(0.01)
 
 
 def fixture_mission() -> Mission:

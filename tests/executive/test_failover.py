@@ -10,6 +10,7 @@ from pathlib import Path
 import pytest
 
 from executive import bus
+from tests.common import wait_until
 from tests.executive.procs import MISSIONS, Observer, cli, kill_all, popen
 
 pytestmark = pytest.mark.skipif(not hasattr(signal, "SIGSTOP"), reason="POSIX signals")
@@ -70,10 +71,8 @@ class FailoverRun:
         kill_all(self.procs)
 
     def wait_log(self, name: str, text: str, timeout: float) -> None:
-        deadline = time.monotonic() + timeout
-        while text not in (self.tmp / f"{name}.log").read_text():
-            assert time.monotonic() < deadline, f"no {text!r} in {name}.log:\n{self.logs()}"
-            time.sleep(0.05)
+        wait_until(lambda: text in (self.tmp / f"{name}.log").read_text(), timeout,
+                   lambda: f"{text!r} in {name}.log:\n{self.logs()}", every=0.05)
 
     def wait_end(self, timeout: float = 90.0):
         self.obs.wait_for(lambda: self.obs.phase("finished", "aborted", "failed"), timeout, "the end of the mission")

@@ -26,7 +26,7 @@ import pytest
 
 from executive import bus
 from executive.foxglove_live import SERVICES, parse_listen, ws_url
-from tests.common import SHARED
+from tests.common import SHARED, wait_until
 
 ROOT = Path(__file__).resolve().parents[2]
 CLIENT = Path(__file__).with_name("foxglove_client.js")
@@ -195,10 +195,7 @@ def test_a_stalled_client_loses_old_messages_and_blocks_no_log_call():
         cid = writer.register_channel("/flood", "json", writer.register_schema("bcov.Flood", "jsonschema", b'{"type":"object"}'))
         stalled = StalledClient(server.port)
         stalled.subscribe_when(lambda ch: "/flood" in ch, deadline=time.monotonic() + 10)
-        deadline = time.monotonic() + 10
-        while not writer._channels[cid].has_sinks():  # the server has the subscription
-            assert time.monotonic() < deadline, "the subscription never reached the server"
-            time.sleep(0.01)
+        wait_until(lambda: writer._channels[cid].has_sinks(), 10, "the subscription to reach the server")
         payload = json.dumps({"pad": "x" * 4000}).encode()
         sent = 3000
         for _ in range(sent):

@@ -20,7 +20,7 @@ from executive import bus
 from executive.log_tools import LogFileError, read_log
 from planner.coverage import coverage
 from planner.mission import load
-from tests.common import ROOT
+from tests.common import ROOT, wait_until
 from tests.executive.recorder_support import validate_strict
 
 MISSION = ROOT / "missions" / "sparse.toml"
@@ -71,11 +71,11 @@ def test_start_with_an_agent_killed_leaves_a_complete_valid_log(tmp_path):
                 pids = [int(p) for p in mt.group(1).split(",")]
         r2 = pids[2]  # supervisor, r1, r2, r3
         # kill r2 once the log shows it has inspected a couple of edges
-        deadline = time.monotonic() + 90
-        while _progress_finishes(out, "r2") < 2:
+        def r2_finished_two() -> bool:  # the growing log file
             assert proc.poll() is None, "".join(seen)
-            assert time.monotonic() < deadline, "r2 never finished an edge"
-            time.sleep(0.1)  # polling the growing log file
+            return _progress_finishes(out, "r2") >= 2
+
+        wait_until(r2_finished_two, 90, "r2 to finish two edges", every=0.1)
         os.kill(r2, signal.SIGKILL)
         rc = proc.wait(timeout=180)
         reader.join(timeout=10)

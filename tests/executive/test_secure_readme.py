@@ -20,6 +20,7 @@ import pytest
 
 from executive import security as sec
 from executive.bus import free_port
+from tests.common import wait_until
 from tests.executive.procs import ROOT, kill_all
 
 SECTION = "## Running securely across machines"
@@ -119,10 +120,11 @@ def test_the_secure_section_works_as_written_with_copied_robot_files(tmp_path):
             assert sup.poll() is None and time.monotonic() < deadline, first.stdout + first.stderr + logs[0].read_text()
             time.sleep(0.3)
         rec = spawn(by_cmd["record"], work, "recorder")
-        deadline = time.monotonic() + 60
-        while "recorder: ready" not in logs[-1].read_text():
-            assert rec.poll() is None and time.monotonic() < deadline, logs[-1].read_text()
-            time.sleep(0.1)
+        def recorder_ready() -> bool:
+            assert rec.poll() is None, logs[-1].read_text()
+            return "recorder: ready" in logs[-1].read_text()
+
+        wait_until(recorder_ready, 60, lambda: logs[-1].read_text(), every=0.1)
         for r in robots:
             spawn(by_cmd["agent"].replace("r1", r), hosts[r], r)
         deadline = time.monotonic() + 60

@@ -21,6 +21,7 @@ import zenoh
 from executive import messages as m
 from executive import security as sec
 from executive.bus import KeySpace, free_port
+from tests.common import wait_until
 from tests.executive.recorder_support import validate_strict
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -225,10 +226,11 @@ def test_impostor_r1_cannot_act_as_r2_or_command(tmp_path):
         for robot in ("r1", "r2", "r3"):
             procs.spawn(robot, _cli("agent", robot, "--credentials", str(creds), "--mission", "sparse",
                                     "--time-scale", "50"))
-        deadline = time.monotonic() + 60
-        while not (statuses and any(r.done > 0 for r in statuses[-1].robots)):
-            assert time.monotonic() < deadline and not finished.is_set(), "mission did not get going"
-            time.sleep(0.1)
+        def going() -> bool:
+            assert not finished.is_set(), "the mission finished before it was seen going"
+            return bool(statuses) and any(r.done > 0 for r in statuses[-1].robots)
+
+        wait_until(going, 60, "the mission to get going", every=0.1)
 
         # A recorder started late (the plan was published before it subscribed) still logs every
         # robot's assignment in force: it fetches them (the recorder role may query assign/*).  The
@@ -239,10 +241,11 @@ def test_impostor_r1_cannot_act_as_r2_or_command(tmp_path):
         procs.spawn("late-recorder", _cli("record", "--credentials", str(creds), "--mission", str(MISSION),
                                           "-o", str(late_log)))
         late_keys = {ks.assign(r) for r in ("r1", "r2", "r3")}
-        deadline = time.monotonic() + 60
-        while not (late_log.exists() and late_keys <= _recorded_topics(late_log)):
-            assert time.monotonic() < deadline and procs.procs["late-recorder"].poll() is None, "late recorder lacks the plan"
-            time.sleep(0.2)
+        def late_has_plan() -> bool:
+            assert procs.procs["late-recorder"].poll() is None, "the late recorder died"
+            return late_log.exists() and late_keys <= _recorded_topics(late_log)
+
+        wait_until(late_has_plan, 60, "the late recorder to log the plan (it lacks it)", every=0.2)
 
         # The impostor: authenticated as r1, acting as r2 and as the supervisor/operator.
         imp = zenoh.open(sec.config_for("r1", creds))
