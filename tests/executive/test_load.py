@@ -51,6 +51,10 @@ def test_a_supervisor_frozen_for_3_s_loses_no_healthy_robot(tmp_path):
                 time.sleep(3.0)  # the length of the freeze is the scenario, not a wait for an event
             finally:
                 os.kill(pid, signal.SIGCONT)
+            # two freezes, not one of 6 s: the robots finished enough edges during the first, so
+            # without this the second began before the supervisor had run again (CI saw one 6 s freeze)
+            woke = time.time()
+            obs.wait_for(lambda: obs.status is not None and obs.status.stamp > woke, 30, "a status after the freeze")
         st = run.wait_end(120)
         assert st.phase == "finished", run.logs()
         assert not _lost(obs), (_lost(obs), run.logs())
