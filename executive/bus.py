@@ -19,9 +19,12 @@ on first use).
 
 from __future__ import annotations
 
+import contextlib
 import json
 import re
 import socket
+import threading
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Literal
@@ -56,6 +59,8 @@ __all__ = [
     "reliable_publisher",
     "lossy_publisher",
     "put",
+    "queued_subscriber",
+    "QUEUED_CAPACITY",
     "query",
 ]
 
@@ -408,6 +413,48 @@ def lossy_publisher(session: zenoh.Session, key: str, *, urgent: bool = False, e
     if urgent:
         return session.declare_publisher(key, priority=zenoh.Priority.INTERACTIVE_HIGH, express=express)
     return session.declare_publisher(key)
+
+
+QUEUED_CAPACITY = 1_000_000
+"""Samples a :func:`queued_subscriber`'s FIFO holds while its thread catches up (about 10 s of
+500 robots at 10 Hz heartbeat and pose)."""
+
+
+@contextlib.contextmanager
+def queued_subscriber(session: zenoh.Session, key: str, on_sample: Callable[[Any], None], *,
+                      liveliness: bool = False, name: str = "subscriber", capacity: int = QUEUED_CAPACITY,
+                      **kwargs: Any) -> Iterator[Any]:
+    """A subscriber (or liveliness subscriber) whose samples wait in Zenoh's own FIFO and are
+    handed to ``on_sample`` by a thread of ours, in order.
+
+    A Python callback runs on Zenoh's receive thread and needs the interpreter lock for every
+    sample: while another thread of the process holds the lock (a busy writer, a revision), the
+    receive thread waits, the link backs up, and the router drops what lossy publishers sent to
+    this session (heartbeats and poses).  A FIFO subscriber's receive thread does not wait for the
+    lock: a process with a thread spinning on the lock still received every one of 500 robots'
+    10 Hz heartbeats and poses (benchmarks/executive_fleet.py with a counting subscriber beside
+    the recorder).  On exit the subscriber is undeclared, then the thread hands over what is left
+    and ends."""
+    if liveliness:
+        sub = session.liveliness().declare_subscriber(key, zenoh.handlers.FifoChannel(capacity), **kwargs)
+    else:
+        sub = session.declare_subscriber(key, zenoh.handlers.FifoChannel(capacity), **kwargs)
+
+    def pump() -> None:
+        for sample in sub.handler:
+            on_sample(sample)
+
+    thread = threading.Thread(target=pump, name=f"{name}-pump", daemon=True)
+
+    def join() -> None:  # after the undeclare: the FIFO ends once drained
+        if thread.ident is not None:
+            thread.join(5.0)
+
+    with contextlib.ExitStack() as stack:
+        stack.callback(join)
+        stack.enter_context(sub)
+        thread.start()
+        yield sub
 
 
 def put(publisher: zenoh.Publisher, msg: Any) -> None:

@@ -229,8 +229,10 @@ class LiveView(Recorder):
             kind = "put" if sample.kind == zenoh.SampleKind.PUT else "delete"
             offer(("liveliness", str(sample.key_expr), kind, time.time_ns()))
 
-        stack.enter_context(session.declare_subscriber(cfg.key, on_sample))
-        stack.enter_context(session.liveliness().declare_subscriber(cfg.key, on_liveliness, history=True))
+        # no Python callback on Zenoh's receive thread (bus.queued_subscriber says why)
+        stack.enter_context(bus.queued_subscriber(session, cfg.key, on_sample, name="view"))
+        stack.enter_context(bus.queued_subscriber(session, cfg.key, on_liveliness, liveliness=True, name="view-liveliness",
+                                                  history=True))
         self._graph_thread = threading.Thread(target=self._graph_loop, name="view-graph", daemon=True)
         self._graph_thread.start()
         self.ready.set()

@@ -128,10 +128,6 @@ STATS_SCHEMA: dict[str, Any] = {
 }
 
 _MAX_MALFORMED_BYTES = 4096
-_FIFO = 1_000_000
-"""Samples the subscriber's FIFO holds while the writer catches up (about 10 s of 500 robots at 10 Hz)."""
-
-
 @dataclass
 class RecorderConfig:
     """What ``bcov-mission record`` (or ``start --log``) asks of the recorder."""
@@ -311,30 +307,23 @@ class Recorder:
             kind = "put" if sample.kind == zenoh.SampleKind.PUT else "delete"
             q.put(("liveliness", str(sample.key_expr), kind, t))
 
-        # Samples queue in Zenoh's own FIFO (no interpreter lock on its receive thread), and a thread
-        # of ours moves them to the writer's queue: a Python callback there waits for the lock while
-        # the writer holds it, the link backs up, and the router drops what a lossy publisher sent
-        # (hundreds of robots at 10 Hz: about 40% of the heartbeats, benchmarks/executive_fleet.py).
-        pump = threading.Thread(target=self._pump, name="recorder-pump", daemon=True)
-        stack.callback(pump.join)  # after the subscriber is undeclared: its channel ends once drained
-        self._sub = stack.enter_context(self._session.declare_subscriber(cfg.key, zenoh.handlers.FifoChannel(_FIFO)))
-        pump.start()
-        stack.enter_context(self._session.liveliness().declare_subscriber(cfg.key, on_liveliness, history=True))
+        # Samples and tokens queue in Zenoh's own FIFO and threads of ours hand them to the writer's
+        # queue: no Python callback on Zenoh's receive thread (bus.queued_subscriber says why).
+        put = q.put
+
+        def on_sample(sample: Any) -> None:
+            kind = "sample" if sample.kind == zenoh.SampleKind.PUT else "delete"
+            put((kind, str(sample.key_expr), sample.payload.to_bytes(), time.time_ns()))
+
+        stack.enter_context(bus.queued_subscriber(self._session, cfg.key, on_sample, name="recorder"))
+        stack.enter_context(bus.queued_subscriber(self._session, cfg.key, on_liveliness, liveliness=True,
+                                                  name="recorder-liveliness", history=True))
         if cfg.ros2 is not None:
             self._subscribe_ros2(stack)
         self._graph_thread = threading.Thread(target=self._graph_loop, name="recorder-graph", daemon=True)
         self._graph_thread.start()
         stack.callback(self._stop_graph_thread)  # first thing on shutdown
         self.ready.set()
-
-    def _pump(self) -> None:
-        """Samples from the subscriber's FIFO to the writer's queue, until it is undeclared."""
-        import zenoh
-
-        put = self._queue.put
-        for sample in self._sub.handler:
-            kind = "sample" if sample.kind == zenoh.SampleKind.PUT else "delete"
-            put((kind, str(sample.key_expr), sample.payload.to_bytes(), time.time_ns()))
 
     def _subscribe_ros2(self, stack: contextlib.ExitStack) -> None:
         from executive.ros2.bridge import namespace, open_ros_session
