@@ -244,7 +244,7 @@ def test_robot_publishers_reach_subscribers_of_wide_keys(bus):
     # Agents publish through declared Publishers, which send only when the router
     # has told them of a matching subscriber; the recorder subscribes to bcov/**.
     r1, recorder = bus.client("r1"), bus.client("recorder")
-    wide, other = Collector(), Collector()
+    wide = Collector()
     subs = [recorder.declare_subscriber("bcov/**", wide)]
     heartbeat = r1.declare_publisher(f"{P}/robot/r1/heartbeat")
     progress = r1.declare_publisher(f"{P}/robot/r1/progress", congestion_control=zenoh.CongestionControl.BLOCK)
