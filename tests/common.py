@@ -307,3 +307,20 @@ def wait_until(pred, timeout: float = 20.0, what="condition", every: float = 0.0
         if time.monotonic() > deadline:
             raise AssertionError(f"timed out after {timeout:g} s waiting for {what() if callable(what) else what}")
         time.sleep(every)
+
+
+def open_session(conf, timeout: float = 20.0):
+    """``zenoh.open(conf)``, retried until the router it connects to (or the port it listens on) is
+    up: a supervisor loading a large mission starts its router late.  The last error after
+    ``timeout`` seconds."""
+    import zenoh
+
+    deadline = time.monotonic() + timeout
+    while True:
+        try:
+            return zenoh.open(conf)
+        except zenoh.ZError:
+            if time.monotonic() > deadline:
+                raise
+            time.sleep(0.1)  # the retry period, not a wait for a result
+

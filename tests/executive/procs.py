@@ -13,10 +13,10 @@ import time
 from pathlib import Path
 from typing import Any, Callable
 
-import zenoh
 
 from executive import bus
 from executive.messages import decode
+from tests.common import open_session
 
 ROOT = Path(__file__).resolve().parents[2]
 MISSIONS = ROOT / "missions"
@@ -64,15 +64,7 @@ class Observer:
         self.tours: list[Any] = []
         self.assignments: list[Any] = []
         self.poses: dict[str, Any] = {}
-        self.session = None
-        deadline = time.monotonic() + connect_timeout
-        while self.session is None:
-            try:
-                self.session = zenoh.open(bus.client_config([endpoint]))
-            except Exception:
-                if time.monotonic() > deadline:
-                    raise
-                time.sleep(0.1)
+        self.session = open_session(bus.client_config([endpoint]), connect_timeout)
         s = self.session
         self._subs = [
             s.declare_subscriber(self.ks.events, self._cb("events")),

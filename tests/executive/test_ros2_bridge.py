@@ -6,32 +6,21 @@ import contextlib
 import queue
 import time
 
-import zenoh
 
 from executive import bus
 from executive.messages import Ignore, Pose, Reply, TourReport, decode, encode
 from executive.ros2 import Ros2Options, types, wire
 from executive.ros2.bridge import AgentBridge, SupervisorBridge
 from tests.executive.test_ros2_start import _call
-
-
-def _open(conf) -> zenoh.Session:
-    deadline = time.monotonic() + 10
-    while True:
-        try:
-            return zenoh.open(conf)
-        except Exception:
-            if time.monotonic() > deadline:
-                raise
-            time.sleep(0.1)
+from tests.common import open_session
 
 
 def test_ros2_connect_puts_topics_and_services_on_the_site_router():
     mission_ep, site_ep = (f"tcp/127.0.0.1:{bus.free_port()}" for _ in range(2))
     ks = bus.KeySpace("Site Test")
     with contextlib.ExitStack() as stack:
-        mission = stack.enter_context(_open(bus.router_config([mission_ep])))
-        site = stack.enter_context(_open(bus.router_config([site_ep])))  # the site's rmw_zenohd
+        mission = stack.enter_context(open_session(bus.router_config([mission_ep])))
+        site = stack.enter_context(open_session(bus.router_config([site_ep])))  # the site's rmw_zenohd
         commands: list = []
 
         def on_command(query) -> None:  # the supervisor's command queryable, as the CLI reaches it
@@ -67,7 +56,7 @@ def test_ros2_connect_puts_topics_and_services_on_the_site_router():
         tokens = [str(r.ok.key_expr) for r in site.liveliness().get("@ros2_lv/0/**", timeout=2.0) if r.ok]
         assert {t.split("/")[8] for t in tokens if "/NN/" in t} == {"r1", "supervisor"}
         assert not [r for r in mission.liveliness().get("@ros2_lv/**", timeout=1.0) if r.ok]
-        client = stack.enter_context(_open(bus.client_config([site_ep])))
+        client = stack.enter_context(open_session(bus.client_config([site_ep])))
         resp = _call(client, "/bcov/site_test/ignore", types.SRV["ignore"],
                      types.message("bcov_msgs/srv/Ignore_Request", object_ids=["tank-1", "tank-2"]), 5, wire.gid_of("c"))
         assert resp.success and resp.message == "ignoring tank-1,tank-2"

@@ -13,7 +13,6 @@ import re
 import signal
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import pytest
@@ -115,10 +114,15 @@ def test_the_secure_section_works_as_written_with_copied_robot_files(tmp_path):
 
     try:
         sup = spawn(by_cmd["supervisor"], hosts["sup"], "supervisor")
-        deadline = time.monotonic() + 60
-        while (first := status()).returncode != 0:
-            assert sup.poll() is None and time.monotonic() < deadline, first.stdout + first.stderr + logs[0].read_text()
-            time.sleep(0.3)
+        tried: list[subprocess.CompletedProcess] = []
+
+        def answers() -> bool:
+            assert sup.poll() is None, logs[0].read_text()
+            tried.append(status())
+            return tried[-1].returncode == 0
+
+        wait_until(answers, 60, lambda: tried[-1].stdout + tried[-1].stderr + logs[0].read_text() if tried else "no status", every=0.3)
+        first = tried[-1]
         rec = spawn(by_cmd["record"], work, "recorder")
         def recorder_ready() -> bool:
             assert rec.poll() is None, logs[-1].read_text()
@@ -127,13 +131,15 @@ def test_the_secure_section_works_as_written_with_copied_robot_files(tmp_path):
         wait_until(recorder_ready, 60, lambda: logs[-1].read_text(), every=0.1)
         for r in robots:
             spawn(by_cmd["agent"].replace("r1", r), hosts[r], r)
-        deadline = time.monotonic() + 60
-        while True:  # the README's status line, while the robots (from their copies) drive
-            now = status()
-            assert now.returncode == 0 and time.monotonic() < deadline, now.stdout + now.stderr
-            if "running" in now.stdout and all(re.search(rf"│ {r} +│ (?!lost)", now.stdout) for r in robots):
-                break
-            time.sleep(0.3)
+        seen: list[subprocess.CompletedProcess] = []
+
+        def all_driving() -> bool:  # the README's status line, while the robots (from their copies) drive
+            seen.append(now := status())
+            assert now.returncode == 0, now.stdout + now.stderr
+            return "running" in now.stdout and all(re.search(rf"│ {r} +│ (?!lost)", now.stdout) for r in robots)
+
+        wait_until(all_driving, 60, lambda: seen[-1].stdout if seen else "no status", every=0.3)
+        now = seen[-1]
         assert "coverage" in now.stdout and "%" in now.stdout
         assert sup.wait(120) == 0, logs[0].read_text()[-2000:]  # the supervisor ends when the mission is finished
         rec.send_signal(signal.SIGINT)

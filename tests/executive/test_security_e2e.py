@@ -11,7 +11,6 @@ import signal
 import subprocess
 import sys
 import threading
-import time
 from pathlib import Path
 
 import msgspec
@@ -21,7 +20,7 @@ import zenoh
 from executive import messages as m
 from executive import security as sec
 from executive.bus import KeySpace, free_port
-from tests.common import wait_until
+from tests.common import open_session, wait_until
 from tests.executive.recorder_support import validate_strict
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -126,13 +125,13 @@ def test_start_secure_records_what_a_plain_run_does(tmp_path):
     reader = threading.Thread(target=lambda: lines.extend(start.stdout), daemon=True)  # type: ignore[arg-type]
     reader.start()
     try:
-        deadline = time.monotonic() + 90
-        creds = None
-        while creds is None or not any("joined r3" in x for x in lines):
-            assert time.monotonic() < deadline and start.poll() is None, "".join(lines)
+        def printed_credentials() -> str | None:
+            assert start.poll() is None, "".join(lines)
             found = [re.search(r"status --credentials (\S+)\)", x) for x in list(lines)]
-            creds = next((f.group(1) for f in found if f), None)
-            time.sleep(0.05)
+            return next((f.group(1) for f in found if f), None) if any("joined r3" in x for x in lines) else None
+
+        wait_until(printed_credentials, 90, lambda: "".join(lines), every=0.05)
+        creds = printed_credentials()
         # The operator commands a secure run through the printed credentials folder (in-process:
         # the CLI's `--credentials DIR` is run by the test below and the README test).
         with zenoh.open(sec.config_for("operator", creds)) as operator:
@@ -202,15 +201,8 @@ def test_impostor_r1_cannot_act_as_r2_or_command(tmp_path):
         procs.spawn("supervisor", _cli("supervisor", str(MISSION), "--robots", "3", "--credentials", str(creds),
                                        "--listen", endpoint))
         # Watch the mission as the operator role (read-only plus commands).
-        watcher = None
-        deadline = time.monotonic() + 30
-        while watcher is None:
-            try:
-                watcher = zenoh.open(sec.config_for("operator", creds))
-                sessions.append(watcher)
-            except zenoh.ZError:
-                assert time.monotonic() < deadline, "supervisor did not come up"
-                time.sleep(0.2)
+        watcher = open_session(sec.config_for("operator", creds), 30)
+        sessions.append(watcher)
         statuses: list = []
         finished = threading.Event()
 
