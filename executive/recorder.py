@@ -228,6 +228,8 @@ class Recorder:
         self._schemas: dict[str, int] = {}
         self._channels: dict[str, int] = {}
         self._channel_type: dict[str, Any] = {}
+        self._key_types: dict[str, tuple[Any, Any]] = {}
+        """Each key's message type and decoder (bus.message_type, bus.decoder), parsed once."""
         self._last_log: dict[int, int] = {}
         self._stop_graph = threading.Event()
         self._want_graph = threading.Event()
@@ -460,7 +462,10 @@ class Recorder:
         if _LONG_DIGITS.search(payload) and _has_big_int(payload):
             self._malformed(key, "integer beyond 2**53 (JavaScript readers lose precision)", payload, t)
             return
-        tp = bus.message_type(key)
+        known = self._key_types.get(key)
+        if known is None:  # one parse per key, not per sample (hundreds of robots at 10 Hz)
+            known = self._key_types[key] = (bus.message_type(key), bus.decoder(key))
+        tp, dec = known
         if tp is None:
             try:
                 obj = json.loads(payload.decode("utf-8"), parse_constant=_reject)
@@ -473,7 +478,7 @@ class Recorder:
             self._write(self._channel_id(key, None, None), payload, t, _stamp_ns(obj.get("stamp"), t))
             return
         try:
-            msg = bus.decoder(key).decode(payload)
+            msg = dec.decode(payload)
         except (msgspec.DecodeError, UnicodeDecodeError, ValueError) as exc:
             self._malformed(key, f"not a valid {getattr(tp, '__name__', 'Command')}: {exc}", payload, t)
             return
