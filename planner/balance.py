@@ -34,7 +34,7 @@ from collections.abc import Callable, Sequence
 import numpy as np
 
 from planner.network import Network, ShortestPaths
-from planner.polish import (EPS, SeqContext, codes_of_tour, insertion_costs, nearest_edges, orient_seq, polish_seq,
+from planner.polish import (EPS, LocalDist, SeqContext, codes_of_tour, insertion_costs, nearest_edges, orient_seq, polish_seq,
                             removal_gains, seq_cost, seq_gaps)
 from planner.refine import service_order
 from planner.route import route
@@ -111,13 +111,8 @@ class _Memo:
         self.tables = len(self.edges) <= MEMO_TABLES
         self._seq: dict[tuple, dict] = {}
         self._polish: dict[tuple, list[int]] = {}
-        if self.tables:  # plain-Python distances among the required edges' ends and the robots' terminals
-            codes = np.concatenate((2 * self.edges, 2 * self.edges + 1))
-            verts = sorted({int(v) for v in ctx.A[codes]} | {int(v) for v in terminals})
-            self.loc = {v: i for i, v in enumerate(verts)}
-            self.Dl = ctx.D[np.ix_(verts, verts)].tolist()
-            self.Al = {int(c): self.loc[int(ctx.A[c])] for c in codes}
-            self.Cl = {int(e): float(ctx.C[2 * e]) for e in self.edges}
+        # plain-Python distances among the required edges' ends and the robots' terminals
+        self.local = LocalDist(ctx, self.edges.tolist(), terminals) if self.tables else None
 
     def _entry(self, seq: Sequence[int], s: int, t: int) -> dict:
         key = (tuple(seq), s, t)
@@ -131,7 +126,7 @@ class _Memo:
     def cost(self, seq: Sequence[int], s: int, t: int) -> float:
         e = self._entry(seq, s, t)
         if "L" not in e:
-            e["L"] = seq_cost(self.ctx, seq, s, t)
+            e["L"] = self.local.cost(seq, s, t) if self.local is not None else seq_cost(self.ctx, seq, s, t)
         return e["L"]
 
     def gains(self, seq: Sequence[int], s: int, t: int) -> np.ndarray:
@@ -169,7 +164,7 @@ class _Memo:
             if len(self._polish) >= MEMO_ENTRIES:
                 self._polish.clear()
             got = self._polish[key] = polish_seq(self.ctx, seq, s, t, orient=orient,
-                                                 near=None if near is None else near.of)
+                                                 near=None if near is None else near.of, local=self.local)
         return list(got)
 
 
@@ -335,36 +330,42 @@ def _swap_side(ctx: SeqContext, seq: list[int], s: int, t: int, L: float, incomi
     """New length of seq when element i leaves and edge j enters (best place): (len (n, ne), enc (n, ne)).
 
     enc = code * (n + 1) + gap in the original sequence; gap == n + 1 + i
-    would be ambiguous, so the merged gap of i is encoded as gap i.
+    would be ambiguous, so the merged gap of i is encoded as gap i.  Ties go to
+    the gaps before i (the last of them), then the gaps after i + 1 (the
+    first), then the merged gap.
     """
     n = len(seq)
+    ne = len(incoming)
+    if n == 0:
+        return np.zeros((0, ne)), np.zeros((0, ne), dtype=np.int64)
     gain = removal_gains(ctx, seq, s, t)
     P, Q = seq_gaps(ctx, seq, s, t)
-    cost, code = insertion_costs(ctx, P, Q, incoming)  # (ne, n+1)
     ng = n + 1
+    # one call for every gap of seq and, after them, the merged gap of each element i
+    # (from the end before i to the start after i)
+    both, both_code = insertion_costs(ctx, np.concatenate((P, P[:n])), np.concatenate((Q, Q[1:])), incoming)
+    cost, mc = both[:, :ng], both[:, ng:]
+    gidx = np.arange(ng)
     # min over gaps excluding i and i+1: prefix min over [0, i-1], suffix min over [i+2, n]
     pre = np.minimum.accumulate(cost, axis=1)
-    gidx = np.arange(ng)[None, :]
-    pre_arg = np.maximum.accumulate(np.where(cost <= pre, gidx, 0), axis=1)
-    suf = np.minimum.accumulate(cost[:, ::-1], axis=1)[:, ::-1]
-    rev = np.where(cost <= suf, gidx, ng - 1)[:, ::-1]
-    suf_arg = np.minimum.accumulate(rev, axis=1)[:, ::-1]
-    inf = np.full((len(incoming), 1), np.inf)
-    pre_s = np.concatenate((inf, pre[:, : ng - 1]), axis=1)[:, :n]  # min over gaps < i, for i in 0..n-1
-    pre_a = np.concatenate((np.zeros((len(incoming), 1), dtype=np.int64), pre_arg[:, : ng - 1]), axis=1)[:, :n]
-    suf_s = np.concatenate((suf[:, 2:], inf, inf), axis=1)[:, :n]  # min over gaps > i+1
-    suf_a = np.concatenate((suf_arg[:, 2:], np.zeros((len(incoming), 2), dtype=np.int64)), axis=1)[:, :n]
-    # merged gap: between the end before i and the start after i
-    a = ctx.A[seq]
-    b = ctx.B[seq]
-    Pi = np.concatenate(([s], b[:-1]))
-    Qi = np.concatenate((a[1:], [t]))
-    mc, mcode = insertion_costs(ctx, Pi, Qi, incoming)  # (ne, n)
-    stack = np.stack((pre_s, suf_s, mc))  # (3, ne, n)
-    which = np.argmin(stack, axis=0)
-    best = np.take_along_axis(stack, which[None], axis=0)[0]
-    gap = np.where(which == 0, pre_a, np.where(which == 1, suf_a, np.arange(n)[None, :]))
-    ins_code = np.where(which == 2, mcode, np.take_along_axis(code, gap, axis=1))
+    pre_arg = np.maximum.accumulate(np.where(cost <= pre, gidx, 0), axis=1)  # last index at the min
+    rc = cost[:, ::-1]
+    suf = np.minimum.accumulate(rc, axis=1)  # reversed: suf[:, r] is the min over gaps >= n - r
+    suf_arg = n - np.maximum.accumulate(np.where(rc <= suf, gidx, 0), axis=1)  # first index at the min
+    pre_s = np.empty((ne, n))
+    pre_s[:, 0] = np.inf
+    pre_s[:, 1:] = pre[:, : n - 1]
+    pre_a = np.zeros((ne, n), dtype=np.int64)
+    pre_a[:, 1:] = pre_arg[:, : n - 1]
+    suf_s = np.full((ne, n), np.inf)
+    suf_a = np.zeros((ne, n), dtype=np.int64)
+    suf_s[:, : n - 1] = suf[:, n - 2 :: -1] if n > 1 else suf[:, :0]
+    suf_a[:, : n - 1] = suf_arg[:, n - 2 :: -1] if n > 1 else suf_arg[:, :0]
+    use_pre = (pre_s <= suf_s) & (pre_s <= mc)
+    use_suf = ~use_pre & (suf_s <= mc)
+    best = np.where(use_pre, pre_s, np.where(use_suf, suf_s, mc))
+    gap = np.where(use_pre, pre_a, np.where(use_suf, suf_a, np.arange(n)))
+    ins_code = np.where(use_pre | use_suf, np.take_along_axis(both_code[:, :ng], gap, axis=1), both_code[:, ng:])
     new_len = (L - gain)[:, None] + best.T  # (n, ne)
     enc = (ins_code * ng + gap).T
     return new_len, enc
@@ -440,7 +441,6 @@ def _try_swap(st: _State, m: int, near: _Near) -> bool:
     seq_m = st.seqs[m]
     if not seq_m:
         return False
-    end = st.end
     Lm = st.L[m]
     edges_m = np.asarray(seq_m) >> 1
     if len(st.seqs) <= 2 * SWAP_TOURS:  # few robots: try them all
@@ -557,28 +557,36 @@ def _place_arrays(st: _State, e: int, rng: random.Random, gaps: list) -> tuple[i
 
 def _place_plain(st: _State, e: int, rng: random.Random, gaps: None) -> tuple[int, int, int]:
     """:func:`_place_arrays` in plain Python on the memo's distances (small instances; same choice)."""
-    memo = st.memo
-    D, Al, c = memo.Dl, memo.Al, memo.Cl[e]
+    local = st.memo.local
+    D, Al, c = local.D, local.A, local.C[e]
     f, b = 2 * e, 2 * e + 1
     fa, fb, ba, bb = Al[f], Al[b], Al[b], Al[f]
     cur_max = max(st.L)
-    best, out = None, (0, 0, f)
-    end = memo.loc[st.end]
+    rand = rng.random
+    Dfb, Dbb = D[fb], D[bb]
+    b0 = b1 = float("inf")  # the best key (max tour after, cost + noise), compared as a tuple
+    out = None
+    end = local.loc[st.end]
     for t, q in enumerate(st.seqs):
         Lt = st.L[t]
-        prev = memo.loc[st.starts[t]]
-        for p in range(len(q) + 1):
-            nxt = Al[q[p]] if p < len(q) else end
-            Dp = D[prev]
+        Dp = D[local.loc[st.starts[t]]]
+        n = len(q)
+        for p in range(n + 1):
+            nxt = Al[q[p]] if p < n else end
             base = Dp[nxt]
-            cf = Dp[fa] + c + D[fb][nxt] - base
-            cb = Dp[ba] + c + D[bb][nxt] - base
-            cost, code = (cb, b) if cb < cf else (cf, f)
-            key = (max(cur_max, Lt + cost), cost + rng.random() * 1e-6)
-            if best is None or key < best:
-                best, out = key, (t, p, code)
-            if p < len(q):
-                prev = Al[q[p] ^ 1]
+            cf = Dp[fa] + c + Dfb[nxt] - base
+            cb = Dp[ba] + c + Dbb[nxt] - base
+            cost = cb if cb < cf else cf
+            k0 = Lt + cost
+            if k0 < cur_max:
+                k0 = cur_max
+            k1 = cost + rand() * 1e-6
+            if out is None or k0 < b0 or (k0 == b0 and k1 < b1):
+                b0, b1 = k0, k1
+                out = (t, p, b if cb < cf else f)
+            if p < n:
+                Dp = D[Al[q[p] ^ 1]]
+    assert out is not None  # every tour has a gap
     return out
 
 

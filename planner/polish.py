@@ -20,7 +20,7 @@ from planner.network import Network, ShortestPaths
 from planner.refine import path_steps
 from planner.tour import Step, Tour, tour_from_steps
 
-__all__ = ["SeqContext", "seq_cost", "orient_seq", "polish_seq", "seq_tour", "polish_tour", "codes_of_tour",
+__all__ = ["SeqContext", "LocalDist", "seq_cost", "orient_seq", "polish_seq", "seq_tour", "polish_tour", "codes_of_tour",
            "seq_gaps", "insertion_costs", "removal_gains", "nearest_edges", "EPS", "NEIGHBOURS"]
 
 EPS = 1e-9
@@ -39,6 +39,72 @@ class SeqContext:
         self.D = sp.dist
         self.net = net
         self.sp = sp
+
+
+class LocalDist:
+    """The distances among the ends of some required edges and a few terminals, as plain Python.
+
+    Short sequences are searched in plain Python (numpy's per-call overhead
+    dominates arrays of a few elements): ``D[i][j]`` is ``ctx.D`` between the
+    vertices of local indices i and j, ``A[code]`` the local index of the
+    vertex where driving ``code`` starts (``A[code ^ 1]`` where it ends),
+    ``C[e]`` the cost of edge e, ``loc[v]`` the local index of vertex v.  The
+    values are ``ctx.D``'s own floats, so every sum and comparison made on
+    them is the one the array code makes.
+    """
+
+    def __init__(self, ctx: SeqContext, edges, terminals):
+        e = sorted({int(x) for x in edges})
+        codes = [2 * x for x in e] + [2 * x + 1 for x in e]
+        verts = sorted({int(v) for v in ctx.A[codes]} | {int(v) for v in terminals}) if codes else \
+            sorted({int(v) for v in terminals})
+        self.loc = {v: i for i, v in enumerate(verts)}
+        self.D = ctx.D[np.ix_(verts, verts)].tolist()
+        self.A = {c: self.loc[int(ctx.A[c])] for c in codes}
+        self.C = {x: float(ctx.C[2 * x]) for x in e}
+
+    def cost(self, seq: Sequence[int], s: int, t: int) -> float:
+        """:func:`seq_cost`, bit for bit (its sums added in numpy's order, :func:`_array_sum`)."""
+        D, A, loc = self.D, self.A, self.loc
+        if not seq:
+            return D[loc[s]][loc[t]]
+        a = [A[x] for x in seq]
+        b = [A[x ^ 1] for x in seq]
+        C = self.C
+        return (D[loc[s]][a[0]] + _array_sum([C[x >> 1] for x in seq])
+                + _array_sum([D[p][q] for p, q in zip(b[:-1], a[1:])]) + D[b[-1]][loc[t]])
+
+
+def _array_sum(x: list[float]) -> float:
+    """``np.sum`` of a float64 array, in plain Python and in the same order (numpy's pairwise
+    summation: eight running sums per block of up to 128, blocks halved), so the result is the same float."""
+    n = len(x)
+    if n < 8:
+        out = -0.0
+        for v in x:
+            out += v
+        return out
+    if n <= 128:
+        r = x[:8]
+        i = 8
+        stop = n - n % 8
+        while i < stop:
+            r[0] += x[i]
+            r[1] += x[i + 1]
+            r[2] += x[i + 2]
+            r[3] += x[i + 3]
+            r[4] += x[i + 4]
+            r[5] += x[i + 5]
+            r[6] += x[i + 6]
+            r[7] += x[i + 7]
+            i += 8
+        out = ((r[0] + r[1]) + (r[2] + r[3])) + ((r[4] + r[5]) + (r[6] + r[7]))
+        for v in x[i:]:
+            out += v
+        return out
+    half = n // 2
+    half -= half % 8
+    return _array_sum(x[:half]) + _array_sum(x[half:])
 
 
 def seq_cost(ctx: SeqContext, seq: Sequence[int], s: int, t: int) -> float:
@@ -281,22 +347,18 @@ _SMALL = 24
 endpoints: numpy's per-call overhead dominates arrays this small (same moves, same result)."""
 
 
-def _polish_small(ctx: SeqContext, seq: list[int], s: int, t: int, max_rounds: int) -> list[int]:
+def _polish_small(ctx: SeqContext, seq: list[int], s: int, t: int, max_rounds: int,
+                  local: LocalDist | None = None) -> list[int]:
     """:func:`_two_opt` / :func:`_or_opt` rounds of :func:`polish_seq` for a short sequence, in plain Python.
 
     Moves are chosen exactly as the array versions choose them (first best in
-    row-major order, same arithmetic), on the submatrix of D over s, t and the
-    sequence's endpoints (vertex ids are mapped to local indices).
+    row-major order, same arithmetic), on the distances among s, t and the
+    sequence's endpoints (``local``, built here when not given).
     """
-    verts = sorted({s, t, *(int(ctx.A[x]) for x in seq), *(int(ctx.B[x]) for x in seq)})
-    loc = {v: i for i, v in enumerate(verts)}
-    D = ctx.D[np.ix_(verts, verts)].tolist()
-    cost = {e: float(ctx.C[2 * e]) for e in {x >> 1 for x in seq}}
-    A = {}
-    for x in seq:  # local endpoints of both directions of every edge
-        e = x >> 1
-        A[2 * e], A[2 * e + 1] = loc[int(ctx.A[2 * e])], loc[int(ctx.A[2 * e + 1])]
-    ls, lt = loc[s], loc[t]
+    if local is None:
+        local = LocalDist(ctx, [x >> 1 for x in seq], (s, t))
+    D, cost, A = local.D, local.C, local.A
+    ls, lt = local.loc[s], local.loc[t]
 
     def two_opt() -> bool:
         n = len(seq)
@@ -366,12 +428,14 @@ def _polish_small(ctx: SeqContext, seq: list[int], s: int, t: int, max_rounds: i
 
 
 def polish_seq(ctx: SeqContext, seq: Sequence[int], s: int, t: int, *, max_rounds: int = 50, orient: bool = True,
-               near: Callable[[np.ndarray], np.ndarray] | None = None) -> list[int]:
+               near: Callable[[np.ndarray], np.ndarray] | None = None, local: LocalDist | None = None) -> list[int]:
     """Local optimum of one tour under orientation DP, 2-opt and or-opt (never longer).
 
     Sequences longer than the window relocate elements only next to near
     edges: ``near(edges)`` gives rows of nearby edge ids (default: the
-    NEIGHBOURS nearest within the sequence, computed here).
+    NEIGHBOURS nearest within the sequence, computed here).  ``local``:
+    distances covering s, t and the sequence's edges, already in plain Python
+    (a search polishing many sequences builds them once; same result).
     """
     seq = list(seq)
     if not seq:
@@ -401,7 +465,7 @@ def polish_seq(ctx: SeqContext, seq: Sequence[int], s: int, t: int, *, max_round
         # the batched moves' gains are exact; this guard only absorbs rounding
         return seq if seq_cost(ctx, seq, s, t) <= seq_cost(ctx, before, s, t) else before
     if len(seq) <= _SMALL:
-        return _polish_small(ctx, seq, s, t, max_rounds)
+        return _polish_small(ctx, seq, s, t, max_rounds, local)
     for _ in range(max_rounds):
         changed = False
         guard = 4 * len(seq) + 10
