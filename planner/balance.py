@@ -555,25 +555,30 @@ def _place_arrays(st: _State, e: int, rng: random.Random, gaps: list) -> tuple[i
     return t, g - int(start_of[t]), int(code[g])
 
 
-def _place_plain(st: _State, e: int, rng: random.Random, gaps: None) -> tuple[int, int, int]:
-    """:func:`_place_arrays` in plain Python on the memo's distances (small instances; same choice)."""
+def _plain_gaps(st: _State, t: int) -> list[tuple[list[float], int, float]]:
+    """Gaps of tour t for :func:`_place_plain`: (distances from the end before it, local start after it, their distance)."""
+    local = st.memo.local
+    D, Al, q = local.D, local.A, st.seqs[t]
+    P = [local.loc[st.starts[t]]] + [Al[x ^ 1] for x in q]
+    Q = [Al[x] for x in q] + [local.loc[st.end]]
+    return [(D[p], nxt, D[p][nxt]) for p, nxt in zip(P, Q)]
+
+
+def _place_plain(st: _State, e: int, rng: random.Random, gaps: list) -> tuple[int, int, int]:
+    """:func:`_place_arrays` in plain Python on the memo's distances (small instances; same choice).
+    ``gaps[t]`` is :func:`_plain_gaps` of tour t."""
     local = st.memo.local
     D, Al, c = local.D, local.A, local.C[e]
     f, b = 2 * e, 2 * e + 1
-    fa, fb, ba, bb = Al[f], Al[b], Al[b], Al[f]
+    fa, ba = Al[f], Al[b]
+    Dfb, Dbb = D[Al[b]], D[Al[f]]
     cur_max = max(st.L)
     rand = rng.random
-    Dfb, Dbb = D[fb], D[bb]
     b0 = b1 = float("inf")  # the best key (max tour after, cost + noise), compared as a tuple
     out = None
-    end = local.loc[st.end]
-    for t, q in enumerate(st.seqs):
+    for t, tour_gaps in enumerate(gaps):
         Lt = st.L[t]
-        Dp = D[local.loc[st.starts[t]]]
-        n = len(q)
-        for p in range(n + 1):
-            nxt = Al[q[p]] if p < n else end
-            base = Dp[nxt]
+        for p, (Dp, nxt, base) in enumerate(tour_gaps):
             cf = Dp[fa] + c + Dfb[nxt] - base
             cb = Dp[ba] + c + Dbb[nxt] - base
             cost = cb if cb < cf else cf
@@ -584,8 +589,6 @@ def _place_plain(st: _State, e: int, rng: random.Random, gaps: None) -> tuple[in
             if out is None or k0 < b0 or (k0 == b0 and k1 < b1):
                 b0, b1 = k0, k1
                 out = (t, p, b if cb < cf else f)
-            if p < n:
-                Dp = D[Al[q[p] ^ 1]]
     assert out is not None  # every tour has a gap
     return out
 
@@ -617,14 +620,16 @@ def _ruin_recreate(st: _State, rng: random.Random, near: _Near, eids: np.ndarray
     rng.shuffle(todo)
     if rng.random() < 0.5:  # far edges first: they are the hardest to place
         todo.sort(key=lambda e: -float(min(ctx.D[st.starts[0], ctx.A[2 * e]], ctx.D[st.starts[0], ctx.B[2 * e]])))
-    place = _place_plain if memo.tables else _place_arrays
-    gaps = None if memo.tables else [seq_gaps(ctx, q, s0, end) for q, s0 in zip(st.seqs, st.starts)]
+    if memo.tables:
+        place, gaps_of = _place_plain, lambda i: _plain_gaps(st, i)  # noqa: E731
+    else:
+        place, gaps_of = _place_arrays, lambda i: seq_gaps(ctx, st.seqs[i], st.starts[i], end)  # noqa: E731
+    gaps = [gaps_of(i) for i in range(len(st.seqs))]
     for e in todo:
         t, p, code = place(st, e, rng, gaps)
         st.seqs[t].insert(p, code)
         st.L[t] = memo.cost(st.seqs[t], st.starts[t], end)
-        if gaps is not None:
-            gaps[t] = seq_gaps(ctx, st.seqs[t], st.starts[t], end)
+        gaps[t] = gaps_of(t)
         changed.add(t)
     for i in sorted(changed):
         st.repolish(i, near=near)

@@ -366,13 +366,14 @@ def _polish_small(ctx: SeqContext, seq: list[int], s: int, t: int, max_rounds: i
         b = [A[x ^ 1] for x in seq]
         P = [ls] + b[:-1]
         Q = a[1:] + [lt]
+        tail = [D[y][q] for y, q in zip(b, Q)]  # D[b[j]][Q[j]]
         best, bi, bj = float("inf"), 0, 0
         for i in range(n):
             Pi, ai = P[i], a[i]
             Dp, Da = D[Pi], D[ai]
             base_i = Dp[ai]
             for j in range(i, n):
-                d = Dp[b[j]] + Da[Q[j]] - base_i - D[b[j]][Q[j]]
+                d = Dp[b[j]] + Da[Q[j]] - base_i - tail[j]
                 if d < best:
                     best, bi, bj = d, i, j
         if best < -EPS:
@@ -390,23 +391,24 @@ def _polish_small(ctx: SeqContext, seq: list[int], s: int, t: int, max_rounds: i
             b = [A[x ^ 1] for x in seq]
             P = [ls] + b
             Q = a + [lt]
+            rows = [D[x] for x in P]  # D[P[p]]
+            bases = [r[q] for r, q in zip(rows, Q)]  # D[P[p]][Q[p]]
+            gaps = list(zip(range(n + 1), rows, Q, bases))
             best, bi, bp, bc = float("inf"), 0, 0, 0
             for i in range(n):
                 x = seq[i]
                 c = cost[x >> 1]
                 gain = D[P[i]][a[i]] + c + D[b[i]][Q[i + 1]] - D[P[i]][Q[i + 1]]
                 f, bk = x & ~1, x | 1
-                af, bf, ab, bb = A[f], A[f ^ 1], A[bk], A[bk ^ 1]
-                for p in range(n + 1):
-                    if p == i or p == i + 1:
-                        continue
-                    Dp, q = D[P[p]], Q[p]
-                    base = Dp[q]
-                    cf = Dp[af] + c + D[bf][q] - base
-                    cb = Dp[ab] + c + D[bb][q] - base
-                    d = (cb if cb < cf else cf) - gain
-                    if d < best:
-                        best, bi, bp, bc = d, i, p, (bk if cb < cf else f)
+                af, ab = A[f], A[bk]
+                Dbf, Dbb = D[A[f ^ 1]], D[A[bk ^ 1]]
+                for part in (gaps[:i], gaps[i + 2 :]):  # every gap but the two next to element i
+                    for p, Dp, q, base in part:
+                        cf = Dp[af] + c + Dbf[q] - base
+                        cb = Dp[ab] + c + Dbb[q] - base
+                        d = (cb if cb < cf else cf) - gain
+                        if d < best:
+                            best, bi, bp, bc = d, i, p, (bk if cb < cf else f)
             if best >= -EPS:
                 return moved
             del seq[bi]
