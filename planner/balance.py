@@ -34,7 +34,7 @@ from collections.abc import Callable, Sequence
 import numpy as np
 
 from planner.network import Network, ShortestPaths
-from planner.polish import (EPS, LocalDist, SeqContext, codes_of_tour, insertion_costs, nearest_edges, orient_seq, polish_seq,
+from planner.polish import (EPS, InsertionTable, LocalDist, SeqContext, codes_of_tour, insertion_costs, nearest_edges, orient_seq, polish_seq,
                             removal_gains, seq_cost, seq_gaps)
 from planner.refine import service_order
 from planner.route import route
@@ -113,6 +113,7 @@ class _Memo:
         self._polish: dict[tuple, list[int]] = {}
         # plain-Python distances among the required edges' ends and the robots' terminals
         self.local = LocalDist(ctx, self.edges.tolist(), terminals) if self.tables else None
+        self.table = InsertionTable(ctx, self.edges) if self.tables else None  # every required edge at given gaps
 
     def _entry(self, seq: Sequence[int], s: int, t: int) -> dict:
         key = (tuple(seq), s, t)
@@ -143,7 +144,7 @@ class _Memo:
         e = self._entry(seq, s, t)
         if "ins" not in e:
             P, Q = seq_gaps(self.ctx, seq, s, t)
-            e["ins"] = insertion_costs(self.ctx, P, Q, self.edges)
+            e["ins"] = self.table(P, Q)
         rows = self.row[edges]
         return e["ins"][0][rows], e["ins"][1][rows]
 
@@ -153,7 +154,7 @@ class _Memo:
             return _swap_side(self.ctx, seq, s, t, self.cost(seq, s, t), incoming)
         e = self._entry(seq, s, t)
         if "swap" not in e:
-            e["swap"] = _swap_side(self.ctx, seq, s, t, self.cost(seq, s, t), self.edges)
+            e["swap"] = _swap_side(self.ctx, seq, s, t, self.cost(seq, s, t), self.edges, self.table)
         cols = self.row[incoming]
         return e["swap"][0][:, cols], e["swap"][1][:, cols]
 
@@ -227,6 +228,21 @@ class _State:
         self.set(i, self.memo.polish(self.seqs[i], self.starts[i], self.end, orient, near))
 
 
+def _first_min(primary: np.ndarray, secondary: np.ndarray) -> int:
+    """``int(np.lexsort((secondary.ravel(), primary.ravel()))[0])`` without the sort: the flat index
+    of the least primary, ties to the least secondary, then to the lowest index (a move's choice)."""
+    p, q = primary.ravel(), secondary.ravel()
+    at = np.flatnonzero(p == p.min())
+    if len(at) == 1:
+        return int(at[0])
+    if len(at):
+        sub = q[at]
+        k = np.flatnonzero(sub == sub.min())
+        if len(k):
+            return int(at[k[0]])
+    return int(np.lexsort((q, p))[0])  # NaN somewhere: lexsort's order (NaN last)
+
+
 def _better(a: tuple[float, float], b: tuple[float, float]) -> bool:
     return a[0] < b[0] - EPS or (a[0] <= b[0] + EPS and a[1] < b[1] - EPS)
 
@@ -253,7 +269,7 @@ def _relocate_dense(st: _State, m: int) -> bool:
     Lt = np.asarray(st.L)[owner]
     pair = np.maximum((Lm - gains)[:, None], Lt[None, :] + cost)
     delta = cost - gains[:, None]
-    flat = int(np.lexsort((delta.ravel(), pair.ravel()))[0])
+    flat = _first_min(pair, delta)
     i, g = divmod(flat, n_gaps)
     if pair[i, g] >= Lm - EPS:
         return False
@@ -308,7 +324,7 @@ def _try_relocate(st: _State, m: int, near: _Near) -> bool:
     Lt = np.asarray(st.L)[np.where(tt < 0, 0, tt)]
     pair = np.maximum((Lm - gains)[:, None], Lt + cost)
     delta = cost - gains[:, None]
-    flat = int(np.lexsort((delta.ravel(), pair.ravel()))[0])
+    flat = _first_min(pair, delta)
     i, c = divmod(flat, pair.shape[1])
     if not pair[i, c] < Lm - EPS:
         return False
@@ -326,8 +342,11 @@ def _try_relocate(st: _State, m: int, near: _Near) -> bool:
     return _keep_or_revert(st, m, t, Lm, saved)
 
 
-def _swap_side(ctx: SeqContext, seq: list[int], s: int, t: int, L: float, incoming: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def _swap_side(ctx: SeqContext, seq: list[int], s: int, t: int, L: float, incoming: np.ndarray,
+               table: InsertionTable | None = None) -> tuple[np.ndarray, np.ndarray]:
     """New length of seq when element i leaves and edge j enters (best place): (len (n, ne), enc (n, ne)).
+
+    ``table``: the :class:`InsertionTable` of ``incoming``, if the caller has one.
 
     enc = code * (n + 1) + gap in the original sequence; gap == n + 1 + i
     would be ambiguous, so the merged gap of i is encoded as gap i.  Ties go to
@@ -343,7 +362,8 @@ def _swap_side(ctx: SeqContext, seq: list[int], s: int, t: int, L: float, incomi
     ng = n + 1
     # one call for every gap of seq and, after them, the merged gap of each element i
     # (from the end before i to the start after i)
-    both, both_code = insertion_costs(ctx, np.concatenate((P, P[:n])), np.concatenate((Q, Q[1:])), incoming)
+    P2, Q2 = np.concatenate((P, P[:n])), np.concatenate((Q, Q[1:]))
+    both, both_code = insertion_costs(ctx, P2, Q2, incoming) if table is None else table(P2, Q2)
     cost, mc = both[:, :ng], both[:, ng:]
     gidx = np.arange(ng)
     # min over gaps excluding i and i+1: prefix min over [0, i-1], suffix min over [i+2, n]
@@ -404,7 +424,7 @@ def _best_swap_near(st: _State, m: int, cands: list) -> tuple | None:
         a_t = new_t[pos_t, :].T  # t without pos_t[b], with m's pos_m[a]
         pair = np.maximum(a_m, a_t)
         tot = a_m + a_t
-        flat = int(np.lexsort((tot.ravel(), pair.ravel()))[0])
+        flat = _first_min(pair, tot)
         a, b = divmod(flat, len(pos_t))
         i, j = int(pos_m[a]), int(pos_t[b])
         cand = (float(pair[a, b]), float(tot[a, b] - Lm - st.L[t]), t, i, j, int(enc_m_all[i, cols][b]), int(enc_t[j, a]))
@@ -429,7 +449,7 @@ def _best_swap_full(st: _State, m: int, cands: list) -> tuple | None:
         a_t = new_t.T
         pair = np.maximum(a_m, a_t)
         tot = a_m + a_t
-        flat = int(np.lexsort((tot.ravel(), pair.ravel()))[0])
+        flat = _first_min(pair, tot)
         i, j = divmod(flat, len(edges_t))
         cand = (float(pair[i, j]), float(tot[i, j] - Lm - st.L[t]), t, i, j, int(enc_m[i, j]), int(enc_t[j, i]))
         if best is None or cand[:2] < best[:2]:
@@ -550,7 +570,7 @@ def _place_arrays(st: _State, e: int, rng: random.Random, gaps: list) -> tuple[i
     L = np.asarray(st.L)[owner]
     noise = np.array([rng.random() for _ in range(len(cost))]) * 1e-6
     key_max = np.maximum(cur_max, L + cost)
-    g = int(np.lexsort((cost + noise, key_max))[0])
+    g = _first_min(key_max, cost + noise)
     t = int(owner[g])
     return t, g - int(start_of[t]), int(code[g])
 

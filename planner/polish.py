@@ -20,7 +20,7 @@ from planner.network import Network, ShortestPaths
 from planner.refine import path_steps
 from planner.tour import Step, Tour, tour_from_steps
 
-__all__ = ["SeqContext", "LocalDist", "seq_cost", "orient_seq", "polish_seq", "seq_tour", "polish_tour", "codes_of_tour",
+__all__ = ["SeqContext", "LocalDist", "InsertionTable", "seq_cost", "orient_seq", "polish_seq", "seq_tour", "polish_tour", "codes_of_tour",
            "seq_gaps", "insertion_costs", "removal_gains", "nearest_edges", "EPS", "NEIGHBOURS"]
 
 EPS = 1e-9
@@ -224,6 +224,35 @@ def insertion_costs(ctx: SeqContext, P: np.ndarray, Q: np.ndarray, edges: np.nda
     cb = D[P[None, :], ctx.A[b][:, None]] + ctx.C[b][:, None] + D[ctx.B[b][:, None], Q[None, :]] - base
     use_b = cb < cf
     return np.where(use_b, cb, cf), np.where(use_b, b[:, None], f[:, None])
+
+
+class InsertionTable:
+    """:func:`insertion_costs` against one fixed set of edges, its distance columns gathered once.
+
+    A search asks for the insertion costs of every required edge at the gaps
+    of many sequences; the columns of D to and from the edges' ends are then
+    read by row (``to_f[P]``) instead of by two index arrays.  Same sums in the
+    same order: the same floats as :func:`insertion_costs`.
+    """
+
+    def __init__(self, ctx: SeqContext, edges: np.ndarray):
+        e = np.asarray(edges, dtype=np.int64)
+        f, b = 2 * e, 2 * e + 1
+        D = ctx.D
+        self.D = D
+        self.f, self.b = f[:, None], b[:, None]
+        self.Cf, self.Cb = ctx.C[f][:, None], ctx.C[b][:, None]
+        self.to_f = np.ascontiguousarray(D[:, ctx.A[f]])  # to_f[v, j] = D[v, A[f_j]]
+        self.to_b = np.ascontiguousarray(D[:, ctx.A[b]])
+        self.from_f = np.ascontiguousarray(D[ctx.B[f], :].T)  # from_f[v, j] = D[B[f_j], v]
+        self.from_b = np.ascontiguousarray(D[ctx.B[b], :].T)
+
+    def __call__(self, P: np.ndarray, Q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        base = self.D[P, Q][None, :]
+        cf = self.to_f[P].T + self.Cf + self.from_f[Q].T - base
+        cb = self.to_b[P].T + self.Cb + self.from_b[Q].T - base
+        use_b = cb < cf
+        return np.where(use_b, cb, cf), np.where(use_b, self.b, self.f)
 
 
 def _or_opt(ctx: SeqContext, seq: list[int], s: int, t: int, max_moves: int | None = None) -> bool:
