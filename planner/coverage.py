@@ -391,8 +391,11 @@ class _Scene:
             if len(groups) == 1:
                 result[0][i] = merge(iv, obj.perimeter, 2.0 * self.tol)
                 continue
-            for g in np.unique(ivlab).tolist():
-                result[g][i] = merge(iv[ivlab == g], obj.perimeter, 2.0 * self.tol)
+            order = np.argsort(ivlab, kind="stable")
+            labs = ivlab[order]
+            cut = np.flatnonzero(np.diff(labs)) + 1
+            for g, part in zip(labs[np.concatenate(([0], cut))].tolist(), np.split(iv[order], cut)):
+                result[g][i] = merge(part, obj.perimeter, 2.0 * self.tol)
         return result
 
 

@@ -15,10 +15,17 @@ import numpy as np
 __all__ = ["merge", "covered_length", "complement", "interval_shortfall"]
 
 
+_SMALL = 32
+"""Up to this many intervals :func:`merge` runs in plain Python (numpy's per-call overhead
+dominates there; the coverage matrix of the cover graph merges hundreds of small sets)."""
+
+
 def merge(iv: np.ndarray, L: float, gap: float) -> list[tuple[float, float]]:
     """Union of intervals in [0, L], closing gaps <= gap (cyclically); sorted, disjoint."""
     if not len(iv):
         return []
+    if len(iv) <= _SMALL:
+        return _merge_small(np.asarray(iv, dtype=float).tolist(), L, gap)
     iv = np.clip(iv, 0.0, L)
     iv = iv[np.lexsort((iv[:, 1], iv[:, 0]))]
     reach = np.maximum.accumulate(iv[:, 1])
@@ -26,6 +33,27 @@ def merge(iv: np.ndarray, L: float, gap: float) -> list[tuple[float, float]]:
     first = np.nonzero(new)[0]
     last = np.concatenate([first[1:] - 1, [len(iv) - 1]])
     merged = np.column_stack([iv[first, 0], reach[last]]).tolist()
+    # cyclic: the gap across arc position 0
+    if merged[0][0] + (L - merged[-1][1]) <= gap:
+        if len(merged) == 1:
+            return [(0.0, L)]
+        merged[0][0] = 0.0
+        merged[-1][1] = L
+    return [(a, b) for a, b in merged]
+
+
+def _merge_small(iv: list[list[float]], L: float, gap: float) -> list[tuple[float, float]]:
+    """:func:`merge` of a few intervals in plain Python (same comparisons, same result)."""
+    pts = sorted((min(max(a, 0.0), L), min(max(b, 0.0), L)) for a, b in iv)
+    merged = []
+    lo, reach = pts[0]
+    for a, b in pts[1:]:
+        if a > reach + gap:
+            merged.append([lo, reach])
+            lo, reach = a, b
+        elif b > reach:
+            reach = b
+    merged.append([lo, reach])
     # cyclic: the gap across arc position 0
     if merged[0][0] + (L - merged[-1][1]) <= gap:
         if len(merged) == 1:
