@@ -179,13 +179,18 @@ def _coverage_matrix(objects, sensor, members: Sequence[int], cands: Sequence[_C
         mids = 0.5 * (marks[1:] + marks[:-1])
         keep = (marks[1:] - marks[:-1]) > 1e-9
         index = np.cumsum(keep) - 1
-        for ci, iv in per:
-            for a, b in iv:
-                lo, hi = np.searchsorted(mids, [a, b])
-                hit = np.arange(lo, hi)
-                hit = hit[keep[hit]]
-                rows.extend((n_rows + index[hit]).tolist())
-                cols.extend([ci] * len(hit))
+        # every interval (a, b) of candidate ci hits the elementary intervals whose
+        # midpoints lie in it: mids[lo:hi], in the order of the candidates and intervals
+        iv_all = np.concatenate([iv for _, iv in per])
+        ci_all = np.repeat([ci for ci, _ in per], [len(iv) for _, iv in per])
+        lo = np.searchsorted(mids, iv_all[:, 0])
+        count = np.searchsorted(mids, iv_all[:, 1]) - lo
+        count = np.maximum(count, 0)
+        starts = np.cumsum(count) - count
+        hit = np.repeat(lo, count) + (np.arange(int(count.sum())) - np.repeat(starts, count))
+        ok = keep[hit]
+        rows.extend((n_rows + index[hit[ok]]).tolist())
+        cols.extend(np.repeat(ci_all, count)[ok].tolist())
         n_rows += int(keep.sum())
         row_obj.extend([members[k]] * int(keep.sum()))
     # Elementary intervals inspected by the same candidates are one constraint;
