@@ -148,7 +148,7 @@ class _Memo:
         rows = self.row[edges]
         return e["ins"][0][rows], e["ins"][1][rows]
 
-    def swap(self, seq: Sequence[int], s: int, t: int, incoming: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    def swap(self, seq: Sequence[int], s: int, t: int, incoming: np.ndarray) -> tuple[np.ndarray, Callable[[int, int], int]]:
         """:func:`_swap_side` of seq against ``incoming`` (columns)."""
         if not self.tables:
             return _swap_side(self.ctx, seq, s, t, self.cost(seq, s, t), incoming)
@@ -156,7 +156,8 @@ class _Memo:
         if "swap" not in e:
             e["swap"] = _swap_side(self.ctx, seq, s, t, self.cost(seq, s, t), self.edges, self.table)
         cols = self.row[incoming]
-        return e["swap"][0][:, cols], e["swap"][1][:, cols]
+        enc = e["swap"][1]
+        return e["swap"][0][:, cols], lambda i, j: enc(i, int(cols[j]))
 
     def polish(self, seq: Sequence[int], s: int, t: int, orient: bool, near: "_Near | None") -> list[int]:
         key = (tuple(seq), s, t, orient, near is not None)
@@ -342,21 +343,54 @@ def _try_relocate(st: _State, m: int, near: _Near) -> bool:
     return _keep_or_revert(st, m, t, Lm, saved)
 
 
+class _SwapSide:
+    """Where the incoming edge goes in :func:`_swap_side`, worked out for the one swap chosen.
+
+    ``enc(i, col)`` is code * (n + 1) + gap in the original sequence for element
+    i leaving and ``incoming[col]`` entering; gap == n + 1 + i would be
+    ambiguous, so the merged gap of i is encoded as gap i.  Ties go to the gaps
+    before i (the last of them), then the gaps after i + 1 (the first), then the
+    merged gap, as the minimum in :func:`_swap_side`'s table breaks them.
+    """
+
+    def __init__(self, n: int, cost: np.ndarray, mc: np.ndarray, code: np.ndarray):
+        self.n, self.cost, self.mc, self.code = n, cost, mc, code
+
+    def enc(self, i: int, col: int) -> int:
+        n, ng = self.n, self.n + 1
+        row = self.cost[col]
+        gidx = np.arange(ng)
+        pre_s, pre_a = np.inf, 0
+        if i > 0:
+            pre = np.minimum.accumulate(row[:i])
+            pre_s, pre_a = pre[-1], int(np.max(np.where(row[:i] <= pre, gidx[:i], 0)))
+        suf_s, suf_a = np.inf, 0
+        if i + 2 <= n:
+            rc = row[i + 2 :][::-1]
+            suf = np.minimum.accumulate(rc)
+            suf_s, suf_a = suf[-1], n - int(np.max(np.where(rc <= suf, gidx[: len(rc)], 0)))
+        mc = self.mc[col, i]
+        if pre_s <= suf_s and pre_s <= mc:
+            gap = pre_a
+        elif suf_s <= mc:
+            gap = suf_a
+        else:
+            return int(self.code[col, ng + i]) * ng + i
+        return int(self.code[col, gap]) * ng + gap
+
+
 def _swap_side(ctx: SeqContext, seq: list[int], s: int, t: int, L: float, incoming: np.ndarray,
-               table: InsertionTable | None = None) -> tuple[np.ndarray, np.ndarray]:
-    """New length of seq when element i leaves and edge j enters (best place): (len (n, ne), enc (n, ne)).
+               table: InsertionTable | None = None) -> tuple[np.ndarray, Callable[[int, int], int]]:
+    """New length of seq when element i leaves and edge j enters (best place): (len (n, ne), enc).
 
+    ``enc(i, j)``: where edge j goes, :meth:`_SwapSide.enc` (asked for the chosen swap only).
     ``table``: the :class:`InsertionTable` of ``incoming``, if the caller has one.
-
-    enc = code * (n + 1) + gap in the original sequence; gap == n + 1 + i
-    would be ambiguous, so the merged gap of i is encoded as gap i.  Ties go to
-    the gaps before i (the last of them), then the gaps after i + 1 (the
-    first), then the merged gap.
     """
     n = len(seq)
     ne = len(incoming)
+    side = _SwapSide(n, np.zeros((ne, n + 1)), np.zeros((ne, n)), np.zeros((ne, 2 * n + 1), dtype=np.int64))
     if n == 0:
-        return np.zeros((0, ne)), np.zeros((0, ne), dtype=np.int64)
+        return np.zeros((0, ne)), side.enc
     gain = removal_gains(ctx, seq, s, t)
     P, Q = seq_gaps(ctx, seq, s, t)
     ng = n + 1
@@ -365,30 +399,15 @@ def _swap_side(ctx: SeqContext, seq: list[int], s: int, t: int, L: float, incomi
     P2, Q2 = np.concatenate((P, P[:n])), np.concatenate((Q, Q[1:]))
     both, both_code = insertion_costs(ctx, P2, Q2, incoming) if table is None else table(P2, Q2)
     cost, mc = both[:, :ng], both[:, ng:]
-    gidx = np.arange(ng)
     # min over gaps excluding i and i+1: prefix min over [0, i-1], suffix min over [i+2, n]
     pre = np.minimum.accumulate(cost, axis=1)
-    pre_arg = np.maximum.accumulate(np.where(cost <= pre, gidx, 0), axis=1)  # last index at the min
-    rc = cost[:, ::-1]
-    suf = np.minimum.accumulate(rc, axis=1)  # reversed: suf[:, r] is the min over gaps >= n - r
-    suf_arg = n - np.maximum.accumulate(np.where(rc <= suf, gidx, 0), axis=1)  # first index at the min
-    pre_s = np.empty((ne, n))
-    pre_s[:, 0] = np.inf
-    pre_s[:, 1:] = pre[:, : n - 1]
-    pre_a = np.zeros((ne, n), dtype=np.int64)
-    pre_a[:, 1:] = pre_arg[:, : n - 1]
-    suf_s = np.full((ne, n), np.inf)
-    suf_a = np.zeros((ne, n), dtype=np.int64)
-    suf_s[:, : n - 1] = suf[:, n - 2 :: -1] if n > 1 else suf[:, :0]
-    suf_a[:, : n - 1] = suf_arg[:, n - 2 :: -1] if n > 1 else suf_arg[:, :0]
-    use_pre = (pre_s <= suf_s) & (pre_s <= mc)
-    use_suf = ~use_pre & (suf_s <= mc)
-    best = np.where(use_pre, pre_s, np.where(use_suf, suf_s, mc))
-    gap = np.where(use_pre, pre_a, np.where(use_suf, suf_a, np.arange(n)))
-    ins_code = np.where(use_pre | use_suf, np.take_along_axis(both_code[:, :ng], gap, axis=1), both_code[:, ng:])
+    suf = np.minimum.accumulate(cost[:, ::-1], axis=1)  # reversed: suf[:, r] is the min over gaps >= n - r
+    best = mc.copy()
+    np.minimum(best[:, 1:], pre[:, : n - 1], out=best[:, 1:])  # gaps < i
+    np.minimum(best[:, : n - 1], suf[:, n - 2 :: -1] if n > 1 else suf[:, :0], out=best[:, : n - 1])  # gaps > i + 1
     new_len = (L - gain)[:, None] + best.T  # (n, ne)
-    enc = (ins_code * ng + gap).T
-    return new_len, enc
+    side.cost, side.mc, side.code = cost, mc, both_code
+    return new_len, side.enc
 
 
 def _apply_swap_side(seq: list[int], i: int, enc: int) -> list[int]:
@@ -427,10 +446,10 @@ def _best_swap_near(st: _State, m: int, cands: list) -> tuple | None:
         flat = _first_min(pair, tot)
         a, b = divmod(flat, len(pos_t))
         i, j = int(pos_m[a]), int(pos_t[b])
-        cand = (float(pair[a, b]), float(tot[a, b] - Lm - st.L[t]), t, i, j, int(enc_m_all[i, cols][b]), int(enc_t[j, a]))
+        cand = (float(pair[a, b]), float(tot[a, b] - Lm - st.L[t]), t, i, j, enc_m_all, (i, cols.start + b), enc_t, (j, a))
         if best is None or cand[:2] < best[:2]:
             best = cand
-    return best
+    return None if best is None else (*best[:5], best[5](*best[6]), best[7](*best[8]))
 
 
 def _best_swap_full(st: _State, m: int, cands: list) -> tuple | None:
@@ -444,17 +463,17 @@ def _best_swap_full(st: _State, m: int, cands: list) -> tuple | None:
     for t, edges_t, _, _ in cands:
         cols = slice(off, off + len(edges_t))
         off += len(edges_t)
-        a_m, enc_m = new_m_all[:, cols], enc_m_all[:, cols]  # m without element i, with t's j
+        a_m = new_m_all[:, cols]  # m without element i, with t's j
         new_t, enc_t = memo.swap(st.seqs[t], st.starts[t], end, edges_m)  # t without j, with m's i
         a_t = new_t.T
         pair = np.maximum(a_m, a_t)
         tot = a_m + a_t
         flat = _first_min(pair, tot)
         i, j = divmod(flat, len(edges_t))
-        cand = (float(pair[i, j]), float(tot[i, j] - Lm - st.L[t]), t, i, j, int(enc_m[i, j]), int(enc_t[j, i]))
+        cand = (float(pair[i, j]), float(tot[i, j] - Lm - st.L[t]), t, i, j, enc_m_all, (i, cols.start + j), enc_t, (j, i))
         if best is None or cand[:2] < best[:2]:
             best = cand
-    return best
+    return None if best is None else (*best[:5], best[5](*best[6]), best[7](*best[8]))
 
 
 def _try_swap(st: _State, m: int, near: _Near) -> bool:
