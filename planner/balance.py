@@ -34,7 +34,7 @@ from collections.abc import Callable, Sequence
 import numpy as np
 
 from planner.network import Network, ShortestPaths
-from planner.polish import (EPS, SeqContext, codes_of_tour, insertion_costs, nearest_edges, orient_seq, polish_seq,
+from planner.polish import (EPS, InsertionTable, LocalDist, SeqContext, codes_of_tour, insertion_costs, nearest_edges, orient_seq, polish_seq,
                             removal_gains, seq_cost, seq_gaps)
 from planner.refine import service_order
 from planner.route import route
@@ -111,13 +111,9 @@ class _Memo:
         self.tables = len(self.edges) <= MEMO_TABLES
         self._seq: dict[tuple, dict] = {}
         self._polish: dict[tuple, list[int]] = {}
-        if self.tables:  # plain-Python distances among the required edges' ends and the robots' terminals
-            codes = np.concatenate((2 * self.edges, 2 * self.edges + 1))
-            verts = sorted({int(v) for v in ctx.A[codes]} | {int(v) for v in terminals})
-            self.loc = {v: i for i, v in enumerate(verts)}
-            self.Dl = ctx.D[np.ix_(verts, verts)].tolist()
-            self.Al = {int(c): self.loc[int(ctx.A[c])] for c in codes}
-            self.Cl = {int(e): float(ctx.C[2 * e]) for e in self.edges}
+        # plain-Python distances among the required edges' ends and the robots' terminals
+        self.local = LocalDist(ctx, self.edges.tolist(), terminals) if self.tables else None
+        self.table = InsertionTable(ctx, self.edges) if self.tables else None  # every required edge at given gaps
 
     def _entry(self, seq: Sequence[int], s: int, t: int) -> dict:
         key = (tuple(seq), s, t)
@@ -131,7 +127,7 @@ class _Memo:
     def cost(self, seq: Sequence[int], s: int, t: int) -> float:
         e = self._entry(seq, s, t)
         if "L" not in e:
-            e["L"] = seq_cost(self.ctx, seq, s, t)
+            e["L"] = self.local.cost(seq, s, t) if self.local is not None else seq_cost(self.ctx, seq, s, t)
         return e["L"]
 
     def gains(self, seq: Sequence[int], s: int, t: int) -> np.ndarray:
@@ -148,19 +144,20 @@ class _Memo:
         e = self._entry(seq, s, t)
         if "ins" not in e:
             P, Q = seq_gaps(self.ctx, seq, s, t)
-            e["ins"] = insertion_costs(self.ctx, P, Q, self.edges)
+            e["ins"] = self.table(P, Q)
         rows = self.row[edges]
         return e["ins"][0][rows], e["ins"][1][rows]
 
-    def swap(self, seq: Sequence[int], s: int, t: int, incoming: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    def swap(self, seq: Sequence[int], s: int, t: int, incoming: np.ndarray) -> tuple[np.ndarray, Callable[[int, int], int]]:
         """:func:`_swap_side` of seq against ``incoming`` (columns)."""
         if not self.tables:
             return _swap_side(self.ctx, seq, s, t, self.cost(seq, s, t), incoming)
         e = self._entry(seq, s, t)
         if "swap" not in e:
-            e["swap"] = _swap_side(self.ctx, seq, s, t, self.cost(seq, s, t), self.edges)
+            e["swap"] = _swap_side(self.ctx, seq, s, t, self.cost(seq, s, t), self.edges, self.table)
         cols = self.row[incoming]
-        return e["swap"][0][:, cols], e["swap"][1][:, cols]
+        enc = e["swap"][1]
+        return e["swap"][0][:, cols], lambda i, j: enc(i, int(cols[j]))
 
     def polish(self, seq: Sequence[int], s: int, t: int, orient: bool, near: "_Near | None") -> list[int]:
         key = (tuple(seq), s, t, orient, near is not None)
@@ -169,7 +166,7 @@ class _Memo:
             if len(self._polish) >= MEMO_ENTRIES:
                 self._polish.clear()
             got = self._polish[key] = polish_seq(self.ctx, seq, s, t, orient=orient,
-                                                 near=None if near is None else near.of)
+                                                 near=None if near is None else near.of, local=self.local)
         return list(got)
 
 
@@ -232,6 +229,21 @@ class _State:
         self.set(i, self.memo.polish(self.seqs[i], self.starts[i], self.end, orient, near))
 
 
+def _first_min(primary: np.ndarray, secondary: np.ndarray) -> int:
+    """``int(np.lexsort((secondary.ravel(), primary.ravel()))[0])`` without the sort: the flat index
+    of the least primary, ties to the least secondary, then to the lowest index (a move's choice)."""
+    p, q = primary.ravel(), secondary.ravel()
+    at = np.flatnonzero(p == p.min())
+    if len(at) == 1:
+        return int(at[0])
+    if len(at):
+        sub = q[at]
+        k = np.flatnonzero(sub == sub.min())
+        if len(k):
+            return int(at[k[0]])
+    return int(np.lexsort((q, p))[0])  # NaN somewhere: lexsort's order (NaN last)
+
+
 def _better(a: tuple[float, float], b: tuple[float, float]) -> bool:
     return a[0] < b[0] - EPS or (a[0] <= b[0] + EPS and a[1] < b[1] - EPS)
 
@@ -258,7 +270,7 @@ def _relocate_dense(st: _State, m: int) -> bool:
     Lt = np.asarray(st.L)[owner]
     pair = np.maximum((Lm - gains)[:, None], Lt[None, :] + cost)
     delta = cost - gains[:, None]
-    flat = int(np.lexsort((delta.ravel(), pair.ravel()))[0])
+    flat = _first_min(pair, delta)
     i, g = divmod(flat, n_gaps)
     if pair[i, g] >= Lm - EPS:
         return False
@@ -313,7 +325,7 @@ def _try_relocate(st: _State, m: int, near: _Near) -> bool:
     Lt = np.asarray(st.L)[np.where(tt < 0, 0, tt)]
     pair = np.maximum((Lm - gains)[:, None], Lt + cost)
     delta = cost - gains[:, None]
-    flat = int(np.lexsort((delta.ravel(), pair.ravel()))[0])
+    flat = _first_min(pair, delta)
     i, c = divmod(flat, pair.shape[1])
     if not pair[i, c] < Lm - EPS:
         return False
@@ -331,43 +343,71 @@ def _try_relocate(st: _State, m: int, near: _Near) -> bool:
     return _keep_or_revert(st, m, t, Lm, saved)
 
 
-def _swap_side(ctx: SeqContext, seq: list[int], s: int, t: int, L: float, incoming: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """New length of seq when element i leaves and edge j enters (best place): (len (n, ne), enc (n, ne)).
+class _SwapSide:
+    """Where the incoming edge goes in :func:`_swap_side`, worked out for the one swap chosen.
 
-    enc = code * (n + 1) + gap in the original sequence; gap == n + 1 + i
-    would be ambiguous, so the merged gap of i is encoded as gap i.
+    ``enc(i, col)`` is code * (n + 1) + gap in the original sequence for element
+    i leaving and ``incoming[col]`` entering; gap == n + 1 + i would be
+    ambiguous, so the merged gap of i is encoded as gap i.  Ties go to the gaps
+    before i (the last of them), then the gaps after i + 1 (the first), then the
+    merged gap, as the minimum in :func:`_swap_side`'s table breaks them.
+    """
+
+    def __init__(self, n: int, cost: np.ndarray, mc: np.ndarray, code: np.ndarray):
+        self.n, self.cost, self.mc, self.code = n, cost, mc, code
+
+    def enc(self, i: int, col: int) -> int:
+        n, ng = self.n, self.n + 1
+        row = self.cost[col]
+        gidx = np.arange(ng)
+        pre_s, pre_a = np.inf, 0
+        if i > 0:
+            pre = np.minimum.accumulate(row[:i])
+            pre_s, pre_a = pre[-1], int(np.max(np.where(row[:i] <= pre, gidx[:i], 0)))
+        suf_s, suf_a = np.inf, 0
+        if i + 2 <= n:
+            rc = row[i + 2 :][::-1]
+            suf = np.minimum.accumulate(rc)
+            suf_s, suf_a = suf[-1], n - int(np.max(np.where(rc <= suf, gidx[: len(rc)], 0)))
+        mc = self.mc[col, i]
+        if pre_s <= suf_s and pre_s <= mc:
+            gap = pre_a
+        elif suf_s <= mc:
+            gap = suf_a
+        else:
+            return int(self.code[col, ng + i]) * ng + i
+        return int(self.code[col, gap]) * ng + gap
+
+
+def _swap_side(ctx: SeqContext, seq: list[int], s: int, t: int, L: float, incoming: np.ndarray,
+               table: InsertionTable | None = None) -> tuple[np.ndarray, Callable[[int, int], int]]:
+    """New length of seq when element i leaves and edge j enters (best place): (len (n, ne), enc).
+
+    ``enc(i, j)``: where edge j goes, :meth:`_SwapSide.enc` (asked for the chosen swap only).
+    ``table``: the :class:`InsertionTable` of ``incoming``, if the caller has one.
     """
     n = len(seq)
+    ne = len(incoming)
+    side = _SwapSide(n, np.zeros((ne, n + 1)), np.zeros((ne, n)), np.zeros((ne, 2 * n + 1), dtype=np.int64))
+    if n == 0:
+        return np.zeros((0, ne)), side.enc
     gain = removal_gains(ctx, seq, s, t)
     P, Q = seq_gaps(ctx, seq, s, t)
-    cost, code = insertion_costs(ctx, P, Q, incoming)  # (ne, n+1)
     ng = n + 1
+    # one call for every gap of seq and, after them, the merged gap of each element i
+    # (from the end before i to the start after i)
+    P2, Q2 = np.concatenate((P, P[:n])), np.concatenate((Q, Q[1:]))
+    both, both_code = insertion_costs(ctx, P2, Q2, incoming) if table is None else table(P2, Q2)
+    cost, mc = both[:, :ng], both[:, ng:]
     # min over gaps excluding i and i+1: prefix min over [0, i-1], suffix min over [i+2, n]
     pre = np.minimum.accumulate(cost, axis=1)
-    gidx = np.arange(ng)[None, :]
-    pre_arg = np.maximum.accumulate(np.where(cost <= pre, gidx, 0), axis=1)
-    suf = np.minimum.accumulate(cost[:, ::-1], axis=1)[:, ::-1]
-    rev = np.where(cost <= suf, gidx, ng - 1)[:, ::-1]
-    suf_arg = np.minimum.accumulate(rev, axis=1)[:, ::-1]
-    inf = np.full((len(incoming), 1), np.inf)
-    pre_s = np.concatenate((inf, pre[:, : ng - 1]), axis=1)[:, :n]  # min over gaps < i, for i in 0..n-1
-    pre_a = np.concatenate((np.zeros((len(incoming), 1), dtype=np.int64), pre_arg[:, : ng - 1]), axis=1)[:, :n]
-    suf_s = np.concatenate((suf[:, 2:], inf, inf), axis=1)[:, :n]  # min over gaps > i+1
-    suf_a = np.concatenate((suf_arg[:, 2:], np.zeros((len(incoming), 2), dtype=np.int64)), axis=1)[:, :n]
-    # merged gap: between the end before i and the start after i
-    a = ctx.A[seq]
-    b = ctx.B[seq]
-    Pi = np.concatenate(([s], b[:-1]))
-    Qi = np.concatenate((a[1:], [t]))
-    mc, mcode = insertion_costs(ctx, Pi, Qi, incoming)  # (ne, n)
-    stack = np.stack((pre_s, suf_s, mc))  # (3, ne, n)
-    which = np.argmin(stack, axis=0)
-    best = np.take_along_axis(stack, which[None], axis=0)[0]
-    gap = np.where(which == 0, pre_a, np.where(which == 1, suf_a, np.arange(n)[None, :]))
-    ins_code = np.where(which == 2, mcode, np.take_along_axis(code, gap, axis=1))
+    suf = np.minimum.accumulate(cost[:, ::-1], axis=1)  # reversed: suf[:, r] is the min over gaps >= n - r
+    best = mc.copy()
+    np.minimum(best[:, 1:], pre[:, : n - 1], out=best[:, 1:])  # gaps < i
+    np.minimum(best[:, : n - 1], suf[:, n - 2 :: -1] if n > 1 else suf[:, :0], out=best[:, : n - 1])  # gaps > i + 1
     new_len = (L - gain)[:, None] + best.T  # (n, ne)
-    enc = (ins_code * ng + gap).T
-    return new_len, enc
+    side.cost, side.mc, side.code = cost, mc, both_code
+    return new_len, side.enc
 
 
 def _apply_swap_side(seq: list[int], i: int, enc: int) -> list[int]:
@@ -403,13 +443,13 @@ def _best_swap_near(st: _State, m: int, cands: list) -> tuple | None:
         a_t = new_t[pos_t, :].T  # t without pos_t[b], with m's pos_m[a]
         pair = np.maximum(a_m, a_t)
         tot = a_m + a_t
-        flat = int(np.lexsort((tot.ravel(), pair.ravel()))[0])
+        flat = _first_min(pair, tot)
         a, b = divmod(flat, len(pos_t))
         i, j = int(pos_m[a]), int(pos_t[b])
-        cand = (float(pair[a, b]), float(tot[a, b] - Lm - st.L[t]), t, i, j, int(enc_m_all[i, cols][b]), int(enc_t[j, a]))
+        cand = (float(pair[a, b]), float(tot[a, b] - Lm - st.L[t]), t, i, j, enc_m_all, (i, cols.start + b), enc_t, (j, a))
         if best is None or cand[:2] < best[:2]:
             best = cand
-    return best
+    return None if best is None else (*best[:5], best[5](*best[6]), best[7](*best[8]))
 
 
 def _best_swap_full(st: _State, m: int, cands: list) -> tuple | None:
@@ -423,24 +463,23 @@ def _best_swap_full(st: _State, m: int, cands: list) -> tuple | None:
     for t, edges_t, _, _ in cands:
         cols = slice(off, off + len(edges_t))
         off += len(edges_t)
-        a_m, enc_m = new_m_all[:, cols], enc_m_all[:, cols]  # m without element i, with t's j
+        a_m = new_m_all[:, cols]  # m without element i, with t's j
         new_t, enc_t = memo.swap(st.seqs[t], st.starts[t], end, edges_m)  # t without j, with m's i
         a_t = new_t.T
         pair = np.maximum(a_m, a_t)
         tot = a_m + a_t
-        flat = int(np.lexsort((tot.ravel(), pair.ravel()))[0])
+        flat = _first_min(pair, tot)
         i, j = divmod(flat, len(edges_t))
-        cand = (float(pair[i, j]), float(tot[i, j] - Lm - st.L[t]), t, i, j, int(enc_m[i, j]), int(enc_t[j, i]))
+        cand = (float(pair[i, j]), float(tot[i, j] - Lm - st.L[t]), t, i, j, enc_m_all, (i, cols.start + j), enc_t, (j, i))
         if best is None or cand[:2] < best[:2]:
             best = cand
-    return best
+    return None if best is None else (*best[:5], best[5](*best[6]), best[7](*best[8]))
 
 
 def _try_swap(st: _State, m: int, near: _Near) -> bool:
     seq_m = st.seqs[m]
     if not seq_m:
         return False
-    end = st.end
     Lm = st.L[m]
     edges_m = np.asarray(seq_m) >> 1
     if len(st.seqs) <= 2 * SWAP_TOURS:  # few robots: try them all
@@ -550,35 +589,46 @@ def _place_arrays(st: _State, e: int, rng: random.Random, gaps: list) -> tuple[i
     L = np.asarray(st.L)[owner]
     noise = np.array([rng.random() for _ in range(len(cost))]) * 1e-6
     key_max = np.maximum(cur_max, L + cost)
-    g = int(np.lexsort((cost + noise, key_max))[0])
+    g = _first_min(key_max, cost + noise)
     t = int(owner[g])
     return t, g - int(start_of[t]), int(code[g])
 
 
-def _place_plain(st: _State, e: int, rng: random.Random, gaps: None) -> tuple[int, int, int]:
-    """:func:`_place_arrays` in plain Python on the memo's distances (small instances; same choice)."""
-    memo = st.memo
-    D, Al, c = memo.Dl, memo.Al, memo.Cl[e]
+def _plain_gaps(st: _State, t: int) -> list[tuple[list[float], int, float]]:
+    """Gaps of tour t for :func:`_place_plain`: (distances from the end before it, local start after it, their distance)."""
+    local = st.memo.local
+    D, Al, q = local.D, local.A, st.seqs[t]
+    P = [local.loc[st.starts[t]]] + [Al[x ^ 1] for x in q]
+    Q = [Al[x] for x in q] + [local.loc[st.end]]
+    return [(D[p], nxt, D[p][nxt]) for p, nxt in zip(P, Q)]
+
+
+def _place_plain(st: _State, e: int, rng: random.Random, gaps: list) -> tuple[int, int, int]:
+    """:func:`_place_arrays` in plain Python on the memo's distances (small instances; same choice).
+    ``gaps[t]`` is :func:`_plain_gaps` of tour t."""
+    local = st.memo.local
+    D, Al, c = local.D, local.A, local.C[e]
     f, b = 2 * e, 2 * e + 1
-    fa, fb, ba, bb = Al[f], Al[b], Al[b], Al[f]
+    fa, ba = Al[f], Al[b]
+    Dfb, Dbb = D[Al[b]], D[Al[f]]
     cur_max = max(st.L)
-    best, out = None, (0, 0, f)
-    end = memo.loc[st.end]
-    for t, q in enumerate(st.seqs):
+    rand = rng.random
+    b0 = b1 = float("inf")  # the best key (max tour after, cost + noise), compared as a tuple
+    out = None
+    for t, tour_gaps in enumerate(gaps):
         Lt = st.L[t]
-        prev = memo.loc[st.starts[t]]
-        for p in range(len(q) + 1):
-            nxt = Al[q[p]] if p < len(q) else end
-            Dp = D[prev]
-            base = Dp[nxt]
-            cf = Dp[fa] + c + D[fb][nxt] - base
-            cb = Dp[ba] + c + D[bb][nxt] - base
-            cost, code = (cb, b) if cb < cf else (cf, f)
-            key = (max(cur_max, Lt + cost), cost + rng.random() * 1e-6)
-            if best is None or key < best:
-                best, out = key, (t, p, code)
-            if p < len(q):
-                prev = Al[q[p] ^ 1]
+        for p, (Dp, nxt, base) in enumerate(tour_gaps):
+            cf = Dp[fa] + c + Dfb[nxt] - base
+            cb = Dp[ba] + c + Dbb[nxt] - base
+            cost = cb if cb < cf else cf
+            k0 = Lt + cost
+            if k0 < cur_max:
+                k0 = cur_max
+            k1 = cost + rand() * 1e-6
+            if out is None or k0 < b0 or (k0 == b0 and k1 < b1):
+                b0, b1 = k0, k1
+                out = (t, p, b if cb < cf else f)
+    assert out is not None  # every tour has a gap
     return out
 
 
@@ -609,14 +659,16 @@ def _ruin_recreate(st: _State, rng: random.Random, near: _Near, eids: np.ndarray
     rng.shuffle(todo)
     if rng.random() < 0.5:  # far edges first: they are the hardest to place
         todo.sort(key=lambda e: -float(min(ctx.D[st.starts[0], ctx.A[2 * e]], ctx.D[st.starts[0], ctx.B[2 * e]])))
-    place = _place_plain if memo.tables else _place_arrays
-    gaps = None if memo.tables else [seq_gaps(ctx, q, s0, end) for q, s0 in zip(st.seqs, st.starts)]
+    if memo.tables:
+        place, gaps_of = _place_plain, lambda i: _plain_gaps(st, i)  # noqa: E731
+    else:
+        place, gaps_of = _place_arrays, lambda i: seq_gaps(ctx, st.seqs[i], st.starts[i], end)  # noqa: E731
+    gaps = [gaps_of(i) for i in range(len(st.seqs))]
     for e in todo:
         t, p, code = place(st, e, rng, gaps)
         st.seqs[t].insert(p, code)
         st.L[t] = memo.cost(st.seqs[t], st.starts[t], end)
-        if gaps is not None:
-            gaps[t] = seq_gaps(ctx, st.seqs[t], st.starts[t], end)
+        gaps[t] = gaps_of(t)
         changed.add(t)
     for i in sorted(changed):
         st.repolish(i, near=near)
