@@ -175,7 +175,6 @@ def _chains(vx: np.ndarray, rv: np.ndarray, pair: np.ndarray, min_spur: float) -
     def walk(start: int, first: tuple[int, int], used: set[int]) -> tuple[list[int], list[int]]:
         path, eids = [start], []
         nxt, ei = first
-        prev = start
         while True:
             used.add(ei)
             eids.append(ei)
@@ -185,7 +184,7 @@ def _chains(vx: np.ndarray, rv: np.ndarray, pair: np.ndarray, min_spur: float) -
             cands = [(w, e) for (w, e) in adj[nxt] if e not in used]
             if not cands:
                 return path, eids
-            prev, (nxt, ei) = nxt, cands[0]
+            nxt, ei = cands[0]
 
     used: set[int] = set()
     raw: list[tuple[list[int], list[int]]] = []

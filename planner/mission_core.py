@@ -1240,7 +1240,6 @@ def _add_objects(cx: _Ctx, objects: list) -> tuple[bool, str]:
     s.digest = graph_digest(graph)
     cx.out.append(GraphChanged(s.digest))
     ign = set(s.ignored)
-    live_objs = [o for o in mission.objects if o.id not in ign]
     # every object blocks sight lines, ignored ones are not asked to be inspected (planner.revision.remap_state)
     views = s.views(graph, list(mission.objects), mission.sensor) if s.views is not None else None
     inspected = frozenset(remap_state(graph, list(mission.objects), mission.sensor, paths, ignored=frozenset(ign), views=views))
