@@ -33,13 +33,7 @@ def merge(iv: np.ndarray, L: float, gap: float) -> list[tuple[float, float]]:
     first = np.nonzero(new)[0]
     last = np.concatenate([first[1:] - 1, [len(iv) - 1]])
     merged = np.column_stack([iv[first, 0], reach[last]]).tolist()
-    # cyclic: the gap across arc position 0
-    if merged[0][0] + (L - merged[-1][1]) <= gap:
-        if len(merged) == 1:
-            return [(0.0, L)]
-        merged[0][0] = 0.0
-        merged[-1][1] = L
-    return [(a, b) for a, b in merged]
+    return _close_cyclic(merged, L, gap)
 
 
 def _merge_small(iv: list[list[float]], L: float, gap: float) -> list[tuple[float, float]]:
@@ -54,7 +48,12 @@ def _merge_small(iv: list[list[float]], L: float, gap: float) -> list[tuple[floa
         elif b > reach:
             reach = b
     merged.append([lo, reach])
-    # cyclic: the gap across arc position 0
+    return _close_cyclic(merged, L, gap)
+
+
+def _close_cyclic(merged: list[list[float]], L: float, gap: float) -> list[tuple[float, float]]:
+    """Sorted disjoint ``merged`` intervals of a closed boundary with the gap across arc position 0
+    closed when it is <= ``gap`` (the last and the first interval join)."""
     if merged[0][0] + (L - merged[-1][1]) <= gap:
         if len(merged) == 1:
             return [(0.0, L)]
