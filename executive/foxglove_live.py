@@ -37,7 +37,7 @@ import msgspec
 from executive import bus, scene
 from executive import messages as m
 from executive.mcap_schema import schema_bytes, schema_for
-from executive.recorder import EVENTS_TOPIC, SCENE_PLAN, SCENE_ROBOTS, Recorder, RecorderConfig
+from executive.recorder import EVENTS_TOPIC, SCENE_PLAN, SCENE_ROBOTS, Recorder, RecorderConfig, subscribe_traffic
 from executive.signals import stop_on_signals
 
 __all__ = ["ViewConfig", "LiveView", "FoxgloveWriter", "SERVICES", "VIEW_READY", "parse_listen", "ws_url", "served_url", "main"]
@@ -193,7 +193,11 @@ class LiveView(Recorder):
             self._mission = load(cfg.mission)  # bad file: MissionError before anything is opened
             self._objects = list(self._mission.objects)
             self._slug = bus.mission_slug(self._mission.name)
-        conf = bus.make_config(mode="client", endpoints=list(cfg.connect), config_file=cfg.zenoh_config)
+
+        def make_conf() -> Any:  # a config per session (subscribe_traffic opens two)
+            return bus.make_config(mode="client", endpoints=list(cfg.connect), config_file=cfg.zenoh_config)
+
+        make_conf()  # a bad --zenoh-config fails here, before the server starts
         stack = self._scopes
         context = foxglove.Context()
         self._writer = FoxgloveWriter(context)  # type: ignore[assignment]
@@ -208,31 +212,16 @@ class LiveView(Recorder):
         self._write_json("/tf", "foxglove.FrameTransform", None, scene.frame_transform(now), now)
         if self._mission is not None:
             self._emit_site(now)
-
-        import zenoh
-
         stack.callback(self._stop_graph_loop)  # runs after the session is closed (a pending query ends)
-        session = self._session = stack.enter_context(zenoh.open(conf))
         q = self._queue
 
-        def offer(item: tuple) -> None:
+        def offer(item: tuple) -> None:  # never waits: a full queue drops (counted)
             try:
                 q.put_nowait(item)
             except queue.Full:
                 self.dropped += 1
 
-        def on_sample(sample: Any) -> None:
-            kind = "sample" if sample.kind == zenoh.SampleKind.PUT else "delete"
-            offer((kind, str(sample.key_expr), sample.payload.to_bytes(), time.time_ns()))
-
-        def on_liveliness(sample: Any) -> None:
-            kind = "put" if sample.kind == zenoh.SampleKind.PUT else "delete"
-            offer(("liveliness", str(sample.key_expr), kind, time.time_ns()))
-
-        # no Python callback on Zenoh's receive thread (bus.queued_subscriber says why)
-        stack.enter_context(bus.queued_subscriber(session, cfg.key, on_sample, name="view"))
-        stack.enter_context(bus.queued_subscriber(session, cfg.key, on_liveliness, liveliness=True, name="view-liveliness",
-                                                  history=True))
+        self._session = subscribe_traffic(stack, make_conf, cfg.key, offer, "view")
         self._graph_thread = threading.Thread(target=self._graph_loop, name="view-graph", daemon=True)
         self._graph_thread.start()
         self.ready.set()

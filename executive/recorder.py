@@ -41,6 +41,7 @@ import sys
 import threading
 import time
 from collections import deque
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from datetime import datetime, timezone
 from pathlib import Path
@@ -196,6 +197,36 @@ def _stamp_ns(stamp: Any, fallback: int) -> int:
     return int(f * 1e9)
 
 
+def subscribe_traffic(stack: contextlib.ExitStack, make_conf: Callable[[], Any], key: str,
+                      deliver: Callable[[tuple], None], name: str) -> Any:
+    """Open two Zenoh sessions on ``stack`` and hand every sample on ``key`` and every liveliness
+    token change under it to ``deliver``, as the recorder's queue items:
+    ``("sample" | "delete", key, payload, t_ns)`` and ``("liveliness", key, "put" | "delete", t_ns)``.
+    Returns the samples' session (queries go there); the recorder and the live view share this.
+
+    Both subscribers queue in Zenoh's FIFO (:func:`executive.bus.queued_subscriber`).  The tokens
+    have a session of their own: with a liveliness subscriber on the samples' session, 500 robots at
+    10 Hz lost 0-35 % of their heartbeats and poses before they reached this process, run after run;
+    with it on its own session none were lost (benchmarks/executive_fleet.py, 2026-12-22; a bare
+    counting subscriber beside it on the same router always received everything)."""
+    import zenoh
+
+    session = stack.enter_context(zenoh.open(make_conf()))
+    tokens = stack.enter_context(zenoh.open(make_conf()))
+
+    def on_sample(sample: Any) -> None:
+        kind = "sample" if sample.kind == zenoh.SampleKind.PUT else "delete"
+        deliver((kind, str(sample.key_expr), sample.payload.to_bytes(), time.time_ns()))
+
+    def on_token(sample: Any) -> None:
+        kind = "put" if sample.kind == zenoh.SampleKind.PUT else "delete"
+        deliver(("liveliness", str(sample.key_expr), kind, time.time_ns()))
+
+    stack.enter_context(bus.queued_subscriber(session, key, on_sample, name=name))
+    stack.enter_context(bus.queued_subscriber(tokens, key, on_token, liveliness=True, name=f"{name}-liveliness", history=True))
+    return session
+
+
 class _Robot:
     __slots__ = ("x", "y", "heading", "state", "trail", "last_trail", "lost", "seen")
 
@@ -262,7 +293,11 @@ class Recorder:
             self._mission = load(cfg.mission)  # bad file: MissionError before anything is opened
             self._objects = list(self._mission.objects)
             mission_text = Path(cfg.mission).read_text(encoding="utf-8")
-        conf = bus.make_config(mode="client", endpoints=list(cfg.connect), config_file=cfg.zenoh_config)
+
+        def make_conf() -> Any:  # a config per session (subscribe_traffic opens two)
+            return bus.make_config(mode="client", endpoints=list(cfg.connect), config_file=cfg.zenoh_config)
+
+        conf = make_conf()
         Path(cfg.output).parent.mkdir(parents=True, exist_ok=True)
         stack = self._stack
         self._file = stack.enter_context(open(cfg.output, "wb"))
@@ -297,29 +332,8 @@ class Recorder:
             self._emit_site(now)
         self._writer.flush()
         self._file.flush()
-
-        import zenoh
-
         stack.callback(self._join_graph_thread)  # once the session is closed (a pending query ends)
-        self._session = stack.enter_context(zenoh.open(conf))
-        q = self._queue
-
-        def on_liveliness(sample: Any) -> None:
-            t = time.time_ns()
-            kind = "put" if sample.kind == zenoh.SampleKind.PUT else "delete"
-            q.put(("liveliness", str(sample.key_expr), kind, t))
-
-        # Samples and tokens queue in Zenoh's own FIFO and threads of ours hand them to the writer's
-        # queue: no Python callback on Zenoh's receive thread (bus.queued_subscriber says why).
-        put = q.put
-
-        def on_sample(sample: Any) -> None:
-            kind = "sample" if sample.kind == zenoh.SampleKind.PUT else "delete"
-            put((kind, str(sample.key_expr), sample.payload.to_bytes(), time.time_ns()))
-
-        stack.enter_context(bus.queued_subscriber(self._session, cfg.key, on_sample, name="recorder"))
-        stack.enter_context(bus.queued_subscriber(self._session, cfg.key, on_liveliness, liveliness=True,
-                                                  name="recorder-liveliness", history=True))
+        self._session = subscribe_traffic(stack, make_conf, cfg.key, self._queue.put, "recorder")
         if cfg.ros2 is not None:
             self._subscribe_ros2(stack)
         self._graph_thread = threading.Thread(target=self._graph_loop, name="recorder-graph", daemon=True)
