@@ -97,6 +97,20 @@ class Network(msgspec.Struct, frozen=True, dict=True):
         c = np.fromiter((e.cost for e in self.edges), dtype=np.float64, count=m)
         return u, v, c
 
+    @functools.cached_property
+    def _code_arrays(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Per driving code 2e+d (d=0: u->v): its start vertex, end vertex and cost
+        (``planner.polish.SeqContext``; built once per network, read-only)."""
+        u, v, c = self._arrays
+        a = np.empty(2 * len(u), dtype=np.int64)
+        b = np.empty(2 * len(u), dtype=np.int64)
+        a[0::2], a[1::2] = u, v
+        b[0::2], b[1::2] = v, u
+        cc = np.repeat(c, 2)
+        for x in (a, b, cc):
+            x.setflags(write=False)
+        return a, b, cc
+
 
 def make_network(n_vertices: int, edges, depot: int) -> Network:
     """Build and validate a Network from ``(u, v, cost, required)`` tuples.
