@@ -40,7 +40,7 @@ from planner.refine import service_order
 from planner.route import route
 from planner.tour import Tour
 
-__all__ = ["improve_plan", "improve", "split_giant", "default_iterations"]
+__all__ = ["improve_plan", "improve", "improve_routed", "split_giant", "default_iterations"]
 
 
 NEAR = 16
@@ -803,6 +803,46 @@ def improve_plan(
     return out_groups, out_tours
 
 
+def improve_routed(
+    net: Network,
+    sp: ShortestPaths,
+    groups: Sequence[Sequence[int]],
+    starts: Sequence[int],
+    end: int,
+    *,
+    tours: Sequence[Tour] | None = None,
+    seed: int = 0,
+    iterations: int | None = None,
+    time_budget: float | None = None,
+    clock: Callable[[], float] | None = None,
+    target: float | None = None,
+) -> tuple[list[list[int]], list[Tour]]:
+    """Balance phase on groups; robot i starts at ``starts[i]``, all end at ``end``.
+
+    Returns new groups, in service order, and their tours, each exactly
+    ``route(net, sp, group, starts[i], end)`` (what an agent reproduces), so a
+    caller need not route them again.  Their maximum is no longer than the
+    input's: ``tours`` (walks serving ``groups[i]`` from ``starts[i]`` to
+    ``end``, e.g. kept remainders) or, without them, the routed input groups.
+    """
+    ctx = SeqContext(net, sp)
+    if not groups:
+        return [], []
+    if tours is None:
+        tours = [route(net, sp, g, s, end) for g, s in zip(groups, starts)]
+    input_key = (max(t.length for t in tours), sum(t.length for t in tours))
+    st = _State(ctx, [codes_of_tour(tr, g, net) for tr, g in zip(tours, groups)], list(starts), end,
+                _Memo(ctx, [e for g in groups for e in g], [*starts, end]))
+    best = _search(ctx, [st], seed=seed, iterations=iterations, time_budget=time_budget, clock=clock, target=target)
+    out = [[x >> 1 for x in q] for q in best.seqs]
+    new_tours = [route(net, sp, g, s, end) for g, s in zip(out, starts)]
+    if _better(input_key, (max(t.length for t in new_tours), sum(t.length for t in new_tours))):
+        # route() of a group in a tour's service order is never longer than that tour
+        fb = [service_order(tr, g) for tr, g in zip(tours, groups)]
+        return fb, [route(net, sp, g, s, end) for g, s in zip(fb, starts)]
+    return out, new_tours
+
+
 def improve(
     net: Network,
     sp: ShortestPaths,
@@ -820,19 +860,8 @@ def improve(
 
     Returns new groups, in service order, whose routed tours (``route(net, sp,
     group, starts[i], end)``) have a maximum no longer than the input groups'.
-    Same search as :func:`improve_plan` (without the giant-tour start).
+    Same search as :func:`improve_plan` (without the giant-tour start); the
+    groups of :func:`improve_routed`.
     """
-    ctx = SeqContext(net, sp)
-    if not groups:
-        return []
-    tours = [route(net, sp, g, s, end) for g, s in zip(groups, starts)]
-    input_key = (max(t.length for t in tours), sum(t.length for t in tours))
-    st = _State(ctx, [codes_of_tour(tr, g, net) for tr, g in zip(tours, groups)], list(starts), end,
-                _Memo(ctx, [e for g in groups for e in g], [*starts, end]))
-    best = _search(ctx, [st], seed=seed, iterations=iterations, time_budget=time_budget, clock=clock, target=target)
-    out = [[x >> 1 for x in q] for q in best.seqs]
-    new_tours = [route(net, sp, g, s, end) for g, s in zip(out, starts)]
-    if _better(input_key, (max(t.length for t in new_tours), sum(t.length for t in new_tours))):
-        return [service_order(tr, g) for tr, g in zip(tours, groups)]
-    return out
-
+    return improve_routed(net, sp, groups, starts, end, seed=seed, iterations=iterations, time_budget=time_budget,
+                          clock=clock, target=target)[0]

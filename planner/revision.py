@@ -365,11 +365,12 @@ def revise(
     lefts = [left for _, _, left, _ in live] + [0.0] * len(changes.added)
     groups = _match_free_groups(net, sp, groups, reps, starts, lefts)
 
+    routed: list[Tour] | None = None
     if method == "improved" and remaining:
-        from planner.krpp import improve
+        from planner.balance import improve_routed
 
         opts = {"iterations": IMPROVE_ITERATIONS} if improve_options is None else dict(improve_options)
-        groups = _improved_groups(improve(net, sp, groups, starts, depot, **opts), k)
+        groups, routed = improve_routed(net, sp, groups, starts, depot, **opts)
 
     # V-4 and keep-or-revise
     polish = method == "improved"
@@ -377,7 +378,8 @@ def revise(
     for i in range(k):
         group = tuple(int(e) for e in groups[i])
         start = starts[i]
-        tour = route(net, sp, list(group), start, depot, polish=polish)
+        # the balance phase's tours are route() of its groups already: not routed twice
+        tour = routed[i] if routed is not None else route(net, sp, list(group), start, depot, polish=polish)
         kept = False
         if i < len(live):
             rp, finishing, left, rest = live[i]
@@ -455,16 +457,6 @@ def _keep_all(net, sp, live, remaining_set, required, depot, reps) -> list[Robot
             tour, kept = rest, True
         held.append(RobotRevision(rp.robot, group, rest.start, tour, kept, rep if rep in group else (group[0] if group else None), finishing, left, False, routed=False))
     return held
-
-
-def _improved_groups(result, k: int) -> list[list[int]]:
-    """Accept ``improve``'s return value: groups, or (groups, tours)."""
-    groups = result
-    if isinstance(result, tuple) and len(result) == 2 and not (result and isinstance(result[0], int)):
-        first = result[0]
-        if len(first) == k and all(isinstance(g, (list, tuple)) for g in first):
-            groups = first
-    return [list(g) for g in groups]
 
 
 # ---------------------------------------------------------------------------
