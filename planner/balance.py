@@ -811,6 +811,7 @@ def improve_routed(
     end: int,
     *,
     tours: Sequence[Tour] | None = None,
+    extra: Sequence[int] = (),
     seed: int = 0,
     iterations: int | None = None,
     time_budget: float | None = None,
@@ -824,6 +825,11 @@ def improve_routed(
     caller need not route them again.  Their maximum is no longer than the
     input's: ``tours`` (walks serving ``groups[i]`` from ``starts[i]`` to
     ``end``, e.g. kept remainders) or, without them, the routed input groups.
+
+    ``extra`` are required edges in no group (a lost robot's, in a local
+    repair of Section V's revision): each is first inserted where it least
+    raises the longest tour (the recreate step's rule), and the maximum is
+    then no longer than that of those service sequences.
     """
     ctx = SeqContext(net, sp)
     if not groups:
@@ -831,16 +837,49 @@ def improve_routed(
     if tours is None:
         tours = [route(net, sp, g, s, end) for g, s in zip(groups, starts)]
     input_key = (max(t.length for t in tours), sum(t.length for t in tours))
+    extra = [int(e) for e in extra]
     st = _State(ctx, [codes_of_tour(tr, g, net) for tr, g in zip(tours, groups)], list(starts), end,
-                _Memo(ctx, [e for g in groups for e in g], [*starts, end]))
-    best = _search(ctx, [st], seed=seed, iterations=iterations, time_budget=time_budget, clock=clock, target=target)
+                _Memo(ctx, [e for g in groups for e in g] + extra, [*starts, end]))
+    # route() of a group in a service order is never longer than that sequence (or that tour)
+    fallback = [service_order(tr, g) for tr, g in zip(tours, groups)]
+    states = [st]
+    if extra:
+        idle = [i for i, g in enumerate(groups) if not g]
+        if idle and len(extra) > 1:
+            # a second start: the extra edges' best sequence cut among the robots without work that
+            # start where most of them do (the giant-tour start of improve_plan)
+            s0 = max(sorted({starts[i] for i in idle}), key=lambda v: sum(starts[i] == v for i in idle))
+            free = [i for i in idle if starts[i] == s0]
+            giant = polish_seq(ctx, orient_seq(ctx, extra, s0, end), s0, end)
+            split = st.copy()
+            for i, q in zip(free, split_giant(ctx, giant, len(free), s0, end)):
+                split.set(i, list(q))
+            states.append(split)
+        _insert(st, extra, random.Random(seed))
+        if len(states) > 1 and _better(states[1].key(), st.key()):
+            states.reverse()
+        input_key = states[0].key()
+        fallback = [[x >> 1 for x in q] for q in states[0].seqs]
+    best = _search(ctx, states, seed=seed, iterations=iterations, time_budget=time_budget, clock=clock, target=target)
     out = [[x >> 1 for x in q] for q in best.seqs]
     new_tours = [route(net, sp, g, s, end) for g, s in zip(out, starts)]
     if _better(input_key, (max(t.length for t in new_tours), sum(t.length for t in new_tours))):
-        # route() of a group in a tour's service order is never longer than that tour
-        fb = [service_order(tr, g) for tr, g in zip(tours, groups)]
-        return fb, [route(net, sp, g, s, end) for g, s in zip(fb, starts)]
+        return fallback, [route(net, sp, g, s, end) for g, s in zip(fallback, starts)]
     return out, new_tours
+
+
+def _insert(st: _State, edges: Sequence[int], rng: random.Random) -> None:
+    """Insert ``edges`` one by one, in order, where each least raises the longest tour (as recreate)."""
+    ctx, memo, end = st.ctx, st.memo, st.end
+    place = _place_plain if memo.tables else _place_arrays
+    gaps = None if memo.tables else [seq_gaps(ctx, q, s0, end) for q, s0 in zip(st.seqs, st.starts)]
+    for e in edges:
+        t, p, code = place(st, e, rng, gaps)
+        st.seqs[t].insert(p, code)
+        st.L[t] = memo.cost(st.seqs[t], st.starts[t], end)
+        st.dirty.add(t)
+        if gaps is not None:
+            gaps[t] = seq_gaps(ctx, st.seqs[t], st.starts[t], end)
 
 
 def improve(

@@ -321,12 +321,14 @@ def revise(
     live: list[tuple[RobotPlan, int | None, float, Tour]] = []
     back_of: list[tuple[int, float] | None] = []  # (vertex, distance) if it may turn back
     lost_current: set[int] = set()
+    lost_rests: list[Tour] = []
     for rp in plan.robots:
         prog = state.progress.get(rp.robot, TourProgress())
         finishing, left, rest = tour_remainder(net, rp.tour, prog)
         if rp.robot in changes.lost:
             if finishing is not None:
                 lost_current.add(finishing)
+            lost_rests.append(rest)
             continue
         live.append((rp, finishing, left, rest))
         if finishing is not None and turn_back:
@@ -358,6 +360,13 @@ def revise(
         if rep is not None:
             used.add(rep)
         reps.append(rep)
+    if (method == "improved" and keep and len(changes.lost) == 1 and not changes.added and not changes.dropped
+            and not changes.new_required):
+        repaired = _local_repair(net, sp, live, lost_rests[0], remaining_set, required, depot, reps, improve_options)
+        if repaired is not None:
+            new_plan = CurrentPlan(tuple(RobotPlan(r.robot, r.tour, r.group) for r in repaired), required)
+            return Revision(tuple(repaired), tuple(remaining), tuple(sorted(committed)), returned, required, new_plan)
+
     starts = [rest.start for _, _, _, rest in live] + [depot] * len(changes.added)
     reps.extend([None] * len(changes.added))
     k = len(starts)
@@ -429,6 +438,89 @@ def _match_free_groups(net, sp, groups, reps, starts, lefts):
     for a, b in zip(rows, cols):
         out[free[a]] = groups[free[b]]
     return out
+
+
+REPAIR_TOURS = 12
+"""A local repair hands a lost robot's edges to this many live robots with work nearest them..."""
+REPAIR_LONG = 8
+REPAIR_IDLE = 16
+"""...and to this many robots without work (nearest first): the balance phase runs on these only."""
+
+
+def _claims(live, remaining_set, required):
+    """Each live robot's edges of E'_R that the rest of its tour serves (its own group's, in tour order)."""
+    claimed: set[int] = set()
+    out = []
+    for rp, _, _, rest in live:
+        mine = set(rp.group) if rp.group is not None else set(required)
+        group = []
+        for s in rest.steps:
+            if s.edge in mine and s.edge in remaining_set and s.edge not in claimed:
+                claimed.add(s.edge)
+                group.append(s.edge)
+        out.append(tuple(group))
+    return out, claimed
+
+
+def _local_repair(net, sp, live, lost_rest, remaining_set, required, depot, reps, improve_options) -> list[RobotRevision] | None:
+    """One robot lost (beyond the paper, ``method="improved"``): a repair instead of a re-partition.
+
+    Every live robot keeps the rest of its tour and the edges of E'_R it
+    serves; the edges no one serves then (the lost robot's unvisited ones and
+    the edge it was on, V-1) go to the REPAIR_TOURS live robots whose service
+    edges or start are nearest them and REPAIR_IDLE robots without work, and
+    the balance phase (``planner.balance.improve_routed``) runs on those tours
+    only, from their v'_depot (V-3), until their longest is no longer than the
+    longest of the untouched ones.  The other robots keep their tours
+    (keep-or-revise), so the revision routes a dozen tours, not k.  None when
+    a remainder does not end at the depot (then the full revision runs).
+    """
+    if not live or any(rest.end != depot for _, _, _, rest in live):
+        return None
+    groups, claimed = _claims(live, remaining_set, required)
+    # the lost robot's edges in the order of the rest of its tour (a good service order), then the others
+    loose = remaining_set - claimed
+    orphans = [e for e in dict.fromkeys(s.edge for s in lost_rest.steps) if e in loose]
+    orphans += sorted(loose - set(orphans))
+    if not orphans:
+        return _keep_all(net, sp, live, remaining_set, required, depot, reps)
+    import numpy as np
+
+    from planner.balance import improve_routed
+
+    ends = np.array(sorted({x for e in orphans for x in (net.edges[e].u, net.edges[e].v)}), dtype=np.int64)
+    D = sp.dist
+    near_of = []
+    for (_, _, _, rest), g in zip(live, groups):
+        verts = [rest.start] + [x for e in g for x in (net.edges[e].u, net.edges[e].v)]
+        near_of.append(float(np.min(D[np.ix_(np.asarray(verts, dtype=np.int64), ends)])))
+    order = sorted(range(len(live)), key=lambda i: (near_of[i], i))
+    working = [i for i in order if groups[i]][:REPAIR_TOURS]
+    longest = sorted((i for i in range(len(live)) if groups[i]), key=lambda i: (-live[i][3].length, i))[:REPAIR_LONG]
+    working = sorted(set(working) | set(longest))
+    idle = [i for i in order if not groups[i]][:REPAIR_IDLE]
+    chosen = sorted(working + idle)
+    if not chosen:  # pragma: no cover - live is not empty
+        return None
+    fixed = [i for i in range(len(live)) if i not in set(chosen)]
+    target = max((live[i][3].length for i in fixed), default=0.0)
+    opts = {"iterations": IMPROVE_ITERATIONS} if improve_options is None else dict(improve_options)
+    new_groups, tours = improve_routed(net, sp, [list(groups[i]) for i in chosen], [live[i][3].start for i in chosen],
+                                       depot, tours=[live[i][3] for i in chosen], extra=orphans, target=target, **opts)
+    out: dict[int, RobotRevision] = {}
+    for i, g, tour in zip(chosen, new_groups, tours):
+        rp, finishing, left, rest = live[i]
+        group = tuple(int(e) for e in g)
+        if set(group) <= {s.edge for s in rest.steps} and rest.length <= tour.length + _EPS:
+            out[i] = RobotRevision(rp.robot, group, rest.start, rest, True, reps[i] if reps[i] in group else None,
+                                   finishing, left, routed=False)
+        else:
+            out[i] = RobotRevision(rp.robot, group, rest.start, tour, False, reps[i] if reps[i] in group else None,
+                                   finishing, left)
+    for i in fixed:
+        rp, finishing, left, rest = live[i]
+        out[i] = RobotRevision(rp.robot, groups[i], rest.start, rest, True, reps[i], finishing, left, routed=False)
+    return [out[i] for i in range(len(live))]
 
 
 def _keep_all(net, sp, live, remaining_set, required, depot, reps) -> list[RobotRevision] | None:
