@@ -176,13 +176,16 @@ class _Memo:
 class _State:
     """k service sequences, their lengths, and where each edge is (tour, position, neighbours' vertices)."""
 
-    def __init__(self, ctx: SeqContext, seqs: list[list[int]], starts: list[int], end: int, memo: _Memo):
+    def __init__(self, ctx: SeqContext, seqs: list[list[int]], starts: list[int], end: int, memo: _Memo,
+                 offsets: Sequence[float] | None = None):
         self.ctx = ctx
         self.memo = memo
         self.seqs = [list(x) for x in seqs]
         self.starts = list(starts)
         self.end = end
-        self.L = [memo.cost(q, s, end) for q, s in zip(self.seqs, self.starts)]
+        # a robot's length = its sequence's + a fixed offset (the rest of the edge it is finishing)
+        self.off = [0.0] * len(self.seqs) if offsets is None else [float(x) for x in offsets]
+        self.L = [memo.cost(q, s, end) + o for q, s, o in zip(self.seqs, self.starts, self.off)]
         m = len(ctx.net.edges)
         self.tour_of = np.full(m, -1, dtype=np.int64)
         self.pos_of = np.zeros(m, dtype=np.int64)
@@ -211,7 +214,7 @@ class _State:
 
     def set(self, i: int, seq: list[int], length: float | None = None) -> None:
         self.seqs[i] = seq
-        self.L[i] = self.memo.cost(seq, self.starts[i], self.end) if length is None else length
+        self.L[i] = self.memo.cost(seq, self.starts[i], self.end) + self.off[i] if length is None else length
         self.dirty.add(i)
 
     def key(self) -> tuple[float, float]:
@@ -223,6 +226,7 @@ class _State:
         st.seqs = [list(x) for x in self.seqs]
         st.starts = list(self.starts)
         st.L = list(self.L)
+        st.off = self.off
         st.dirty = set(self.dirty)
         for name in ("tour_of", "pos_of", "code_of", "prev_b", "next_a"):
             setattr(st, name, getattr(self, name).copy())
@@ -604,7 +608,7 @@ def _ruin_recreate(st: _State, rng: random.Random, near: _Near, eids: np.ndarray
     for i in sorted(holders):
         changed.add(i)
         st.seqs[i] = [x for x in st.seqs[i] if (x >> 1) not in removed]
-        st.L[i] = memo.cost(st.seqs[i], st.starts[i], end)
+        st.L[i] = memo.cost(st.seqs[i], st.starts[i], end) + st.off[i]
     todo = list(removed)
     rng.shuffle(todo)
     if rng.random() < 0.5:  # far edges first: they are the hardest to place
@@ -614,7 +618,7 @@ def _ruin_recreate(st: _State, rng: random.Random, near: _Near, eids: np.ndarray
     for e in todo:
         t, p, code = place(st, e, rng, gaps)
         st.seqs[t].insert(p, code)
-        st.L[t] = memo.cost(st.seqs[t], st.starts[t], end)
+        st.L[t] = memo.cost(st.seqs[t], st.starts[t], end) + st.off[t]
         if gaps is not None:
             gaps[t] = seq_gaps(ctx, st.seqs[t], st.starts[t], end)
         changed.add(t)
@@ -812,6 +816,7 @@ def improve_routed(
     *,
     tours: Sequence[Tour] | None = None,
     extra: Sequence[int] = (),
+    offsets: Sequence[float] | None = None,
     seed: int = 0,
     iterations: int | None = None,
     time_budget: float | None = None,
@@ -830,16 +835,24 @@ def improve_routed(
     repair of Section V's revision): each is first inserted where it least
     raises the longest tour (the recreate step's rule), and the maximum is
     then no longer than that of those service sequences.
+
+    ``offsets[i]`` is added to robot i's length in the min-max objective (the
+    distance it drives before ``starts[i]``, e.g. the rest of its current edge).
     """
     ctx = SeqContext(net, sp)
     if not groups:
         return [], []
     if tours is None:
         tours = [route(net, sp, g, s, end) for g, s in zip(groups, starts)]
-    input_key = (max(t.length for t in tours), sum(t.length for t in tours))
+    off = [0.0] * len(groups) if offsets is None else [float(x) for x in offsets]
+
+    def key(ts: Sequence[Tour]) -> tuple[float, float]:
+        return (max(t.length + o for t, o in zip(ts, off)), sum(t.length + o for t, o in zip(ts, off)))
+
+    input_key = key(tours)
     extra = [int(e) for e in extra]
     st = _State(ctx, [codes_of_tour(tr, g, net) for tr, g in zip(tours, groups)], list(starts), end,
-                _Memo(ctx, [e for g in groups for e in g] + extra, [*starts, end]))
+                _Memo(ctx, [e for g in groups for e in g] + extra, [*starts, end]), off)
     # route() of a group in a service order is never longer than that sequence (or that tour)
     fallback = [service_order(tr, g) for tr, g in zip(tours, groups)]
     states = [st]
@@ -863,7 +876,7 @@ def improve_routed(
     best = _search(ctx, states, seed=seed, iterations=iterations, time_budget=time_budget, clock=clock, target=target)
     out = [[x >> 1 for x in q] for q in best.seqs]
     new_tours = [route(net, sp, g, s, end) for g, s in zip(out, starts)]
-    if _better(input_key, (max(t.length for t in new_tours), sum(t.length for t in new_tours))):
+    if _better(input_key, key(new_tours)):
         return fallback, [route(net, sp, g, s, end) for g, s in zip(fallback, starts)]
     return out, new_tours
 
@@ -876,7 +889,7 @@ def _insert(st: _State, edges: Sequence[int], rng: random.Random) -> None:
     for e in edges:
         t, p, code = place(st, e, rng, gaps)
         st.seqs[t].insert(p, code)
-        st.L[t] = memo.cost(st.seqs[t], st.starts[t], end)
+        st.L[t] = memo.cost(st.seqs[t], st.starts[t], end) + st.off[t]
         st.dirty.add(t)
         if gaps is not None:
             gaps[t] = seq_gaps(ctx, st.seqs[t], st.starts[t], end)

@@ -496,17 +496,18 @@ def _local_repair(net, sp, live, lost_rest, remaining_set, required, depot, reps
         near_of.append(float(np.min(D[np.ix_(np.asarray(verts, dtype=np.int64), ends)])))
     order = sorted(range(len(live)), key=lambda i: (near_of[i], i))
     working = [i for i in order if groups[i]][:REPAIR_TOURS]
-    longest = sorted((i for i in range(len(live)) if groups[i]), key=lambda i: (-live[i][3].length, i))[:REPAIR_LONG]
+    longest = sorted((i for i in range(len(live)) if groups[i]), key=lambda i: (-live[i][2] - live[i][3].length, i))[:REPAIR_LONG]
     working = sorted(set(working) | set(longest))
     idle = [i for i in order if not groups[i]][:REPAIR_IDLE]
     chosen = sorted(working + idle)
     if not chosen:  # pragma: no cover - live is not empty
         return None
     fixed = [i for i in range(len(live)) if i not in set(chosen)]
-    target = max((live[i][3].length for i in fixed), default=0.0)
+    target = max((live[i][2] + live[i][3].length for i in fixed), default=0.0)
     opts = {"iterations": IMPROVE_ITERATIONS} if improve_options is None else dict(improve_options)
     new_groups, tours = improve_routed(net, sp, [list(groups[i]) for i in chosen], [live[i][3].start for i in chosen],
-                                       depot, tours=[live[i][3] for i in chosen], extra=orphans, target=target, **opts)
+                                       depot, tours=[live[i][3] for i in chosen], extra=orphans,
+                                       offsets=[live[i][2] for i in chosen], target=target, **opts)
     out: dict[int, RobotRevision] = {}
     for i, g, tour in zip(chosen, new_groups, tours):
         rp, finishing, left, rest = live[i]

@@ -268,6 +268,29 @@ def test_improve_groups_with_different_starts():
     assert max(t.length for t in tours) <= before + 1e-9
 
 
+def test_improve_routed_tours_are_route_of_its_groups_and_place_extra_edges():
+    """improve_routed's tours are exactly route() of its groups (a caller and an agent need not route
+    them again); extra edges are served; deterministic."""
+    from planner.balance import improve_routed
+
+    net = _random_net(4, n=18, extra=22)
+    sp = shortest_paths(net)
+    req = list(net.required)
+    loose = req[:5]
+    groups = [req[5::3], req[6::3], req[7::3], []]
+    starts = [0, 5, 9, net.depot]
+    end = net.depot
+    offsets = [3.0, 0.0, 7.5, 0.0]
+    tours = [route(net, sp, g, s, end) for g, s in zip(groups, starts)]
+    out, routed = improve_routed(net, sp, groups, starts, end, tours=tours, extra=loose, offsets=offsets, iterations=3)
+    assert sorted(e for g in out for e in g) == sorted(req)
+    for g, s, t in zip(out, starts, routed):
+        assert t == route(net, sp, g, s, end)
+        assert tour_problems(net, t) == [] and t.start == s and t.end == end
+    again = improve_routed(net, sp, groups, starts, end, tours=tours, extra=loose, offsets=offsets, iterations=3)
+    assert again == (out, routed)
+
+
 def test_shortest_paths_are_computed_once_and_reused(monkeypatch):
     """solve, route, improve, lower_bound and a plan revision (Section V) reuse `sp`: none computes APSP again."""
     import scipy.sparse.csgraph

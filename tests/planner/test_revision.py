@@ -8,6 +8,7 @@ import random
 import msgspec
 import pytest
 
+import planner.balance
 import planner.krpp
 import planner.network
 from planner.errors import EventError
@@ -128,6 +129,41 @@ def test_failure_mid_mission_repartitions_unvisited_edges(sparse, method):
         changes = Changes(lost=frozenset({"r2"}))
         res = revise(net, sp, plan, state, changes, method=method)
         _check_revision(net, plan, state, changes, res)
+
+
+def test_single_loss_local_repair_keeps_the_untouched_robots(monkeypatch):
+    """One robot lost (improved): the robots outside the repair keep the rest of their tours exactly
+    (sent as is), the repaired ones drive route() of their group (what an agent reproduces)."""
+    import planner.revision as rev
+    from planner.krpp import route
+
+    _, _, net, sp, p = planned("sparse", 5, "improved")
+    names = [f"r{i + 1}" for i in range(5)]
+    plan = initial_plan(names, p.tours, p.groups)
+    monkeypatch.setattr(rev, "REPAIR_TOURS", 1)
+    monkeypatch.setattr(rev, "REPAIR_LONG", 0)
+    monkeypatch.setattr(rev, "REPAIR_IDLE", 0)
+    rng = random.Random(3)
+    repaired = 0
+    for trial in range(8):
+        progress, inspected = {}, set()
+        for name, rp in zip(names, plan.robots):
+            j = rng.randrange(len(rp.tour.steps) + 1)
+            progress[name] = TourProgress(j, 0.5 if j < len(rp.tour.steps) else 0.0)
+            inspected |= {s.edge for s in rp.tour.steps[:j] if net.edges[s.edge].required}
+        state = MissionState(progress, frozenset(inspected))
+        changes = Changes(lost=frozenset({names[trial % 5]}))
+        res = revise(net, sp, plan, state, changes, method="improved")
+        _check_revision(net, plan, state, changes, res)
+        moved = [r for r in res.robots if not r.kept]
+        assert len(moved) <= 1  # one live robot took the lost robot's edges
+        for r in moved:
+            repaired += 1
+            assert r.routed and r.tour == route(net, sp, list(r.group), r.start, net.depot, polish=True)
+        for r in res.robots:
+            if r.kept:
+                assert not r.routed
+    assert repaired
 
 
 def test_lost_robot_current_edge_returns_to_unvisited(sparse):
@@ -254,11 +290,14 @@ def test_revision_never_recomputes_shortest_paths(sparse, monkeypatch):
         return real_route(net_, sp_, *a, **k)
 
     monkeypatch.setattr(planner.krpp, "route", spy)
+    monkeypatch.setattr(planner.balance, "route", spy)  # the balance phase routes its own groups
     state = MissionState({n: TourProgress(2, 0.5) for n in NAMES})
-    res = revise(net, sp, plan, state, Changes(lost=frozenset({"r1"}), added=("r4",)), method="improved")
-    assert isinstance(res, Revision)
-    assert not calls
-    assert seen and all(s is sp for s in seen)
+    for changes in (Changes(lost=frozenset({"r1"}), added=("r4",)), Changes(lost=frozenset({"r1"}))):  # full, local repair
+        seen.clear()
+        res = revise(net, sp, plan, state, changes, method="improved")
+        assert isinstance(res, Revision)
+        assert not calls
+        assert seen and all(s is sp for s in seen)
 
 
 def test_revise_is_pure_and_deterministic(sparse):
