@@ -1,12 +1,15 @@
 """Plan revision time (Section V) against initial planning time, on the paper-like
 sparse mission.
 
-    /work/venv/bin/python benchmarks/revision.py [--runs N] [--mission FILE] [--robots K]
+    python -m benchmarks.revision [--runs N] [--mission FILE] [--robots K] [--progress F] [--methods paper,improved]
+
+    e.g. the fleet case of issue 12: --mission missions/field-120.toml --robots 100 --runs 5
 
 Initial planning = graph (Section III) + all-pairs shortest paths + kRPP solve
 (Section IV).  One revision = ``planner.revision.revise`` at 40% of the plan
 (one robot lost, or one robot added, or the centre objects ignored), reusing the
 shortest paths.  Targets: median revision <= 50 ms and <= 1/3 of initial planning.
+Times are CPU time of this process (``time.process_time``: the machine is shared).
 """
 
 from __future__ import annotations
@@ -49,9 +52,9 @@ def _state_at(net, plan, names, frac):
 def _median_ms(fn, runs):
     ts = []
     for _ in range(runs):
-        t0 = time.perf_counter()
+        t0 = time.process_time()
         fn()
-        ts.append((time.perf_counter() - t0) * 1000.0)
+        ts.append((time.process_time() - t0) * 1000.0)
     return statistics.median(ts), min(ts)
 
 
@@ -60,14 +63,17 @@ def main() -> None:
     ap.add_argument("--mission", default=str(ROOT / "missions" / "sparse.toml"))
     ap.add_argument("--robots", type=int, default=None)
     ap.add_argument("--runs", type=int, default=50)
+    ap.add_argument("--progress", type=float, default=0.4, help="fraction of each tour driven before the change")
+    ap.add_argument("--methods", default="paper,improved")
     args = ap.parse_args()
 
     mission = load(args.mission)
     k = args.robots or mission.team.robots
     names = [f"r{i + 1}" for i in range(k)]
-    print(f"mission {mission.name}: {len(mission.objects)} objects, k = {k}, {args.runs} runs per figure (median / best, ms)")
+    print(f"mission {mission.name}: {len(mission.objects)} objects, k = {k}, {args.runs} runs per figure "
+          f"(median / best, CPU ms), changes at {args.progress:.0%} of each tour")
 
-    for method in ("paper", "improved"):
+    for method in args.methods.split(","):
         plan_runs = max(3, args.runs // 10) if method == "improved" else args.runs
 
         def initial():
@@ -79,13 +85,14 @@ def main() -> None:
         init_med, init_best = _median_ms(initial, plan_runs)
         graph, net, sp, plan = initial()
         cur = initial_plan(names, plan.tours, plan.groups)
-        state = _state_at(net, plan, names, 0.4)
+        state = _state_at(net, plan, names, args.progress)
         centre = frozenset(e.id for e in graph.edges if e.required and e.objects and all(o.startswith("centre") for o in e.objects))
         cases = {
             "robot lost": Changes(lost=frozenset({names[0]})),
             "robot added": Changes(added=(f"r{k + 1}",)),
-            "centre ignored": Changes(dropped=centre),
         }
+        if centre:
+            cases["centre ignored"] = Changes(dropped=centre)
         print(f"\n[{method}] initial planning (graph + shortest paths + solve): {init_med:8.1f} median  {init_best:8.1f} best")
         worst = 0.0
         for label, ch in cases.items():

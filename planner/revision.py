@@ -28,6 +28,11 @@ Beyond the paper:
   approach distance (the paper leaves the pairing open);
 * with ``method="improved"`` a robot on an edge that needs no inspection may
   turn back when that is shorter;
+* with ``method="improved"`` a single loss is a local repair instead of a
+  re-partition (:func:`_local_repair`): the survivors keep their remainders,
+  and the lost robot's edges go to the robots nearest them, the longest ones
+  and some without work, the balance phase running on those only (at k = 100
+  it routes a dozen tours instead of 99, and the agents re-route only those);
 * every robot lost is a value (:class:`AllLost`) listing the uninspected edges;
 * new objects: :func:`remap_state` maps the inspection state onto a rebuilt
   graph by boundary coverage (``planner.coverage``), and
