@@ -186,7 +186,9 @@ class _State:
         # a robot's length = its sequence's + a fixed offset (the rest of the edge it is finishing)
         self.off = [0.0] * len(self.seqs) if offsets is None else [float(x) for x in offsets]
         self.L = [memo.cost(q, s, end) + o for q, s, o in zip(self.seqs, self.starts, self.off)]
-        m = len(ctx.net.edges)
+        # indexed by the memo's row of an edge (the search's edges only: a copy costs O(|E_R|), not O(|E|))
+        self.row = memo.row
+        m = len(memo.edges)
         self.tour_of = np.full(m, -1, dtype=np.int64)
         self.pos_of = np.zeros(m, dtype=np.int64)
         self.code_of = np.zeros(m, dtype=np.int64)
@@ -204,7 +206,7 @@ class _State:
         q = np.asarray(self.seqs[i], dtype=np.int64)
         if not len(q):
             return
-        e = q >> 1
+        e = self.row[q >> 1]
         P, Q = seq_gaps(self.ctx, self.seqs[i], self.starts[i], self.end)
         self.tour_of[e] = i
         self.pos_of[e] = np.arange(len(q))
@@ -222,7 +224,7 @@ class _State:
 
     def copy(self) -> "_State":
         st = _State.__new__(_State)
-        st.ctx, st.end, st.memo = self.ctx, self.end, self.memo
+        st.ctx, st.end, st.memo, st.row = self.ctx, self.end, self.memo, self.row
         st.seqs = [list(x) for x in self.seqs]
         st.starts = list(self.starts)
         st.L = list(self.L)
@@ -291,7 +293,7 @@ def _try_relocate(st: _State, m: int, near: _Near) -> bool:
     gains = removal_gains(ctx, seq, st.starts[m], st.end)
     edges = np.asarray(seq, dtype=np.int64) >> 1
     Lm = st.L[m]
-    nb = near.of(edges)  # (n_m, NEAR)
+    nb = st.row[near.of(edges)]  # (n_m, NEAR), as rows of the location arrays
     # candidate gaps: before and after each near edge, in its own tour
     tt = np.concatenate((st.tour_of[nb], st.tour_of[nb]), axis=1)
     gg = np.concatenate((st.pos_of[nb], st.pos_of[nb] + 1), axis=1)
@@ -451,13 +453,13 @@ def _try_swap(st: _State, m: int, near: _Near) -> bool:
         tours = [t for t in range(len(st.seqs)) if t != m]
     else:
         st.locate()
-        owners = st.tour_of[near.of(edges_m)].ravel()
+        owners = st.tour_of[st.row[near.of(edges_m)]].ravel()
         owners = owners[(owners != m) & (owners >= 0)]
         counts = np.bincount(owners, minlength=len(st.seqs))
         tours = [int(t) for t in np.argsort(-counts, kind="stable")[:SWAP_TOURS] if counts[t] > 0]
     if not near.full:
         st.locate()
-        own_m = st.tour_of[near.of(edges_m)]  # (n_m, NEAR): tours of each edge's near edges
+        own_m = st.tour_of[st.row[near.of(edges_m)]]  # (n_m, NEAR): tours of each edge's near edges
     cands = []  # (t, edges_t, positions in m near t, positions in t near m)
     for t in tours:
         seq_t = st.seqs[t]
@@ -468,7 +470,7 @@ def _try_swap(st: _State, m: int, near: _Near) -> bool:
             pos_m, pos_t = np.arange(len(seq_m)), np.arange(len(seq_t))
         else:  # granular: only the elements near the other tour
             pos_m = np.flatnonzero((own_m == t).any(axis=1))
-            pos_t = np.flatnonzero((st.tour_of[near.of(edges_t)] == m).any(axis=1))
+            pos_t = np.flatnonzero((st.tour_of[st.row[near.of(edges_t)]] == m).any(axis=1))
             if not len(pos_m) or not len(pos_t):
                 continue
         cands.append((t, edges_t, pos_m, pos_t))
@@ -603,7 +605,7 @@ def _ruin_recreate(st: _State, rng: random.Random, near: _Near, eids: np.ndarray
         holders = {i for i, q in enumerate(st.seqs) if any((x >> 1) in removed for x in q)}
     else:
         st.locate()
-        holders = {int(st.tour_of[e]) for e in removed}
+        holders = {int(st.tour_of[st.row[e]]) for e in removed}
     changed = set()
     for i in sorted(holders):
         changed.add(i)
@@ -817,6 +819,7 @@ def improve_routed(
     tours: Sequence[Tour] | None = None,
     extra: Sequence[int] = (),
     offsets: Sequence[float] | None = None,
+    reuse: bool = False,
     seed: int = 0,
     iterations: int | None = None,
     time_budget: float | None = None,
@@ -838,6 +841,9 @@ def improve_routed(
 
     ``offsets[i]`` is added to robot i's length in the min-max objective (the
     distance it drives before ``starts[i]``, e.g. the rest of its current edge).
+
+    ``reuse``: a group the search leaves with the same edges keeps its input
+    tour (``tours[i]``, returned as is, not routed again: a kept remainder).
     """
     ctx = SeqContext(net, sp)
     if not groups:
@@ -875,7 +881,8 @@ def improve_routed(
         fallback = [[x >> 1 for x in q] for q in states[0].seqs]
     best = _search(ctx, states, seed=seed, iterations=iterations, time_budget=time_budget, clock=clock, target=target)
     out = [[x >> 1 for x in q] for q in best.seqs]
-    new_tours = [route(net, sp, g, s, end) for g, s in zip(out, starts)]
+    same = [reuse and set(g) == set(g0) for g, g0 in zip(out, groups)]
+    new_tours = [tr if k else route(net, sp, g, s, end) for g, s, tr, k in zip(out, starts, tours, same)]
     if _better(input_key, key(new_tours)):
         return fallback, [route(net, sp, g, s, end) for g, s in zip(fallback, starts)]
     return out, new_tours

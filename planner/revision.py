@@ -512,7 +512,7 @@ def _local_repair(net, sp, live, lost_rest, remaining_set, required, depot, reps
     opts = {"iterations": IMPROVE_ITERATIONS} if improve_options is None else dict(improve_options)
     new_groups, tours = improve_routed(net, sp, [list(groups[i]) for i in chosen], [live[i][3].start for i in chosen],
                                        depot, tours=[live[i][3] for i in chosen], extra=orphans,
-                                       offsets=[live[i][2] for i in chosen], target=target, **opts)
+                                       offsets=[live[i][2] for i in chosen], reuse=True, target=target, **opts)
     out: dict[int, RobotRevision] = {}
     for i, g, tour in zip(chosen, new_groups, tours):
         rp, finishing, left, rest = live[i]
