@@ -448,8 +448,11 @@ def _match_free_groups(net, sp, groups, reps, starts, lefts):
 REPAIR_TOURS = 12
 """A local repair hands a lost robot's edges to this many live robots with work nearest them..."""
 REPAIR_LONG = 8
+"""...and to this many with the longest remaining tours (so that they can hand edges on)..."""
 REPAIR_IDLE = 16
-"""...and to this many robots without work (nearest first): the balance phase runs on these only."""
+"""...and to this many robots without work (nearest first): the balance phase runs on these only.
+On field-120 at k = 100 (27 losses, benchmarks in the README) 16 nearest or 4 idle gave the same median and worst
+longest tour against the full revision."""
 
 
 def _claims(live, remaining_set, required):
@@ -473,12 +476,14 @@ def _local_repair(net, sp, live, lost_rest, remaining_set, required, depot, reps
     Every live robot keeps the rest of its tour and the edges of E'_R it
     serves; the edges no one serves then (the lost robot's unvisited ones and
     the edge it was on, V-1) go to the REPAIR_TOURS live robots whose service
-    edges or start are nearest them and REPAIR_IDLE robots without work, and
-    the balance phase (``planner.balance.improve_routed``) runs on those tours
-    only, from their v'_depot (V-3), until their longest is no longer than the
-    longest of the untouched ones.  The other robots keep their tours
-    (keep-or-revise), so the revision routes a dozen tours, not k.  None when
-    a remainder does not end at the depot (then the full revision runs).
+    edges or start are nearest them, the REPAIR_LONG longest and REPAIR_IDLE
+    robots without work, and the balance phase (``planner.balance.improve_routed``)
+    runs on those tours only, from their v'_depot (V-3), each counting the rest
+    of the edge it is finishing, until their longest is no longer than the
+    longest of the untouched ones.  Every other robot, and a chosen one whose
+    edges did not change, keeps its tour (keep-or-revise), so the revision
+    routes a dozen tours, not k.  None when a remainder does not end at the
+    depot (then the full revision runs).
     """
     if not live or any(rest.end != depot for _, _, _, rest in live):
         return None
@@ -507,7 +512,8 @@ def _local_repair(net, sp, live, lost_rest, remaining_set, required, depot, reps
     chosen = sorted(working + idle)
     if not chosen:  # pragma: no cover - live is not empty
         return None
-    fixed = [i for i in range(len(live)) if i not in set(chosen)]
+    picked = set(chosen)
+    fixed = [i for i in range(len(live)) if i not in picked]
     target = max((live[i][2] + live[i][3].length for i in fixed), default=0.0)
     opts = {"iterations": IMPROVE_ITERATIONS} if improve_options is None else dict(improve_options)
     new_groups, tours = improve_routed(net, sp, [list(groups[i]) for i in chosen], [live[i][3].start for i in chosen],
