@@ -40,7 +40,7 @@ from planner.refine import service_order
 from planner.route import route
 from planner.tour import Tour
 
-__all__ = ["improve_plan", "improve", "split_giant", "default_iterations"]
+__all__ = ["improve_plan", "improve", "improve_routed", "split_giant", "default_iterations"]
 
 
 NEAR = 16
@@ -173,14 +173,19 @@ class _Memo:
 class _State:
     """k service sequences, their lengths, and where each edge is (tour, position, neighbours' vertices)."""
 
-    def __init__(self, ctx: SeqContext, seqs: list[list[int]], starts: list[int], end: int, memo: _Memo):
+    def __init__(self, ctx: SeqContext, seqs: list[list[int]], starts: list[int], end: int, memo: _Memo,
+                 offsets: Sequence[float] | None = None):
         self.ctx = ctx
         self.memo = memo
         self.seqs = [list(x) for x in seqs]
         self.starts = list(starts)
         self.end = end
-        self.L = [memo.cost(q, s, end) for q, s in zip(self.seqs, self.starts)]
-        m = len(ctx.net.edges)
+        # a robot's length = its sequence's + a fixed offset (the rest of the edge it is finishing)
+        self.off = [0.0] * len(self.seqs) if offsets is None else [float(x) for x in offsets]
+        self.L = [memo.cost(q, s, end) + o for q, s, o in zip(self.seqs, self.starts, self.off)]
+        # indexed by the memo's row of an edge (the search's edges only: a copy costs O(|E_R|), not O(|E|))
+        self.row = memo.row
+        m = len(memo.edges)
         self.tour_of = np.full(m, -1, dtype=np.int64)
         self.pos_of = np.zeros(m, dtype=np.int64)
         self.code_of = np.zeros(m, dtype=np.int64)
@@ -198,7 +203,7 @@ class _State:
         q = np.asarray(self.seqs[i], dtype=np.int64)
         if not len(q):
             return
-        e = q >> 1
+        e = self.row[q >> 1]
         P, Q = seq_gaps(self.ctx, self.seqs[i], self.starts[i], self.end)
         self.tour_of[e] = i
         self.pos_of[e] = np.arange(len(q))
@@ -208,7 +213,7 @@ class _State:
 
     def set(self, i: int, seq: list[int], length: float | None = None) -> None:
         self.seqs[i] = seq
-        self.L[i] = self.memo.cost(seq, self.starts[i], self.end) if length is None else length
+        self.L[i] = self.memo.cost(seq, self.starts[i], self.end) + self.off[i] if length is None else length
         self.dirty.add(i)
 
     def key(self) -> tuple[float, float]:
@@ -216,10 +221,11 @@ class _State:
 
     def copy(self) -> "_State":
         st = _State.__new__(_State)
-        st.ctx, st.end, st.memo = self.ctx, self.end, self.memo
+        st.ctx, st.end, st.memo, st.row = self.ctx, self.end, self.memo, self.row
         st.seqs = [list(x) for x in self.seqs]
         st.starts = list(self.starts)
         st.L = list(self.L)
+        st.off = self.off
         st.dirty = set(self.dirty)
         for name in ("tour_of", "pos_of", "code_of", "prev_b", "next_a"):
             setattr(st, name, getattr(self, name).copy())
@@ -299,7 +305,7 @@ def _try_relocate(st: _State, m: int, near: _Near) -> bool:
     gains = removal_gains(ctx, seq, st.starts[m], st.end)
     edges = np.asarray(seq, dtype=np.int64) >> 1
     Lm = st.L[m]
-    nb = near.of(edges)  # (n_m, NEAR)
+    nb = st.row[near.of(edges)]  # (n_m, NEAR), as rows of the location arrays
     # candidate gaps: before and after each near edge, in its own tour
     tt = np.concatenate((st.tour_of[nb], st.tour_of[nb]), axis=1)
     gg = np.concatenate((st.pos_of[nb], st.pos_of[nb] + 1), axis=1)
@@ -486,13 +492,13 @@ def _try_swap(st: _State, m: int, near: _Near) -> bool:
         tours = [t for t in range(len(st.seqs)) if t != m]
     else:
         st.locate()
-        owners = st.tour_of[near.of(edges_m)].ravel()
+        owners = st.tour_of[st.row[near.of(edges_m)]].ravel()
         owners = owners[(owners != m) & (owners >= 0)]
         counts = np.bincount(owners, minlength=len(st.seqs))
         tours = [int(t) for t in np.argsort(-counts, kind="stable")[:SWAP_TOURS] if counts[t] > 0]
     if not near.full:
         st.locate()
-        own_m = st.tour_of[near.of(edges_m)]  # (n_m, NEAR): tours of each edge's near edges
+        own_m = st.tour_of[st.row[near.of(edges_m)]]  # (n_m, NEAR): tours of each edge's near edges
     cands = []  # (t, edges_t, positions in m near t, positions in t near m)
     for t in tours:
         seq_t = st.seqs[t]
@@ -503,7 +509,7 @@ def _try_swap(st: _State, m: int, near: _Near) -> bool:
             pos_m, pos_t = np.arange(len(seq_m)), np.arange(len(seq_t))
         else:  # granular: only the elements near the other tour
             pos_m = np.flatnonzero((own_m == t).any(axis=1))
-            pos_t = np.flatnonzero((st.tour_of[near.of(edges_t)] == m).any(axis=1))
+            pos_t = np.flatnonzero((st.tour_of[st.row[near.of(edges_t)]] == m).any(axis=1))
             if not len(pos_m) or not len(pos_t):
                 continue
         cands.append((t, edges_t, pos_m, pos_t))
@@ -603,6 +609,15 @@ def _plain_gaps(st: _State, t: int) -> list[tuple[list[float], int, float]]:
     return [(D[p], nxt, D[p][nxt]) for p, nxt in zip(P, Q)]
 
 
+def _placer(st: _State) -> tuple[Callable, Callable[[int], list]]:
+    """The insertion chooser for ``st`` and the per-tour gaps it reads: plain Python on the memo's
+    distance tables (small instances) or numpy over the network's (same choice either way)."""
+    if st.memo.tables:
+        return _place_plain, lambda i: _plain_gaps(st, i)
+    ctx, end = st.ctx, st.end
+    return _place_arrays, lambda i: seq_gaps(ctx, st.seqs[i], st.starts[i], end)
+
+
 def _place_plain(st: _State, e: int, rng: random.Random, gaps: list) -> tuple[int, int, int]:
     """:func:`_place_arrays` in plain Python on the memo's distances (small instances; same choice).
     ``gaps[t]`` is :func:`_plain_gaps` of tour t."""
@@ -649,25 +664,22 @@ def _ruin_recreate(st: _State, rng: random.Random, near: _Near, eids: np.ndarray
         holders = {i for i, q in enumerate(st.seqs) if any((x >> 1) in removed for x in q)}
     else:
         st.locate()
-        holders = {int(st.tour_of[e]) for e in removed}
+        holders = {int(st.tour_of[st.row[e]]) for e in removed}
     changed = set()
     for i in sorted(holders):
         changed.add(i)
         st.seqs[i] = [x for x in st.seqs[i] if (x >> 1) not in removed]
-        st.L[i] = memo.cost(st.seqs[i], st.starts[i], end)
+        st.L[i] = memo.cost(st.seqs[i], st.starts[i], end) + st.off[i]
     todo = list(removed)
     rng.shuffle(todo)
     if rng.random() < 0.5:  # far edges first: they are the hardest to place
         todo.sort(key=lambda e: -float(min(ctx.D[st.starts[0], ctx.A[2 * e]], ctx.D[st.starts[0], ctx.B[2 * e]])))
-    if memo.tables:
-        place, gaps_of = _place_plain, lambda i: _plain_gaps(st, i)  # noqa: E731
-    else:
-        place, gaps_of = _place_arrays, lambda i: seq_gaps(ctx, st.seqs[i], st.starts[i], end)  # noqa: E731
+    place, gaps_of = _placer(st)
     gaps = [gaps_of(i) for i in range(len(st.seqs))]
     for e in todo:
         t, p, code = place(st, e, rng, gaps)
         st.seqs[t].insert(p, code)
-        st.L[t] = memo.cost(st.seqs[t], st.starts[t], end)
+        st.L[t] = memo.cost(st.seqs[t], st.starts[t], end) + st.off[t]
         gaps[t] = gaps_of(t)
         changed.add(t)
     for i in sorted(changed):
@@ -855,6 +867,98 @@ def improve_plan(
     return out_groups, out_tours
 
 
+def improve_routed(
+    net: Network,
+    sp: ShortestPaths,
+    groups: Sequence[Sequence[int]],
+    starts: Sequence[int],
+    end: int,
+    *,
+    tours: Sequence[Tour] | None = None,
+    extra: Sequence[int] = (),
+    offsets: Sequence[float] | None = None,
+    reuse: bool = False,
+    seed: int = 0,
+    iterations: int | None = None,
+    time_budget: float | None = None,
+    clock: Callable[[], float] | None = None,
+    target: float | None = None,
+) -> tuple[list[list[int]], list[Tour]]:
+    """Balance phase on groups; robot i starts at ``starts[i]``, all end at ``end``.
+
+    Returns new groups, in service order, and their tours, each exactly
+    ``route(net, sp, group, starts[i], end)`` (what an agent reproduces), so a
+    caller need not route them again.  Their maximum is no longer than the
+    input's: ``tours`` (walks serving ``groups[i]`` from ``starts[i]`` to
+    ``end``, e.g. kept remainders) or, without them, the routed input groups.
+
+    ``extra`` are required edges in no group (a lost robot's, in a local
+    repair of Section V's revision): each is first inserted where it least
+    raises the longest tour (the recreate step's rule), and the maximum is
+    then no longer than that of those service sequences.
+
+    ``offsets[i]`` is added to robot i's length in the min-max objective (the
+    distance it drives before ``starts[i]``, e.g. the rest of its current edge).
+
+    ``reuse``: a group the search leaves with the same edges keeps its input
+    tour (``tours[i]``, returned as is, not routed again: a kept remainder).
+    """
+    ctx = SeqContext(net, sp)
+    if not groups:
+        return [], []
+    if tours is None:
+        tours = [route(net, sp, g, s, end) for g, s in zip(groups, starts)]
+    off = [0.0] * len(groups) if offsets is None else [float(x) for x in offsets]
+
+    def key(ts: Sequence[Tour]) -> tuple[float, float]:
+        return (max(t.length + o for t, o in zip(ts, off)), sum(t.length + o for t, o in zip(ts, off)))
+
+    input_key = key(tours)
+    extra = [int(e) for e in extra]
+    st = _State(ctx, [codes_of_tour(tr, g, net) for tr, g in zip(tours, groups)], list(starts), end,
+                _Memo(ctx, [e for g in groups for e in g] + extra, [*starts, end]), off)
+    # route() of a group in a service order is never longer than that sequence (or that tour)
+    fallback = [service_order(tr, g) for tr, g in zip(tours, groups)]
+    states = [st]
+    if extra:
+        idle = [i for i, g in enumerate(groups) if not g]
+        if idle and len(extra) > 1:
+            # a second start: the extra edges' best sequence cut among the robots without work that
+            # start where most of them do (the giant-tour start of improve_plan)
+            s0 = max(sorted({starts[i] for i in idle}), key=lambda v: sum(starts[i] == v for i in idle))
+            free = [i for i in idle if starts[i] == s0]
+            giant = polish_seq(ctx, orient_seq(ctx, extra, s0, end), s0, end)
+            split = st.copy()
+            for i, q in zip(free, split_giant(ctx, giant, len(free), s0, end)):
+                split.set(i, list(q))
+            states.append(split)
+        _insert(st, extra, random.Random(seed))
+        if len(states) > 1 and _better(states[1].key(), st.key()):
+            states.reverse()
+        input_key = states[0].key()
+        fallback = [[x >> 1 for x in q] for q in states[0].seqs]
+    best = _search(ctx, states, seed=seed, iterations=iterations, time_budget=time_budget, clock=clock, target=target)
+    out = [[x >> 1 for x in q] for q in best.seqs]
+    same = [reuse and set(g) == set(g0) for g, g0 in zip(out, groups)]
+    new_tours = [tr if k else route(net, sp, g, s, end) for g, s, tr, k in zip(out, starts, tours, same)]
+    if _better(input_key, key(new_tours)):
+        return fallback, [route(net, sp, g, s, end) for g, s in zip(fallback, starts)]
+    return out, new_tours
+
+
+def _insert(st: _State, edges: Sequence[int], rng: random.Random) -> None:
+    """Insert ``edges`` one by one, in order, where each least raises the longest tour (as recreate)."""
+    memo, end = st.memo, st.end
+    place, gaps_of = _placer(st)
+    gaps = [gaps_of(i) for i in range(len(st.seqs))]
+    for e in edges:
+        t, p, code = place(st, e, rng, gaps)
+        st.seqs[t].insert(p, code)
+        st.L[t] = memo.cost(st.seqs[t], st.starts[t], end) + st.off[t]
+        st.dirty.add(t)
+        gaps[t] = gaps_of(t)
+
+
 def improve(
     net: Network,
     sp: ShortestPaths,
@@ -872,19 +976,8 @@ def improve(
 
     Returns new groups, in service order, whose routed tours (``route(net, sp,
     group, starts[i], end)``) have a maximum no longer than the input groups'.
-    Same search as :func:`improve_plan` (without the giant-tour start).
+    Same search as :func:`improve_plan` (without the giant-tour start); the
+    groups of :func:`improve_routed`.
     """
-    ctx = SeqContext(net, sp)
-    if not groups:
-        return []
-    tours = [route(net, sp, g, s, end) for g, s in zip(groups, starts)]
-    input_key = (max(t.length for t in tours), sum(t.length for t in tours))
-    st = _State(ctx, [codes_of_tour(tr, g, net) for tr, g in zip(tours, groups)], list(starts), end,
-                _Memo(ctx, [e for g in groups for e in g], [*starts, end]))
-    best = _search(ctx, [st], seed=seed, iterations=iterations, time_budget=time_budget, clock=clock, target=target)
-    out = [[x >> 1 for x in q] for q in best.seqs]
-    new_tours = [route(net, sp, g, s, end) for g, s in zip(out, starts)]
-    if _better(input_key, (max(t.length for t in new_tours), sum(t.length for t in new_tours))):
-        return [service_order(tr, g) for tr, g in zip(tours, groups)]
-    return out
-
+    return improve_routed(net, sp, groups, starts, end, seed=seed, iterations=iterations, time_budget=time_budget,
+                          clock=clock, target=target)[0]
