@@ -606,6 +606,9 @@ class Supervisor:
         name = parsed[1]
         if kind == "alive":
             return core.Joined(t=t, robot=name)
+        if self.core is None:  # plan_on_join, not planned yet: no member; a token (or a command) plans, the next beat counts
+            self.drops.drop("unknown_robot")
+            return None
         if kind == "gone":
             return core.Gone(t=t, robot=name)
         msg, reason = decode(kind, payload)

@@ -139,3 +139,27 @@ def test_a_standby_following_the_core_stream_holds_the_active_state_in_any_arriv
     sb.max_epoch = 1
     sb._follow_sample("sup_core", CoreRecord(seq=len(recs) + 1, event=core.Tick(t=99.0), epoch=0))
     assert sb._record_seq == len(recs) and sb.stale_epoch == 1
+
+
+def test_a_heartbeat_before_the_plan_is_dropped_not_fatal():
+    """``start --log`` plans when the first agent's token arrives (plan_on_join). Zenoh does not
+    order a token against data, so a heartbeat can be drained first: it is dropped and counted
+    (it crashed the supervisor with an AttributeError once, under load in the suite)."""
+    from executive.messages import Heartbeat, encode
+
+    s = Supervisor(SupervisorConfig(mission=str(MISSIONS / "sparse.toml"), listen=[f"tcp/127.0.0.1:{bus.free_port()}"],
+                                    robots=1, plan_on_join=True))
+    s.load()
+    s.open()
+    try:
+        beat = encode(Heartbeat(robot="r1", seq=1, state="starting", plan_seq=0))
+        s.inbox.put(("heartbeat", s.ks.robot("r1", "heartbeat"), beat, s.t0))
+        s.inbox.put(("gone", s.ks.alive("r2"), b"", s.t0))  # a token dropped before the plan: nothing to lose yet
+        s._drain()
+        assert s.core is None and s.drops.counts.get("unknown_robot") == 2
+        s.inbox.put(("alive", s.ks.alive("r1"), b"", s.t0))  # the token plans
+        s.inbox.put(("heartbeat", s.ks.robot("r1", "heartbeat"), beat, s.t0))
+        s._drain()
+        assert s.core is not None and s.core.robots["r1"].seen
+    finally:
+        s.close()
