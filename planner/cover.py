@@ -122,9 +122,9 @@ def _bridges(objects, groups, rings, r_min: float, reach: float) -> list[tuple[i
         if a >= b or region_of[a] != region_of[b]:
             continue
         pts = np.vstack([rings[a], rings[b]])
-        hull = ConvexHull(pts).vertices  # counter-clockwise
+        hull = ConvexHull(pts).vertices.tolist()  # counter-clockwise; plain ints for the walk
         na = len(rings[a])
-        for x, y in zip(hull, np.roll(hull, -1)):
+        for x, y in zip(hull, hull[1:] + hull[:1]):
             if (x < na) != (y < na):
                 p, q = (x, y) if x < na else (y, x)
                 out.append((a, int(p), b, int(q - na)))

@@ -73,7 +73,7 @@ import numpy as np
 import shapely
 
 from planner.errors import PlannerError
-from planner.intervals import complement, covered_length, interval_shortfall, merge
+from planner.intervals import complement, covered_length, interval_shortfall, merge, merge_sorted
 from planner.intrusions import Intrusion, find_intrusions, path_intrusions
 from planner.projection import ConvexBoundary, prepare_objects, prepare_paths
 from planner.schema import Sensor, SiteObject
@@ -142,17 +142,18 @@ def _check_options(r_min: float, spacing: float | None, tolerance: float) -> tup
 
 def _segments(paths: list[np.ndarray], labels: Sequence[int]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Non-degenerate segments of all paths: endpoints A, B (S x 2 each) and the label of their path."""
-    As, Bs, Ls = [], [], []
-    for arr, label in zip(paths, labels):
-        if len(arr) >= 2:
-            a, b = arr[:-1], arr[1:]
-            ok = np.any(a != b, axis=1)
-            As.append(a[ok])
-            Bs.append(b[ok])
-            Ls.append(np.full(int(ok.sum()), label))
-    if not As:
+    keep = [(arr, label) for arr, label in zip(paths, labels) if len(arr) >= 2]
+    if not keep:
         return np.zeros((0, 2)), np.zeros((0, 2)), np.zeros(0, dtype=int)
-    return np.concatenate(As), np.concatenate(Bs), np.concatenate(Ls)
+    # all paths end to end, in order; a pair of consecutive points is a segment unless it
+    # joins two paths (the last point of one and the first of the next) or repeats a point
+    pts = np.concatenate([arr for arr, _ in keep])
+    n = np.array([len(arr) for arr, _ in keep])
+    a, b = pts[:-1], pts[1:]
+    ok = np.any(a != b, axis=1)
+    ok[np.cumsum(n)[:-1] - 1] = False
+    lab = np.repeat(np.array([label for _, label in keep]), n)[:-1]
+    return a[ok], b[ok], lab[ok]
 
 
 def _point_segment_distance(c: np.ndarray, A: np.ndarray, B: np.ndarray) -> np.ndarray:
@@ -391,11 +392,17 @@ class _Scene:
             if len(groups) == 1:
                 result[0][i] = merge(iv, obj.perimeter, 2.0 * self.tol)
                 continue
-            order = np.argsort(ivlab, kind="stable")
-            labs = ivlab[order]
-            cut = np.flatnonzero(np.diff(labs)) + 1
-            for g, part in zip(labs[np.concatenate(([0], cut))].tolist(), np.split(iv[order], cut)):
-                result[g][i] = merge(part, obj.perimeter, 2.0 * self.tol)
+            # every path set's intervals clipped and sorted in one pass (by set, then start, end),
+            # each set merged in plain Python: merge's result, without its per-call sort
+            L = obj.perimeter
+            ivc = np.clip(iv, 0.0, L)
+            order = np.lexsort((ivc[:, 1], ivc[:, 0], ivlab))
+            labs = ivlab[order].tolist()
+            rows = ivc[order].tolist()
+            lo = 0
+            for hi in np.concatenate((np.flatnonzero(np.diff(ivlab[order])) + 1, [len(labs)])).tolist():
+                result[labs[lo]][i] = merge_sorted(rows[lo:hi], L, 2.0 * self.tol)
+                lo = hi
         return result
 
 

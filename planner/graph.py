@@ -524,7 +524,7 @@ def _construct(
     vertices = tuple(Vertex(i, x, y) for i, (x, y) in enumerate(b.xy))
     edges: list[Edge] = []
     for u, v, kind, objs, pts in b.edges:
-        wp = tuple((float(x), float(y)) for x, y in pts)
+        wp = tuple(map(tuple, np.asarray(pts, dtype=float).tolist()))  # the same Python floats
         edges.append(Edge(len(edges), u, v, True, kind, polyline_length(pts), objs, wp))
     lengths = np.hypot(xy[iv, 0] - xy[iu, 0], xy[iv, 1] - xy[iu, 1])
     base = len(edges)

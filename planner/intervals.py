@@ -12,7 +12,7 @@ from typing import Sequence
 
 import numpy as np
 
-__all__ = ["merge", "covered_length", "complement", "interval_shortfall"]
+__all__ = ["merge", "merge_sorted", "covered_length", "complement", "interval_shortfall"]
 
 
 _SMALL = 32
@@ -44,7 +44,12 @@ def merge(iv: np.ndarray, L: float, gap: float) -> list[tuple[float, float]]:
 
 def _merge_small(iv: list[list[float]], L: float, gap: float) -> list[tuple[float, float]]:
     """:func:`merge` of a few intervals in plain Python (same comparisons, same result)."""
-    pts = sorted((min(max(a, 0.0), L), min(max(b, 0.0), L)) for a, b in iv)
+    return merge_sorted(sorted((min(max(a, 0.0), L), min(max(b, 0.0), L)) for a, b in iv), L, gap)
+
+
+def merge_sorted(pts: Sequence[Sequence[float]], L: float, gap: float) -> list[tuple[float, float]]:
+    """:func:`merge` of intervals already clipped to [0, L] and sorted by (start, end), not empty:
+    a caller that clips and sorts many sets in one numpy pass merges each with this."""
     merged = []
     lo, reach = pts[0]
     for a, b in pts[1:]:
