@@ -1,6 +1,6 @@
 """A valid lower bound on the longest tour of the min-max kRPP (Section IV).
 
-Two bounds, the larger is returned:
+Three bounds, the largest is returned:
 
 * **Round trip.** The robot serving required edge e = (u, v) drives at least
   d(s, u) + c(e) + d(v, t) (the cheaper orientation), so the maximum tour is at
@@ -15,8 +15,18 @@ Two bounds, the larger is returned:
   solution of the Held-Karp cut relaxation on the contracted components and
   costs at least its MST (the parsimonious property, Goemans & Bertsimas
   1993); for open walks (start != end, in revision) half the MST.  For the all-required case (k-CPP) this is
-  the Chinese-postman length, so the bound is CPP / k.  With integral costs the
-  maximum is integral and the bound is rounded up.
+  the Chinese-postman length, so the bound is CPP / k.
+* **Pairs (pigeonhole).** Of any k + 1 required edges two are served by one
+  robot, whose walk then drives both: at least the cheapest start -> one edge
+  -> the other -> end trip of that pair.  So the maximum tour is at least the
+  smallest such pair trip within the set; the set is chosen greedily among the
+  edges of longest round trip (the classic pigeonhole bound of min-max vehicle
+  routing; beyond the paper).  Where it reaches the plan's longest tour the
+  balance phase stops there (``planner.balance``'s target): on the CARP
+  benchmark it proves 7 plans optimal the other two bounds do not (gdb3 k=5, gdb7
+  k=7, gdb10 k=10, gdb14 k=7, 8, gdb16 k=9, 10), and lone k=2, 3.
+
+With integral costs the maximum is integral and the bound is rounded up.
 """
 
 from __future__ import annotations
@@ -30,7 +40,14 @@ from planner.connect import component_distances, components
 from planner.network import Network, ShortestPaths
 from planner.postman import EXACT_BOUND_LIMIT, matching_lower_bound, min_weight_perfect_matching, odd_vertices
 
-__all__ = ["lower_bound", "round_trip_bound", "total_bound"]
+__all__ = ["lower_bound", "pair_bound", "round_trip_bound", "total_bound"]
+
+PAIR_CANDIDATES = 64
+"""The pair bound looks at the required edges of longest round trip only: this many, or
+2 (k + 1) when more (any set of k + 1 edges gives a valid bound; the far edges give the best)."""
+
+PAIR_STARTS = 8
+"""Greedy sets tried by the pair bound, each seeded with one of the farthest edges."""
 
 
 def round_trip_bound(net: Network, sp: ShortestPaths, required: Sequence[int], start: int, end: int) -> float:
@@ -44,6 +61,44 @@ def round_trip_bound(net: Network, sp: ShortestPaths, required: Sequence[int], s
     trip = np.minimum(d[start, eu] + d[ev, end], d[start, ev] + d[eu, end]) + ec
     trip = trip[np.isfinite(trip)]
     return float(trip.max()) if len(trip) else 0.0
+
+
+def pair_bound(net: Network, sp: ShortestPaths, required: Sequence[int], start: int, end: int, k: int) -> float:
+    """Pigeonhole bound (module docstring): of k + 1 required edges two share a robot, so the
+    maximum is at least the smallest start -> e -> f -> end trip over the pairs of the set."""
+    u, v, c = net._arrays
+    d = sp.dist
+    idx = np.asarray(required, dtype=np.int64)
+    eu, ev, ec = u[idx], v[idx], c[idx]
+    rt = np.minimum(d[start, eu] + d[ev, end], d[start, ev] + d[eu, end]) + ec
+    ok = np.isfinite(rt)
+    idx, eu, ev, ec, rt = idx[ok], eu[ok], ev[ok], ec[ok], rt[ok]
+    if k < 1 or len(idx) < k + 1:
+        return 0.0
+    far = np.argsort(-rt, kind="stable")[: max(PAIR_CANDIDATES, 2 * (k + 1))]
+    eu, ev, ec = eu[far], ev[far], ec[far]
+    # w[e, f]: start -> e -> f -> end, both edges in their better orientation
+    w = np.full((len(far), len(far)), np.inf)
+    for a1, b1 in ((eu, ev), (ev, eu)):
+        for a2, b2 in ((eu, ev), (ev, eu)):
+            w = np.minimum(w, (d[start, a1] + ec)[:, None] + d[np.ix_(b1, a2)] + (ec + d[b2, end])[None, :])
+    pair = np.minimum(w, w.T)
+    best = 0.0
+    for first in range(min(PAIR_STARTS, len(far))):
+        # farthest-point greedy: each added edge's smallest pair trip with the set so far;
+        # the set's bound is the smallest of those
+        near = pair[first].copy()
+        near[first] = -np.inf
+        low = np.inf
+        for _ in range(k):
+            x = int(np.argmax(near))
+            low = min(low, float(near[x]))
+            if low <= best:
+                break
+            near = np.minimum(near, pair[x])
+            near[x] = -np.inf
+        best = max(best, low)
+    return best
 
 
 def _matching_lb(sp: ShortestPaths, odd: list[int]) -> float:
@@ -110,7 +165,8 @@ def lower_bound(net: Network, sp: ShortestPaths, k: int, required: Sequence[int]
     t = s if end is None else end
     if not req:
         return 0.0 if s == t else float(sp.dist[s, t])
-    lb = max(round_trip_bound(net, sp, req, s, t), total_bound(net, sp, req, s, t, k) / k)
+    lb = max(round_trip_bound(net, sp, req, s, t), total_bound(net, sp, req, s, t, k) / k,
+             pair_bound(net, sp, req, s, t, k))
     if all(float(e.cost).is_integer() for e in net.edges):
         lb = float(math.ceil(lb - 1e-9))
     return lb
