@@ -46,7 +46,7 @@ PAIR_CANDIDATES = 64
 """The pair bound looks at the required edges of longest round trip only: this many, or
 2 (k + 1) when more (any set of k + 1 edges gives a valid bound; the far edges give the best)."""
 
-PAIR_STARTS = 8
+PAIR_STARTS = 20
 """Greedy sets tried by the pair bound, each seeded with one of the farthest edges."""
 
 
