@@ -167,8 +167,8 @@ def _coverage_matrix(objects, sensor, members: Sequence[int], cands: Sequence[_C
     """Rows: elementary boundary intervals that some candidate inspects; columns: candidates."""
     sub = [objects[j] for j in members]
     arcs = inspected_intervals_each(sub, sensor, [[c.points] for c in cands])
-    rows: list[int] = []
-    cols: list[int] = []
+    rows: list[np.ndarray] = []
+    cols: list[np.ndarray] = []
     n_rows = 0
     row_obj: list[int] = []
     for k, obj in enumerate(sub):
@@ -189,18 +189,23 @@ def _coverage_matrix(objects, sensor, members: Sequence[int], cands: Sequence[_C
         starts = np.cumsum(count) - count
         hit = np.repeat(lo, count) + (np.arange(int(count.sum())) - np.repeat(starts, count))
         ok = keep[hit]
-        rows.extend((n_rows + index[hit[ok]]).tolist())
-        cols.extend(np.repeat(ci_all, count)[ok].tolist())
+        rows.append(n_rows + index[hit[ok]])
+        cols.append(np.repeat(ci_all, count)[ok])
         n_rows += int(keep.sum())
         row_obj.extend([members[k]] * int(keep.sum()))
     # Elementary intervals inspected by the same candidates are one constraint;
     # ``owners`` keeps which objects' boundary each constraint is about.
-    sets: dict[int, list[int]] = {}
-    for r, c in zip(rows, cols):
-        sets.setdefault(r, []).append(c)
+    # (each row's candidates in ascending order: one lexsort, then runs of equal rows)
     owners: dict[tuple[int, ...], set[int]] = {}
-    for r, cs in sets.items():
-        owners.setdefault(tuple(sorted(cs)), set()).add(row_obj[r])
+    r_all = np.concatenate(rows) if rows else np.zeros(0, dtype=np.int64)
+    if len(r_all):
+        c_all = np.concatenate(cols)
+        order = np.lexsort((c_all, r_all))
+        r_s = r_all[order]
+        c_s = c_all[order].tolist()
+        cut = np.flatnonzero(np.diff(r_s)) + 1
+        for lo, hi, r in zip([0, *cut.tolist()], [*cut.tolist(), len(c_s)], r_s[np.concatenate(([0], cut))].tolist()):
+            owners.setdefault(tuple(c_s[lo:hi]), set()).add(row_obj[r])
     unique = sorted(owners)
     rows_u = [r for r, cs in enumerate(unique) for _ in cs]
     cols_u = [c for cs in unique for c in cs]
