@@ -464,3 +464,32 @@ def test_connection_bound_on_a_ring_of_required_loops():
     sp = shortest_paths(net)
     assert solve(net, sp, 1).max_length == 48
     assert lower_bound(net, sp, 1) == 43
+
+
+def test_pair_bound_on_a_star_of_far_edges():
+    """Three spokes of cost 10 from the depot, a required unit edge at each tip, k = 2: one robot
+    serves two tips, 10 + 1 + 21 + 1 + 11 = 44, the optimum.  The round trip (22) and the total
+    over k do not see it; the pigeonhole pair bound does, and the balance phase stops there."""
+    from planner.bounds import pair_bound, round_trip_bound
+
+    edges = [(0, i, 10, False) for i in (1, 2, 3)] + [(i, i + 3, 1, True) for i in (1, 2, 3)]
+    net = make_network(7, edges, 0)
+    sp = shortest_paths(net)
+    req = list(net.required)
+    assert round_trip_bound(net, sp, req, 0, 0) == 22
+    assert pair_bound(net, sp, req, 0, 0, 2) == 44
+    assert pair_bound(net, sp, req, 0, 0, 3) == 0.0  # fewer than k + 1 edges: no pair is forced
+    assert lower_bound(net, sp, 2) == 44 == _exact_minmax(net, sp, 2)
+    assert solve(net, sp, 2).max_length == 44
+
+
+@pytest.mark.parametrize("seed", range(8))
+def test_pair_bound_below_exact_optimum(seed):
+    """The pair bound never exceeds the exact min-max optimum (closed walks at the depot, small rural instances)."""
+    from planner.bounds import pair_bound
+
+    net = next(n for s in range(100) if 4 <= len((n := random_network(5000 + 1000 * seed + s, 9, 7, p_req=0.45,
+                                                                      max_cost=12, depot=None)).required) <= 7)
+    sp = shortest_paths(net)
+    for k in (1, 2, 3):
+        assert pair_bound(net, sp, list(net.required), net.depot, net.depot, k) <= _exact_minmax(net, sp, k) + 1e-9
