@@ -541,16 +541,8 @@ def _keep_all(net, sp, live, remaining_set, required, depot, reps) -> list[Robot
     longer), if together they still serve all of E'_R."""
     from planner.refine import refine
 
-    claimed: set[int] = set()
-    out = []
-    for (rp, finishing, left, rest), rep in zip(live, reps):
-        mine = set(rp.group) if rp.group is not None else set(required)
-        group = []
-        for s in rest.steps:
-            if s.edge in mine and s.edge in remaining_set and s.edge not in claimed:
-                claimed.add(s.edge)
-                group.append(s.edge)
-        out.append((rp, finishing, left, rest, tuple(group), rep))
+    groups, claimed = _claims(live, remaining_set, required)
+    out = [(rp, finishing, left, rest, group, rep) for (rp, finishing, left, rest), group, rep in zip(live, groups, reps)]
     if claimed != remaining_set or any(rest.end != depot for _, _, _, rest, _, _ in out):
         return None
     held = []
