@@ -194,8 +194,8 @@ class Fleet:
         """Duration of each pass of the tick loop (s)."""
         self.pool_steps: collections.deque = collections.deque(maxlen=100_000)
         """Duration of each step on the pool (s): routing, queries."""
-        self._shared: queue.SimpleQueue = queue.SimpleQueue()
-        """Decoded control and status messages, for every member."""
+        self._feeds: list[tuple[str, Any]] = []
+        """(channel, subscriber) of the shared feeds: control, status, poses (:meth:`_drain_shared`)."""
         self._done: queue.SimpleQueue = queue.SimpleQueue()
         """(robot, member set up | None if it failed | AgentStatus of a step on the pool)."""
 
@@ -220,26 +220,34 @@ class Fleet:
             return self.verified_graph
 
     def _subscribe_shared(self, s: Any, st: contextlib.ExitStack, ks: busmod.KeySpace) -> None:
-        def broadcast(channel: str):
-            def cb(sample: Any) -> None:
+        """Control, status and every robot's pose: one subscriber each, queued in Zenoh's FIFO and
+        drained by the tick loop (:meth:`_drain_shared`), so no Python callback runs on Zenoh's
+        receive thread for them (with 100 robots, 1,000 poses a second)."""
+        import zenoh
+
+        self._feeds = [(ch, st.enter_context(s.declare_subscriber(key, zenoh.handlers.FifoChannel(busmod.QUEUED_CAPACITY))))
+                       for ch, key in (("control", ks.control), ("status", ks.status), ("pose", ks.robots("pose")))]
+
+    def _drain_shared(self) -> list[tuple[str, Any]]:
+        """What came on the shared feeds since the last pass: poses go into the peer index; decoded
+        control and status messages are returned, in order, for every member."""
+        out: list[tuple[str, Any]] = []
+        ks = self._ks
+        now = time.monotonic()
+        for channel, sub in self._feeds:
+            recv = sub.handler.try_recv
+            while (sample := recv()) is not None:
                 msg, reason = decode(channel, sample.payload.to_bytes())
-                if msg is not None:
-                    self._shared.put((channel, msg))  # the tick loop hands it to every member
+                if channel == "pose":
+                    parsed = ks.parse(str(sample.key_expr)) if ks is not None else None
+                    if msg is not None and parsed is not None and parsed[1] == msg.robot:
+                        self.peers.put(msg, now)
+                elif msg is not None:
+                    out.append((channel, msg))
                 else:
                     for m in list(self.members.values()):
                         m.drops.drop(reason)
-
-            return cb
-
-        def on_pose(sample: Any) -> None:
-            msg, _ = decode("pose", sample.payload.to_bytes())
-            parsed = ks.parse(str(sample.key_expr))
-            if msg is not None and parsed is not None and parsed[1] == msg.robot:
-                self.peers.put(msg, time.monotonic())
-
-        st.enter_context(s.declare_subscriber(ks.control, broadcast("control")))
-        st.enter_context(s.declare_subscriber(ks.status, broadcast("status")))
-        st.enter_context(s.declare_subscriber(ks.robots("pose"), on_pose))
+        return out
 
     # -------------------------------------------------------------------- run
     def run(self, stop: threading.Event) -> int:
@@ -332,11 +340,7 @@ class Fleet:
                 else:
                     busy.pop(rid, None)
                     finished.append((rid, result))
-            while True:
-                try:
-                    channel, msg = self._shared.get_nowait()
-                except queue.Empty:
-                    break
+            for channel, msg in self._drain_shared():
                 for rid, m in self.members.items():
                     # handled at once by an idle member (cheap: no routing, at most an end claim that makes
                     # it step on the pool next); a member on the pool finds it in its inbox
