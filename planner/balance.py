@@ -674,14 +674,7 @@ def _ruin_recreate(st: _State, rng: random.Random, near: _Near, eids: np.ndarray
     rng.shuffle(todo)
     if rng.random() < 0.5:  # far edges first: they are the hardest to place
         todo.sort(key=lambda e: -float(min(ctx.D[st.starts[0], ctx.A[2 * e]], ctx.D[st.starts[0], ctx.B[2 * e]])))
-    place, gaps_of = _placer(st)
-    gaps = [gaps_of(i) for i in range(len(st.seqs))]
-    for e in todo:
-        t, p, code = place(st, e, rng, gaps)
-        st.seqs[t].insert(p, code)
-        st.L[t] = memo.cost(st.seqs[t], st.starts[t], end) + st.off[t]
-        gaps[t] = gaps_of(t)
-        changed.add(t)
+    changed |= _insert(st, todo, rng)
     for i in sorted(changed):
         st.repolish(i, near=near)
 
@@ -932,7 +925,7 @@ def improve_routed(
             for i, q in zip(free, split_giant(ctx, giant, len(free), s0, end)):
                 split.set(i, list(q))
             states.append(split)
-        _insert(st, extra, random.Random(seed))
+        st.dirty |= _insert(st, extra, random.Random(seed))
         if len(states) > 1 and _better(states[1].key(), st.key()):
             states.reverse()
         input_key = states[0].key()
@@ -946,17 +939,20 @@ def improve_routed(
     return out, new_tours
 
 
-def _insert(st: _State, edges: Sequence[int], rng: random.Random) -> None:
-    """Insert ``edges`` one by one, in order, where each least raises the longest tour (as recreate)."""
+def _insert(st: _State, edges: Sequence[int], rng: random.Random) -> set[int]:
+    """Insert ``edges`` one by one, in order, where each least raises the longest tour (the
+    recreate step's rule, and a local repair's extra edges); returns the tours changed."""
     memo, end = st.memo, st.end
     place, gaps_of = _placer(st)
     gaps = [gaps_of(i) for i in range(len(st.seqs))]
+    changed: set[int] = set()
     for e in edges:
         t, p, code = place(st, e, rng, gaps)
         st.seqs[t].insert(p, code)
         st.L[t] = memo.cost(st.seqs[t], st.starts[t], end) + st.off[t]
-        st.dirty.add(t)
         gaps[t] = gaps_of(t)
+        changed.add(t)
+    return changed
 
 
 def improve(
