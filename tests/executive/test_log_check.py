@@ -120,16 +120,30 @@ def test_log_paths_after_add_object_follow_the_poses(eventful_log):
 
     from shapely.geometry import LineString, Point
 
+    from executive.log_tools import typed_messages
+    from executive.messages import Pose
+
     raw = {p.robot: p for p in driven_paths(log, use_progress=False)}
+    # how far a robot can drive between two pose samples: the fixture's speed (sparse, 2 m/s) at
+    # time scale 40, times the longest gap between its samples, by the agent's stamps and by the
+    # recorder's receive times (a loaded machine delays either)
+    wall_speed = load(MISSIONS / "sparse.toml").team.speed * 40.0
+    stamps: dict[str, list[float]] = {}
+    for _, pose in typed_messages(log, Pose):
+        stamps.setdefault(pose.robot, []).append(pose.stamp)
+
+    def longest_gap(ts):
+        ts = sorted(ts)
+        return max((b - a for a, b in zip(ts, ts[1:])), default=0.0)
+
     for p in driven_paths(log):
         pts = raw[p.robot]
         # the poses are samples of the same walk: each lies on the drawn path, and the path never
         # strays from the poses by more than a chord's sagitta (10 Hz samples cut the S_min arcs).
-        # A stretch of the walk between two samples stays within half its length of them, so a
-        # pose gap (a loaded machine) widens the bound by half the longest stretch between samples
+        # Any point of a walk between two samples lies within half the walk's length of one of them,
+        # so a pose gap (a loaded machine) widens the bound by half the longest walk between samples
         drawn, sampled = LineString(p.waypoints), LineString(pts.waypoints)
         assert max(drawn.distance(Point(q)) for q in pts.waypoints) < 0.5, p.robot
-        along = [drawn.project(Point(q)) for q in pts.waypoints]
-        stretch = max((abs(b - a) for a, b in zip(along, along[1:])), default=0.0)
+        stretch = wall_speed * max(longest_gap(pts.times), longest_gap(stamps[p.robot]))
         assert max(sampled.distance(Point(q)) for q in p.waypoints) < max(5.0, stretch / 2 + 0.5), (p.robot, stretch)
         assert 0.9 * length(pts) <= length(p) <= 1.25 * length(pts) + 1.0, (p.robot, length(p), length(pts))
