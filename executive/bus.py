@@ -113,6 +113,7 @@ CHANNELS: tuple[Channel, ...] = (
     Channel("control", "supervisor", "Control", robots_read="all"),
     Channel("core", "supervisor", "CoreRecord"),  # the mission core's event log (log check, a standby)
     Channel("alive", "supervisor", None, discoverable=True),  # held by the active supervisor only
+    Channel("standby", "supervisor", None),  # held by each standby: the active's quorum watch (partitions)
     Channel("role", "supervisor", "SupervisorRole", queried_by=("operator",)),  # every supervisor answers (failover)
 )
 _BY_AREA: dict[tuple[str, str], Channel] = {(c.area, c.name): c for c in CHANNELS}
@@ -295,6 +296,10 @@ class KeySpace:
     @property
     def supervisor_alive(self) -> str:
         return self.supervisor("alive")
+
+    @property
+    def supervisor_standby(self) -> str:
+        return self.supervisor("standby")
 
     @property
     def all(self) -> str:

@@ -20,7 +20,12 @@ supervisor that sees a higher epoch than its own (a record, a status, or the ``r
 after a stall of its own loop) steps down and never publishes again: a client of routers follows the
 new active one as a standby from then on (``rejoin``), an embedded-router supervisor exits.
 A standby cut from the active one (a partition, not a crash) does not take over unless it reaches
-its own router and a strict majority of the robots in the plan (``_takeover_blocked``).
+its own router and a strict majority of the robots in the plan (``_takeover_blocked``).  The other
+side of that rule: each standby holds a liveliness token, and an active supervisor that loses it while
+it reaches fewer than half of those robots steps down (``_check_quorum``), keeping its state to take
+over again if nobody else can; so a partition leaves at most one active supervisor.
+A loop that did not run for a while (frozen, starved) judges no silence that began before it woke:
+the active forgives the robots' heartbeat gaps (``Tick.stall``), a standby the active's.
 
 State is owned by the main loop thread; Zenoh callbacks only enqueue.
 """
@@ -151,6 +156,13 @@ class Supervisor:
         self._token = None
         self._token_scope = contextlib.ExitStack()
         """Holds the active role's liveliness token (released on step-down, before the session)."""
+        self._standby_scope = contextlib.ExitStack()
+        """Holds a standby's liveliness token (the active's quorum watch; released on takeover)."""
+        self._standby_token = None
+        self._quorum_watch: tuple[float, tuple[str, ...]] | None = None
+        """(time a standby's token dropped, the plan's members then): see :meth:`_check_quorum`."""
+        self._own_history = False
+        """Stepped down for want of a quorum: this core may hold records the next active never saw."""
         self._follow: dict[int, CoreRecord] = {}
         self._heard = time.monotonic()
         self._active_gone = False
@@ -225,6 +237,7 @@ class Supervisor:
         st.enter_context(s.declare_subscriber(ks.supervisor("core"), self._sample_cb("sup_core"), allowed_origin=remote))
         st.enter_context(s.declare_subscriber(ks.status, self._sample_cb("sup_status"), allowed_origin=remote))
         st.enter_context(s.liveliness().declare_subscriber(ks.supervisor_alive, self._on_sup_liveliness, history=True))
+        st.enter_context(s.liveliness().declare_subscriber(ks.supervisor_standby, self._on_sup_liveliness, history=True))
         if self.role == "active":
             self.max_epoch = self.epoch = self._epoch_on_bus() + 1  # a new term if another supervisor is up (0 if none)
             self._declare_token()
@@ -244,6 +257,7 @@ class Supervisor:
     def close(self) -> None:
         if self._pool is not None:
             self._pool.shutdown(wait=True)
+        self._standby_scope.close()
         self._token_scope.close()
         self._stack.close()
         self.session = None
@@ -276,7 +290,11 @@ class Supervisor:
     def _on_sup_liveliness(self, sample) -> None:
         import zenoh
 
-        kind = "sup_alive" if sample.kind == zenoh.SampleKind.PUT else "sup_gone"
+        put = sample.kind == zenoh.SampleKind.PUT
+        if str(sample.key_expr) == self.ks.supervisor_standby:
+            kind = "sb_alive" if put else "sb_gone"
+        else:
+            kind = "sup_alive" if put else "sup_gone"
         self.inbox.put((kind, str(sample.key_expr), b"", time.monotonic()))
 
     def _on_role_query(self, query) -> None:
@@ -521,6 +539,7 @@ class Supervisor:
                 stop.wait(period)
                 continue
             self._drain()
+            self._check_quorum(time.monotonic())  # before a robot that went with the standby is lost
             self._release_gone(time.monotonic())
             if self.role != "active":
                 return 3
@@ -529,6 +548,17 @@ class Supervisor:
                     stop.wait(period)
                     continue
                 self.initial_plan()  # nobody came: plan anyway (the team is lost by join timeout)
+            # a freeze that began after the check above (in the drain, say) shows only here: the
+            # tick would judge heartbeats that are still queued in Zenoh's (also frozen) threads
+            body = time.monotonic() - last
+            if body > self.config.stall:
+                self._after_stall(body, stop)
+                if self.role != "active":
+                    return 3
+            if body > stall_limit:
+                self.stalls.append(body)
+                stall = max(stall, body)
+                last = time.monotonic()  # counted once: the next iteration measures from here
             self._tick(time.monotonic() - self.t0, stall)
             stall = 0.0
             if self._job is not None:
@@ -558,6 +588,11 @@ class Supervisor:
         # on what the robots said meanwhile (after a partition both arrive together)
         batch.sort(key=lambda item: not item[0].startswith("sup_"))
         for kind, key, payload, t in batch:
+            if kind in ("sb_alive", "sb_gone"):
+                self._on_standby_token(kind == "sb_alive", t)
+                continue
+            if kind in ("alive", "gone") and (parsed := self.ks.parse(key)) is not None:
+                self._tokens[parsed[1]] = kind == "alive"  # the robots as witnesses (_check_quorum)
             if self.core is None and kind in ("command", "alive"):  # plan_on_join: the first agent (or command) is here
                 self.initial_plan()
             if kind == "gone" and self.config.connect:
@@ -580,6 +615,35 @@ class Supervisor:
                 self._dispatch("gone", key, b"", t - self.t0)
         self._held_gone = keep
         self._down = [(a, b) for a, b in self._down if b > now - 5.0]
+
+    def _on_standby_token(self, alive: bool, t: float) -> None:
+        """A standby's token came or went.  Gone (a crash, or a partition between us): watch the
+        quorum for a while (:meth:`_check_quorum`).  Back: the watch ends."""
+        if alive:
+            self._quorum_watch = None
+        elif self.role == "active" and self.core is not None and self._quorum_watch is None:
+            self._quorum_watch = (t, tuple(r.name for r in self.core.members()))
+
+    def _check_quorum(self, now: float) -> None:
+        """Step down when a standby went out of reach and this side holds fewer than half of the
+        robots that were in the plan then (their liveliness tokens): the standby's side then holds a
+        strict majority and takes over (``_takeover_blocked``), so exactly one side stays active.
+        With half or more it stays (a crashed standby, or an even split where neither takes over).
+        Checked for ``takeover_timeout`` + 1 s after the drop, and never across a cut of our own link
+        (every token vanishes with it; the ``role`` query after it decides)."""
+        if self._quorum_watch is None or self.role != "active":
+            return
+        since, members = self._quorum_watch
+        if now - since > self.config.takeover_timeout + 1.0 or not members:
+            self._quorum_watch = None
+            return
+        if not self._link_up() or any(a - 0.5 <= since <= b + 0.5 for a, b in self._down):
+            self._quorum_watch = None
+            return
+        seen = sum(1 for n in members if self._tokens.get(n, False))
+        if 2 * seen < len(members):
+            self._own_history = True
+            self._step_down(f"the standby is out of reach and this side reaches {seen} of the {len(members)} robots in the plan")
 
     def _dispatch(self, kind: str, key, payload, t: float) -> None:
         if kind.startswith("sup_"):
@@ -672,6 +736,8 @@ class Supervisor:
             elif msg.epoch < self.epoch:
                 self.stale_epoch += 1
         elif self.role == "standby":
+            if self._own_history and msg.epoch > self.epoch:
+                self._forget_own_history(msg.epoch)
             self._follow_sample(kind, msg)
 
     def _watch_link(self, now: float) -> None:
@@ -754,6 +820,8 @@ class Supervisor:
             if msg is None:
                 self.drops.drop(reason)
                 continue
+            if self._own_history and msg.epoch > self.epoch:
+                self._forget_own_history(msg.epoch)  # the next active's history replaces ours from its first record
             self.max_epoch = max(self.max_epoch, msg.epoch)
             if msg.seq > self._record_seq:
                 self._follow.setdefault(msg.seq, msg)
@@ -764,11 +832,15 @@ class Supervisor:
         period = 1.0 / self.config.rate
         said: str | None = None
         hold_until = 0.0
+        if self.session is not None and self._standby_token is None:
+            # the active watches for this token: its drop (a partition) makes it count its robots
+            self._standby_token = self._standby_scope.enter_context(self.session.liveliness().declare_token(self.ks.supervisor_standby))
         self._catch_up()
         self._heard = time.monotonic()
         next_catch_up = time.monotonic() + 1.0
         print(f"[supervisor] standby (pid {os.getpid()}): following epoch {self.max_epoch}, {self._record_seq} records",
               file=sys.stderr, flush=True)
+        judged = time.monotonic()
         while not stop.is_set():
             while True:
                 try:
@@ -782,6 +854,12 @@ class Supervisor:
                 else:
                     self._heard_robot(kind, key, payload, t)
             now = time.monotonic()
+            if now - judged - period > self.config.stall:
+                # this standby did not run (frozen, starved): the active's statuses are still queued
+                # in Zenoh's threads, so its silence is counted from now, not from before the stall
+                self.stalls.append(now - judged - period)
+                self._heard = max(self._heard, now)
+            judged = now
             if self._follow and now >= next_catch_up:  # a gap in the sequence: ask for the history again
                 next_catch_up = now + 1.0
                 self._catch_up()
@@ -820,9 +898,22 @@ class Supervisor:
         return None
 
     def rejoin_as_standby(self) -> None:
-        """Deposed by a higher epoch: follow the new active one from its history (never publish)."""
+        """Deposed by a higher epoch: follow the new active one from its history (never publish).
+        Stepped down for want of a quorum: keep this state, to take over again if no other
+        supervisor does (it has no majority either, or its router went), until a higher epoch is heard."""
         self.role = "standby"
         self._job = None
+        self._heard_robots, self._active_gone = [], False
+        if not self._own_history:
+            self._forget_own_history()
+
+    def _forget_own_history(self, epoch: int | None = None) -> None:
+        """Follow the active supervisor's history from its first record (drop this replica);
+        ``epoch``: the higher epoch heard that replaces a history of our own."""
+        if epoch is not None:
+            print(f"[supervisor] standby: epoch {epoch} is active; following its history from the first record",
+                  file=sys.stderr, flush=True)
+        self._own_history = False
         self.core = None
         self._record_seq = 0
         self.records, self.record_bytes, self._follow = [], [], {}
@@ -858,6 +949,8 @@ class Supervisor:
             self.t0 = self._t0_est
         c = self.core
         self._serve_graph(c.mission, c.graph, c.digest)
+        self._standby_scope.close()
+        self._standby_token, self._own_history = None, False  # the active's history is the mission's now
         self._declare_token()
         for o in c.orders.values():
             self._publish_assignment(o)

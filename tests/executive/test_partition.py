@@ -234,3 +234,32 @@ def test_an_active_cut_from_its_router_steps_down_on_heal_and_stands_by_again(tm
         assert not late, late  # the old epoch never publishes an order after the takeover
         assert run.sups[0].wait(30) == 0 and run.sups[1].wait(30) == 0, run.logs()
     _check_recording(run, {e0, e0 + 1})
+
+
+def test_an_active_on_the_minority_side_steps_down_and_the_majority_side_takes_over(tmp_path):
+    """The mesh link cut with the active supervisor and one robot of three on one side: the active
+    loses its standby's token and reaches fewer than half of the robots in the plan, so it steps down
+    before it acts on the cut (no loss declared, no order issued), while the standby, with the other
+    two robots, takes over: one active supervisor during the partition, not two.  Healed, the old
+    one follows the new epoch as its standby, r1's cut-time work is credited, and the mission ends."""
+    with MeshRun(tmp_path, {"r1": 0, "r2": 1, "r3": 1}) as run:
+        obs = run.obs  # on router0: the minority side
+        obs.wait_for(lambda: sum(1 for p in obs.progress if p.event == "finish") >= 4, 60, "robots driving")
+        e0 = obs.wait_for(lambda: obs.status, 10, "a status").epoch
+        cut_at = time.time()
+        run.mesh.cut()
+        run.wait_log("supervisor0", f"stepped down from epoch {e0}: the standby is out of reach and this side reaches 1 of the 3 robots", 10)
+        run.wait_log("supervisor1", f"takeover: epoch {e0 + 1} after epoch {e0}", 10)
+        run.wait_log("r1", "out of contact\n", 30)  # r1 drives on under no supervisor it can reach
+        with obs.cond:
+            acted = [e for e in obs.events if e.stamp > cut_at and e.kind in ("lost", "replanned")]
+            late = [a for a in obs.assignments if a.stamp > cut_at]
+        assert not acted and not late, (acted, late)  # the old active never acted on the cut
+        run.mesh.heal()
+        obs.wait_for(lambda: obs.event("credited", "r1"), 30, "r1's cut-time edges credited")
+        run.wait_log("supervisor0", f"standby: epoch {e0 + 1} is active; following its history", 20)
+        assert run.supervisors() == {"pid": run.sups[1].pid, "epoch": e0 + 1, "role": "active", "standby_pid": run.sups[0].pid}
+        obs.wait_for(lambda: obs.phase("finished", "aborted", "failed"), 90, "the end of the mission")
+        assert obs.status.phase == "finished" and obs.status.coverage == 1.0 and obs.status.epoch == e0 + 1, run.logs()
+        assert run.sups[0].wait(30) == 0 and run.sups[1].wait(30) == 0, run.logs()
+        _no_double_booking(obs.assignments)

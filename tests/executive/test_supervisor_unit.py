@@ -163,3 +163,125 @@ def test_a_heartbeat_before_the_plan_is_dropped_not_fatal():
         assert s.core is not None and s.core.robots["r1"].seen
     finally:
         s.close()
+
+
+def test_a_freeze_inside_the_loop_body_judges_no_heartbeat_that_queued_behind_it(monkeypatch):
+    """A SIGSTOP can land after the loop's stall check (in the drain, say). On waking, the tick ran
+    at once while the heartbeats were still in Zenoh's (also frozen) threads, and every robot was
+    declared lost (CI: a supervisor frozen for 3 s ended 'failed no robot left'). The loop now
+    measures its own body before the tick, so the gap is forgiven and the robot stays a member."""
+    import threading
+    import time
+
+    from executive.messages import Heartbeat, encode
+    from planner import mission_core as core
+
+    s = Supervisor(SupervisorConfig(mission=str(MISSIONS / "sparse.toml"), listen=[f"tcp/127.0.0.1:{bus.free_port()}"], robots=1))
+    s.load()
+    s.open()
+    beats_after = threading.Event()
+    frozen = threading.Event()
+    woke_at: list[float] = []
+    stop = threading.Event()
+    try:
+        s.initial_plan()
+        _member(s, "r1", "driving")
+        drain = s._drain
+        calls = [0]
+
+        def drain_then_freeze():
+            drain()
+            calls[0] += 1
+            if calls[0] == 5:  # the process is stopped right after a drain
+                frozen.set()
+                time.sleep(2.5)  # the freeze is the scenario
+                woke_at.append(time.monotonic())
+
+        monkeypatch.setattr(s, "_drain", drain_then_freeze)
+
+        def robot():  # r1 beats at 10 Hz; its beats reach us only 0.2 s after we wake (Zenoh catching up)
+            n_after = 0
+            while not stop.wait(0.1):
+                if frozen.is_set() and (not woke_at or time.monotonic() < woke_at[0] + 0.2):
+                    continue
+                s.inbox.put(("heartbeat", s.ks.robot("r1", "heartbeat"),
+                             encode(Heartbeat(robot="r1", seq=1, state="driving", plan_seq=s.plan_seq)), time.monotonic()))
+                n_after += bool(woke_at)
+                if n_after >= 15:
+                    beats_after.set()
+
+        feeder = threading.Thread(target=robot, daemon=True)
+        loop = threading.Thread(target=s.run, args=(stop,), daemon=True)
+        feeder.start()
+        loop.start()
+        assert beats_after.wait(20), "the robot's heartbeats after the freeze"
+        stop.set()
+        loop.join(10)
+        feeder.join(10)
+        assert s.core.robots["r1"].status is core.Member.ACTIVE, s.core.message
+        assert s.stalls and max(s.stalls) >= 2.4
+    finally:
+        stop.set()
+        s.close()
+
+
+def test_a_frozen_standby_does_not_take_over_from_an_active_it_hears_again(monkeypatch):
+    """A standby stopped for longer than takeover_timeout wakes before Zenoh has delivered the
+    active's statuses that queued meanwhile: it counts the active's silence from its own wake, so
+    it takes over only from an active that stays silent (here the active is heard again)."""
+    import threading
+    import time
+
+    from executive.messages import encode
+    from planner import mission_core as core
+
+    cfg = dict(mission=str(MISSIONS / "sparse.toml"), robots=1)
+    act = Supervisor(SupervisorConfig(**cfg))  # no session: nothing is published
+    act.load()
+    act.initial_plan()
+    _member(act, "r1")
+    act.apply(core.Tick(t=act.now() + 0.01))
+    sb = Supervisor(SupervisorConfig(**cfg, standby=True))
+    sb.load()
+    for b in act.record_bytes:
+        sb._supervisor_sample("sup_core", b)
+    assert sb.core is not None
+    sb._tokens["r1"] = True  # the robot is reachable: only the active's silence decides
+    monkeypatch.setattr(sb, "_catch_up", lambda: None)
+    took = []
+    monkeypatch.setattr(sb, "take_over", lambda why: took.append(why))
+    status = encode(act.status())
+
+    class FreezingStop(threading.Event):
+        """The standby's loop waits here; its 5th wait is a 2.5 s freeze (> takeover_timeout)."""
+
+        calls = 0
+        woke: float | None = None
+
+        def wait(self, timeout=None):
+            FreezingStop.calls += 1
+            if FreezingStop.calls == 5:
+                time.sleep(2.5)  # the freeze is the scenario
+                FreezingStop.woke = time.monotonic()
+            return super().wait(timeout)
+
+    stop = FreezingStop()
+    heard_after = threading.Event()
+
+    def active():  # statuses at 10 Hz; during the freeze and 0.3 s after it none is delivered
+        n = 0
+        while not heard_after.is_set():
+            time.sleep(0.1)  # the active's status rate
+            if FreezingStop.calls >= 5 and (FreezingStop.woke is None or time.monotonic() < FreezingStop.woke + 0.3):
+                continue
+            sb.inbox.put(("sup_status", "k", status, time.monotonic()))
+            n += FreezingStop.woke is not None
+            if n >= 15:
+                heard_after.set()
+                stop.set()
+
+    feeder = threading.Thread(target=active, daemon=True)
+    feeder.start()
+    assert sb.follow(stop) is False and not took, took
+    assert heard_after.is_set() and sb.stalls and max(sb.stalls) >= 2.4
+    feeder.join(10)
