@@ -616,6 +616,11 @@ class Supervisor:
         self._held_gone = keep
         self._down = [(a, b) for a, b in self._down if b > now - 5.0]
 
+    _QUORUM_SETTLE = 0.1
+    """Seconds after a standby's token drops before the robots are counted: the tokens that went with
+    the same link arrive meanwhile, and it is less than ``_GONE_HOLD``, so a robot that went with the
+    standby is counted before its loss is acted on."""
+
     def _on_standby_token(self, alive: bool, t: float) -> None:
         """A standby's token came or went.  Gone (a crash, or a partition between us): watch the
         quorum for a while (:meth:`_check_quorum`).  Back: the watch ends."""
@@ -639,6 +644,8 @@ class Supervisor:
             return
         if not self._link_up() or any(a - 0.5 <= since <= b + 0.5 for a, b in self._down):
             self._quorum_watch = None
+            return
+        if now - since < self._QUORUM_SETTLE:
             return
         seen = sum(1 for n in members if self._tokens.get(n, False))
         if 2 * seen < len(members):
