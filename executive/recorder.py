@@ -619,6 +619,7 @@ class Recorder:
         current assignment of each robot whose token appears before any assignment of it
         was recorded (a recorder started late still logs the plan in force)."""
         graph_pending = True
+        again: dict[str, tuple[int, float]] = {}  # key -> (attempts, when next): asked before it existed
         while not self._stop_graph.is_set():
             if self._want_graph.is_set():
                 self._want_graph.clear()
@@ -628,9 +629,24 @@ class Recorder:
             try:
                 key = self._query_keys.get(timeout=self.config.graph_retry if graph_pending else 0.2)
             except queue.Empty:
-                continue
-            if key is not None:
-                self._fetch(key)
+                key = ""
+            if key is None:
+                continue  # the stop sentinel
+            now = time.monotonic()
+            if key and not self._fetch(key):
+                # a token can come before the robot's first order exists (the plan is being made),
+                # and that order can be published before our subscriber reached the router: ask again
+                again[key] = (1, now + self.config.graph_retry)
+            for k, (n, at) in list(again.items()):
+                if k in self._channels or n >= self._ASK_AGAIN:
+                    del again[k]
+                elif now >= at:
+                    again[k] = (n + 1, now + self.config.graph_retry)
+                    if self._fetch(k):
+                        del again[k]
+
+    _ASK_AGAIN = 10
+    """Times a robot's assignment is asked for when nobody answered (once a ``graph_retry``)."""
 
     def _fetch(self, key: str) -> bool:
         got = False

@@ -312,3 +312,44 @@ def test_record_command_errors_exit_2(tmp_path):
     assert res.exit_code == 2 and res.output.startswith("error: ")
     res = runner.invoke(app, ["record", "-o", str(tmp_path / "y.mcap"), "--zenoh-config", str(tmp_path / "none.json5")])
     assert res.exit_code == 2 and res.output.startswith("error: ")
+
+
+def test_an_assignment_asked_for_before_it_exists_is_asked_for_again(monkeypatch):
+    """A robot's token can reach the recorder (or the live view) before its first order exists, and
+    that order can be published before the recorder's subscriber reached the router: the one query
+    the token triggered then found nothing, and the plan of that robot was never logged (CI: the live
+    view had assign/r1 and not assign/r2).  An unanswered assignment query is asked again, until it is
+    answered, its channel exists, or ``_ASK_AGAIN`` tries; the graph query is not disturbed."""
+    import threading
+
+    from executive.recorder import Recorder
+
+    rec = Recorder(RecorderConfig(output="unused.mcap", graph_retry=0.01))
+    key_r1, key_r2, key_r3 = (f"bcov/m/assign/r{i}" for i in (1, 2, 3))
+    asked: dict[str, int] = defaultdict(int)
+    r2_given_up, r3_asked = threading.Event(), threading.Event()
+
+    def fetch(key):
+        asked[key] += 1
+        if key == key_r2 and asked[key] == rec._ASK_AGAIN:
+            r2_given_up.set()
+        if key == key_r3:
+            r3_asked.set()
+        return key in (bus.ANY_MISSION.graph, key_r3) or (key == key_r1 and asked[key] >= 3)
+
+    monkeypatch.setattr(rec, "_fetch", fetch)
+    rec._query_keys.put(key_r1)  # answered at the third try
+    rec._query_keys.put(key_r2)  # never answered: asked _ASK_AGAIN times, then left
+    loop = threading.Thread(target=rec._graph_loop, daemon=True)
+    loop.start()
+    try:
+        assert r2_given_up.wait(10), dict(asked)
+        rec._query_keys.put(key_r3)  # a later round: any further try of r2 would come before it
+        assert r3_asked.wait(10), dict(asked)
+    finally:
+        rec._stop_graph.set()
+        rec._query_keys.put(None)
+        loop.join(5)
+    assert not loop.is_alive()
+    assert asked[key_r1] == 3 and asked[key_r2] == rec._ASK_AGAIN and asked[key_r3] == 1, dict(asked)
+    assert asked[bus.ANY_MISSION.graph] == 1
