@@ -626,7 +626,8 @@ class Supervisor:
         quorum for a while (:meth:`_check_quorum`).  Back: the watch ends."""
         if alive:
             self._quorum_watch = None
-        elif self.role == "active" and self.core is not None and self._quorum_watch is None:
+        elif (self.role == "active" and self.core is not None and self._quorum_watch is None
+              and self.core.phase not in core.TERMINAL_PHASES):  # at the end, standby and robots leave
             self._quorum_watch = (t, tuple(r.name for r in self.core.members()))
 
     def _check_quorum(self, now: float) -> None:
@@ -639,7 +640,7 @@ class Supervisor:
         if self._quorum_watch is None or self.role != "active":
             return
         since, members = self._quorum_watch
-        if now - since > self.config.takeover_timeout + 1.0 or not members:
+        if now - since > self.config.takeover_timeout + 1.0 or not members or self.phase in core.TERMINAL_PHASES:
             self._quorum_watch = None
             return
         if not self._link_up() or any(a - 0.5 <= since <= b + 0.5 for a, b in self._down):
@@ -870,7 +871,12 @@ class Supervisor:
             if self._follow and now >= next_catch_up:  # a gap in the sequence: ask for the history again
                 next_catch_up = now + 1.0
                 self._catch_up()
-            lost = self._active_gone or now - self._heard > self.config.takeover_timeout
+            if self._own_history:
+                # stepped down for want of a quorum: the token that went is our own, and the standby
+                # on the other side takes over first (twice the patience), so one epoch has one active
+                lost = now - self._heard > 2.0 * self.config.takeover_timeout
+            else:
+                lost = self._active_gone or now - self._heard > self.config.takeover_timeout
             if lost and self.core is not None and self.core.phase in core.TERMINAL_PHASES:
                 return False  # the mission ended: nothing to take over
             blocked = self._takeover_blocked() if lost and self.core is not None else None

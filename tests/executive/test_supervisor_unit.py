@@ -285,3 +285,45 @@ def test_a_frozen_standby_does_not_take_over_from_an_active_it_hears_again(monke
     assert sb.follow(stop) is False and not took, took
     assert heard_after.is_set() and sb.stalls and max(sb.stalls) >= 2.4
     feeder.join(10)
+
+
+def test_the_active_steps_down_only_when_the_standby_went_and_it_reaches_fewer_than_half_the_robots():
+    """The active's half of the partition rule (``_check_quorum``, the mirror of the standby's strict
+    majority): after the standby's token drops, it steps down when it reaches fewer than half of the
+    robots that were in the plan then, and only then (a crashed standby, an even split: it stays)."""
+
+    def active_with(robots: int) -> Supervisor:
+        s = Supervisor(SupervisorConfig(mission=str(MISSIONS / "sparse.toml"), robots=robots))  # no session
+        s.load()
+        s.initial_plan()
+        for i in range(1, robots + 1):
+            _member(s, f"r{i}")
+            s._tokens[f"r{i}"] = True
+        return s
+
+    for robots, reached, steps_down in ((3, 1, True), (3, 2, False), (2, 1, False), (4, 1, True), (5, 2, True), (5, 3, False)):
+        s = active_with(robots)
+        t = 100.0
+        s._on_standby_token(False, t)
+        for i in range(reached + 1, robots + 1):
+            s._tokens[f"r{i}"] = False  # went with the standby's side of the cut
+        s._check_quorum(t + 0.5 * s._QUORUM_SETTLE)
+        assert s.role == "active"  # not before the tokens that went with the same link had time to arrive
+        s._check_quorum(t + 2 * s._QUORUM_SETTLE)
+        assert (s.role == "stepped_down") is steps_down, (robots, reached)
+        assert s._own_history is steps_down
+    # the standby back (a restart, a heal) ends the watch; a watch runs out after takeover_timeout + 1 s
+    s = active_with(3)
+    s._on_standby_token(False, 100.0)
+    s._on_standby_token(True, 100.05)
+    s._tokens["r2"] = s._tokens["r3"] = False
+    s._check_quorum(100.5)
+    assert s.role == "active"
+    s._on_standby_token(False, 200.0)
+    s._check_quorum(200.0 + s.config.takeover_timeout + 1.5)
+    assert s.role == "active" and s._quorum_watch is None
+    # at the end of the mission the standby and the robots leave: no watch
+    s.core.phase = "finished"  # (the state as the core leaves it when the mission ends)
+    s._on_standby_token(False, 300.0)
+    s._check_quorum(300.5)
+    assert s.role == "active" and s._quorum_watch is None
