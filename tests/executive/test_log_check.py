@@ -141,9 +141,14 @@ def test_log_paths_after_add_object_follow_the_poses(eventful_log):
         # the poses are samples of the same walk: each lies on the drawn path, and the path never
         # strays from the poses by more than a chord's sagitta (10 Hz samples cut the S_min arcs).
         # Any point of a walk between two samples lies within half the walk's length of one of them,
-        # so a pose gap (a loaded machine) widens the bound by half the longest walk between samples
+        # so a pose gap (a loaded machine) widens the bound by half the longest walk between samples.
+        # The drawn path's ends (the depot the first edge leaves, where the last one ends) lie before
+        # the first sample or after the last: within a whole walk of it (CI: r3 6.40 m from the depot
+        # to its first pose, with a 9.0 m walk between samples)
         drawn, sampled = LineString(p.waypoints), LineString(pts.waypoints)
         assert max(drawn.distance(Point(q)) for q in pts.waypoints) < 0.5, p.robot
         stretch = wall_speed * max(longest_gap(pts.times), longest_gap(stamps[p.robot]))
-        assert max(sampled.distance(Point(q)) for q in p.waypoints) < max(5.0, stretch / 2 + 0.5), (p.robot, stretch)
+        inner, ends = p.waypoints[1:-1], (p.waypoints[0], p.waypoints[-1])
+        assert max((sampled.distance(Point(q)) for q in inner), default=0.0) < max(5.0, stretch / 2 + 0.5), (p.robot, stretch)
+        assert max(sampled.distance(Point(q)) for q in ends) < max(5.0, stretch + 0.5), (p.robot, stretch, ends)
         assert 0.9 * length(pts) <= length(p) <= 1.25 * length(pts) + 1.0, (p.robot, length(p), length(pts))
