@@ -129,6 +129,8 @@ STATS_SCHEMA: dict[str, Any] = {
 }
 
 _MAX_MALFORMED_BYTES = 4096
+
+
 @dataclass
 class RecorderConfig:
     """What ``bcov-mission record`` (or ``start --log``) asks of the recorder."""
@@ -619,7 +621,7 @@ class Recorder:
         current assignment of each robot whose token appears before any assignment of it
         was recorded (a recorder started late still logs the plan in force)."""
         graph_pending = True
-        again: dict[str, tuple[int, float]] = {}  # key -> (attempts, when next): asked before it existed
+        asking: dict[str, tuple[int, float]] = {}  # key -> (times asked, when next)
         while not self._stop_graph.is_set():
             if self._want_graph.is_set():
                 self._want_graph.clear()
@@ -633,17 +635,18 @@ class Recorder:
             if key is None:
                 continue  # the stop sentinel
             now = time.monotonic()
-            if key and not self._fetch(key):
-                # a token can come before the robot's first order exists (the plan is being made),
-                # and that order can be published before our subscriber reached the router: ask again
-                again[key] = (1, now + self.config.graph_retry)
-            for k, (n, at) in list(again.items()):
+            if key:
+                asking.setdefault(key, (0, now))
+            # a token can come before the robot's first order exists (the plan is being made), and
+            # that order can be published before our subscriber reached the router: ask again
+            for k, (n, at) in list(asking.items()):
                 if k in self._channels or n >= self._ASK_AGAIN:
-                    del again[k]
+                    del asking[k]
                 elif now >= at:
-                    again[k] = (n + 1, now + self.config.graph_retry)
                     if self._fetch(k):
-                        del again[k]
+                        del asking[k]
+                    else:
+                        asking[k] = (n + 1, now + self.config.graph_retry)
 
     _ASK_AGAIN = 10
     """Times a robot's assignment is asked for when nobody answered (once a ``graph_retry``)."""

@@ -591,8 +591,8 @@ class Supervisor:
             if kind in ("sb_alive", "sb_gone"):
                 self._on_standby_token(kind == "sb_alive", t)
                 continue
-            if kind in ("alive", "gone") and (parsed := self.ks.parse(key)) is not None:
-                self._tokens[parsed[1]] = kind == "alive"  # the robots as witnesses (_check_quorum)
+            if kind in ("alive", "gone"):
+                self._note_token(kind, key)  # the robots as witnesses (_check_quorum)
             if self.core is None and kind in ("command", "alive"):  # plan_on_join: the first agent (or command) is here
                 self.initial_plan()
             if kind == "gone" and self.config.connect:
@@ -939,13 +939,19 @@ class Supervisor:
                 if parsed is not None:
                     self._tokens[parsed[1]] = True
 
+    def _note_token(self, kind: str, key: str) -> None:
+        """Which robots' liveliness tokens this supervisor sees (the witnesses of a partition, both roles)."""
+        parsed = self.ks.parse(key)
+        if parsed is not None and parsed[0] == "robot":
+            self._tokens[parsed[1]] = kind == "alive"
+
     def _heard_robot(self, kind: str, key: str, payload: bytes, t: float) -> None:
         """Robot samples heard while standing by: tokens always, the rest since the last record."""
         parsed = self.ks.parse(key)
         if parsed is None or parsed[0] != "robot":
             return
         if kind in ("alive", "gone"):
-            self._tokens[parsed[1]] = kind == "alive"
+            self._note_token(kind, key)
         elif kind == "pose":
             msg, _ = decode("pose", payload)
             if msg is not None:

@@ -50,30 +50,32 @@ PAIR_STARTS = 20
 """Greedy sets tried by the pair bound, each seeded with one of the farthest edges."""
 
 
-def round_trip_bound(net: Network, sp: ShortestPaths, required: Sequence[int], start: int, end: int) -> float:
-    """Largest start -> edge -> end trip over the (reachable) required edges."""
-    if not required:
-        return 0.0
+def _trips(net: Network, sp: ShortestPaths, required: Sequence[int], start: int, end: int):
+    """(u, v, cost, trip) of the reachable required edges: trip is the cheaper start -> edge -> end
+    drive over the edge (either orientation)."""
     u, v, c = net._arrays
     idx = np.asarray(required, dtype=np.int64)
     eu, ev, ec = u[idx], v[idx], c[idx]
     d = sp.dist
     trip = np.minimum(d[start, eu] + d[ev, end], d[start, ev] + d[eu, end]) + ec
-    trip = trip[np.isfinite(trip)]
+    ok = np.isfinite(trip)
+    return eu[ok], ev[ok], ec[ok], trip[ok]
+
+
+def round_trip_bound(net: Network, sp: ShortestPaths, required: Sequence[int], start: int, end: int) -> float:
+    """Largest start -> edge -> end trip over the (reachable) required edges."""
+    if not required:
+        return 0.0
+    trip = _trips(net, sp, required, start, end)[3]
     return float(trip.max()) if len(trip) else 0.0
 
 
 def pair_bound(net: Network, sp: ShortestPaths, required: Sequence[int], start: int, end: int, k: int) -> float:
     """Pigeonhole bound (module docstring): of k + 1 required edges two share a robot, so the
     maximum is at least the smallest start -> e -> f -> end trip over the pairs of the set."""
-    u, v, c = net._arrays
     d = sp.dist
-    idx = np.asarray(required, dtype=np.int64)
-    eu, ev, ec = u[idx], v[idx], c[idx]
-    rt = np.minimum(d[start, eu] + d[ev, end], d[start, ev] + d[eu, end]) + ec
-    ok = np.isfinite(rt)
-    idx, eu, ev, ec, rt = idx[ok], eu[ok], ev[ok], ec[ok], rt[ok]
-    if k < 1 or len(idx) < k + 1:
+    eu, ev, ec, rt = _trips(net, sp, required, start, end)
+    if k < 1 or len(rt) < k + 1:
         return 0.0
     far = np.argsort(-rt, kind="stable")[: max(PAIR_CANDIDATES, 2 * (k + 1))]
     eu, ev, ec = eu[far], ev[far], ec[far]

@@ -13,7 +13,6 @@ import time
 from pathlib import Path
 from typing import Any, Callable
 
-
 from executive import bus
 from executive.messages import decode
 from tests.common import open_session
