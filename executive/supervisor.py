@@ -885,7 +885,7 @@ class Supervisor:
                 # heard again (its status comes at 2 Hz): give it takeover_timeout to be heard
                 hold_until = now + self.config.takeover_timeout
             if lost and self.core is not None and blocked is None and now >= hold_until:
-                self.take_over("liveliness token dropped" if self._active_gone else
+                self.take_over("liveliness token dropped" if self._active_gone and not self._own_history else
                                f"nothing heard for {now - self._heard:.2f} s")
                 return True
             if blocked != said:
