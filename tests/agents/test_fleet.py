@@ -69,14 +69,13 @@ class FleetRun(MissionRun):
         self.fleet_args = fleet_args
         self.fleet = None
 
-    def __enter__(self) -> "FleetRun":
+    def _start(self) -> None:
         self.start_supervisor()
         self.obs = Observer(self.endpoint, self.mission.name)
         self.obs.wait_for(lambda: self.obs.event("planned"), 60, "the initial plan")
         self.fleet = popen(cli("fleet", "--robots", str(self.robots), "--connect", self.endpoint, "--mission", self.mission.name,
                                "--time-scale", str(self.time_scale), *self.fleet_args), self.tmp / "fleet.log")
         self.procs.append(self.fleet)
-        return self
 
 
 def test_a_fleet_loses_one_member_and_the_others_complete_the_mission(tmp_path):

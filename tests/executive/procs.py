@@ -135,7 +135,27 @@ class Observer:
             self.session = None
 
 
-class MissionRun:
+class CleanSetUp:
+    """A context manager of processes whose set-up (``_start``) cleans up after itself when it fails:
+    ``with`` calls ``__exit__`` only once ``__enter__`` has returned, so a set-up that timed out
+    (a supervisor that never planned) left its routers and supervisors running."""
+
+    def _start(self) -> None:
+        raise NotImplementedError
+
+    def __exit__(self, *exc) -> None:
+        raise NotImplementedError
+
+    def __enter__(self):
+        try:
+            self._start()
+        except BaseException:
+            self.__exit__(*sys.exc_info())
+            raise
+        return self
+
+
+class MissionRun(CleanSetUp):
     """A supervisor and agents as real processes (context manager; everything killed by PID on exit)."""
 
     def __init__(self, tmp: Path, mission: str = "sparse", robots: int = 3, time_scale: float = 50.0,
@@ -187,13 +207,12 @@ class MissionRun:
         self.agents[name] = p
         return p
 
-    def __enter__(self) -> "MissionRun":
+    def _start(self) -> None:
         self.start_supervisor()
         self.obs = Observer(self.endpoint, self.mission.name)
         self.obs.wait_for(lambda: self.obs.event("planned"), 60, "the initial plan")
         for i in range(self.robots):
             self.start_agent(f"r{i + 1}")
-        return self
 
     def __exit__(self, *exc) -> None:
         if self.obs is not None:

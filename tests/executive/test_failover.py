@@ -11,12 +11,12 @@ import pytest
 
 from executive import bus
 from tests.common import wait_until
-from tests.executive.procs import MISSIONS, Observer, cli, kill_all, popen
+from tests.executive.procs import MISSIONS, CleanSetUp, Observer, cli, kill_all, popen
 
 pytestmark = pytest.mark.skipif(not hasattr(signal, "SIGSTOP"), reason="POSIX signals")
 
 
-class FailoverRun:
+class FailoverRun(CleanSetUp):
     """Two routers in a mesh, an active and a standby supervisor (one per router), agents knowing both."""
 
     def __init__(self, tmp: Path, mission: str = "sparse", robots: int = 3, time_scale: float = 50.0, takeover: float = 1.0) -> None:
@@ -53,7 +53,7 @@ class FailoverRun:
                                         "--time-scale", str(self.time_scale))
         return self.agents[name]
 
-    def __enter__(self) -> "FailoverRun":
+    def _start(self) -> None:
         for i in range(2):
             self.routers.append(self._spawn(f"router{i}", "router", "--listen", self.eps[i], "--connect", self.eps[1 - i]))
         self.obs = Observer(self.eps[1], self.mission.name)
@@ -63,7 +63,6 @@ class FailoverRun:
         self.wait_log("supervisor1", "standby (pid", 30)
         for i in range(self.robots):
             self.start_agent(f"r{i + 1}", i % 2)
-        return self
 
     def __exit__(self, *exc) -> None:
         if self.obs is not None:

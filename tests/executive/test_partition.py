@@ -20,7 +20,7 @@ from executive.log_tools import check_log, driven_paths, read_log, typed_message
 from planner.coverage import coverage
 from planner.mission_core import CutReported
 from tests.common import wait_until
-from tests.executive.procs import MissionRun, Observer, cli, kill_all, popen
+from tests.executive.procs import CleanSetUp, MissionRun, Observer, cli, kill_all, popen
 from tests.executive.recorder_support import running_recorder
 from tests.executive.tcp_proxy import TcpProxy
 
@@ -114,7 +114,7 @@ def test_an_agent_cut_from_its_router_drives_on_and_is_credited_when_healed(tmp_
     assert _recorded_coverage(log, run.mission) >= 99.5
 
 
-class MeshRun:
+class MeshRun(CleanSetUp):
     """Two routers whose only mesh link is ``mesh`` (a proxy: router1 -> router0), the active supervisor
     on router0 (``sup_link``: through a proxy of its own), a standby on router1, agents on one router
     each (``sides``), the recorder and the observer on router0."""
@@ -132,7 +132,7 @@ class MeshRun:
         self.procs.append(p)
         return p
 
-    def __enter__(self) -> "MeshRun":
+    def _start(self) -> None:
         st = self.stack
         st.callback(kill_all, self.procs)
         self.routers = [self.spawn("router0", "router", "--listen", self.eps[0])]
@@ -150,7 +150,6 @@ class MeshRun:
         self.agents = {name: self.spawn(name, "agent", name, "--connect", self.eps[side], "--mission", self.mission.name,
                                         "--time-scale", str(self.time_scale)) for name, side in self.sides.items()}
         self.obs.wait_for(lambda: self.obs.event("planned"), 60, "the initial plan")
-        return self
 
     def __exit__(self, *exc) -> None:
         self.stack.close()
@@ -263,3 +262,25 @@ def test_an_active_on_the_minority_side_steps_down_and_the_majority_side_takes_o
         assert obs.status.phase == "finished" and obs.status.coverage == 1.0 and obs.status.epoch == e0 + 1, run.logs()
         assert run.sups[0].wait(30) == 0 and run.sups[1].wait(30) == 0, run.logs()
         _no_double_booking(obs.assignments)
+
+
+def test_a_run_whose_set_up_fails_leaves_no_process_behind(tmp_path, monkeypatch):
+    """A set-up that times out (here: the initial plan never comes) must not leak its routers and
+    supervisors: ``with`` calls ``__exit__`` only once ``__enter__`` has returned (CleanSetUp)."""
+    started: list = []
+    real_spawn = MeshRun.spawn
+
+    def spawn(self, name, *args):
+        started.append(p := real_spawn(self, name, *args))
+        return p
+
+    def never(self, pred, timeout, what="condition"):
+        raise AssertionError(f"timed out waiting for {what}")
+
+    monkeypatch.setattr(MeshRun, "spawn", spawn)
+    monkeypatch.setattr(Observer, "wait_for", never)
+    with pytest.raises(AssertionError, match="the initial plan"):
+        with MeshRun(tmp_path, {"r1": 0}):
+            pass  # pragma: no cover - the set-up fails
+    assert len(started) == 5  # two routers, two supervisors, one agent
+    assert all(p.poll() is not None for p in started)  # each killed and reaped, by its PID
