@@ -147,6 +147,8 @@ class Agent:
         self._session = None
         self._ks: busmod.KeySpace | None = None
         self._pubs: dict[str, Any] = {}
+        self._last_tour: bytes | None = None
+        """The last TourReport, encoded: the answer to a tour query (a recorder or view started late)."""
         self._stack = contextlib.ExitStack()
         self._last_tick: float | None = None
         self._next_pub = 0.0
@@ -226,6 +228,7 @@ class Agent:
         st.enter_context(s.declare_subscriber(ks.assign(self.robot_id), self._on_assign_sample))
         self._subscribe_shared(s, st, ks)
         st.enter_context(s.declare_queryable(ks.state(self.robot_id), self._on_state_query))
+        st.enter_context(s.declare_queryable(ks.tour(self.robot_id), self._on_tour_query))
         if cfg.ros2 is not None:
             from executive.ros2.bridge import AgentBridge
 
@@ -330,6 +333,14 @@ class Agent:
     def _on_state_query(self, query) -> None:
         with query:
             query.reply(self._ks.state(self.robot_id), encode(self.agent_state()))
+
+    def _on_tour_query(self, query) -> None:
+        """The tour this robot drives (its last TourReport), for a recorder or view started late:
+        TourReports are published once per adopted plan, so a late subscriber never hears one."""
+        with query:
+            report = self._last_tour
+            if report is not None:
+                query.reply(self._ks.tour(self.robot_id), report)
 
     # ----------------------------------------------------------- message logic
     def handle(self, channel: str, payload: bytes) -> None:
@@ -702,6 +713,11 @@ class Agent:
     # -------------------------------------------------------------- publishing
     def _publish(self, channel: str, msg: Any) -> None:
         pub = self._pubs.get(channel)
+        if channel == "tour":  # kept for _on_tour_query
+            self._last_tour = encode(msg)
+            if pub is not None:
+                pub.put(self._last_tour)
+                return
         if pub is None:
             self.outbox.append((channel, msg))
         else:

@@ -96,7 +96,8 @@ CHANNELS: tuple[Channel, ...] = (
     Channel("heartbeat", "robot", "Heartbeat"),
     Channel("pose", "robot", "Pose", robots_read="all"),  # proximity (Section IV-B)
     Channel("progress", "robot", "Progress"),
-    Channel("tour", "robot", "TourReport"),
+    # a recorder or view started late asks each robot for the tour it drives (its last report)
+    Channel("tour", "robot", "TourReport", queried_by=("recorder", "operator")),
     Channel("detection", "robot", "Detection"),  # an object the plan does not know (issue 13, discovery)
     Channel("cut", "robot", "CutReport"),  # back from a partition: what it inspected meanwhile (issue 12 pt 3)
     Channel("state", "robot", "AgentState", queried_by=("supervisor",)),

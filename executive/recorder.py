@@ -19,8 +19,9 @@ The site needs the graph: the recorder queries the supervisor's graph queryable
 assignment names another digest) and records the reply on its key; the
 mission file (``--mission``) adds the objects and the sensor band.  A robot
 whose token appears before any assignment of it was recorded gets its current
-assignment fetched from ``bcov/M/assign/R`` (a recorder started late still
-logs the plan in force).
+assignment fetched from ``bcov/M/assign/R`` and its tour from the robot's
+``bcov/M/robot/R/tour`` (a recorder started late still logs the plan in force,
+and ``/scene/plan`` draws it: TourReports are published once per plan).
 
 Crash safety: chunks are closed and flushed to the OS every
 ``flush_interval`` seconds (``mcap.writer.Writer.flush``), so after SIGKILL
@@ -514,10 +515,12 @@ class Recorder:
         self._write_json(LIVELINESS_TOPIC, "bcov.Liveliness", LIVELINESS_SCHEMA,
                          {"key": key, "kind": kind, "robot": robot}, t)
         if kind == "put" and robot:
-            assign_key = parsed[0].assign(robot)
-            if assign_key not in self._channels and assign_key not in self._asked:
-                self._asked.add(assign_key)
-                self._query_keys.put(assign_key)
+            # the robot's order and the tour it drives, each published once per plan: a recorder
+            # or view started after them asks (the supervisor answers the first, the robot the second)
+            for key in (parsed[0].assign(robot), parsed[0].tour(robot)):
+                if key not in self._channels and key not in self._asked:
+                    self._asked.add(key)
+                    self._query_keys.put(key)
         who = f"robot {robot}" if robot else key
         text = f"{who} is alive (token declared)" if kind == "put" else f"{who} token dropped"
         self._write_json(EVENTS_TOPIC, "foxglove.Log", None,
@@ -618,8 +621,9 @@ class Recorder:
     def _graph_loop(self) -> None:
         """Fetch the graph from the supervisor's queryable (retried until one answers, and
         again whenever an assignment names a graph digest we do not have), and fetch the
-        current assignment of each robot whose token appears before any assignment of it
-        was recorded (a recorder started late still logs the plan in force)."""
+        current assignment and tour of each robot whose token appears before any of them
+        was recorded (a recorder started late still logs the plan in force, and a view
+        started late draws it on ``/scene/plan``)."""
         graph_pending = True
         asking: dict[str, tuple[int, float]] = {}  # key -> (times asked, when next)
         while not self._stop_graph.is_set():

@@ -53,13 +53,14 @@ def access_control(prefix: str, robots: Iterable[str], *, tls: bool = False) -> 
       assignment and the status (to confirm a final status with its sender:
       never a command, so a robot cannot pause, replan or abort), and watch the supervisor's liveliness (also by the
       cross-mission discovery key ``bcov/*/supervisor/alive``); it answers
-      the supervisor's ``PREFIX/robot/*/state`` queries;
+      the supervisor's ``PREFIX/robot/*/state`` queries and a late reader's tour query;
     * only the supervisor may publish assignments or supervisor keys, declare
       queryables there and reply (when it is a client of a separate router;
       the embedded router's own session is not filtered);
     * only the operator may query ``PREFIX/supervisor/command``;
-    * the recorder reads everything (and may fetch the graph and every robot's
-      assignment: one started late still logs the plan in force) and writes
+    * the recorder reads everything (and may fetch the graph, every robot's
+      assignment and, from the robot, its tour: one started late still logs the
+      plan in force) and writes
       nothing; so does the operator role, which the live view uses.
     """
     ks = KeySpace.from_root(prefix)

@@ -71,8 +71,10 @@ def test_acl_keys_come_from_the_table():
     readable = {c.name for c in bus.CHANNELS if c.robots_read}
     assert {ks.parse(k)[2] for k in keys["robot_reads"]} == readable
     assert ks.assign("r3") in keys["robot_reads"] and ks.assign("*") not in keys["robot_reads"]
-    assert keys["operator_queries"] == [ks.assign("*"), ks.graph, ks.command, ks.supervisor("role"), "bcov/*/supervisor/graph"]
-    assert keys["recorder_queries"] == [ks.assign("*"), ks.graph, "bcov/*/supervisor/graph"]  # a late one fetches the plan
+    assert keys["operator_queries"] == [ks.robots("tour"), ks.assign("*"), ks.graph, ks.command, ks.supervisor("role"),
+                                        "bcov/*/supervisor/graph"]
+    # a late one fetches the plan: every robot's order and the tour it drives
+    assert keys["recorder_queries"] == [ks.robots("tour"), ks.assign("*"), ks.graph, "bcov/*/supervisor/graph"]
     assert keys["robot_queries"] == [ks.assign("r3"), ks.graph, ks.status]  # never a command
     assert keys["supervisor_queries"] == [ks.robots("state")]
     assert keys["discover_alive"] == ["bcov/*/supervisor/alive"]

@@ -40,6 +40,7 @@ def test_pause_resume_replan_remove_add_ignore(tmp_path):
         obs.wait_for(lambda: all(obs.poses[r].stamp > held[r][2] + 0.3 for r in held), 10, "poses while holding")
         for r, (x, y, _) in held.items():
             assert math.hypot(obs.poses[r].x - x, obs.poses[r].y - y) < 1e-9, r
+        _a_late_recorder_logs_and_draws_every_tour_in_force(run, tmp_path / "late.mcap")  # while held
         rep = _cmd(run, Resume())
         assert rep.ok and rep.status.phase == "running"
         obs.wait_for(lambda: any(math.hypot(obs.poses[r].x - held[r][0], obs.poses[r].y - held[r][1]) > 1e-6 for r in held), 10, "robots moving again")
@@ -133,6 +134,32 @@ def test_abort_returns_everyone_home(tmp_path):
         obs.wait_for(lambda: all(p.state == "home" for p in obs.poses.values()), 10, "robots home")
         for p in obs.poses.values():
             assert math.hypot(p.x - depot.x, p.y - depot.y) < 1e-6
+
+
+def _a_late_recorder_logs_and_draws_every_tour_in_force(run, out) -> None:
+    """Every robot published its tour (once, at adoption) before this recorder started: it asks
+    each robot whose token it sees for its tour (agents answer with their last TourReport), so the
+    log holds the tours in force and /scene/plan draws one line per robot (a late view too)."""
+    import json
+
+    from executive.log_tools import read_log, typed_messages
+    from executive.messages import TourReport
+    from executive.recorder import SCENE_PLAN
+    from tests.executive.recorder_support import running_recorder
+
+    robots = sorted(run.agents)
+    in_force = {r: max((t for t in run.obs.tours if t.robot == r), key=lambda t: t.plan_seq) for r in robots}
+    with running_recorder(out, run.endpoint) as rec:
+        run.obs.wait_for(lambda: set(rec._tours) >= set(robots), 20, "the late recorder's tours")
+    log = read_log(str(out))
+    logged = {t.robot: t for _, t in typed_messages(log, TourReport)}
+    assert set(logged) == set(robots), sorted(logged)
+    for r in robots:
+        assert (logged[r].plan_seq, logged[r].length, logged[r].waypoints) == \
+            (in_force[r].plan_seq, in_force[r].length, in_force[r].waypoints), r
+    drawn = {e["id"] for lm in log.messages if lm.topic == SCENE_PLAN for e in json.loads(lm.data)["entities"]
+             if len(e["lines"]) == 1 and len(e["lines"][0]["points"]) >= 2}
+    assert drawn == {f"tour/{r}" for r in robots}, drawn
 
 
 def test_command_without_supervisor_fails_clearly():

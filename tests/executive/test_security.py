@@ -355,6 +355,31 @@ def test_robots_answer_state_queries_only_for_themselves(bus):
         d.undeclare()
 
 
+def test_a_late_reader_asks_each_robot_for_its_tour_and_only_the_robot_answers(bus):
+    """A recorder or a view (operator) started late asks ``robot/R/tour`` (agents answer with their
+    last TourReport, recorder.py draws /scene/plan from it); another robot may not ask, and a
+    robot cannot answer for another."""
+    r1, r2 = bus.client("r1"), bus.client("r2")
+    operator, recorder = bus.client("operator"), bus.client("recorder")
+    decls = [
+        r1.declare_queryable(f"{P}/robot/r1/tour", lambda q: q.reply(f"{P}/robot/r1/tour", b"r1-tour")),
+        r2.declare_queryable(f"{P}/robot/r2/tour", lambda q: q.reply(f"{P}/robot/r2/tour", b"r2-tour")),
+        r1.declare_queryable(f"{P}/robot/r2/tour", lambda q: q.reply(f"{P}/robot/r2/tour", b"r1-fake")),
+    ]
+    try:
+        for reader in (recorder, operator):  # each robot's key, as recorder.py asks
+            deadline = time.monotonic() + ARRIVE
+            while True:  # positive control: the declarations reached the router
+                got = _replies(reader, f"{P}/robot/r1/tour", timeout=1.0) + _replies(reader, f"{P}/robot/r2/tour", timeout=1.0)
+                if {b"r1-tour", b"r2-tour"} <= set(got) or time.monotonic() > deadline:
+                    break
+            assert {b"r1-tour", b"r2-tour"} <= set(got) and b"r1-fake" not in got, got
+        assert _replies(r2, f"{P}/robot/r1/tour", timeout=1.0) == []
+    finally:
+        for d in decls:
+            d.undeclare()
+
+
 def test_robot_discovers_the_mission_and_hears_the_supervisor(bus):
     r1, recorder = bus.client("r1"), bus.client("recorder")
     alive = [str(r.ok.key_expr) for r in r1.liveliness().get("bcov/*/supervisor/alive", timeout=2) if r.ok]
