@@ -835,6 +835,30 @@ class Supervisor:
                 self._follow.setdefault(msg.seq, msg)
         self._apply_followed()
 
+    def standby_elsewhere(self, window: float = 1.5, timeout: float = 1.0) -> str:
+        """Who another standby is ("pid N", or its token when no role reply names it) if its token is
+        alive, else "" (asked before this one declares its own token).  Two standbys would share
+        ``supervisor/standby``, and the active could not tell one's drop (a partition,
+        :meth:`_check_quorum`) while the other's token stays.  Just after the session opened, an
+        answer can miss a token held behind another router of the mesh (measured: the active's
+        token came and the standby's did not), so the tokens are asked for over ``window``
+        seconds and any answer naming a standby counts."""
+        deadline = time.monotonic() + window
+        while True:
+            keys = {str(r.ok.key_expr) for r in self.session.liveliness().get(self.ks.supervisor_standby, timeout=timeout)
+                    if r.ok is not None}
+            if keys or time.monotonic() > deadline:
+                break
+            time.sleep(0.2)
+        if not keys:
+            return ""
+        pids = []
+        for payload in busmod.query(self.session, self.ks.supervisor("role"), timeout=timeout, every=True):
+            msg, _ = decode("role", payload)
+            if msg is not None and msg.role == "standby" and msg.pid != os.getpid():
+                pids.append(msg.pid)
+        return f"pid {', '.join(map(str, sorted(pids)))}" if pids else f"token {self.ks.supervisor_standby}"
+
     def follow(self, stop: threading.Event) -> bool:
         """The standby's loop: follow the active supervisor; True once this one has taken over."""
         period = 1.0 / self.config.rate
@@ -1060,6 +1084,11 @@ def main(config: SupervisorConfig, stop: threading.Event | None = None) -> int:
     with contextlib.closing(sup):
         sup.open()
         if config.standby:
+            other = sup.standby_elsewhere()
+            if other:
+                print(f"error: supervisor --standby: mission {sup.mission.name} already has a standby ({other}); a mission "
+                      "runs one standby (the active's quorum watch knows it by its one token)", file=sys.stderr, flush=True)
+                return 2
             if not sup.follow(stop):
                 return 0
         elif config.resume:

@@ -120,6 +120,12 @@ def test_standby_takes_over_a_killed_supervisor(tmp_path):
         obs = run.obs
         obs.wait_for(lambda: _finishes(obs) >= 6, 60, "robots driving")
         assert _status_supervisor(run) == {"pid": run.sups[0].pid, "epoch": 0, "role": "active", "standby_pid": run.sups[1].pid}
+        # one standby: a second would share its token, and the active's quorum watch could not tell
+        # one's drop while the other's stays, so it is refused, naming the one that follows
+        second = run.start_supervisor(0, "--standby")
+        assert second.wait(timeout=60) == 2, run.logs()
+        said = (run.tmp / "supervisor2.log").read_text()
+        assert f"error: supervisor --standby: mission sparse already has a standby (pid {run.sups[1].pid})" in said, said
         n_tours = len(obs.tours)
         killed = time.time()
         run.sups[0].send_signal(signal.SIGKILL)
