@@ -62,6 +62,8 @@ class Observer:
         self.progress: list[Any] = []
         self.tours: list[Any] = []
         self.assignments: list[Any] = []
+        self.core: list[Any] = []
+        """The supervisor's CoreRecords (the events its mission core applied), in arrival order."""
         self.poses: dict[str, Any] = {}
         self.session = open_session(bus.client_config([endpoint]), connect_timeout)
         s = self.session
@@ -72,6 +74,7 @@ class Observer:
             s.declare_subscriber(self.ks.robots("tour"), self._cb("tour")),
             s.declare_subscriber(self.ks.robots("pose"), self._cb("pose")),
             s.declare_subscriber(f"{self.ks.root}/assign/*", self._cb("assign")),
+            s.declare_subscriber(self.ks.supervisor("core"), self._cb("core")),
         ]
 
     def _cb(self, channel: str):
@@ -90,6 +93,8 @@ class Observer:
                     self.tours.append(msg)
                 elif channel == "assign":
                     self.assignments.append(msg)
+                elif channel == "core":
+                    self.core.append(msg)
                 else:
                     self.poses[msg.robot] = msg
                 self.cond.notify_all()

@@ -63,6 +63,7 @@ def _stop(p: subprocess.Popen) -> int:
 @pytest.mark.parametrize("path", LIVE_MISSIONS, ids=[p.name for p in LIVE_MISSIONS])
 def test_start_tours_equal_plan_json_for_both_methods(path, tmp_path):
     from planner.mission import load
+    from planner.mission_core import Routed
 
     mission = load(path)
     k, name = mission.team.robots, mission.name
@@ -79,9 +80,13 @@ def test_start_tours_equal_plan_json_for_both_methods(path, tmp_path):
         for method, obs in observers.items():
             obs.wait_for(lambda: len({t.robot for t in obs.tours if t.plan_seq == 1}) == k, 180,
                          f"{k} first TourReports under --method {method}")
+            # and the supervisor applied them: a loaded one that planned in its loop may still
+            # have the reports queued, and a Ctrl-C then would leave them out of the core's log
+            obs.wait_for(lambda: len({r.event.robot for r in obs.core if isinstance(r.event, Routed)}) == k, 60,
+                         f"the core's {k} Routed events under --method {method}")
         for method, p in procs.items():
             rc = _stop(p)
-            assert rc == 130, (tmp_path / f"{method}.out").read_text()  # interrupted right after the reports: no event applied
+            assert rc == 130, (tmp_path / f"{method}.out").read_text()  # interrupted right after the reports were applied
             check_live_equals_plan(tmp_path / f"{method}.mcap", plans[method], method)
     finally:
         for obs in observers.values():
