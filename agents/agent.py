@@ -713,15 +713,13 @@ class Agent:
     # -------------------------------------------------------------- publishing
     def _publish(self, channel: str, msg: Any) -> None:
         pub = self._pubs.get(channel)
-        if channel == "tour":  # kept for _on_tour_query
-            self._last_tour = encode(msg)
-            if pub is not None:
-                pub.put(self._last_tour)
-                return
         if pub is None:
             self.outbox.append((channel, msg))
-        else:
-            busmod.put(pub, msg)
+            return
+        data = encode(msg)
+        if channel == "tour":
+            self._last_tour = data  # the answer to a tour query (_on_tour_query)
+        pub.put(data)
 
     def _progress(self, leg: Leg, event: str, fraction: float) -> None:
         x, y = self.robot.position()
