@@ -247,14 +247,19 @@ def run_start(cfg: StartConfig, stop: threading.Event | None = None) -> int:
                     zenoh.open(security.config_for(security.ROLE_OPERATOR, creds) if creds else busmod.client_config(eps)))
             except Exception:
                 stop.wait(0.2)
-        up = threading.Event()
         scope.enter_context(session.declare_subscriber(ks.status, lambda s: inbox.put(("status", s.payload.to_bytes()))))
         scope.enter_context(session.declare_subscriber(ks.events, lambda s: inbox.put(("events", s.payload.to_bytes()))))
-        with session.liveliness().declare_subscriber(ks.supervisor_alive, lambda s: up.set(), history=True):
-            while not up.wait(0.1):
-                phases.poll()
-                if sup.poll() is not None or time.monotonic() > deadline or stop.is_set():
-                    raise RuntimeError("the supervisor did not come up")
+
+        def wait_token(key: str, proc: subprocess.Popen, until: float, what: str) -> None:
+            """Until ``proc`` declares its liveliness token ``key`` (it is up), or fail naming ``what``."""
+            up = threading.Event()
+            with session.liveliness().declare_subscriber(key, lambda s: up.set(), history=True):
+                while not up.wait(0.1):
+                    phases.poll()
+                    if proc.poll() is not None or time.monotonic() > until or stop.is_set():
+                        raise RuntimeError(f"the {what} did not come up")
+
+        wait_token(ks.supervisor_alive, sup, deadline, "supervisor")
         phases.poll()
         rec_note = ""
         if cfg.log:
@@ -281,6 +286,9 @@ def run_start(cfg: StartConfig, stop: threading.Event | None = None) -> int:
             argv = [x for x in sup_args if x != "--plan-on-join"]
             argv[2:2 + 2 * len(eps)] = _connect_args(eps, 1)  # attached to the second router first
             kids.spawn("standby", child_command(*argv, "--standby", *cfg.extra_supervisor_args))
+            # the agents start once it follows (its token): a crash of the active from the first
+            # order on is taken over, not lost while the standby still starts
+            wait_token(ks.supervisor_standby, kids.procs["standby"], time.monotonic() + cfg.startup_timeout, "standby supervisor")
             rec_note += (f"; standby supervisor (pid {kids.procs['standby'].pid}); routers {', '.join(eps)} "
                          f"(pids {', '.join(str(kids.procs[f'router{i}'].pid) for i in range(len(eps)))})")
         phases.poll()

@@ -864,10 +864,12 @@ class Supervisor:
         period = 1.0 / self.config.rate
         said: str | None = None
         hold_until = 0.0
-        if self.session is not None and self._standby_token is None:
-            # the active watches for this token: its drop (a partition) makes it count its robots
-            self._standby_token = self._standby_scope.enter_context(self.session.liveliness().declare_token(self.ks.supervisor_standby))
         self._catch_up()
+        if self.session is not None and self._standby_token is None:
+            # declared once this one holds the history, so it says "a standby that can take over":
+            # the active watches it (its drop, a partition, makes it count its robots), and
+            # ``start --standby`` waits for it before the agents start
+            self._standby_token = self._standby_scope.enter_context(self.session.liveliness().declare_token(self.ks.supervisor_standby))
         self._heard = time.monotonic()
         next_catch_up = time.monotonic() + 1.0
         print(f"[supervisor] standby (pid {os.getpid()}): following epoch {self.max_epoch}, {self._record_seq} records",
