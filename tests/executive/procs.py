@@ -33,8 +33,26 @@ def popen(argv: list[str], log: Path) -> subprocess.Popen:
         out.close()
 
 
-def kill_all(procs: list[subprocess.Popen]) -> None:
-    """SIGCONT (in case stopped), SIGKILL and reap every process still running."""
+def kill_all(procs: list[subprocess.Popen], interrupt: float = 0.0) -> None:
+    """Stop and reap every process still running, then close the pipes the test held to them.
+
+    ``interrupt``: first SIGINT and wait up to this long (a ``start`` stops every child it spawned on
+    SIGINT; a SIGKILL would leave them running).  Then SIGCONT (in case stopped) and SIGKILL.  The
+    pipes are closed here so that a failed test does not leave them to the garbage collector, whose
+    ResourceWarning would fail whichever test runs then (``filterwarnings = error``)."""
+    if interrupt > 0:
+        live = [p for p in procs if p.poll() is None]
+        for p in live:
+            try:
+                p.send_signal(signal.SIGINT)
+            except ProcessLookupError:
+                pass
+        deadline = time.monotonic() + interrupt
+        for p in live:
+            try:
+                p.wait(max(0.01, deadline - time.monotonic()))
+            except subprocess.TimeoutExpired:
+                pass
     for p in procs:
         if p.poll() is None:
             for sig in (signal.SIGCONT, signal.SIGKILL):
@@ -47,6 +65,9 @@ def kill_all(procs: list[subprocess.Popen]) -> None:
             p.wait(10)
         except subprocess.TimeoutExpired:
             pass
+        for pipe in (p.stdin, p.stdout, p.stderr):
+            if pipe is not None:
+                pipe.close()
 
 
 class Observer:

@@ -124,7 +124,7 @@ def test_start_on_the_geojson_site_covers_it_and_log_paths_exports_wgs84(tmp_pat
     finally:
         if obs is not None:
             obs.close()
-        kill_all([p])
+        kill_all([p], interrupt=30)
     geo_path = tmp_path / "paths.geojson"
     res = _invoke("log", "paths", log, "--json", "--geojson", geo_path)
     assert res.exit_code == 0, res.output

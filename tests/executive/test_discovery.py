@@ -70,7 +70,7 @@ def test_start_with_the_shipped_world_discovers_both_hidden_objects_and_covers_e
     try:
         out, _ = p.communicate(timeout=240)
     finally:
-        kill_all([p])
+        kill_all([p], interrupt=30)
     assert p.returncode == 0, out
     assert "coverage 100.0%" in out, out
     rec = read_log(str(log))

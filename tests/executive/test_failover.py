@@ -254,13 +254,7 @@ def test_start_standby_survives_the_supervisor_and_the_log_has_no_hole(tmp_path)
     finally:
         if obs is not None:
             obs.close()
-        if proc.poll() is None:
-            proc.send_signal(signal.SIGINT)  # start stops every child it spawned
-            try:
-                proc.wait(30)
-            except subprocess.TimeoutExpired:
-                proc.kill()
-                proc.wait(10)
+        kill_all([proc], interrupt=30)  # start stops every child it spawned on SIGINT
     rec = read_log(str(log))
     # no hole: every robot's heartbeats are recorded through the failover (10 Hz; no gap over 0.5 s)
     beats: dict[str, list[int]] = {}

@@ -59,7 +59,7 @@ def eventful_log(tmp_path_factory):
         assert p.returncode == 0, out
     finally:
         obs.close()
-        kill_all([p])
+        kill_all([p], interrupt=30)
     return log
 
 

@@ -135,7 +135,7 @@ def test_start_ros2_topics_graph_services_and_log(tmp_path):
         assert "coverage 100.0%" in out
         probe_out, _ = probe.communicate(timeout=10) if probe.poll() is not None else _stop(probe)
     finally:
-        kill_all([x for x in (p, probe) if x is not None])
+        kill_all([x for x in (p, probe) if x is not None], interrupt=30)
         if obs is not None:
             obs.close()
     _check_sdk(probe_out)
@@ -245,7 +245,7 @@ def test_start_without_ros2_declares_nothing_ros(tmp_path):
         out, _ = p.communicate(timeout=120)
         sub.undeclare()
     finally:
-        kill_all([p])
+        kill_all([p], interrupt=30)
         if obs is not None:
             obs.close()
     assert p.returncode == 0, out

@@ -69,7 +69,7 @@ def test_start_secure_prints_its_credentials_and_operators_follow_it(tmp_path, r
         assert run_state.running() is None and not list(runtime.glob("start-*.json"))  # removed at exit
         assert not os.path.exists(creds)  # the per-run credentials went with the run
     finally:
-        kill_all([p])
+        kill_all([p], interrupt=30)
 
 
 def test_a_state_dir_open_to_others_is_neither_read_nor_written(runtime):

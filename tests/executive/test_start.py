@@ -78,7 +78,7 @@ def test_start_sparse_three_robots_full_coverage(tmp_path):
     finally:
         if obs is not None:
             obs.close()
-        kill_all([p])
+        kill_all([p], interrupt=30)
 
 
 def test_start_ctrl_c_stops_every_child(tmp_path):
@@ -96,7 +96,7 @@ def test_start_ctrl_c_stops_every_child(tmp_path):
         assert "interrupted" in out
         assert not any(_alive(x) for x in pids), [x for x in pids if _alive(x)]
     finally:
-        kill_all([p])
+        kill_all([p], interrupt=30)
 
 
 def test_start_robot_add_spawns_and_no_robot_left_fails_with_summary(tmp_path):
@@ -132,7 +132,7 @@ def test_start_robot_add_spawns_and_no_robot_left_fails_with_summary(tmp_path):
         assert re.search(r"uninspected objects: \S+", out), out
         assert not any(_alive(x) for x in pids + [r2])
     finally:
-        kill_all([p])
+        kill_all([p], interrupt=30)
 
 
 def _check_log_has_the_start(path, mission_name: str, depot) -> None:
