@@ -18,7 +18,8 @@ Baselines, each at the same number of robots k:
   planned with the same solver and method as ours.
 
 Ours: ``planner.graph.build_graph`` (the default graph) with
-``planner.krpp.solve`` (method "improved"); with ``--paper`` also the paper's
+``planner.krpp.solve`` (method "improved", its default search: the plan
+``bcov-mission plan`` gives); with ``--paper`` also the paper's
 graph (``graph="paper"``).  Ratios < 1 mean ours is shorter.
 
 Breakdown columns: ``req/lp`` our required length over the loops' total;
@@ -246,8 +247,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--no-field120", action="store_true", help="skip the field-120 k=1..10 table")
     ap.add_argument("--no-sub", action="store_true", help="skip the subdivision-graph columns of the case table")
     ap.add_argument("--budget", type=float, default=5.0,
-                    help="seconds of balance phase for both ours and the subdivision graph on missions of more "
-                         "than 50 objects (default iterations on the subdivision graph's ~1,700 required edges take minutes)")
+                    help="seconds of balance phase of the subdivision graph on missions of more than 50 objects "
+                         "(default iterations on its ~1,700 required edges take minutes), and of both graphs in the "
+                         "field-120 k = 1..10 table; ours in the case table is always the default plan")
     args = ap.parse_args(argv)
     t_start = time.perf_counter()
     only = {x for x in args.only.split(",") if x}
@@ -266,7 +268,7 @@ def main(argv: list[str] | None = None) -> int:
         k = mission.team.robots
         name = mission.name if seed is None else f"dense-s{seed}"
         budget = args.budget if len(mission.objects) > 50 else None
-        net, plan = _ours_plan(mission, k, budget)
+        net, plan = _ours_plan(mission, k, None)  # what `bcov-mission plan` gives: the default search
         ours = plan.max_length
         required, dead, own = _breakdown(net, plan)
         search = args.seconds * max(1.0, len(mission.objects) / 40.0)

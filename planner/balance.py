@@ -40,7 +40,7 @@ from planner.refine import service_order
 from planner.route import route
 from planner.tour import Tour
 
-__all__ = ["improve_plan", "improve", "improve_routed", "split_giant", "default_iterations"]
+__all__ = ["improve_plan", "improve", "improve_routed", "split_giant", "default_iterations", "default_patience"]
 
 
 NEAR = 16
@@ -730,14 +730,41 @@ def split_giant(ctx: SeqContext, giant: Sequence[int], k: int, s: int, t: int) -
     return pieces + [[] for _ in range(k - len(pieces))]
 
 
-def default_iterations(n_required: int) -> int:
-    """Ruin-and-recreate rounds when the caller gives no budget.
+ROUND_WORK = 48_000
+"""Required edges x rounds the default search may spend (see :func:`default_iterations`)."""
 
-    A round costs roughly in proportion to the number of required edges, so the
-    default keeps the total work about constant (300 rounds for small instances,
-    fewer for large ones, at least 10).
+PATIENCE_WORK = 12_000
+"""Required edges x rounds the default search waits for a shorter longest tour (see :func:`default_patience`)."""
+
+
+def default_iterations(n_required: int) -> int:
+    """Ruin-and-recreate rounds when the caller gives no budget: ROUND_WORK / |E_R|, 10..300.
+
+    A round costs roughly in proportion to the number of required edges (measured,
+    one core: 1.8 ms at 49 edges, 3.8 ms at 81, 35-44 ms at 490, 67 ms at 1,319), so
+    the default keeps the total work about constant: 300 rounds for small
+    instances, fewer for large ones, at least 10.  The search also stops after
+    :func:`default_patience` rounds without a shorter longest tour, so on small
+    instances the cap is rarely reached (``sparse``, k = 5: 141 rounds of 300).
     """
-    return max(10, min(300, 12000 // max(1, n_required)))
+    return max(10, min(300, ROUND_WORK // max(1, n_required)))
+
+
+def default_patience(n_required: int) -> int:
+    """Rounds the default search waits for a shorter longest tour: half of PATIENCE_WORK / |E_R|
+    (itself 10..300), at least 50.
+
+    The work allowed (ROUND_WORK) is four times the patience's so that a search still
+    improving goes on, while one that has stalled stops as soon as it did with
+    ROUND_WORK = PATIENCE_WORK: the rounds are the same seeded sequence either way,
+    so the plan is never worse than with the smaller budget.  Measured against it
+    (benchmarks/baselines.py, benchmarks/carp.py, one core): ``field-120`` from
+    24 to 97 rounds, longest tour 2624.0 -> 2495.8 at k = 6 (kRPP 2.5 -> 6.5 s CPU)
+    and 1886.1 -> 1809.5 at k = 10; one of the 20 dense fields 694.8 -> 669.9;
+    every CARP instance, ``sparse`` and the other shipped missions and fields
+    unchanged (they stop by patience, or reach 300 rounds either way).
+    """
+    return max(50, max(10, min(300, PATIENCE_WORK // max(1, n_required))) // 2)
 
 
 def _search(
@@ -778,8 +805,12 @@ def _search(
     if iterations is None and t_end is not None:  # a time budget alone: search until it is spent
         n_iter, patience = 10**9, (patience if patience is not None else 10**9)
     else:
-        n_iter = iterations if iterations is not None else default_iterations(len(all_req))
-        patience = patience if patience is not None else max(50, n_iter // 2)
+        if iterations is not None:
+            n_iter = iterations
+            patience = patience if patience is not None else max(50, n_iter // 2)
+        else:
+            n_iter = default_iterations(len(all_req))
+            patience = patience if patience is not None else default_patience(len(all_req))
     cur = best.copy()
     since_best = 0
     descents = _Descents(near.full)

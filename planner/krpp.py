@@ -74,7 +74,9 @@ def solve(
     iterations : int, optional
         Budget of perturbation rounds of the balance phase (default: by size,
         :func:`planner.balance.default_iterations`, with early stops when the
-        lower bound is reached or the longest tour has not got shorter for half the rounds).
+        lower bound is reached or the longest tour has not got shorter for
+        :func:`planner.balance.default_patience` rounds; with ``iterations``
+        given, for half of them).
     time_budget : float, optional
         Seconds for the balance phase's search; needs ``clock``.  Anytime:
         every phase of the search looks at the clock and, once the budget

@@ -516,3 +516,21 @@ def test_pair_bound_below_exact_optimum(seed):
     sp = shortest_paths(net)
     for k in (1, 2, 3):
         assert pair_bound(net, sp, list(net.required), net.depot, net.depot, k) <= _exact_minmax(net, sp, k) + 1e-9
+
+
+@pytest.mark.parametrize("seed", range(2))
+def test_default_search_is_never_worse_than_the_patience_budget_alone(seed):
+    """The default search may run ROUND_WORK / |E_R| rounds but waits only as long as the smaller
+    PATIENCE_WORK budget did: its rounds begin with that budget's very rounds (same seed), so the
+    plan is never longer than ``iterations=PATIENCE_WORK // |E_R|`` gives, whose patience is the same."""
+    from planner.balance import PATIENCE_WORK, default_iterations, default_patience
+
+    net = grid_network(10, seed, p_req=0.6)
+    sp = shortest_paths(net)
+    n = len(net.required)
+    small = max(10, min(300, PATIENCE_WORK // n))
+    assert default_iterations(n) > small and default_patience(n) == max(50, small // 2)
+    default = solve(net, sp, 4)
+    budgeted = solve(net, sp, 4, iterations=small)
+    check_plan(net, default, 4)
+    assert default.max_length <= budgeted.max_length + 1e-9
