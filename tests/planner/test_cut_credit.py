@@ -81,6 +81,18 @@ def test_an_honest_report_is_credited_and_the_robot_rejoins(cut_state):
     assert not [a for a in acts3 if isinstance(a, core.Publish)]
 
 
+def _not_a_walk(s, steps):
+    """``steps`` reversed, after a step on a non-required edge of the graph that does not end where
+    the first of them starts: no step then follows on from the one before it (checked here; the
+    reversal alone leaves the first step with nothing before it, so it would count as a walk)."""
+    bad = tuple(reversed(steps))
+    lead = next((i, g.u, g.v) for i, (g, e) in enumerate(zip(s.graph.edges, s.net.edges))
+                if not e.required and g.u != g.v and bad[0][1] not in (g.u, g.v))
+    bad = (lead, *bad)
+    assert all(b != a for (_, _, b), (_, a, _) in zip(bad, bad[1:])), "the forged steps must not chain"
+    return bad
+
+
 def test_forged_reports_are_refused(cut_state):
     s, _ = core.step(cut_state, core.Joined(t=0.9, robot="r1"))
     honest = _report(s)
@@ -91,7 +103,7 @@ def test_forged_reports_are_refused(cut_state):
         ("a plan_seq never issued", _report(s, plan_seq=99)),
         ("another process with r1's id", _report(s, session="zid-intruder")),
         ("a trail that never left the depot", _report(s, trail=[(away.x, away.y), (away.x + 0.1, away.y)])),
-        ("steps that do not make a walk", _report(s, steps=tuple(reversed(honest.steps)))),
+        ("steps that do not make a walk", _report(s, steps=_not_a_walk(s, honest.steps))),
     ]
     for what, ev in forged:
         s2, acts = core.step(s, ev)
