@@ -209,6 +209,11 @@ class Supervisor:
     def open(self) -> None:
         import zenoh
 
+        # Mission time (and the join window, ``join_timeout``) starts here, once ``load`` has built
+        # the graph and its shortest paths: no agent can join before the graph is served, and on a
+        # large or loaded site that build took most of the 30 s window (field-120 under two test
+        # suites at once: planned at 58 s, every robot lost as "never joined" at 61 s).
+        self.t0 = time.monotonic()
         cfg = self.config
         if cfg.connect:
             zconf = busmod.make_config(mode="client", endpoints=cfg.connect, config_file=cfg.zenoh_config)

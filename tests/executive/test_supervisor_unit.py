@@ -327,3 +327,21 @@ def test_the_active_steps_down_only_when_the_standby_went_and_it_reaches_fewer_t
     s._on_standby_token(False, 300.0)
     s._check_quorum(300.5)
     assert s.role == "active" and s._quorum_watch is None
+
+
+def test_the_join_window_and_mission_time_start_once_the_graph_is_built():
+    """The graph and its shortest paths are built before the session opens (``load``), and no agent
+    can join before the graph is served, so the join window (``join_timeout``, robots lost as "never
+    joined") and mission time start at ``open``: field-120 planned 58 s after the supervisor started
+    under two test suites at once, and every robot was lost at 61 s when the build counted."""
+    import time
+
+    s = Supervisor(SupervisorConfig(mission=str(MISSIONS / "sparse.toml"), listen=[f"tcp/127.0.0.1:{bus.free_port()}"], robots=1))
+    s.load()
+    built = time.monotonic()
+    s.open()
+    try:
+        assert s.t0 >= built
+        assert 0.0 <= s.now() < 5.0
+    finally:
+        s.close()
