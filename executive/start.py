@@ -16,6 +16,7 @@ import sys
 import tempfile
 import threading
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 from executive import bus as busmod
@@ -41,6 +42,8 @@ class StartConfig:
     """None: the rich live view when stdout is a TTY, plain event lines otherwise."""
     extra_supervisor_args: list[str] = field(default_factory=list)
     startup_timeout: float = 30.0
+    """Seconds a child may take to come up; for the supervisor, seconds without a finished set-up
+    phase (its graph and shortest paths take minutes on a large site)."""
     method: str = "improved"
     """Planner of the supervisor: improved or paper."""
     keep_or_revise: bool | None = None
@@ -229,7 +232,7 @@ def run_start(cfg: StartConfig, stop: threading.Event | None = None) -> int:
         if cfg.keep_or_revise is not None:
             sup_args.append("--keep-or-revise" if cfg.keep_or_revise else "--no-keep-or-revise")
         sup = kids.spawn("supervisor", child_command(*sup_args, *cfg.extra_supervisor_args))
-        deadline = time.monotonic() + cfg.startup_timeout
+        spawned = time.monotonic()
         step(f"setting up {mission.name}: supervisor (pid {sup.pid}) loading the mission and starting its router on {cfg.listen}"
              f"{' with per-run credentials' if creds else ''}; then {'the recorder and ' if cfg.log else ''}{k} agents")
         # the supervisor's set-up phases (graph steps, shortest paths, plan) from its log, on a
@@ -238,9 +241,12 @@ def run_start(cfg: StartConfig, stop: threading.Event | None = None) -> int:
         scope.callback(setup.close)
         phases = PhaseTail(os.path.join(logdir, "supervisor.log"), setup.enter_context(Progress()))
         phases.progress.phase("supervisor: graph")
+        # On a large site the supervisor's set-up (graph, shortest paths) takes longer than
+        # startup_timeout (1,000 objects: about 30 s of graph and 6 s of shortest paths before its
+        # router is up), so it has failed to start only when no set-up phase has ended for that long.
+        setup_stalled = QuietDeadline(cfg.startup_timeout, phases.poll, start=spawned).expired
         while session is None:
-            phases.poll()
-            if sup.poll() is not None or time.monotonic() > deadline or stop.is_set():
+            if sup.poll() is not None or setup_stalled() or stop.is_set():
                 raise RuntimeError("the supervisor did not start")
             try:
                 session = scope.enter_context(
@@ -250,16 +256,17 @@ def run_start(cfg: StartConfig, stop: threading.Event | None = None) -> int:
         scope.enter_context(session.declare_subscriber(ks.status, lambda s: inbox.put(("status", s.payload.to_bytes()))))
         scope.enter_context(session.declare_subscriber(ks.events, lambda s: inbox.put(("events", s.payload.to_bytes()))))
 
-        def wait_token(key: str, proc: subprocess.Popen, until: float, what: str) -> None:
-            """Until ``proc`` declares its liveliness token ``key`` (it is up), or fail naming ``what``."""
+        def wait_token(key: str, proc: subprocess.Popen, expired: Callable[[], bool], what: str) -> None:
+            """Until ``proc`` declares its liveliness token ``key`` (it is up), or fail naming ``what``
+            once ``expired()`` (which also shows the supervisor's finished set-up phases)."""
             up = threading.Event()
             with session.liveliness().declare_subscriber(key, lambda s: up.set(), history=True):
                 while not up.wait(0.1):
-                    phases.poll()
-                    if proc.poll() is not None or time.monotonic() > until or stop.is_set():
+                    if proc.poll() is not None or expired() or stop.is_set():
                         raise RuntimeError(f"the {what} did not come up")
 
-        wait_token(ks.supervisor_alive, sup, deadline, "supervisor")
+        wait_token(ks.supervisor_alive, sup, setup_stalled, "supervisor")
+        sup_setup = time.monotonic() - spawned  # the standby's set-up is the same work
         phases.poll()
         rec_note = ""
         if cfg.log:
@@ -288,7 +295,13 @@ def run_start(cfg: StartConfig, stop: threading.Event | None = None) -> int:
             kids.spawn("standby", child_command(*argv, "--standby", *cfg.extra_supervisor_args))
             # the agents start once it follows (its token): a crash of the active from the first
             # order on is taken over, not lost while the standby still starts
-            wait_token(ks.supervisor_standby, kids.procs["standby"], time.monotonic() + cfg.startup_timeout, "standby supervisor")
+            standby_until = time.monotonic() + cfg.startup_timeout + sup_setup
+
+            def standby_late() -> bool:
+                phases.poll()
+                return time.monotonic() > standby_until
+
+            wait_token(ks.supervisor_standby, kids.procs["standby"], standby_late, "standby supervisor")
             rec_note += (f"; standby supervisor (pid {kids.procs['standby'].pid}); routers {', '.join(eps)} "
                          f"(pids {', '.join(str(kids.procs[f'router{i}'].pid) for i in range(len(eps)))})")
         phases.poll()
@@ -413,6 +426,22 @@ def _log_part(log: str, n: int) -> str:
         return log
     stem, ext = os.path.splitext(log)
     return f"{stem}.part{n + 1}{ext or '.mcap'}"
+
+
+class QuietDeadline:
+    """A deadline that progress pushes back: :meth:`expired` once ``timeout`` seconds of ``clock``
+    pass with ``progress()`` returning 0 (``progress`` is called at each check; any count > 0
+    restarts the wait).  For a child whose set-up may take minutes but reports each step."""
+
+    def __init__(self, timeout: float, progress: Callable[[], int], *, start: float | None = None,
+                 clock: Callable[[], float] = time.monotonic) -> None:
+        self.timeout, self.progress, self.clock = timeout, progress, clock
+        self.until = (clock() if start is None else start) + timeout
+
+    def expired(self) -> bool:
+        if self.progress():
+            self.until = self.clock() + self.timeout
+        return self.clock() > self.until
 
 
 def _wait_recorder_ready(proc: subprocess.Popen, log_path: str, deadline: float, stop: threading.Event,

@@ -166,3 +166,25 @@ def _check_log_has_the_start(path, mission_name: str, depot) -> None:
     for pose in first_pose.values():
         assert abs(pose.x - depot.x) < 1e-6 and abs(pose.y - depot.y) < 1e-6, pose
     assert joined == robots, joined
+
+
+def test_the_supervisors_start_up_fails_only_after_a_quiet_startup_timeout():
+    """``start`` waits for the supervisor as long as its set-up phases keep ending (a 1,000-object
+    site builds its graph and shortest paths for over 30 s before its router is up, and ``start``
+    used to give up at 30 s), and gives up once none has ended for ``startup_timeout``."""
+    from executive.start import QuietDeadline
+
+    now = [0.0]
+    ended = []  # phases that end at the next check
+    d = QuietDeadline(30.0, lambda: ended.pop() if ended else 0, clock=lambda: now[0])
+    for t in (10.0, 25.0, 29.0):
+        now[0] = t
+        assert not d.expired()
+    ended.append(1)  # a phase ends at 29.5 s: 30 s more
+    now[0] = 29.5
+    assert not d.expired()
+    for t in (45.0, 59.5):
+        now[0] = t
+        assert not d.expired()
+    now[0] = 59.6
+    assert d.expired()  # 30.1 s without a finished phase
