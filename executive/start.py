@@ -242,7 +242,7 @@ def run_start(cfg: StartConfig, stop: threading.Event | None = None) -> int:
         phases = PhaseTail(os.path.join(logdir, "supervisor.log"), setup.enter_context(Progress()))
         phases.progress.phase("supervisor: graph")
         # On a large site the supervisor's set-up (graph, shortest paths) takes longer than
-        # startup_timeout (1,000 objects: about 30 s of graph and 6 s of shortest paths before its
+        # startup_timeout (1,000 objects: about 26 s of graph steps, then its shortest paths, before its
         # router is up), so it has failed to start only when no set-up phase has ended for that long.
         setup_stalled = QuietDeadline(cfg.startup_timeout, phases.poll, start=spawned).expired
         while session is None:
@@ -439,9 +439,10 @@ class QuietDeadline:
         self.until = (clock() if start is None else start) + timeout
 
     def expired(self) -> bool:
+        now = self.clock()
         if self.progress():
-            self.until = self.clock() + self.timeout
-        return self.clock() > self.until
+            self.until = now + self.timeout
+        return now > self.until
 
 
 def _wait_recorder_ready(proc: subprocess.Popen, log_path: str, deadline: float, stop: threading.Event,

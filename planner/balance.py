@@ -747,7 +747,7 @@ def default_iterations(n_required: int) -> int:
     :func:`default_patience` rounds without a shorter longest tour, so on small
     instances the cap is rarely reached (``sparse``, k = 5: 141 rounds of 300).
     """
-    return max(10, min(300, ROUND_WORK // max(1, n_required)))
+    return _rounds(ROUND_WORK, n_required)
 
 
 def default_patience(n_required: int) -> int:
@@ -764,7 +764,17 @@ def default_patience(n_required: int) -> int:
     every CARP instance, ``sparse`` and the other shipped missions and fields
     unchanged (they stop by patience, or reach 300 rounds either way).
     """
-    return max(50, max(10, min(300, PATIENCE_WORK // max(1, n_required))) // 2)
+    return _patience_of(_rounds(PATIENCE_WORK, n_required))
+
+
+def _rounds(work: int, n_required: int) -> int:
+    """``work`` required-edge rounds as rounds of ``n_required`` edges, 10..300."""
+    return max(10, min(300, work // max(1, n_required)))
+
+
+def _patience_of(n_iter: int) -> int:
+    """Rounds waited for a shorter longest tour in a search of ``n_iter`` rounds: half, at least 50."""
+    return max(50, n_iter // 2)
 
 
 def _search(
@@ -804,13 +814,12 @@ def _search(
     rng = random.Random(seed)
     if iterations is None and t_end is not None:  # a time budget alone: search until it is spent
         n_iter, patience = 10**9, (patience if patience is not None else 10**9)
+    elif iterations is not None:
+        n_iter = iterations
+        patience = patience if patience is not None else _patience_of(n_iter)
     else:
-        if iterations is not None:
-            n_iter = iterations
-            patience = patience if patience is not None else max(50, n_iter // 2)
-        else:
-            n_iter = default_iterations(len(all_req))
-            patience = patience if patience is not None else default_patience(len(all_req))
+        n_iter = default_iterations(len(all_req))
+        patience = patience if patience is not None else default_patience(len(all_req))
     cur = best.copy()
     since_best = 0
     descents = _Descents(near.full)
