@@ -20,6 +20,13 @@ bounded queue (a full queue drops and counts), and the SDK never blocks a
 dropped when it fills (``message_backlog_size``).  A late-joining client gets
 the current site, plan and robots, and the latest message of every raw
 channel, when it subscribes.
+
+Known SDK limit (foxglove-sdk 0.30, ``ConnectedClient::advertise_channels``): a
+new channel's advertisement is queued before the channel enters the client's
+table, so a client that subscribes at once can be told "Unknown channel ID"
+when the server thread is descheduled in between.  Nothing on this side can
+close that window; a client that asks again gets the channel, and the latest
+message with it (``subscribed``).
 """
 
 from __future__ import annotations

@@ -31,6 +31,22 @@ function finish(code, why) {
 }
 setTimeout(() => finish(1, "timeout"), Number(timeoutS) * 1000);
 
+// foxglove-sdk (0.30) queues a channel's advertisement before it adds the channel to the client's
+// table (connected_client.rs, advertise_channels), so a subscription sent at once can come back
+// "Unknown channel ID: N" when the server thread is descheduled in between (seen on 2 loaded cores).
+// The channel exists: ask again, as a client that wants the channel must.  Every retry is reported.
+summary.resubscribed = [];
+function retryUnknownChannels(client, name, advertised, onSubscribed) {
+  client.on("unadvertise", (ids) => { for (const id of ids) advertised.delete(id); });
+  client.on("status", (st) => {
+    const m = /^Unknown channel ID: (\d+)$/.exec(st.message);
+    const ch = m && advertised.get(Number(m[1]));
+    if (!ch) return;
+    summary.resubscribed.push([name, Number(now().toFixed(3)), ch.topic]);
+    setTimeout(() => { if (advertised.has(ch.id)) onSubscribed(client.subscribe(ch.id), ch); }, 20);
+  });
+}
+
 // --- client B: subscribes to everything, then stops reading -------------------------------------
 const bState = { subscribed: 0, messages: 0, paused: false, closed: false };
 const wsB = new WebSocket(url, PROTOCOLS);
@@ -51,11 +67,15 @@ function lateJoiner() {
   summary.late = late;
   const c = new FoxgloveClient({ ws: new WebSocket(url, PROTOCOLS) });
   const topics = new Map();
+  const cAdvertised = new Map(); // channel id -> channel, while advertised
   c.on("advertise", (chans) => {
     for (const ch of chans) {
-      if (["/scene/site", "/scene/plan", "/scene/robots"].includes(ch.topic)) topics.set(c.subscribe(ch.id), ch.topic);
+      if (!["/scene/site", "/scene/plan", "/scene/robots"].includes(ch.topic)) continue;
+      cAdvertised.set(ch.id, ch);
+      topics.set(c.subscribe(ch.id), ch.topic);
     }
   });
+  retryUnknownChannels(c, "late", cAdvertised, (sub, ch) => topics.set(sub, ch.topic));
   c.on("message", (m) => {
     const topic = topics.get(m.subscriptionId);
     if (!topic || late.got[topic]) return;
@@ -80,11 +100,14 @@ let hold = null;
 let holdSince = 0;
 let prev = null;
 
+const aAdvertised = new Map(); // channel id -> channel, while advertised
 a.on("advertise", (chans) => {
   for (const ch of chans) {
+    aAdvertised.set(ch.id, ch);
     subs.set(a.subscribe(ch.id), ch);
   }
 });
+retryUnknownChannels(a, "a", aAdvertised, (sub, ch) => subs.set(sub, ch));
 a.on("advertiseServices", (ss) => { for (const s of ss) services.set(s.name, s); });
 a.on("serviceCallResponse", (r) => {
   const cb = calls.get(r.callId);

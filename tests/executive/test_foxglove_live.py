@@ -295,7 +295,8 @@ def test_live_viewer_on_start(tmp_path):
     assert sum(stalled_counts.values()) > 0, "the stalled client never subscribed"
     print(f"live viewer: /scene/robots p95 latency {lat[int(0.95 * (len(lat) - 1))]} ms, max gap "
           f"{max(s['robot_gaps_s']):.3f} s; stalled client got {sum(stalled_counts.values())} messages "
-          f"({stalled_counts.get('/scene/robots', 0)} of {a_robots} /scene/robots), closed: {stalled_closed}")
+          f"({stalled_counts.get('/scene/robots', 0)} of {a_robots} /scene/robots), closed: {stalled_closed}; "
+          f"subscriptions asked again after the SDK's 'Unknown channel ID': {s['resubscribed']}")
     # channels and schemas: the scene layers, /events and the raw bus channels, each valid
     per_topic = _validate(tmp_path / "messages.jsonl")
     # under --secure too (the view is the operator role): the plans (assign/*, fetched if the view
