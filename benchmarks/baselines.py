@@ -17,10 +17,11 @@ Baselines, each at the same number of robots k:
 - ``sub``: the Easton & Burdick subdivision graph (``planner.subdivision``),
   planned with the same solver and method as ours.
 
-Ours: ``planner.graph.build_graph`` (the default graph) with
-``planner.krpp.solve`` (method "improved", its default search: the plan
-``bcov-mission plan`` gives); with ``--paper`` also the paper's
-graph (``graph="paper"``).  Ratios < 1 mean ours is shorter.
+Ours: the plan ``bcov-mission plan`` gives: ``planner.krpp.solve`` (method
+"improved", its default search) on the cover graph of each cover
+``planner.cover_choice`` tries, the shortest kept (on field-120, more than its
+40 objects, the standard cover only); with ``--paper`` also the paper's graph
+(``graph="paper"``).  Ratios < 1 mean ours is shorter.
 
 Breakdown columns: ``req/lp`` our required length over the loops' total;
 ``ideal`` = 1 - (loops - required) / (k * blind), the ratio ours would reach if
@@ -29,7 +30,8 @@ the length the cover saves were shared evenly by the k robots and our travel
 straight-line travel, which no obstacle-avoiding tour beats by much: where it is
 above 0.9 the target needs travel shorter than the baseline's; ``dead`` and
 ``own`` split our longest tour into deadheading (depot trips included) and the
-required length it serves; ``max/LB`` our longest tour over our lower bound.
+required length it serves; ``max/LB`` our longest tour over our lower bound; ``standard`` our longest tour on the standard
+cover alone and ``cover`` the one the routing chose (``planner.cover_choice``).
 
 Missions: every shipped ``missions/*.toml`` at its team size, field-120 at
 k = 1..10 against the subdivision graph, and ``--fields`` seeded random dense
@@ -62,6 +64,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))  # this checkout's planner and tests, not an installed copy
 
 from planner.geometry import offset_ring  # noqa: E402
+from planner.cover_choice import choose_cover, covers_to_try  # noqa: E402
 from planner.graph import build_graph  # noqa: E402
 from planner.krpp import solve  # noqa: E402
 from planner.mission import load  # noqa: E402
@@ -259,7 +262,7 @@ def main(argv: list[str] | None = None) -> int:
     print("max tour of ours vs one S_min loop per object (OR-Tools min-max, "
           f"{args.seconds:g} s search per 40 objects) and vs the subdivision graph; ratio = ours / baseline")
     hdr = (f"{'mission':16} {'n':>4} {'k':>3} {'ours':>8} {'blind':>8} {'honest':>8} {'sub':>8} "
-           f"{'/blind':>7} {'/honest':>7} {'/sub':>6} {'req/lp':>6} {'ideal':>6} {'dead':>7} {'own':>7} {'max/LB':>6}"
+           f"{'/blind':>7} {'/honest':>7} {'/sub':>6} {'req/lp':>6} {'ideal':>6} {'dead':>7} {'own':>7} {'max/LB':>6} {'standard':>8} {'cover':>10}"
            + (f" {'paper':>8} {'p/blind':>7}" if args.paper else ""))
     print(hdr)
     print("-" * len(hdr))
@@ -268,7 +271,9 @@ def main(argv: list[str] | None = None) -> int:
         k = mission.team.robots
         name = mission.name if seed is None else f"dense-s{seed}"
         budget = args.budget if len(mission.objects) > 50 else None
-        net, plan = _ours_plan(mission, k, None)  # what `bcov-mission plan` gives: the default search
+        # what `bcov-mission plan` gives: the default search on each cover, the shortest kept
+        choice = choose_cover(mission, covers_to_try(mission, "improved"), lambda n, p: solve(n, p, k, method="improved"))
+        net, plan = choice.net, choice.plan
         ours = plan.max_length
         required, dead, own = _breakdown(net, plan)
         search = args.seconds * max(1.0, len(mission.objects) / 40.0)
@@ -282,7 +287,7 @@ def main(argv: list[str] | None = None) -> int:
         line = (f"{name:16} {len(mission.objects):4d} {k:3d} {_fmt(ours)} {_fmt(blind)} {_fmt(honest)} {_fmt(s)} "
                 f"{ours / blind:7.3f} {ours / honest:7.3f} {ours / s:6.3f} {required / loops:6.3f} "
                 f"{1.0 - (loops - required) / (k * blind):6.3f} "
-                f"{_fmt(dead)[1:]} {_fmt(own)[1:]} {ours / plan.lower_bound:6.3f}")
+                f"{_fmt(dead)[1:]} {_fmt(own)[1:]} {ours / plan.lower_bound:6.3f} {_fmt(choice.tried[0][1])} {choice.cover:>10}")
         if args.paper:
             p = _ours(mission, k, budget, "paper")
             line += f" {_fmt(p)} {p / blind:7.3f}"

@@ -6,7 +6,8 @@ connect, postman, refine, improve and lower bound (ms), the max tour and its
 gap to the lower bound; then the subdivision graph's ratios: total time, |V|
 and max tour (subdivision / ours).  The paper-like sparse mission at k = 5 is
 repeated and its median reported against the targets (graph + paper <= 200 ms,
-graph + improved <= 200 ms, issue 10; wall and CPU time); the largest mission at k = 10 is also run in a fresh
+graph + improved <= 200 ms, issue 10; wall and CPU time), and so is the default ``plan`` (the cover
+chosen among ``planner.cover_choice``'s, one graph and plan each); the largest mission at k = 10 is also run in a fresh
 child process to measure its peak memory (target <= 30 s and <= 2 GB).
 
     python benchmarks/planning.py [--missions sparse,dense] [--ks 1,3,5,10] [--repeats 5]
@@ -38,6 +39,7 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # this checkout's planner, not an installed copy
 
+from planner.cover_choice import choose_cover, covers_to_try  # noqa: E402
 from planner.graph import build_graph  # noqa: E402
 from planner.krpp import solve  # noqa: E402
 from planner.mission import load  # noqa: E402
@@ -71,6 +73,15 @@ def _run(builder, mission, k: int, method: str) -> dict:
         "graph": g_ms, "sp": sp_ms, **{p: plan.timings_ms.get(p, 0.0) for p in PHASES},
         "total": total, "max": plan.max_length, "lb": plan.lower_bound, "unreachable": len(plan.unreachable),
     }
+
+
+def _run_choice(mission, k: int) -> dict:
+    """What ``bcov-mission plan`` does by default: graph and plan on each cover, the shortest kept
+    (``planner.cover_choice``)."""
+    c0, t0 = time.process_time(), time.perf_counter()
+    choice = choose_cover(mission, covers_to_try(mission, "improved"), lambda net, sp: solve(net, sp, k))
+    return {"total": (time.perf_counter() - t0) * 1e3, "cpu": (time.process_time() - c0) * 1e3,
+            "max": choice.plan.max_length, "cover": choice.cover, "covers": len(choice.tried)}
 
 
 def _memory_probe(path: str, k: int) -> None:
@@ -224,6 +235,12 @@ def main(argv: list[str] | None = None) -> int:
             print(f"sparse k=5 graph+{method}: median {med:.0f} ms wall over {len(totals)} runs "
                   f"(min {min(totals):.0f}, max {max(totals):.0f}), median {cpu:.0f} ms CPU, max tour "
                   f"{runs[0]['max']:.2f}; target <= {target:.0f} ms: {'met' if med <= target else 'NOT met'}")
+        runs = [_run_choice(m, 5) for _ in range(args.repeats)]
+        totals = [r["total"] for r in runs]
+        med, cpu = statistics.median(totals), statistics.median(r["cpu"] for r in runs)
+        print(f"sparse k=5 plan (default: {runs[0]['covers']} covers tried, {runs[0]['cover']} kept): median {med:.0f} ms wall "
+              f"(min {min(totals):.0f}, max {max(totals):.0f}), median {cpu:.0f} ms CPU, max tour {runs[0]['max']:.2f}; "
+              f"target <= 200 ms: {'met' if med <= 200.0 else 'NOT met'}")
     largest, lpath = missions[-1]
     out = subprocess.run([sys.executable, __file__, "--memory-probe", str(lpath), "10"], capture_output=True, text=True, check=True)
     probe = json.loads(out.stdout.strip().splitlines()[-1])

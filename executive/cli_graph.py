@@ -65,19 +65,21 @@ def summary_lines(name: str, graph: InspectionGraph, timings: dict[str, float]) 
     return lines
 
 
-def timed_graph(mission, progress, *, graph: str = "cover") -> tuple[InspectionGraph, dict[str, float]]:
-    """``build_graph_timed`` (of graph kind ``graph``) with each step shown on ``progress`` (an ``executive.progress.Progress``)."""
+def timed_graph(mission, progress, *, graph: str = "cover", cover: str = "standard",
+                label: str = "graph") -> tuple[InspectionGraph, dict[str, float]]:
+    """``build_graph_timed`` (of graph kind ``graph``, cover ``cover``) with each step shown on
+    ``progress`` (an ``executive.progress.Progress``) as ``label: step``."""
     from planner.graph import GRAPH_STEPS, build_graph_timed
 
     following = dict(zip(GRAPH_STEPS, GRAPH_STEPS[1:]))
 
     def on_step(name: str, seconds: float) -> None:
-        progress.done(f"graph: {name}", seconds)
+        progress.done(f"{label}: {name}", seconds)
         if name in following:
-            progress.phase(f"graph: {following[name]}")
+            progress.phase(f"{label}: {following[name]}")
 
-    progress.phase(f"graph: {GRAPH_STEPS[0]}")
-    return build_graph_timed(mission, time.perf_counter, on_step, graph=graph)
+    progress.phase(f"{label}: {GRAPH_STEPS[0]}")
+    return build_graph_timed(mission, time.perf_counter, on_step, graph=graph, cover=cover)  # type: ignore[arg-type]
 
 
 @handles_errors
@@ -87,10 +89,12 @@ def graph_cmd(
     plot: Path | None = typer.Option(None, "--plot", help="Save a figure (.png or .svg).", metavar="FILE"),
     quiet: bool = typer.Option(False, "--quiet", "-q", help="No phase progress on stderr (also off when stderr is not a terminal)."),
     method: str = typer.Option("improved", "--method", help="improved (default: required edges chosen as a cover) or paper (Section III exactly)."),
+    cover: str = typer.Option("standard", "--cover", help="The cover's candidates: standard, no-bridges, fine or coarse (`plan` chooses among them by their tours).", metavar="NAME"),
 ) -> None:
     """Build the inspection graph of MISSION (Section III) and print a summary, or JSON."""
     if method not in ("improved", "paper"):
         fail(f"--method {method!r}: use 'improved' or 'paper'")
+    from planner.cover_choice import covers_to_try
     if plot is not None and plot.suffix.lower() not in (".png", ".svg"):
         fail(f"{plot}: --plot needs a .png or .svg file name")
     from executive.progress import Progress
@@ -101,7 +105,10 @@ def graph_cmd(
         t0 = time.perf_counter()
         m = load(mission)
         progress.done(f"load mission ({len(m.objects)} objects)", time.perf_counter() - t0)
-        graph, timings = timed_graph(m, progress, graph="paper" if method == "paper" else "cover")
+        if cover == "best":
+            fail("--cover best: `graph` builds one graph; `plan` chooses the best cover by its tours")
+        (name,) = covers_to_try(m, method, cover)
+        graph, timings = timed_graph(m, progress, graph="paper" if method == "paper" else "cover", cover=name)
     if as_json:
         typer.echo(json.dumps(graph_json(graph)))
     else:

@@ -85,35 +85,66 @@ def _summary(plan: Plan, title: str, extra_timings: dict[str, float] | None = No
     return lines
 
 
-def plan_mission(mission, k: int, method: str, *, seed: int = 0, iterations: int | None = None,
-                 budget: float | None = None, progress=None):
-    """Build the graph and plan: (graph, plan, timings_ms with graph/total).
+def _cover_line(choice) -> str:
+    """Which cover the plan is on, and the longest tour of each cover tried."""
+    if sum(m is not None for _, m in choice.tried) == 1:
+        return f"cover {choice.cover}" + (" (the other covers give the same graph)" if len(choice.tried) > 1 else "")
+    tried = ", ".join(f"{c} {m:.1f}" if m is not None else f"{c} (same graph as an earlier one)" for c, m in choice.tried)
+    return f"cover {choice.cover}, the shortest longest tour of: {tried}"
 
+
+def plan_mission(mission, k: int, method: str, *, seed: int = 0, iterations: int | None = None,
+                 budget: float | None = None, progress=None, cover: str = "best"):
+    """Build the graph and plan: (choice, timings_ms with graph/total), ``choice`` a
+    ``planner.cover_choice.CoverChoice`` (the graph and plan of the chosen cover).
+
+    ``cover``: "best" (the routing chooses among ``planner.cover_choice.covers_to_try``) or a
+    cover's name.  With several covers the graph and shortest-path times are their sums, the kRPP
+    phases are the chosen plan's, and ``other_covers`` is the planning of the others; a
+    ``budget`` is shared evenly among the covers.
     ``progress``: an ``executive.progress.Progress`` shown each phase (default: none)."""
     from executive.cli_graph import timed_graph
     from executive.progress import Progress
+    from planner.cover_choice import choose_cover, covers_to_try
     from planner.krpp import solve
-    from planner.network import network_from_graph, shortest_paths
 
     progress = Progress(quiet=True) if progress is None else progress
+    covers = covers_to_try(mission, method, cover)
+    kind = "paper" if method == "paper" else "cover"  # paper: the Section III graph too
+    share = None if budget is None else budget / len(covers)
+    spent = {"graph": 0.0, "shortest_paths": 0.0, "krpp": 0.0}
     t0 = time.perf_counter()
-    graph, _ = timed_graph(mission, progress, graph="paper" if method == "paper" else "cover")  # paper: the Section III graph too
-    t1 = time.perf_counter()
-    progress.phase(f"shortest paths ({len(graph.vertices)} vertices, {len(graph.edges)} edges)")
-    net = network_from_graph(graph)
-    sp = shortest_paths(net)
-    t2 = time.perf_counter()
-    progress.done("shortest paths", t2 - t1)
-    progress.phase(f"kRPP: {k} robots, method {method}")
-    plan = solve(net, sp, k, method=method, seed=seed, iterations=iterations, time_budget=budget,  # type: ignore[arg-type]
-                 clock=time.perf_counter)
+
+    def build(m, name):
+        t = time.perf_counter()
+        label = "graph" if len(covers) == 1 else f"graph ({name} cover)"
+        g, _ = timed_graph(m, progress, graph=kind, cover=name, label=label)
+        spent["built_at"] = time.perf_counter()
+        spent["graph"] += spent["built_at"] - t
+        return g
+
+    def plan(net, sp):
+        t = time.perf_counter()
+        spent["shortest_paths"] += t - spent["built_at"]  # choose_cover's network and shortest paths
+        progress.done(f"shortest paths ({net.n_vertices} vertices, {len(net.edges)} edges)", t - spent["built_at"])
+        what = f"kRPP: {k} robots, method {method}"
+        progress.phase(what)
+        p = solve(net, sp, k, method=method, seed=seed, iterations=iterations, time_budget=share,  # type: ignore[arg-type]
+                  clock=time.perf_counter)
+        spent["krpp"] += time.perf_counter() - t
+        progress.done(f"{what}: max tour {p.max_length:.1f}", time.perf_counter() - t)
+        return p
+
+    choice = choose_cover(mission, covers, plan, build=build)
     t3 = time.perf_counter()
-    progress.done(f"kRPP: {k} robots, method {method}", t3 - t2)
-    timings = {"graph": (t1 - t0) * 1e3, "shortest_paths": (t2 - t1) * 1e3}
+    timings = {"graph": spent["graph"] * 1e3, "shortest_paths": spent["shortest_paths"] * 1e3}
     for key in ("partition", "connect", "postman", "refine", "improve", "lower_bound"):
-        timings[key] = plan.timings_ms.get(key, 0.0)
+        timings[key] = choice.plan.timings_ms.get(key, 0.0)
+    if len(covers) > 1:
+        timings["other_covers"] = spent["krpp"] * 1e3 - sum(choice.plan.timings_ms.get(key, 0.0) for key in (
+            "partition", "connect", "postman", "refine", "improve", "lower_bound"))
     timings["total"] = (t3 - t0) * 1e3
-    return graph, plan, timings
+    return choice, timings
 
 
 def plan_json(mission, graph, plan: Plan, k: int, timings: dict[str, float]) -> dict[str, Any]:
@@ -194,6 +225,7 @@ def plan_cmd(
     budget: float | None = typer.Option(None, "--budget", help="Stop the balance phase after this many seconds."),
     geojson: Path | None = typer.Option(None, "--geojson", help="Write the tours as WGS84 LineStrings (GeoJSON site only).", metavar="OUT"),
     quiet: bool = typer.Option(False, "--quiet", "-q", help="No phase progress on stderr (also off when stderr is not a terminal)."),
+    cover: str = typer.Option("best", "--cover", help="best (default: plan on each cover of a small site, keep the shortest) or one cover: standard, no-bridges, fine, coarse.", metavar="NAME"),
 ) -> None:
     """Plan k robot tours that inspect every object boundary of MISSION (Sections III-IV)."""
     from executive.progress import Progress
@@ -210,9 +242,12 @@ def plan_cmd(
     if budget is not None and not budget > 0:
         fail(f"--budget must be positive (got {budget})")
     with Progress(quiet) as progress:
-        graph, plan, timings = plan_mission(mission, k, method, seed=seed, iterations=iterations, budget=budget,
-                                            progress=progress)
+        choice, timings = plan_mission(mission, k, method, seed=seed, iterations=iterations, budget=budget,
+                                       progress=progress, cover=cover)
+    graph, plan = choice.graph, choice.plan
     doc = plan_json(mission, graph, plan, k, timings)
+    doc["cover"] = choice.cover if method != "paper" else None
+    doc["covers_tried"] = [{"cover": c, "max_tour_length": m} for c, m in choice.tried] if method != "paper" else []
     if plot is not None:
         from planner.plan_plot import plan_figure
 
@@ -236,6 +271,8 @@ def plan_cmd(
             f"|E_R| = {doc['graph']['required_edges']}, k = {k}, method {method}")
     lines = _summary(plan, head)
     lines[-1] = "time (ms): " + ", ".join(f"{key} {v:.1f}" for key, v in timings.items())
+    if method != "paper":
+        lines.insert(-1, _cover_line(choice))
     if plan.unreachable:
         lines.append(f"WARNING: {len(plan.unreachable)} required edges cannot be reached from the depot: {list(plan.unreachable)[:20]}")
     if doc["idle_robots"]:

@@ -25,6 +25,9 @@ _MISSION = typer.Option(None, "--mission", help="Mission name or file (default: 
 _ZCONF = typer.Option(None, "--zenoh-config", help="Zenoh JSON5 config file (replaces the built-in loopback config).")
 _CREDS = typer.Option(None, "--credentials", help="Credentials directory (`bcov-mission credentials`): use this role's config.")
 _METHOD = typer.Option("improved", "--method", help="Planner: improved (default) or paper (Sections IV-A and V exactly).")
+_COVER = typer.Option("best", "--cover", metavar="NAME",
+                      help="The cover's candidates: best (default: plan on each cover of a small site, keep the shortest) "
+                           "or one of standard, no-bridges, fine, coarse.")
 _KEEP = typer.Option(None, "--keep-or-revise/--no-keep-or-revise",
                      help="Keep a robot's original remainder when it still serves its revised group (beyond the paper); "
                           "default: on for improved, off for paper.")
@@ -45,6 +48,14 @@ def _method(method: str) -> str:
     if method not in ("improved", "paper"):
         fail(f"--method must be improved or paper (got {method!r})")
     return method
+
+
+def _cover(cover: str) -> str:
+    from planner.cover_variants import COVER_VARIANTS
+
+    if cover != "best" and cover not in COVER_VARIANTS:
+        fail(f"--cover {cover!r}: use best or one of {', '.join(COVER_VARIANTS)}")
+    return cover
 
 
 def _print_reply(reply, as_json: bool = False) -> None:
@@ -108,6 +119,7 @@ def register(app: typer.Typer) -> None:
         robots: Optional[int] = typer.Option(None, "--robots", help="Team size (default: the mission's team.robots)."),
         resume: bool = typer.Option(False, "--resume", help="Rebuild the state from the running agents and finish the mission."),
         method: str = _METHOD,
+        cover: str = _COVER,
         keep_or_revise: Optional[bool] = _KEEP,
         proximity: Optional[float] = typer.Option(None, "--proximity", help="Proximity radius suggested to agents (default 0.5 r_min)."),
         plan_on_join: bool = typer.Option(False, "--plan-on-join", help="Plan when the first agent shows up (a recorder started before it logs the whole event stream)."),
@@ -125,7 +137,7 @@ def register(app: typer.Typer) -> None:
         cfg = SupervisorConfig(
             mission=str(mission), listen=list(listen), zenoh_config=zconf,
             heartbeat_timeout=heartbeat_timeout, robots=robots, resume=resume, method=_method(method), keep_or_revise=keep_or_revise,
-            proximity=proximity, plan_on_join=plan_on_join,
+            cover=_cover(cover), proximity=proximity, plan_on_join=plan_on_join,
             ros2=ros2_options(ros2, ros_domain, ros2_connect),
             connect=list(connect), standby=standby, takeover_timeout=takeover_timeout,
         )
@@ -235,6 +247,7 @@ def register(app: typer.Typer) -> None:
         plain: bool = typer.Option(False, "--plain", help="Plain event lines instead of the live view."),
         secure: bool = typer.Option(False, "--secure", help="Fresh per-run credentials: user/password auth and per-robot access control on the router."),
         method: str = _METHOD,
+        cover: str = _COVER,
         keep_or_revise: Optional[bool] = _KEEP,
         foxglove: Optional[str] = typer.Option(None, "--foxglove", help="[HOST:]PORT: serve the mission live to Foxglove (ws://, loopback unless HOST given; see `view`)."),
         ros2: bool = _ROS2, ros_domain: Optional[int] = _ROS_DOMAIN, ros2_connect: Optional[str] = _ROS2_CONNECT,
@@ -260,7 +273,7 @@ def register(app: typer.Typer) -> None:
         cfg = StartConfig(
             mission=str(mission), robots=robots, time_scale=time_scale, listen=listen, log=str(log) if log else None,
             heartbeat_timeout=heartbeat_timeout, proximity=proximity, live=False if plain else None, secure=secure,
-            method=_method(method), keep_or_revise=keep_or_revise,
+            method=_method(method), cover=_cover(cover), keep_or_revise=keep_or_revise,
             foxglove=foxglove, standby=standby, standby_listen=standby_listen, takeover_timeout=takeover_timeout,
             ros2=ros2_options(ros2, ros_domain, ros2_connect), world=str(world) if world else None, fleet=fleet,
         )

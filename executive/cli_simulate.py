@@ -77,8 +77,9 @@ def result_json(result) -> dict:
     }
 
 
-def _timeline(mission, k: int, method: str, result) -> str:
-    lines = [f"{mission.name}: {k} robot{'s' if k != 1 else ''}, method {method}, planned makespan {result.planned_makespan:.1f} s"]
+def _timeline(mission, k: int, method: str, result, cover: str = "standard") -> str:
+    on = "" if method == "paper" else f", cover {cover}"
+    lines = [f"{mission.name}: {k} robot{'s' if k != 1 else ''}, method {method}{on}, planned makespan {result.planned_makespan:.1f} s"]
     evs = result.events
     for i, e in enumerate(evs):
         lines.append(f"  t = {e.t:8.1f} s  {e.kind:<10} {e.detail}")
@@ -116,6 +117,7 @@ def simulate_cmd(
     ignore: list[str] = typer.Option([], "--ignore", help="Objects no longer need inspection: ID,ID,...@T.", metavar="IDS@T"),
     add_object: list[str] = typer.Option([], "--add-object", help="The objects of FILE (TOML with objects tables, checked like a mission's) appear at T: FILE@T.", metavar="FILE@T"),
     method: str = typer.Option("improved", "--method", help="Revision method: improved or paper (Section V exactly).", metavar="METHOD"),
+    cover: str = typer.Option("best", "--cover", help="best (default: the cover `plan` and `start` choose) or one of standard, no-bridges, fine, coarse.", metavar="NAME"),
     keep_or_revise: bool = typer.Option(None, "--keep-or-revise/--no-keep-or-revise",
                                         help="Keep-or-revise in revisions (beyond the paper); default: on for improved, off for paper."),
     as_json: bool = typer.Option(False, "--json", help="Print the result as JSON."),
@@ -123,10 +125,10 @@ def simulate_cmd(
     world: Path = typer.Option(None, "--world", help="World file ([[objects]]): objects the mission does not know, added when a robot first sees one (within r_max, line of sight).", metavar="FILE"),
 ) -> None:
     """Simulate a mission with robot failures, retasking, new robots, ignored and new objects."""
+    from planner.cover_choice import choose_cover, covers_to_try
     from planner.graph import build_graph
     from planner.krpp import solve
     from planner.mission import MAX_ROBOTS, load, load_objects
-    from planner.network import network_from_graph, shortest_paths
     from planner.simulate import simulate
 
     if method not in ("improved", "paper"):
@@ -138,16 +140,16 @@ def simulate_cmd(
     if not 1 <= k <= MAX_ROBOTS:
         fail(f"--robots must be between 1 and {MAX_ROBOTS} (got {k})")
     kind = "paper" if method == "paper" else "cover"  # --method paper: the paper's graph too
-    graph = build_graph(m, graph=kind)
-    net = network_from_graph(graph)
-    sp = shortest_paths(net)
-    plan = solve(net, sp, k, method=method)
+    # the cover `start` plans on (planner.cover_choice), with the plan its core makes on it
+    choice = choose_cover(m, covers_to_try(m, method, cover), lambda net, sp: solve(net, sp, k, method=method),
+                          build=lambda mission, name: build_graph(mission, graph=kind, cover=name))
+    graph, net, sp, plan = choice.graph, choice.net, choice.sp, choice.plan
     planned = plan.max_length / m.team.speed
     events = parse_events(planned, fails=fail_, retasks=retask, add_robots=add_robot, ignores=ignore, add_objects=add_object, load_objects=load_objects)
 
     def run(evs):
         return simulate(m, graph, net, sp, plan, evs, method=method, clock=time.perf_counter, keep=keep_or_revise,
-                        build=lambda mission: build_graph(mission, graph=kind))
+                        build=lambda mission: build_graph(mission, graph=kind, cover=choice.cover), cover=choice.cover)
 
     world_line = ""
     if world is None:
@@ -171,9 +173,9 @@ def simulate_cmd(
         except OSError as exc:
             fail(f"{plot}: cannot write the figure ({exc.strerror or exc})")
     if as_json:
-        typer.echo(json.dumps(result_json(result)))
+        typer.echo(json.dumps({**result_json(result), "cover": None if method == "paper" else choice.cover}))
     else:
-        typer.echo(_timeline(m, k, method, result))
+        typer.echo(_timeline(m, k, method, result, choice.cover))
     if world_line:
         typer.echo(world_line, err=as_json)
 

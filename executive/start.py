@@ -46,6 +46,8 @@ class StartConfig:
     phase (its graph and shortest paths take minutes on a large site)."""
     method: str = "improved"
     """Planner of the supervisor: improved or paper."""
+    cover: str = "best"
+    """The supervisor's cover (``executive.supervisor.SupervisorConfig.cover``)."""
     keep_or_revise: bool | None = None
     """Keep-or-revise in revisions; None: the method's default."""
     secure: bool = False
@@ -226,7 +228,7 @@ def run_start(cfg: StartConfig, stop: threading.Event | None = None) -> int:
         sup_args = ["supervisor", cfg.mission, *where, "--robots", str(k), "--heartbeat-timeout", str(cfg.heartbeat_timeout), *cred_args, *ros_args]
         if cfg.proximity is not None:
             sup_args += ["--proximity", str(cfg.proximity)]
-        sup_args += ["--method", cfg.method]
+        sup_args += ["--method", cfg.method, "--cover", cfg.cover]
         if cfg.log:
             sup_args.append("--plan-on-join")  # planned once the recorder is up: the log holds the event stream from Started
         if cfg.keep_or_revise is not None:

@@ -85,6 +85,8 @@ class SupervisorConfig:
     """Team size (default: the mission's team.robots)."""
     resume: bool = False
     method: str = "improved"
+    cover: str = "best"
+    """The cover graph's candidates: "best" (``planner.cover_choice``: plan on each, keep the shortest) or a name."""
     keep_or_revise: bool | None = None
     """Keep-or-revise in revisions; None: on for "improved", off for "paper"."""
     join_timeout: float = 30.0
@@ -183,22 +185,53 @@ class Supervisor:
     # ------------------------------------------------------------------ setup
     def load(self) -> None:
         from executive.progress import phase_line
+        from planner.cover_choice import choose_cover, covers_to_try
         from planner.graph import build_graph_timed
+        from planner.krpp import solve
         from planner.mission import load
         from planner.network import network_from_graph, shortest_paths
 
         self.mission = load(self.config.mission)
         self.ks = busmod.KeySpace(self.mission.name)
-        # each set-up phase is told on stderr as it ends: `start` shows them on a large site
-        self._graph, _ = build_graph_timed(self.mission, time.perf_counter,
-                                           lambda name, s: print(phase_line(f"graph: {name}", s), file=sys.stderr, flush=True),
-                                           graph="paper" if self.config.method == "paper" else "cover")
-        t0 = time.perf_counter()
-        self._net = network_from_graph(self._graph)
-        self._sp = shortest_paths(self._net)
-        print(phase_line(f"shortest paths ({len(self._graph.vertices)} vertices, {len(self._graph.edges)} edges)",
-                         time.perf_counter() - t0), file=sys.stderr, flush=True)
         self.k = self.config.robots or self.mission.team.robots
+        method = self.config.method
+        # the covers the routing chooses among (planner.cover_choice): a standby takes the active's
+        # choice from its Started record (rebuilt there if it differs), so it builds the standard one
+        covers = ("standard",) if self.config.standby else covers_to_try(self.mission, method, self.config.cover)
+        now = {"cover": covers[0], "built": 0.0}
+
+        def build(mission, cover):
+            now["cover"] = cover
+            label = "graph" if len(covers) == 1 else f"graph ({cover} cover)"
+            # each set-up phase is told on stderr as it ends: `start` shows them on a large site
+            graph, _ = build_graph_timed(mission, time.perf_counter,
+                                         lambda name, s: print(phase_line(f"{label}: {name}", s), file=sys.stderr, flush=True),
+                                         graph="paper" if method == "paper" else "cover", cover=cover)
+            now["built"] = time.perf_counter()
+            return graph
+
+        def plan(net, sp):
+            print(phase_line(f"shortest paths ({net.n_vertices} vertices, {len(net.edges)} edges)",
+                             time.perf_counter() - now["built"]), file=sys.stderr, flush=True)
+            t0 = time.perf_counter()
+            p = solve(net, sp, self.k, method=method)  # type: ignore[arg-type]  # the core's initial plan, on this cover
+            print(phase_line(f"plan on the {now['cover']} cover: max tour {p.max_length:.1f}", time.perf_counter() - t0),
+                  file=sys.stderr, flush=True)
+            return p
+
+        if len(covers) == 1:  # planned by the core on Started
+            self._graph = build(self.mission, covers[0])
+            self._net = network_from_graph(self._graph)
+            self._sp = shortest_paths(self._net)
+            print(phase_line(f"shortest paths ({self._net.n_vertices} vertices, {len(self._net.edges)} edges)",
+                             time.perf_counter() - now["built"]), file=sys.stderr, flush=True)
+            self.cover = covers[0]
+        else:  # the core plans again on the chosen graph (the same plan: the solver is deterministic)
+            choice = choose_cover(self.mission, covers, plan, build=build)
+            self._graph, self._net, self._sp, self.cover = choice.graph, choice.net, choice.sp, choice.cover
+            print(f"[supervisor] cover {choice.cover}: the shortest longest tour of "
+                  + ", ".join(f"{c} {m:.1f}" if m is not None else f"{c} (same graph)" for c, m in choice.tried),
+                  file=sys.stderr, flush=True)
         self._serve_graph(self.mission, self._graph, core.graph_digest(self._graph))
 
     def _serve_graph(self, mission, graph, digest: str) -> None:
@@ -356,7 +389,8 @@ class Supervisor:
     def start(self, resume: bool = False) -> None:
         """Record ``Started`` and plan (or wait for the agents' states on resume)."""
         cfg = core.CoreConfig(robots=self.k, method=self.config.method, keep_or_revise=self.config.keep_or_revise,  # type: ignore[arg-type]
-                              heartbeat_timeout=self.config.heartbeat_timeout, join_timeout=self.config.join_timeout)
+                              heartbeat_timeout=self.config.heartbeat_timeout, join_timeout=self.config.join_timeout,
+                              cover=self.cover)  # type: ignore[arg-type]
         ev = core.Started(t=self.now(), config=cfg, mission=self.mission, resume=resume)
         t0 = time.perf_counter()
         state, actions = core.start(ev, graph=self._graph, net=self._net, sp=self._sp)
@@ -814,7 +848,8 @@ class Supervisor:
             rec = self._follow.pop(self._record_seq + 1)
             ev = rec.event
             if isinstance(ev, core.Started):
-                graph = self._graph if ev.mission == self.mission else None
+                # our graph if it is the one recorded (a standby builds the standard cover; the active may have chosen another)
+                graph = self._graph if ev.mission == self.mission and ev.config.cover == self.cover else None
                 self.core, _ = core.start(ev, graph=graph, net=self._net if graph else None, sp=self._sp if graph else None)
             elif self.core is None:
                 return

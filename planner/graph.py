@@ -44,6 +44,7 @@ import shapely
 from shapely import STRtree
 from shapely.geometry import Polygon
 
+from planner.cover_variants import COVER_VARIANTS, CoverName
 from planner.geometry import (
     offset_ring,
     polyline_length,
@@ -351,6 +352,7 @@ GraphKind = Literal["cover", "paper"]
 """Which required edges: ``cover`` (default, beyond the paper: ``planner.cover``) or ``paper`` (Section III)."""
 
 
+
 _DIRECT_TEST_MAX = 600
 """Up to this many vertices every pair's segment is tested directly (cheaper
 than the z-buffer of ``planner.visibility.free_pairs`` there; same pairs)."""
@@ -394,8 +396,9 @@ def _connectivity(xy: np.ndarray, required, objects, shapes) -> tuple[np.ndarray
 
 def _construct(
     mission: Mission, clock: Callable[[], float] | None, on_step: Callable[[str, float], None] | None = None,
-    graph: GraphKind = "cover",
+    graph: GraphKind = "cover", cover: CoverName = "standard",
 ) -> tuple[InspectionGraph, dict[str, float]]:
+    variant = COVER_VARIANTS[cover]
     timings: dict[str, float] = {}
     last = [clock() if clock else 0.0]
 
@@ -512,7 +515,8 @@ def _construct(
         from planner.cover import cover_edges
 
         b = _Builder()
-        for e in cover_edges(objects, mission.sensor, groups, rings, [_cardinal(r) for r in rings], gvg, cand, direct):
+        for e in cover_edges(objects, mission.sensor, groups, rings, [_cardinal(r) for r in rings], gvg, cand, direct,
+                             piece=variant.piece * r_min, bridge=None if variant.bridges else 0.0):
             b.edge(b.vertex(e.u, e.points[0]), b.vertex(e.v, e.points[-1]), e.kind, tuple(ids[j] for j in e.objects), e.points)
     depot = b.vertex(("depot",), np.asarray(mission.depot.position, dtype=float))
     lap("boundary")
@@ -537,7 +541,7 @@ def _construct(
     return graph, timings
 
 
-def build_graph(mission: Mission, *, graph: GraphKind = "cover") -> InspectionGraph:
+def build_graph(mission: Mission, *, graph: GraphKind = "cover", cover: CoverName = "standard") -> InspectionGraph:
     """The inspection graph of a mission (Section III).
 
     Parameters
@@ -546,6 +550,7 @@ def build_graph(mission: Mission, *, graph: GraphKind = "cover") -> InspectionGr
     graph : "cover" (default, beyond the paper): the required edges are the
         cheapest cover out of all the candidates below and pieces of S_min
         (``planner.cover``); "paper": Section III exactly as described below.
+    cover : which candidates the cover graph chooses from (``COVER_VARIANTS``; ignored by "paper").
 
     Returns
     -------
@@ -565,13 +570,13 @@ def build_graph(mission: Mission, *, graph: GraphKind = "cover") -> InspectionGr
     sensor rays of dense boundary samples).  Objects without such a piece keep
     their whole S_min loop, split at its four cardinal extreme points.
     """
-    return _construct(mission, None, None, graph)[0]
+    return _construct(mission, None, None, graph, cover)[0]
 
 
 def build_graph_timed(
     mission: Mission, clock: Callable[[], float], on_step: Callable[[str, float], None] | None = None, *,
-    graph: GraphKind = "cover",
+    graph: GraphKind = "cover", cover: CoverName = "standard",
 ) -> tuple[InspectionGraph, dict[str, float]]:
     """``build_graph`` plus the duration of each step, measured with ``clock`` (seconds);
     ``on_step(name, seconds)`` is called as each step ends (progress display)."""
-    return _construct(mission, clock, on_step, graph)
+    return _construct(mission, clock, on_step, graph, cover)

@@ -45,6 +45,7 @@ from typing import Literal, Union
 
 import msgspec
 
+from planner.cover_variants import CoverName
 from planner.mission import Mission, SiteObject
 from planner.schema import TERMINAL_PHASES, robot_order
 from planner.tour import Step, Tour
@@ -125,6 +126,9 @@ class CoreConfig(msgspec.Struct, frozen=True):
     """Keep-or-revise in revisions (beyond the paper); None: on for "improved", off for "paper"."""
     heartbeat_timeout: float = 1.0
     join_timeout: float = 30.0
+    cover: CoverName = "standard"
+    """The cover graph's candidate set (``planner.graph.COVER_VARIANTS``) the initial plan chose
+    (``planner.cover_choice``): a replay, ``simulate`` and a standby build the same graph."""
 
     @property
     def keep(self) -> bool:
@@ -586,7 +590,7 @@ def start(event: Started, *, graph=None, net=None, sp=None, plan=None) -> tuple[
     if graph is None:
         from planner.graph import build_graph
 
-        graph = build_graph(event.mission, graph=event.config.graph_kind)
+        graph = build_graph(event.mission, graph=event.config.graph_kind, cover=event.config.cover)
     if net is None:
         net = network_from_graph(graph)
     if sp is None:
@@ -1206,7 +1210,7 @@ def _add_objects(cx: _Ctx, objects: list) -> tuple[bool, str]:
         return False, str(exc)
     old_graph = s.graph
     mission = msgspec.structs.replace(s.mission, objects=list(s.mission.objects) + objects)
-    graph = s.build(mission) if s.build is not None else build_graph(mission, graph=s.config.graph_kind)
+    graph = s.build(mission) if s.build is not None else build_graph(mission, graph=s.config.graph_kind, cover=s.config.cover)
     # what has been driven: every inspected edge, plus the edges live robots are finishing
     paths = [list(old_graph.edges[e].waypoints) for e in sorted(s.inspected)]
     ends: dict[str, tuple[float, float]] = {}
@@ -1414,7 +1418,7 @@ def _recover_changes(cx: _Ctx, states: dict[str, AgentReport]) -> None:
 
         mission = msgspec.structs.replace(s.mission, objects=list(best.objects))
         try:
-            graph = build_graph(mission, graph=s.config.graph_kind)
+            graph = build_graph(mission, graph=s.config.graph_kind, cover=s.config.cover)
         except Exception as exc:  # noqa: BLE001 - a bad report must not stop the resume
             graph = None
             cx.emit("planner_error", detail=f"resume: cannot rebuild the graph the agents hold ({exc!r})")

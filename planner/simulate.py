@@ -37,6 +37,7 @@ from typing import Literal
 
 import msgspec
 
+from planner.cover_variants import CoverName
 from planner.errors import EventError, MissionError
 from planner.events import Event
 from planner.graph import driven_waypoints
@@ -376,6 +377,7 @@ def simulate(
     views_fn: Callable | None = None,
     keep: bool | None = None,
     trace: Callable | None = None,
+    cover: CoverName = "standard",
 ) -> SimResult:
     """Simulate a mission with events and plan revision (Sections V, VI-B, VI-C), driving
     ``planner.mission_core.step`` as the live supervisor does.
@@ -406,6 +408,9 @@ def simulate(
     trace : callable, optional
         ``trace(state, event, next_state, actions)`` after every core step, ``Started`` first (its
         state None): the event stream a live supervisor would record (``CoreRecord``).
+    cover : CoverName
+        The cover ``graph`` was built with (``planner.cover_choice``), recorded in ``Started``
+        as the supervisor records it (a replay of the trace rebuilds that graph).
 
     Raises
     ------
@@ -462,7 +467,8 @@ def simulate(
         from planner.coverage import coverage as coverage_fn  # noqa: N806
 
     # ---- the core, started as the supervisor starts it ----
-    config = CoreConfig(robots=k, method=method, keep_or_revise=keep, heartbeat_timeout=_NEVER, join_timeout=_NEVER)
+    config = CoreConfig(robots=k, method=method, keep_or_revise=keep, heartbeat_timeout=_NEVER, join_timeout=_NEVER,
+                        cover=cover)
     state, first = start(Started(t=0.0, config=config, mission=mission), graph=graph, net=net, sp=sp, plan=plan)
     state.build, state.views = build, views_fn
     depot_pt = (graph.vertices[graph.depot].x, graph.vertices[graph.depot].y)

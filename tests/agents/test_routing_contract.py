@@ -20,9 +20,11 @@ def _wire(channel, msg):
     return out
 
 
-def agent_tours(mission, k, method):
-    """TourReports of agents given the core's initial orders (graph and orders through JSON)."""
-    state, actions = core.start(core.Started(t=0.0, config=core.CoreConfig(robots=k, method=method), mission=mission))
+def agent_tours(mission, k, method, cover="standard"):
+    """TourReports of agents given the core's initial orders (graph and orders through JSON), on the
+    cover the supervisor records (``CoreConfig.cover``: the one ``plan`` chose)."""
+    config = core.CoreConfig(robots=k, method=method, cover=cover)
+    state, actions = core.start(core.Started(t=0.0, config=config, mission=mission))
     gm = _wire("graph", GraphMessage(mission=mission.name, digest=state.digest, speed=1.0, graph=state.graph, objects=list(mission.objects)))
     reports = {}
     for a in actions:
@@ -39,8 +41,9 @@ def agent_tours(mission, k, method):
 def test_agents_drive_the_planned_tours(name, method):
     mission = load(MISSIONS / f"{name}.toml")
     k = mission.team.robots
-    _, plan, _ = plan_mission(mission, k, method)
-    state, reports = agent_tours(mission, k, method)
+    choice, _ = plan_mission(mission, k, method)
+    plan = choice.plan
+    state, reports = agent_tours(mission, k, method, choice.cover)
     assert sorted(reports) == [f"r{i + 1}" for i in range(k)]
     for i, tour in enumerate(plan.tours):
         rep = reports[f"r{i + 1}"]

@@ -84,8 +84,22 @@ def test_start_shows_the_supervisors_phase_lines_as_they_are_written(tmp_path):
 def test_the_supervisor_tells_each_set_up_phase_on_stderr(capfd):
     from executive.progress import PHASE_PREFIX
     from executive.supervisor import Supervisor, SupervisorConfig
+    from planner.cover_variants import COVER_VARIANTS
 
-    Supervisor(SupervisorConfig(mission=str(SPARSE))).load()
-    lines = [x for x in capfd.readouterr().err.splitlines() if x.startswith(PHASE_PREFIX)]
-    assert [x[len(PHASE_PREFIX):].rsplit(" ", 2)[0] for x in lines[:-1]] == [f"graph: {s}" for s in GRAPH_STEPS]
-    assert lines[-1].startswith(PHASE_PREFIX + "shortest paths (") and lines[-1].endswith(" s")
+    def phases(**kw):
+        Supervisor(SupervisorConfig(mission=str(SPARSE), **kw)).load()
+        lines = [x[len(PHASE_PREFIX):] for x in capfd.readouterr().err.splitlines() if x.startswith(PHASE_PREFIX)]
+        assert all(x.endswith(" s") for x in lines)
+        return [x.rsplit(" ", 2)[0] for x in lines]
+
+    one = phases(cover="standard")
+    assert one[:-1] == [f"graph: {s}" for s in GRAPH_STEPS] and one[-1].startswith("shortest paths (")
+    # by default a small site's graph and plan on each cover (planner.cover_choice), each phase told
+    seen = phases()
+    at = 0
+    for cover in COVER_VARIANTS:
+        assert seen[at:at + len(GRAPH_STEPS)] == [f"graph ({cover} cover): {s}" for s in GRAPH_STEPS]
+        at += len(GRAPH_STEPS)
+        assert seen[at].startswith("shortest paths (") and seen[at + 1].startswith(f"plan on the {cover} cover: max tour ")
+        at += 2
+    assert at == len(seen)

@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 import shapely
 
+from planner.cover_variants import COVER_VARIANTS
 from planner.coverage import RADIAL_SLACK, coverage
 from planner.graph import Edge, InspectionGraph, build_graph, build_graph_timed
 from planner.mission import Mission, load
@@ -277,18 +278,19 @@ def test_paper_graph_is_unchanged_by_the_option():
     assert build_graph(m, graph="paper") == build_graph_timed(m, lambda: 0.0, graph="paper")[0]
 
 
-@pytest.mark.parametrize("graph", ["cover", "paper"])
-def test_small_dense_random_fields_with_both_graphs(graph):
+@pytest.mark.parametrize(("graph", "cover"), [("cover", name) for name in COVER_VARIANTS] + [("paper", "standard")])
+def test_small_dense_random_fields_with_both_graphs(graph, cover):
     """200 small dense fields (2-5 objects, each placed 2 r_min (1.03..1.15) from an earlier one;
-    default, narrow, wide and very wide bands), with the cover graph and the paper's: E_R inspects
-    100% with no intrusion, required polylines keep the band, the depot reaches every vertex."""
+    default, narrow, wide and very wide bands), with the cover graph (each of the covers the
+    routing chooses among) and the paper's: E_R inspects 100% with no intrusion, required
+    polylines keep the band, the depot reaches every vertex."""
     bands = [(5.0, 25.0), (5.0, 8.0), (2.0, 30.0), (5.0, 50.0)]
     failures = []
     for k in range(200):
         rng = random.Random(7100 + k)
         r_min, r_max = bands[k % len(bands)]
         m = random_mission(rng, rng.randint(2, 5), tight=True, r_min=r_min, r_max=r_max)
-        g = build_graph(m, graph=graph)
+        g = build_graph(m, graph=graph, cover=cover)
         try:
             check_structure(m, g)
             check_required_geometry(m, g, whole=graph == "paper")
