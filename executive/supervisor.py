@@ -195,9 +195,12 @@ class Supervisor:
         self.ks = busmod.KeySpace(self.mission.name)
         self.k = self.config.robots or self.mission.team.robots
         method = self.config.method
-        # the covers the routing chooses among (planner.cover_choice): a standby takes the active's
-        # choice from its Started record (rebuilt there if it differs), so it builds the standard one
-        covers = ("standard",) if self.config.standby else covers_to_try(self.mission, method, self.config.cover)
+        # the covers the routing chooses among (planner.cover_choice).  A standby takes the active's
+        # choice from its Started record, and a resumed supervisor the agents' (their graph digest,
+        # planner.mission_core's resume); either rebuilds the graph there if it differs, so it plans
+        # nothing here and builds the standard cover
+        follows = (self.config.standby or self.config.resume) and self.config.cover == "best"
+        covers = ("standard",) if follows else covers_to_try(self.mission, method, self.config.cover)
         now = {"cover": covers[0], "built": 0.0}
 
         def build(mission, cover):
@@ -219,6 +222,7 @@ class Supervisor:
                   file=sys.stderr, flush=True)
             return p
 
+        self._solved = None
         if len(covers) == 1:  # planned by the core on Started
             self._graph = build(self.mission, covers[0])
             self._net = network_from_graph(self._graph)
@@ -226,9 +230,10 @@ class Supervisor:
             print(phase_line(f"shortest paths ({self._net.n_vertices} vertices, {len(self._net.edges)} edges)",
                              time.perf_counter() - now["built"]), file=sys.stderr, flush=True)
             self.cover = covers[0]
-        else:  # the core plans again on the chosen graph (the same plan: the solver is deterministic)
+        else:  # the core's initial plan is the chosen one: solve() on the chosen graph, not solved again
             choice = choose_cover(self.mission, covers, plan, build=build)
             self._graph, self._net, self._sp, self.cover = choice.graph, choice.net, choice.sp, choice.cover
+            self._solved = choice.plan
             print(f"[supervisor] cover {choice.cover}: the shortest longest tour of "
                   + ", ".join(f"{c} {m:.1f}" if m is not None else f"{c} (same graph)" for c, m in choice.tried),
                   file=sys.stderr, flush=True)
@@ -393,7 +398,7 @@ class Supervisor:
                               cover=self.cover)  # type: ignore[arg-type]
         ev = core.Started(t=self.now(), config=cfg, mission=self.mission, resume=resume)
         t0 = time.perf_counter()
-        state, actions = core.start(ev, graph=self._graph, net=self._net, sp=self._sp)
+        state, actions = core.start(ev, graph=self._graph, net=self._net, sp=self._sp, solved=None if resume else self._solved)
         if not resume:
             self.revision_ms.append((time.perf_counter() - t0) * 1000.0)
             from executive.progress import phase_line

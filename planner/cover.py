@@ -43,6 +43,11 @@ their whole S_min loop, as in the paper.
 
 The choice is deterministic (no time limit on the solver), so every process
 that builds the graph of a mission gets the same one.
+
+``piece`` and ``bridge`` set the candidates; ``planner.cover_variants`` names four
+such sets, and ``planner.cover_choice`` plans on each and keeps the one whose
+plan has the shortest longest tour (the shortest cover is not always the one
+that routes best).
 """
 
 from __future__ import annotations

@@ -505,6 +505,22 @@ def graph_digest(graph) -> str:
     return hashlib.sha256(_ENC.encode(graph)).hexdigest()
 
 
+def graph_of_digest(mission: Mission, digest: str, *, graph_kind: str = "cover",
+                    first: CoverName = "standard") -> tuple[CoverName, object] | None:
+    """``(cover, graph)`` of ``mission`` whose :func:`graph_digest` is ``digest``, or None: the cover
+    graph on ``first``, then on each other cover (``planner.cover_variants``), the paper's graph as
+    is.  A graph seen on the bus (an agent's, a status's) names no cover: this finds it."""
+    from planner.cover_variants import COVER_VARIANTS
+    from planner.graph import build_graph
+
+    covers = [first] + ([c for c in COVER_VARIANTS if c != first] if graph_kind == "cover" else [])
+    for cover in covers:
+        graph = build_graph(mission, graph=graph_kind, cover=cover)  # type: ignore[arg-type]
+        if graph_digest(graph) == digest:
+            return cover, graph  # type: ignore[return-value]
+    return None
+
+
 # -------------------------------------------------------------------- routing
 
 
@@ -581,10 +597,13 @@ class _Ctx:
         self.out.append(End("failed", why))
 
 
-def start(event: Started, *, graph=None, net=None, sp=None, plan=None) -> tuple[CoreState, list]:
+def start(event: Started, *, graph=None, net=None, sp=None, plan=None, solved=None) -> tuple[CoreState, list]:
     """The state after ``Started``: the initial plan (Section IV-A) and its orders, or (resume)
-    an empty team waiting for :class:`Resumed`.  ``graph``/``net``/``sp`` may be given to reuse them,
-    and ``plan``, the ``planner.krpp.solve(net, sp, k, method=...)`` of this config, not to solve again."""
+    an empty team waiting for :class:`Resumed`.  ``graph``/``net``/``sp`` may be given to reuse them;
+    ``plan``, a plan handed in, driven as it is (each order carries its walk, as ``simulate`` does);
+    ``solved``, exactly ``planner.krpp.solve(net, sp, k, method=...)`` of this config (e.g. from the
+    cover choice, ``planner.cover_choice``), not solved again: the orders are the ones the core would
+    make, each agent routes its own (a replay of the log solves it again and gets the same)."""
     from planner.network import network_from_graph, shortest_paths
 
     if graph is None:
@@ -599,7 +618,7 @@ def start(event: Started, *, graph=None, net=None, sp=None, plan=None) -> tuple[
     if event.resume:
         return state, []
     cx = _Ctx(state, event.t)
-    _initial_plan(cx, plan)
+    _initial_plan(cx, plan, solved)
     return cx.s, cx.out
 
 
@@ -651,14 +670,14 @@ def replay(events: Sequence, *, graph=None, net=None, sp=None, plan=None):
 # -- plan ----------------------------------------------------------------------
 
 
-def _initial_plan(cx: _Ctx, plan=None) -> None:
+def _initial_plan(cx: _Ctx, plan=None, solved=None) -> None:
     from planner.krpp import solve
 
     s = cx.s
     cfg = s.config
     given = plan is not None and len(plan.tours) == s.k
     if not given:
-        plan = solve(s.net, s.sp, s.k, method=cfg.method)
+        plan = solved if solved is not None and len(solved.tours) == s.k else solve(s.net, s.sp, s.k, method=cfg.method)
     names = [f"r{i + 1}" for i in range(s.k)]
     s.plan_seq = 1
     depot = s.graph.depot
@@ -1414,23 +1433,26 @@ def _recover_changes(cx: _Ctx, states: dict[str, AgentReport]) -> None:
         return
     best = max(states.values(), key=lambda st: (st.plan_seq, st.robot))
     if best.graph_digest != s.digest and best.objects:
-        from planner.graph import build_graph
-
         mission = msgspec.structs.replace(s.mission, objects=list(best.objects))
+        # the agents' graph may be on another cover than this supervisor's (the one the killed
+        # supervisor chose, planner.cover_choice): ours first, then the others
         try:
-            graph = build_graph(mission, graph=s.config.graph_kind, cover=s.config.cover)
+            found = graph_of_digest(mission, best.graph_digest, graph_kind=s.config.graph_kind, first=s.config.cover)
         except Exception as exc:  # noqa: BLE001 - a bad report must not stop the resume
-            graph = None
+            found = None
             cx.emit("planner_error", detail=f"resume: cannot rebuild the graph the agents hold ({exc!r})")
-        if graph is not None and graph_digest(graph) == best.graph_digest:
+        else:
+            if found is None:
+                cx.emit("planner_error", detail="resume: the agents' objects do not rebuild their graph (digest differs); keeping the mission file's")
+        if found is not None:
+            cover, graph = found
+            s.config = msgspec.structs.replace(s.config, cover=cover)  # later rebuilds (add-object) on it too
             s.mission, s.graph = mission, graph
             s.net = network_from_graph(graph)
             s.sp = shortest_paths(s.net)
             s.digest = best.graph_digest
             cx.out.append(GraphChanged(s.digest))
             s.graph_seq = min(st.plan_seq for st in states.values() if st.graph_digest == best.graph_digest)
-        elif graph is not None:
-            cx.emit("planner_error", detail="resume: the agents' objects do not rebuild their graph (digest differs); keeping the mission file's")
     known = {o.id for o in s.mission.objects}
     s.ignored = tuple(i for i in best.ignored if i in known)
     ign = set(s.ignored)

@@ -80,6 +80,7 @@ class Observer:
         self.cond = threading.Condition()
         self.events: list[Any] = []
         self.status = None
+        self._graph: tuple[str, object] | None = None
         self.progress: list[Any] = []
         self.tours: list[Any] = []
         self.assignments: list[Any] = []
@@ -142,6 +143,17 @@ class Observer:
 
     def phase(self, *phases: str) -> bool:
         return self.status is not None and self.status.phase in phases
+
+    def graph(self, mission, method: str = "improved"):
+        """The graph of ``mission`` whose digest the last status reports (built once per digest)."""
+        from planner.mission_core import graph_of_digest
+
+        digest = self.status.graph_digest if self.status is not None else ""
+        if self._graph is None or self._graph[0] != digest:
+            found = graph_of_digest(mission, digest, graph_kind="paper" if method == "paper" else "cover")
+            assert found is not None, f"no cover of {mission.name} has the digest {digest!r} of the last status"
+            self._graph = (digest, found[1])
+        return self._graph[1]
 
     def driven_paths(self, graph) -> list[list[tuple[float, float]]]:
         """Each driven edge's polyline, from the progress reports: the edges finished, and the
@@ -250,9 +262,9 @@ class MissionRun(CleanSetUp):
         return self.obs.status
 
     def graph(self):
-        from planner.graph import build_graph
-
-        return build_graph(self.mission)
+        """The graph the mission runs on (the digest its statuses report): the supervisor may have
+        chosen another cover than the standard one (``planner.cover_choice``)."""
+        return self.obs.graph(self.mission)
 
     def coverage_pct(self) -> float:
         from planner.coverage import coverage

@@ -103,7 +103,6 @@ def test_convert_writes_a_toml_mission_that_loads_back_the_same(tmp_path):
 
 def test_start_on_the_geojson_site_covers_it_and_log_paths_exports_wgs84(tmp_path):
     from planner.coverage import coverage
-    from planner.graph import build_graph
 
     site = load_site(SITE)
     mission = site.mission
@@ -118,7 +117,7 @@ def test_start_on_the_geojson_site_covers_it_and_log_paths_exports_wgs84(tmp_pat
         out, _ = p.communicate(timeout=150)
         assert p.returncode == 0, out
         assert "coverage 100.0%" in out, out
-        rep = coverage(mission.objects, mission.sensor, obs.driven_paths(build_graph(mission)))
+        rep = coverage(mission.objects, mission.sensor, obs.driven_paths(obs.graph(mission)))
         assert rep.overall_pct >= 99.9, rep.per_object
         assert not rep.intrusions
     finally:

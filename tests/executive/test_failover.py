@@ -79,9 +79,8 @@ class FailoverRun(CleanSetUp):
 
     def coverage_pct(self) -> float:
         from planner.coverage import coverage
-        from planner.graph import build_graph
 
-        paths = self.obs.driven_paths(build_graph(self.mission))
+        paths = self.obs.driven_paths(self.obs.graph(self.mission))
         return coverage(self.mission.objects, self.mission.sensor, paths).overall_pct
 
     def logs(self) -> str:

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import pytest
+
 from executive import bus
 from executive.supervisor import Supervisor, SupervisorConfig
 from tests.executive.procs import MISSIONS
@@ -65,9 +67,11 @@ def test_add_object_on_the_edge_a_robot_drives_replans_it_from_where_it_turns_ba
         s.close()
 
 
-def test_resume_rebuilds_the_edited_graph_from_the_agents(monkeypatch):
+@pytest.mark.parametrize("cover", ["standard", "fine"])
+def test_resume_rebuilds_the_edited_graph_from_the_agents(monkeypatch, cover):
     """``--resume`` after add-object and ignore: the objects and ignored ids the agents hold give the
-    same graph (digest), the same required set, and what was inspected before the change."""
+    same graph (digest), the same required set, and what was inspected before the change; on
+    whichever cover the killed supervisor had chosen (``planner.cover_choice``), which is adopted."""
     import msgspec
 
     from executive.messages import AgentState, encode, graph_digest
@@ -77,7 +81,7 @@ def test_resume_rebuilds_the_edited_graph_from_the_agents(monkeypatch):
     mission = load(MISSIONS / "sparse.toml")
     new = SiteObject(id="new-tank", circle=Circle((120.0, 10.0), 6.0))
     edited = msgspec.structs.replace(mission, objects=list(mission.objects) + [new])
-    graph = build_graph(edited)
+    graph = build_graph(edited, cover=cover)
     digest = graph_digest(graph)
     ign = {"east-2"}
     required = {e.id for e in graph.edges if e.required and not (e.objects and set(e.objects) <= ign)}
@@ -98,7 +102,7 @@ def test_resume_rebuilds_the_edited_graph_from_the_agents(monkeypatch):
         monkeypatch.setattr("executive.supervisor.busmod.query", lambda *a, **k: [encode(st) for st in states])
         s.resume_state()
         c = s.core
-        assert c.digest == digest and c.ignored == ("east-2",)
+        assert c.digest == digest and c.ignored == ("east-2",) and c.config.cover == cover
         assert set(hint) | set(done) <= c.inspected
         assert {r.status.value for r in c.robots.values()} == {"active"}
         assert set(c.required) == required

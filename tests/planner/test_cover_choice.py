@@ -85,6 +85,11 @@ def test_the_core_builds_the_recorded_cover_and_a_log_without_one_is_the_standar
     state, actions = core.start(core.Started(t=0.0, config=cfg, mission=m))
     assert state.graph == build_graph(m, cover="fine") != build_graph(m)
     assert {a.order.graph_digest for a in actions if isinstance(a, core.Publish)} == {core.graph_digest(state.graph)}
+    # the supervisor hands in the chosen plan (solve() on that graph) instead of solving again:
+    # the same orders as the core's own (what a replay of the log makes), no walk given
+    again, same = core.start(core.Started(t=0.0, config=cfg, mission=m), graph=state.graph, net=state.net, sp=state.sp,
+                             solved=solve(state.net, state.sp, 3))
+    assert same == actions and all(a.order.given is None for a in same if isinstance(a, core.Publish))
     # a log written before covers were recorded decodes as the standard cover
     raw = msgspec.json.decode(msgspec.json.encode(core.CoreConfig(robots=3)))
     del raw["cover"]
