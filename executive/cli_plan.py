@@ -18,7 +18,7 @@ if TYPE_CHECKING:  # pragma: no cover
 # every `bcov-mission` invocation, agent and recorder child loads this module,
 # and a module-level import would add about half a second to each start-up.
 
-__all__ = ["register", "krpp_json", "plan_json", "plan_mission"]
+__all__ = ["register", "cover_line", "krpp_json", "plan_json", "plan_mission"]
 
 _METHODS = ("improved", "paper")
 
@@ -85,7 +85,7 @@ def _summary(plan: Plan, title: str, extra_timings: dict[str, float] | None = No
     return lines
 
 
-def _cover_line(choice) -> str:
+def cover_line(choice) -> str:
     """Which cover the plan is on, and the longest tour of each cover tried."""
     if sum(m is not None for _, m in choice.tried) == 1:
         return f"cover {choice.cover}" + (" (the other covers give the same graph)" if len(choice.tried) > 1 else "")
@@ -272,7 +272,7 @@ def plan_cmd(
     lines = _summary(plan, head)
     lines[-1] = "time (ms): " + ", ".join(f"{key} {v:.1f}" for key, v in timings.items())
     if method != "paper":
-        lines.insert(-1, _cover_line(choice))
+        lines.insert(-1, cover_line(choice))
     if plan.unreachable:
         lines.append(f"WARNING: {len(plan.unreachable)} required edges cannot be reached from the depot: {list(plan.unreachable)[:20]}")
     if doc["idle_robots"]:

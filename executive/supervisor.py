@@ -184,6 +184,7 @@ class Supervisor:
 
     # ------------------------------------------------------------------ setup
     def load(self) -> None:
+        from executive.cli_plan import cover_line
         from executive.progress import phase_line
         from planner.cover_choice import choose_cover, covers_to_try
         from planner.graph import build_graph_timed
@@ -234,9 +235,7 @@ class Supervisor:
             choice = choose_cover(self.mission, covers, plan, build=build)
             self._graph, self._net, self._sp, self.cover = choice.graph, choice.net, choice.sp, choice.cover
             self._solved = choice.plan
-            print(f"[supervisor] cover {choice.cover}: the shortest longest tour of "
-                  + ", ".join(f"{c} {m:.1f}" if m is not None else f"{c} (same graph)" for c, m in choice.tried),
-                  file=sys.stderr, flush=True)
+            print(f"[supervisor] {cover_line(choice)}", file=sys.stderr, flush=True)
         self._serve_graph(self.mission, self._graph, core.graph_digest(self._graph))
 
     def _serve_graph(self, mission, graph, digest: str) -> None:
