@@ -11,17 +11,35 @@ already seen from elsewhere, tangent edges that only connect).
 
 Here the candidates are all the curves the paper's construction offers (GVG
 chains, every tangent and direct edge), the S_min curve of every object cut
-into short pieces (at the tangent points, the four cardinal points and
-regularly in between), and the two outer common tangents of every pair of
-S_min curves less than 2 r_min apart (issue 10: "any other candidate worth
-adding").  With the outer arcs, those two segments close one curve around the
-pair that inspects the facing sides from the gap's two mouths, so a cover can
-be a closed loop around a tight pair instead of both loops minus their facing
-arcs, whose loose ends the router then has to pair by deadheading (measured
-with benchmarks/baselines.py on the 20 seeded dense fields and the shipped
-missions: mean longest tour / loops baseline 0.924 -> 0.914, dense 0.855 ->
-0.834; not everywhere: field-120 at k = 6 and a fixed 120 rounds, 2494 -> 2531,
-with 4.6% less required length).  What each candidate inspects is computed exactly with
+into short pieces (at the tangent points, the four cardinal points, both ends
+of the arc around every sharp polygon corner and regularly in between), and
+the two outer common tangents of every pair of S_min curves less than
+r_max - r_min apart (issue 10: "any other candidate worth adding").  With the
+outer arcs, those two segments close one curve around the pair that inspects
+the facing sides from the gap's two mouths, so a cover can be a closed loop
+around a close pair instead of both loops minus their facing arcs, whose
+loose ends the router then has to pair by deadheading (measured with
+benchmarks/baselines.py on the 20 seeded dense fields and the shipped
+missions, tangents of curves less than 2 r_min apart: mean longest tour /
+loops baseline 0.924 -> 0.914, dense 0.855 -> 0.834; reaching r_max - r_min
+instead, with the covers chosen among (``planner.cover_choice``): 11 -> 13 of
+the 23 cases <= 0.9, field-120 at k = 6 2490 -> 2437; reaching r_max: 11, and
+field-120 2548).
+
+The arc of S_min around a polygon corner inspects the corner point only: all
+its points lie in the corner's normal cone (Section II), and the two sides'
+offset segments already inspect the corner, at their ends.  So each arc around
+a corner turning by at least ``CORNER_TURN`` is a piece of its own, a cover
+leaves it out unless it inspects a neighbour, and the router may cut the
+corner on the straight chord (a connectivity edge, shorter than the arc); a
+lone polygon's cover is its sides' offset segments.  Any tour on the arcs maps
+to one on the chords that is no longer, and the one-loop-per-object baseline
+pays every arc.  Measured (benchmarks/baselines.py, with the choice among
+covers): 10 -> 11 of the 23 cases <= 0.9, required length 3-8% less on fields
+with polygons; 6 of the 23 longer by up to 1.5% (the search lands elsewhere).
+Circles and ellipses (128-gons, corners of 2.8 degrees) are not cut.
+
+What each candidate inspects is computed exactly with
 ``planner.coverage.inspected_intervals_each`` (Section II), each object's
 boundary is cut into the elementary intervals of those inspected arcs, and a
 minimum-cost cover is solved per inspection region as a small integer
@@ -39,7 +57,7 @@ integer program 10x slower): the cover's pieces of neighbouring S_min curves
 are a few metres apart, the router pairs their ends cheaply, and the length
 saved by the minimum cover outweighs it.  So the default is 0; the option
 stays for sites where the pieces lie far apart.  Regions with one object get
-their whole S_min loop, as in the paper.
+their whole S_min loop, as in the paper, less the arcs around sharp corners.
 
 The choice is deterministic (no time limit on the solver), so every process
 that builds the graph of a mission gets the same one.
@@ -142,8 +160,54 @@ def _bridges(objects, groups, rings, r_min: float, reach: float) -> list[tuple[i
     return out
 
 
-def _candidates(groups, rings, anchors, gvg: Gvg, tangents, directs, piece: float, bridges=()) -> list[_Cand]:
+CORNER_TURN = np.pi / 6.0
+"""Corners of an object's polygon that turn by at least this much get their S_min arc as a
+piece of its own (:func:`_corner_runs`)."""
+
+
+def _corner_runs(shape, ring: np.ndarray, min_turn: float = CORNER_TURN) -> list[tuple[int, int]]:
+    """The S_min arcs around the sharp corners of ``shape``: ``(first, last)`` ring indices.
+
+    Every point of the arc around a polygon corner lies in the corner's normal cone, so it
+    inspects that one corner point and no length of its own object's boundary (Section II's
+    sensor model, coverage by boundary length); the two sides' offset segments inspect the
+    whole boundary, their ends included, between them.  So the arc is a piece of its own: a
+    cover may leave it out and the router may cut the corner on the chord (issue 10: the
+    loops baseline pays every arc)."""
+    coords = np.asarray(shape.exterior.coords)[:-1]
+    if len(coords) < 3:
+        return []
+    d1 = coords - np.roll(coords, 1, axis=0)
+    d2 = np.roll(coords, -1, axis=0) - coords
+    turn = np.abs(np.arctan2(d1[:, 0] * d2[:, 1] - d1[:, 1] * d2[:, 0], np.einsum("ij,ij->i", d1, d2)))
+    m = len(ring)
+    out: list[tuple[int, int]] = []
+    for corner in coords[turn >= min_turn]:
+        # the arc's points are the ring points nearest the corner, all at the offset distance
+        # (the sides' offset segments are farther, but for their ends, the arc's ends)
+        dist = np.hypot(ring[:, 0] - corner[0], ring[:, 1] - corner[1])
+        at = np.flatnonzero(dist <= dist.min() * (1.0 + 1e-7))
+        if len(at) < 2:
+            continue
+        if at[-1] - at[0] > m // 2:  # the run wraps around index 0
+            at = np.sort(np.where(at < m // 2, at + m, at))
+        if at[-1] - at[0] != len(at) - 1:
+            continue  # not one run of the ring: leave the corner to the regular pieces
+        out.append((int(at[0]) % m, int(at[-1]) % m))
+    return out
+
+
+def _in_run(a: int, c: int, run: tuple[int, int], m: int) -> bool:
+    """Whether the ring piece a -> c (counter-clockwise) lies within the run (cyclic indices)."""
+    lo, hi = run
+    span = (hi - lo) % m
+    return (a - lo) % m <= span and (c - lo) % m <= span and (c - a) % m <= span
+
+
+def _candidates(groups, rings, anchors, gvg: Gvg, tangents, directs, piece: float, bridges=(),
+                corners=None) -> list[_Cand]:
     region_of = {j: gi for gi, g in enumerate(groups) for j in g}
+    corners = corners if corners is not None else [[] for _ in rings]
     out: list[_Cand] = []
     for c in gvg.chains:
         out.append(_Cand(("gvg", c.u), ("gvg", c.v), "gvg", tuple(c.objects), c.points, region_of[c.objects[0]]))
@@ -161,10 +225,13 @@ def _candidates(groups, rings, anchors, gvg: Gvg, tangents, directs, piece: floa
         pts = np.array([rings[a][ia], rings[b][ib]])
         out.append(_Cand(("ring", a, ia), ("ring", b, ib), "tangent", (a, b), pts, region_of[a]))
     for j, ring in enumerate(rings):
+        for run in corners[j]:
+            must[j].update(run)
         cuts = _ring_splits(ring, must[j], piece)
         for k, a in enumerate(cuts):
             c = cuts[(k + 1) % len(cuts)]
-            out.append(_Cand(("ring", j, a), ("ring", j, c), "boundary", (j,), ring_slice(ring, a, c), region_of[j]))
+            kind = "corner" if any(_in_run(a, c, run, len(ring)) for run in corners[j]) else "boundary"
+            out.append(_Cand(("ring", j, a), ("ring", j, c), kind, (j,), ring_slice(ring, a, c), region_of[j]))
     return out
 
 
@@ -331,7 +398,7 @@ def cover_edges(
     odd_cost : price of an odd-degree vertex (default 0: length only; see the module docstring).
     piece : S_min curves are cut about every ``piece`` of arc length (default ``2 * r_min``).
     bridge : S_min curves closer than this get their outer common tangents as candidates
-        (default ``min(2 r_min, r_max - r_min)``; 0: none).
+        (default ``r_max - r_min``; 0: none).
 
     Returns
     -------
@@ -342,9 +409,11 @@ def cover_edges(
     r_min = sensor.r_min
     odd_cost = 0.0 if odd_cost is None else odd_cost
     piece = 2.0 * r_min if piece is None else piece
-    bridge = min(2.0 * r_min, sensor.r_max - r_min) if bridge is None else bridge
+    bridge = (sensor.r_max - r_min) if bridge is None else bridge
     bridges = _bridges(objects, groups, rings, r_min, bridge) if bridge > 0 else []
-    cands = _candidates(groups, rings, anchors, gvg, tangents, directs, piece, bridges)
+    shapes = shapes_of(list(objects))
+    corners = [_corner_runs(sh, r) for sh, r in zip(shapes, rings)]
+    cands = _candidates(groups, rings, anchors, gvg, tangents, directs, piece, bridges, corners)
     chosen: list[_Cand] = []
     for gi, members in enumerate(groups):
         mine = [c for c in cands if c.region == gi]
@@ -355,4 +424,5 @@ def cover_edges(
         flags = _solve_region(n_rows, rows, cols, mine, odd_cost)
         duty = _duties(mine, flags, constraints)
         chosen.extend(c._replace(objects=tuple(sorted(duty[i])) or c.objects) for i, c in enumerate(mine) if flags[i])
+    chosen = [c._replace(kind="boundary") if c.kind == "corner" else c for c in chosen]
     return [CoverEdge(c.u, c.v, c.kind, c.objects, c.points) for c in _merge_runs(chosen, anchors)]

@@ -29,8 +29,10 @@ Construction (Williams & Burdick, ICRA 2006, Section III), one module per step:
 
 That is ``graph="paper"``.  The default, ``graph="cover"`` (beyond the paper),
 replaces the required edges of steps 4-5 by the cheapest cover out of all the
-GVG, tangent and direct candidates and pieces of every S_min curve
-(``planner.cover``); step 6 is the same.
+GVG, tangent and direct candidates, pieces of every S_min curve and the outer
+common tangents of close pairs (``planner.cover``; an arc around a sharp
+polygon corner, which inspects the corner point only, is left out); step 6 is
+the same.
 """
 
 from __future__ import annotations

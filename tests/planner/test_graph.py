@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 import random
 
 import numpy as np
@@ -134,10 +135,10 @@ def check_all(m: Mission, g: InspectionGraph, *, complete: bool = True, whole: b
 
 @pytest.mark.parametrize(
     "obj",
-    [circle("c", (40.0, 40.0), 8.0), square("s", (40.0, 40.0), 16.0), ellipse("e", (40.0, 40.0), (12.0, 5.0), 25.0)],
-    ids=["circle", "square", "ellipse"],
+    [circle("c", (40.0, 40.0), 8.0), ellipse("e", (40.0, 40.0), (12.0, 5.0), 25.0)],
+    ids=["circle", "ellipse"],
 )
-def test_lone_object_is_one_loop_split_at_four_cardinal_points(obj):
+def test_lone_round_object_is_one_loop_split_at_four_cardinal_points(obj):
     m = mission_from([obj])
     g = build_graph(m)
     check_all(m, g)
@@ -153,6 +154,29 @@ def test_lone_object_is_one_loop_split_at_four_cardinal_points(obj):
         assert ends[:, axis].min() == pytest.approx(loop[:, axis].min())
     # The loop closes: each vertex starts one edge and ends another.
     assert sorted(e.u for e in req) == sorted(e.v for e in req)
+
+
+def test_lone_polygon_drops_its_corner_arcs_and_keeps_both_ends_of_every_side():
+    """The S_min arc around a corner inspects the corner point only (Section II: its points are in
+    the corner's normal cone), so the cover graph requires the sides' offset segments and no arc;
+    every boundary point is still inspected (check_all), the corner points by the segments' ends,
+    and a robot may cut each corner on the straight chord.  The paper's graph keeps the loop."""
+    side, r_min = 16.0, 5.0
+    m = mission_from([square("s", (40.0, 40.0), side)])
+    g = build_graph(m)
+    check_all(m, g)
+    req = _required(g)
+    assert {e.kind for e in req} == {"boundary"}
+    assert sum(e.cost for e in req) == pytest.approx(4 * side, rel=1e-6)  # the sides, no arc
+    for e in req:  # each a straight piece of one side's offset segment, r_min out
+        pts = np.asarray(e.waypoints)
+        assert np.ptp(pts[:, 0]) < 1e-9 or np.ptp(pts[:, 1]) < 1e-9
+    ends = {(round(g.vertices[x].x, 6), round(g.vertices[x].y, 6)) for e in req for x in (e.u, e.v)}
+    for cx, cy in [(32.0, 32.0), (48.0, 32.0), (48.0, 48.0), (32.0, 48.0)]:  # both arc ends are vertices
+        near = [p for p in ends if math.isclose(math.hypot(p[0] - cx, p[1] - cy), r_min, rel_tol=1e-2)]
+        assert len(near) == 2, (cx, cy, near)
+    paper = _required(build_graph(m, graph="paper"))
+    assert sum(e.cost for e in paper) == pytest.approx(4 * side + 2 * math.pi * r_min, rel=1e-2)
 
 
 def test_pair_in_a_multiview_region_uses_the_gvg_and_drops_part_of_each_loop():
