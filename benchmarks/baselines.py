@@ -43,6 +43,7 @@ others: one or a few inspection regions made of close clusters.
 
     python benchmarks/baselines.py [--fields 20] [--seconds 1.0] [--ks 1..10]
     python benchmarks/baselines.py --only dense,dense-s3 --no-sub --no-field120   # a quick subset
+    python benchmarks/baselines.py --route-check 30 ...   # column ort: OR-Tools routing our graph, over ours
 
 Needs the ``bench`` extra (``pip install -e '.[bench]'``: ortools).
 """
@@ -155,7 +156,9 @@ def _min_max_routes(dist: np.ndarray, service: np.ndarray, k: int, seconds: floa
         cap *= 1.15
 
 
-def _min_max_try(dist, service, k, seconds, cap):
+def _min_max_try(dist, service, k, seconds, cap, alternatives=None):
+    """One OR-Tools run with each robot's length capped at ``cap``; ``alternatives``: groups of
+    nodes of which exactly one is visited (the two directions of a required edge), else every node."""
     from ortools.constraint_solver import pywrapcp, routing_enums_pb2
 
     n = len(dist)
@@ -172,6 +175,8 @@ def _min_max_try(dist, service, k, seconds, cap):
     routing.SetArcCostEvaluatorOfAllVehicles(cb)
     routing.AddDimension(cb, 0, int(cap * SCALE), True, "length")
     routing.GetDimensionOrDie("length").SetGlobalSpanCostCoefficient(100)
+    for group in alternatives or ():
+        routing.AddDisjunction([mgr.NodeToIndex(x) for x in group], 10**12, 1)
     params = pywrapcp.DefaultRoutingSearchParameters()
     params.first_solution_strategy = routing_enums_pb2.FirstSolutionStrategy.PARALLEL_CHEAPEST_INSERTION
     params.local_search_metaheuristic = routing_enums_pb2.LocalSearchMetaheuristic.GUIDED_LOCAL_SEARCH
@@ -189,6 +194,23 @@ def _min_max_try(dist, service, k, seconds, cap):
             idx = sol.Value(routing.NextVar(idx))
         routes.append(seq)
     return routes
+
+
+def _route_check(net, sp, k: int, seconds: float, cap: float) -> float:
+    """OR-Tools min-max routing of our graph's required edges (``--route-check``): node 2i + 1 drives
+    required edge i from u to v, node 2i + 2 from v to u, exactly one of them is visited, travel is
+    the network's shortest paths.  Its longest route against our plan's says how much the routing
+    (Section IV) leaves on the table, apart from the cover."""
+    req = list(net.required)
+    starts = [net.depot] + [x for e in req for x in (net.edges[e].u, net.edges[e].v)]
+    ends = [net.depot] + [x for e in req for x in (net.edges[e].v, net.edges[e].u)]
+    service = np.array([0.0] + [net.edges[e].cost for e in req for _ in (0, 1)])
+    dist = sp.dist[np.ix_(ends, starts)]
+    pairs = [[2 * i + 1, 2 * i + 2] for i in range(len(req))]
+    while (routes := _min_max_try(dist, service, k, seconds, cap, pairs)) is None:
+        cap *= 1.15
+    return max((sum(dist[a, b] + service[b] for a, b in zip([0, *r], r)) + dist[r[-1], 0] if r else 0.0)
+               for r in routes)
 
 
 def _blind(mission, k: int, seconds: float) -> float:
@@ -249,6 +271,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--only", default="", help="comma-separated case names to run (e.g. dense,dense-s3); default all")
     ap.add_argument("--no-field120", action="store_true", help="skip the field-120 k=1..10 table")
     ap.add_argument("--no-sub", action="store_true", help="skip the subdivision-graph columns of the case table")
+    ap.add_argument("--route-check", type=float, default=0.0, metavar="S",
+                    help="also route our graph's required edges with OR-Tools for S seconds per case (column 'ort': "
+                         "its longest route / ours; below 1 is what our routing leaves on the table)")
     ap.add_argument("--budget", type=float, default=5.0,
                     help="seconds of balance phase of the subdivision graph on missions of more than 50 objects "
                          "(default iterations on its ~1,700 required edges take minutes), and of both graphs in the "
@@ -263,7 +288,7 @@ def main(argv: list[str] | None = None) -> int:
           f"{args.seconds:g} s search per 40 objects) and vs the subdivision graph; ratio = ours / baseline")
     hdr = (f"{'mission':16} {'n':>4} {'k':>3} {'ours':>8} {'blind':>8} {'honest':>8} {'sub':>8} "
            f"{'/blind':>7} {'/honest':>7} {'/sub':>6} {'req/lp':>6} {'ideal':>6} {'dead':>7} {'own':>7} {'max/LB':>6} {'standard':>8} {'cover':>10}"
-           + (f" {'paper':>8} {'p/blind':>7}" if args.paper else ""))
+           + (f" {'paper':>8} {'p/blind':>7}" if args.paper else "") + (f" {'ort':>6}" if args.route_check else ""))
     print(hdr)
     print("-" * len(hdr))
     worst_blind, worst_sub, multi, met = 0.0, 0.0, 0, 0
@@ -291,6 +316,8 @@ def main(argv: list[str] | None = None) -> int:
         if args.paper:
             p = _ours(mission, k, budget, "paper")
             line += f" {_fmt(p)} {p / blind:7.3f}"
+        if args.route_check:
+            line += f" {_route_check(net, choice.sp, k, args.route_check, ours * 1.02) / ours:6.3f}"
         print(line, flush=True)
         if len(mission.objects) > 1:
             multi += 1
