@@ -36,7 +36,7 @@ lone polygon's cover is its sides' offset segments.  Any tour on the arcs maps
 to one on the chords that is no longer, and the one-loop-per-object baseline
 pays every arc.  Measured (benchmarks/baselines.py, with the choice among
 covers): 10 -> 11 of the 23 cases <= 0.9, required length up to 7% less on fields
-with polygons; 6 of the 23 longer by up to 1.5% (the search lands elsewhere).
+with polygons; 6 of the 23 longer by up to 1.6% (the search lands elsewhere).
 Circles and ellipses (128-gons, corners of 2.8 degrees) are not cut.
 
 What each candidate inspects is computed exactly with
