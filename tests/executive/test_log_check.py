@@ -151,4 +151,6 @@ def test_log_paths_after_add_object_follow_the_poses(eventful_log):
         inner, ends = p.waypoints[1:-1], (p.waypoints[0], p.waypoints[-1])
         assert max((sampled.distance(Point(q)) for q in inner), default=0.0) < max(5.0, stretch / 2 + 0.5), (p.robot, stretch)
         assert max(sampled.distance(Point(q)) for q in ends) < max(5.0, stretch + 0.5), (p.robot, stretch, ends)
-        assert 0.9 * length(pts) <= length(p) <= 1.25 * length(pts) + 1.0, (p.robot, length(p), length(pts))
+        # and the poses miss up to a walk between samples at each end (CI: r3, killed early, drawn 76.8 m
+        # against 53.7 m of poses whose first sample was 6.3 m from the depot)
+        assert 0.9 * length(pts) <= length(p) <= 1.25 * (length(pts) + 2 * stretch) + 1.0, (p.robot, length(p), length(pts), stretch)
