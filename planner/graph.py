@@ -570,7 +570,10 @@ def build_graph(mission: Mission, *, graph: GraphKind = "cover", cover: CoverNam
     the GVG cut points, and a piece of it is dropped when the GVG and the
     tangent edges already inspect all of its boundary (checked on the
     sensor rays of dense boundary samples).  Objects without such a piece keep
-    their whole S_min loop, split at its four cardinal extreme points.
+    their whole S_min loop, split at its four cardinal extreme points ("paper").
+    The cover graph leaves out the arc around every sharp polygon corner (it
+    inspects the corner point only), so a lone polygon's required edges are its
+    sides' offset segments and a robot cuts each corner on a connectivity edge.
     """
     return _construct(mission, None, None, graph, cover)[0]
 
