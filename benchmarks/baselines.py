@@ -138,7 +138,8 @@ def _build_subdivision(mission):
         weed *= 2
 
 
-def _min_max_routes(dist: np.ndarray, service: np.ndarray, k: int, seconds: float) -> list[list[int]]:
+def _min_max_routes(dist: np.ndarray, service: np.ndarray, k: int, seconds: float, *,
+                    cap: float | None = None, alternatives=None) -> list[list[int]]:
     """OR-Tools min-max routing: node 0 is the depot, node i the i-th loop; the
     cost of arc i -> j is ``dist[i, j] + service[j]``.  Returns each robot's
     sequence of nodes (depot excluded).
@@ -146,11 +147,12 @@ def _min_max_routes(dist: np.ndarray, service: np.ndarray, k: int, seconds: floa
     The span cost alone lets the first solution put every loop on one robot,
     which guided local search then takes long to undo; so each robot's length
     is also capped, at a balanced share first, the cap loosened until a
-    solution is found (the span cost then lowers the longest route)."""
-    share = (service.sum() + dist[0].max() * 2.0 * k) / k
-    cap = 1.0 * share
+    solution is found (the span cost then lowers the longest route).  ``cap``: the first cap
+    (default that share); ``alternatives``: as ``_min_max_try``."""
+    if cap is None:
+        cap = (service.sum() + dist[0].max() * 2.0 * k) / k
     while True:
-        routes = _min_max_try(dist, service, k, seconds, cap)
+        routes = _min_max_try(dist, service, k, seconds, cap, alternatives)
         if routes is not None:
             return routes
         cap *= 1.15
@@ -207,10 +209,13 @@ def _route_check(net, sp, k: int, seconds: float, cap: float) -> float:
     service = np.array([0.0] + [net.edges[e].cost for e in req for _ in (0, 1)])
     dist = sp.dist[np.ix_(ends, starts)]
     pairs = [[2 * i + 1, 2 * i + 2] for i in range(len(req))]
-    while (routes := _min_max_try(dist, service, k, seconds, cap, pairs)) is None:
-        cap *= 1.15
-    return max((sum(dist[a, b] + service[b] for a, b in zip([0, *r], r)) + dist[r[-1], 0] if r else 0.0)
-               for r in routes)
+    return _longest(_min_max_routes(dist, service, k, seconds, cap=cap, alternatives=pairs), dist, service)
+
+
+def _longest(routes, dist: np.ndarray, service: np.ndarray) -> float:
+    """The longest of the depot-to-depot routes (node sequences, depot 0 left out): service plus travel."""
+    return max((sum(service[i] for i in seq) + sum(dist[a, b] for a, b in zip([0, *seq], [*seq, 0]))
+                for seq in routes), default=0.0)
 
 
 def _blind(mission, k: int, seconds: float) -> float:
@@ -220,9 +225,7 @@ def _blind(mission, k: int, seconds: float) -> float:
     geoms = np.asarray([shapely.Point(mission.depot.position), *rings], dtype=object)
     dist = shapely.distance(geoms[:, None], geoms[None, :])
     service = np.array([0.0] + [r.length for r in rings])
-    routes = _min_max_routes(dist, service, k, seconds)
-    return max((sum(service[i] for i in seq) + sum(dist[a, b] for a, b in zip([0, *seq], [*seq, 0]))
-                for seq in routes), default=0.0), float(service.sum())
+    return _longest(_min_max_routes(dist, service, k, seconds), dist, service), float(service.sum())
 
 
 def _honest(mission, k: int, seconds: float, sub) -> float:

@@ -79,7 +79,7 @@ from scipy.sparse import csr_matrix, hstack, identity
 from scipy.spatial import ConvexHull
 
 from planner.coverage import inspected_intervals_each
-from planner.geometry import polyline_length, ring_slice, segments_near
+from planner.geometry import polyline_length, ring_slice, segments_near, unwrap_ring_run
 from planner.gvg import Gvg
 from planner.mission import Sensor, SiteObject
 from planner.shapes import shapes_of
@@ -126,7 +126,7 @@ def _ring_splits(ring: np.ndarray, must: set[int], piece: float) -> list[int]:
     return sorted(must | set(regular.tolist()))
 
 
-def _bridges(objects, groups, rings, r_min: float, reach: float) -> list[tuple[int, int, int, int]]:
+def _bridges(shapes, groups, rings, r_min: float, reach: float) -> list[tuple[int, int, int, int]]:
     """Outer common tangents of neighbouring S_min curves: ``(a, ia, b, ib)``, the
     segment from ring index ia of object a to ring index ib of object b.
 
@@ -152,7 +152,6 @@ def _bridges(objects, groups, rings, r_min: float, reach: float) -> list[tuple[i
                 p, q = (x, y) if x < na else (y, x)
                 out.append((a, int(p), b, int(q - na)))
     if out:
-        shapes = shapes_of(list(objects))
         starts = np.array([rings[a][ia] for a, ia, _, _ in out])
         ends = np.array([rings[b][ib] for _, _, b, ib in out])
         bad = segments_near(starts, ends, shapely.STRtree(shapes), r_min * (1.0 - 5e-4))
@@ -189,8 +188,7 @@ def _corner_runs(shape, ring: np.ndarray, min_turn: float = CORNER_TURN) -> list
         at = np.flatnonzero(dist <= dist.min() * (1.0 + 1e-7))
         if len(at) < 2:
             continue
-        if at[-1] - at[0] > m // 2:  # the run wraps around index 0
-            at = np.sort(np.where(at < m // 2, at + m, at))
+        at = unwrap_ring_run(at, m)
         if at[-1] - at[0] != len(at) - 1:
             continue  # not one run of the ring: leave the corner to the regular pieces
         out.append((int(at[0]) % m, int(at[-1]) % m))
@@ -410,8 +408,8 @@ def cover_edges(
     odd_cost = 0.0 if odd_cost is None else odd_cost
     piece = 2.0 * r_min if piece is None else piece
     bridge = (sensor.r_max - r_min) if bridge is None else bridge
-    bridges = _bridges(objects, groups, rings, r_min, bridge) if bridge > 0 else []
     shapes = shapes_of(list(objects))
+    bridges = _bridges(shapes, groups, rings, r_min, bridge) if bridge > 0 else []
     corners = [_corner_runs(sh, r) for sh, r in zip(shapes, rings)]
     cands = _candidates(groups, rings, anchors, gvg, tangents, directs, piece, bridges, corners)
     chosen: list[_Cand] = []

@@ -37,6 +37,7 @@ __all__ = [
     "polyline_length",
     "resample",
     "ring_slice",
+    "unwrap_ring_run",
 ]
 
 QUAD_SEGS = 32
@@ -242,6 +243,14 @@ def resample(points: np.ndarray | Sequence[Sequence[float]], step: float) -> np.
     n = max(1, int(math.ceil(s[-1] / step)))
     t = np.linspace(0.0, s[-1], n + 1)
     return np.column_stack([np.interp(t, s, p[:, 0]), np.interp(t, s, p[:, 1])])
+
+
+def unwrap_ring_run(idx: np.ndarray, m: int) -> np.ndarray:
+    """Sorted indices of a run of ring vertices (of a ring of ``m``) that may wrap around index 0,
+    those past the wrap shifted by ``m`` so that the run is increasing (``idx`` sorted)."""
+    if len(idx) > 1 and idx[-1] - idx[0] > m // 2:  # the run wraps around index 0
+        return np.sort(np.where(idx < m // 2, idx + m, idx))
+    return idx
 
 
 def ring_slice(ring: np.ndarray, a: int, b: int) -> np.ndarray:

@@ -54,6 +54,7 @@ from planner.geometry import (
     segments_cross_objects,
     segments_near,
     tangent_indices,
+    unwrap_ring_run,
 )
 from planner.mission import Mission
 from planner.spanner import SPANNER_MIN_EDGES, SPANNER_STRETCH, path_spanner_edges
@@ -157,9 +158,7 @@ def _cardinal(ring: np.ndarray) -> list[int]:
     span = float(np.ptp(ring, axis=0).max()) or 1.0
     for values in (ring[:, 0], ring[:, 1], -ring[:, 0], -ring[:, 1]):
         top = np.flatnonzero(values >= values.max() - 1e-9 * span)
-        if len(top) > 1 and top[-1] - top[0] > len(ring) // 2:  # the run wraps around index 0
-            top = np.where(top < len(ring) // 2, top + len(ring), top)
-            top.sort()
+        top = unwrap_ring_run(top, len(ring))
         idx.add(int(top[len(top) // 2]) % len(ring))
     return sorted(idx)
 

@@ -35,7 +35,7 @@ def _side(p, q, pts):
 def test_bridges_are_the_two_outer_common_tangents(objs):
     m = mission_from(objs)
     rings = _rings(m)
-    got = _bridges(m.objects, [(0, 1)], rings, m.sensor.r_min, m.sensor.r_max - m.sensor.r_min)
+    got = _bridges(shapes_of(m.objects), [(0, 1)], rings, m.sensor.r_min, m.sensor.r_max - m.sensor.r_min)
     assert len(got) == 2
     both = np.vstack(rings)
     scale = float(np.ptp(both))
@@ -53,9 +53,9 @@ def test_bridges_are_the_two_outer_common_tangents(objs):
 def test_no_bridge_between_curves_farther_apart_than_the_reach():
     m = mission_from([circle("a", (40.0, 40.0), 5.0), circle("b", (90.0, 40.0), 5.0)])
     rings = _rings(m)
-    assert _bridges(m.objects, [(0, 1)], rings, m.sensor.r_min, 20.0) == []
+    assert _bridges(shapes_of(m.objects), [(0, 1)], rings, m.sensor.r_min, 20.0) == []
     # nor between two inspection regions
-    assert _bridges(m.objects, [(0,), (1,)], rings, m.sensor.r_min, 100.0) == []
+    assert _bridges(shapes_of(m.objects), [(0,), (1,)], rings, m.sensor.r_min, 100.0) == []
 
 
 def test_tight_pair_cover_uses_a_bridge_and_inspects_everything():
