@@ -60,6 +60,7 @@ __all__ = [
     "lossy_publisher",
     "put",
     "queued_subscriber",
+    "closing",
     "QUEUED_CAPACITY",
     "query",
 ]
@@ -461,6 +462,26 @@ def queued_subscriber(session: zenoh.Session, key: str, on_sample: Callable[[Any
         stack.enter_context(sub)
         thread.start()
         yield sub
+
+
+@contextlib.contextmanager
+def closing(session: zenoh.Session, name: str = "session") -> Iterator[zenoh.Session]:
+    """``session``, closed on exit; a close that Zenoh gives up on is reported, not raised.
+
+    ``Session.close`` can wait about 10 s and then raise ``ZError("close operation timed out")``
+    (eclipse-zenoh/zenoh#2675, #2012: a link that stalls or a client in the middle of
+    reconnecting).  A process that closes its session is leaving: what it wrote is already
+    finished or is finished after this, so the error is one line on stderr, not a traceback
+    and a failed exit code."""
+    import sys
+
+    try:
+        yield session
+    finally:
+        try:
+            session.close()
+        except zenoh.ZError as exc:
+            print(f"{name}: zenoh could not close the session cleanly: {exc}", file=sys.stderr, flush=True)
 
 
 def put(publisher: zenoh.Publisher, msg: Any) -> None:

@@ -56,7 +56,7 @@ from executive import messages as m
 from executive.foxglove_schemas import foxglove_schema_bytes
 from executive.mcap_schema import schema_bytes, schema_for
 from executive.security.redact import redact
-from executive.signals import stop_on_signals
+from executive.signals import stall_report, stop_on_signals
 
 __all__ = [
     "RecorderConfig",
@@ -214,8 +214,8 @@ def subscribe_traffic(stack: contextlib.ExitStack, make_conf: Callable[[], Any],
     counting subscriber beside it on the same router always received everything)."""
     import zenoh
 
-    session = stack.enter_context(zenoh.open(make_conf()))
-    tokens = stack.enter_context(zenoh.open(make_conf()))
+    session = stack.enter_context(bus.closing(zenoh.open(make_conf()), name))
+    tokens = stack.enter_context(bus.closing(zenoh.open(make_conf()), f"{name}-liveliness"))
 
     def on_sample(sample: Any) -> None:
         kind = "sample" if sample.kind == zenoh.SampleKind.PUT else "delete"
@@ -704,7 +704,8 @@ def main(config: RecorderConfig, stop: threading.Event | None = None) -> int:
             print(f"recorder: ready, recording {config.key} to {config.output}", file=sys.stderr, flush=True)
         rec.run(stop)
     finally:
-        rec.shutdown()
+        with stall_report("recorder: shutdown"):
+            rec.shutdown()
     if not config.quiet:
         print(f"recorder: wrote {rec.written} messages ({rec.received} samples, {rec.malformed} malformed, "
               f"{rec.liveliness} liveliness changes) to {config.output}", file=sys.stderr, flush=True)

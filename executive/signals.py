@@ -8,8 +8,13 @@ sets it itself.
 """
 from __future__ import annotations
 
+import contextlib
+import faulthandler
 import signal
+import sys
 import threading
+import time
+from collections.abc import Iterator
 from typing import Any
 
 STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM)
@@ -43,4 +48,35 @@ def stop_on_signals(stop: threading.Event | None = None) -> threading.Event:
     return stop
 
 
-__all__: list[str] = ["STOP_SIGNALS", "Handlers", "set_on_signals", "restore_signals", "stop_on_signals"]
+STALL_SECONDS = 10.0
+"""How long a stopping process may take before :func:`stall_report` dumps its threads' stacks."""
+
+
+@contextlib.contextmanager
+def stall_report(what: str, seconds: float = STALL_SECONDS) -> Iterator[None]:
+    """Dump every thread's stack to stderr if the body (``what``: a process's shutdown) is still
+    running after ``seconds``, and say how long it took.
+
+    A process that was asked to stop has to stop; when one does not, its log says where it
+    waits.  ``faulthandler``'s watchdog is a C thread, so it fires even while the thread that
+    waits holds the interpreter lock.  Without a real stderr file descriptor (a test that
+    captured it) the body runs unwatched."""
+    start = time.monotonic()
+    try:
+        faulthandler.dump_traceback_later(seconds, repeat=False, file=sys.stderr, exit=False)
+        watched = True
+    except (AttributeError, ValueError, OSError):  # io.UnsupportedOperation is an OSError
+        watched = False
+    try:
+        yield
+    finally:
+        if watched:
+            faulthandler.cancel_dump_traceback_later()
+        took = time.monotonic() - start
+        if took > seconds:
+            print(f"{what} took {took:.1f} s (the threads' stacks at {seconds:g} s are above)"
+                  if watched else f"{what} took {took:.1f} s", file=sys.stderr, flush=True)
+
+
+__all__: list[str] = ["STOP_SIGNALS", "Handlers", "set_on_signals", "restore_signals", "stop_on_signals",
+                      "STALL_SECONDS", "stall_report"]

@@ -153,3 +153,29 @@ def test_assignments_events_and_control_are_reliable_and_block():
         assert sup._pubs["status"].congestion_control != zenoh.CongestionControl.BLOCK
     finally:
         sup.close()
+
+
+class _StalledSession:
+    """A session whose close gives up the way Zenoh's does (eclipse-zenoh/zenoh#2675)."""
+
+    closed = 0
+
+    def close(self):
+        self.closed += 1
+        raise zenoh.ZError("close operation timed out")
+
+
+def test_a_session_close_that_zenoh_gives_up_on_is_reported_not_raised(capsys):
+    stalled = _StalledSession()
+    with bus.closing(stalled, "recorder") as s:
+        assert s is stalled
+    assert stalled.closed == 1
+    assert "recorder: zenoh could not close the session cleanly: close operation timed out" in capsys.readouterr().err
+    # an error of the body is the body's: it is not swallowed
+    try:
+        with bus.closing(_StalledSession(), "recorder"):
+            raise KeyError("body")
+    except KeyError:
+        pass
+    else:
+        raise AssertionError("closing() swallowed the body's exception")

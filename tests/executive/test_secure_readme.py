@@ -143,7 +143,11 @@ def test_the_secure_section_works_as_written_with_copied_robot_files(tmp_path):
         assert "coverage" in now.stdout and "%" in now.stdout
         assert sup.wait(120) == 0, logs[0].read_text()[-2000:]  # the supervisor ends when the mission is finished
         rec.send_signal(signal.SIGINT)
-        assert rec.wait(30) == 0, logs[1].read_text()
+        try:
+            code = rec.wait(60)  # Zenoh may take 10 s to give up closing each of its two sessions
+        except subprocess.TimeoutExpired:  # its log has the threads' stacks (executive.signals.stall_report)
+            pytest.fail("the recorder did not stop within 60 s of SIGINT:\n" + logs[1].read_text()[-8000:])
+        assert code == 0, logs[1].read_text()
     finally:
         kill_all(procs)
     from executive.log_tools import log_info, read_log
