@@ -8,8 +8,10 @@ minutes at 1,000 objects (V ≈ 3,800, 7 million segments).  This module finds
 the same free segments without testing each one.
 
 Per source vertex the objects are projected onto an angular z-buffer of
-bearing bins: a target whose bin is only reached by objects farther than it
-is free; one beyond an object whose inner disk (or, for a near object, whose
+bearing bins (compiled with numba, one source at a time, blocks of sources
+on every core: 16 s instead of 79 s for the vectorised numpy version on the
+3,000-object field's 21,793 vertices and 7.1 million free pairs, 2026-12-24):
+a target whose bin is only reached by objects farther than it is free; one beyond an object whose inner disk (or, for a near object, whose
 polygon) covers its whole bin is blocked; only the rest (about one pair in
 ten) is tested exactly, against just the objects whose bearing interval
 covers its bin, with the exact test of
@@ -30,6 +32,8 @@ the number of free pairs.
 from __future__ import annotations
 
 import math
+import os
+from concurrent.futures import ThreadPoolExecutor
 from typing import Sequence
 
 import numpy as np
@@ -44,11 +48,7 @@ __all__ = ["free_pairs"]
 
 _BINS = 1024
 """Bearing bins of the per-source z-buffer (measured: fewer bins leave more
-targets to the exact test, more cost more per object; _CHUNK * _BINS <= 2^16
-lets the candidate join sort 16-bit keys by radix)."""
-
-_CHUNK = 32
-"""Source vertices handled together (bounds the (chunk, V) work arrays)."""
+targets to the exact test, more cost more per object)."""
 
 _PAD = 1e-6
 """Bin slack against rounding, in bins (about 1.5e-9 rad)."""
@@ -71,26 +71,184 @@ def _object_bounds(objects: Sequence[SiteObject], shapes: Sequence[Polygon]):
     m = max(len(r) for r in rings)
     verts = np.stack([np.vstack([r, np.repeat(r[:1], m - len(r), axis=0)]) for r in rings])
     outer = np.hypot(*(verts - cen[:, None, :]).transpose(2, 0, 1)).max(axis=1) * (1.0 + _REL)
-    return arr, cen, inner, outer, verts
+    return cen, inner, outer, verts
 
 
-def _expand(row: np.ndarray, k0: np.ndarray, k1: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Flat bins ``row * B + k mod B`` for every bin k0 <= k <= k1 of each interval, and the interval of each."""
-    count = np.maximum(k1 - k0 + 1, 0)
-    total = int(count.sum())
-    which = np.repeat(np.arange(len(row)), count)
-    k = k0[which] + (np.arange(total) - (np.cumsum(count) - count)[which])
-    return row[which] * _BINS + k % _BINS, which
+def _scan(xy, s0, s1, cen, inner, outer, verts, bins, pad, rel):  # pragma: no cover - compiled by numba
+    """The z-buffer of :func:`free_pairs` for sources ``s0 <= i < s1``, one source at a time.
+
+    Returns the free pairs ``(fu, fv)``, the open pairs ``(ou, ov)`` left to the exact test,
+    and their candidate blockers ``(cp, co)`` (index into the open pairs, object)."""
+    n = xy.shape[0]
+    n_obj = cen.shape[0]
+    m = verts.shape[1]
+    two_pi = 2.0 * math.pi
+    width = two_pi / bins
+    fu = np.empty(1024, dtype=np.int64)
+    fv = np.empty(1024, dtype=np.int64)
+    ou = np.empty(256, dtype=np.int64)
+    ov = np.empty(256, dtype=np.int64)
+    cp = np.empty(256, dtype=np.int64)
+    co = np.empty(256, dtype=np.int64)
+    nf = 0
+    no = 0
+    nc = 0
+    maybe = np.empty(bins)
+    block = np.empty(bins)
+    start = np.empty(bins + 1, dtype=np.int64)
+    fill = np.empty(bins, dtype=np.int64)
+    k0 = np.empty(n_obj, dtype=np.int64)
+    k1 = np.empty(n_obj, dtype=np.int64)
+    near = np.empty(n_obj)
+    members = np.empty(16 * n_obj + bins, dtype=np.int64)
+    exact = np.empty(n_obj, dtype=np.int64)
+    for i in range(s0, s1):
+        sx = xy[i, 0]
+        sy = xy[i, 1]
+        maybe[:] = np.inf
+        block[:] = np.inf
+        start[:] = 0
+        for o in range(n_obj):
+            dx = cen[o, 0] - sx
+            dy = cen[o, 1] - sy
+            d = math.hypot(dx, dy)
+            phi = math.atan2(dy, dx)
+            if d >= 2.0 * outer[o]:
+                bo = math.asin(outer[o] / d)
+                bi = math.asin(min(inner[o] / d, 1.0))
+                lo = phi - bo
+                hi = phi + bo
+                nv = d - outer[o]
+                bval = d
+                blo = phi - bi
+                bhi = phi + bi
+            else:  # near: the exact bearing extent from the polygon's vertices
+                amin = np.inf
+                amax = -np.inf
+                dmax = 0.0
+                dmin = np.inf
+                for q in range(m):
+                    rx = verts[o, q, 0] - sx
+                    ry = verts[o, q, 1] - sy
+                    a = math.atan2(ry, rx) - phi
+                    a = (a + math.pi) % two_pi - math.pi
+                    amin = min(amin, a)
+                    amax = max(amax, a)
+                    dmax = max(dmax, math.hypot(rx, ry))
+                    # distance to the side from this vertex to the next (the padding repeats the first)
+                    q2 = q + 1 if q + 1 < m else 0
+                    ex = verts[o, q2, 0] - verts[o, q, 0]
+                    ey = verts[o, q2, 1] - verts[o, q, 1]
+                    ee = ex * ex + ey * ey
+                    t = 0.0 if ee == 0.0 else min(max(-(rx * ex + ry * ey) / ee, 0.0), 1.0)
+                    dmin = min(dmin, math.hypot(verts[o, q, 0] + t * ex - sx, verts[o, q, 1] + t * ey - sy))
+                lo = phi + amin
+                hi = phi + amax
+                nv = dmin * (1.0 - rel)
+                bval = dmax * (1.0 + rel)
+                blo = lo
+                bhi = hi
+            a0 = int(math.floor((lo + math.pi) / width - pad))
+            a1 = int(math.floor((hi + math.pi) / width + pad))
+            k0[o] = a0
+            k1[o] = a1
+            near[o] = nv
+            for k in range(a0, a1 + 1):
+                b = k % bins
+                if nv < maybe[b]:
+                    maybe[b] = nv
+                start[b + 1] += 1
+            b0 = int(math.ceil((blo + math.pi) / width + pad))
+            b1 = int(math.floor((bhi + math.pi) / width - pad)) - 1
+            for k in range(b0, b1 + 1):
+                b = k % bins
+                if bval < block[b]:
+                    block[b] = bval
+        for b in range(bins):
+            start[b + 1] += start[b]
+        if start[bins] > len(members):
+            members = np.empty(2 * start[bins], dtype=np.int64)
+        if nf + n - i > len(fu):  # room for every target of this source
+            grown = max(2 * len(fu), nf + n - i)
+            fu2 = np.empty(grown, dtype=np.int64)
+            fv2 = np.empty(grown, dtype=np.int64)
+            fu2[:nf] = fu[:nf]
+            fv2[:nf] = fv[:nf]
+            fu = fu2
+            fv = fv2
+        if no + n - i > len(ou):
+            grown = max(2 * len(ou), no + n - i)
+            ou2 = np.empty(grown, dtype=np.int64)
+            ov2 = np.empty(grown, dtype=np.int64)
+            ou2[:no] = ou[:no]
+            ov2[:no] = ov[:no]
+            ou = ou2
+            ov = ov2
+        fill[:] = 0
+        for o in range(n_obj):
+            for k in range(k0[o], k1[o] + 1):
+                b = k % bins
+                members[start[b] + fill[b]] = o
+                fill[b] += 1
+        for j in range(i + 1, n):
+            tx = xy[j, 0] - sx
+            ty = xy[j, 1] - sy
+            r = math.hypot(tx, ty)
+            k = int(math.floor((math.atan2(ty, tx) + math.pi) / width)) % bins
+            if r < maybe[k] * (1.0 - rel):
+                fu[nf] = i
+                fv[nf] = j
+                nf += 1
+                continue
+            if r > block[k] * (1.0 + rel):
+                continue
+            blocked = False
+            ne = 0
+            tt = tx * tx + ty * ty
+            for e in range(start[k], start[k + 1]):
+                o = members[e]
+                if near[o] > r * (1.0 + rel):
+                    continue
+                if tt == 0.0:
+                    t = 0.0
+                else:
+                    t = min(max(((cen[o, 0] - sx) * tx + (cen[o, 1] - sy) * ty) / tt, 0.0), 1.0)
+                gap = math.hypot(sx + t * tx - cen[o, 0], sy + t * ty - cen[o, 1])
+                if gap < inner[o]:
+                    blocked = True
+                    break
+                if gap <= outer[o]:
+                    exact[ne] = o
+                    ne += 1
+            if blocked:
+                continue
+            if ne == 0:
+                fu[nf] = i
+                fv[nf] = j
+                nf += 1
+                continue
+            ou[no] = i
+            ov[no] = j
+            if nc + ne > len(cp):
+                grown = max(2 * len(cp), nc + ne)
+                cp2 = np.empty(grown, dtype=np.int64)
+                co2 = np.empty(grown, dtype=np.int64)
+                cp2[:nc] = cp[:nc]
+                co2[:nc] = co[:nc]
+                cp = cp2
+                co = co2
+            for q in range(ne):
+                cp[nc + q] = no
+                co[nc + q] = exact[q]
+            nc += ne
+            no += 1
+    return fu[:nf], fv[:nf], ou[:no], ov[:no], cp[:nc], co[:nc]
 
 
-def _segment_point_distance(a: np.ndarray, b: np.ndarray, c: np.ndarray) -> np.ndarray:
-    """Distance from point c_i to segment a_i b_i."""
-    d = b - a
-    dd = (d * d).sum(axis=1)
-    dd[dd == 0.0] = 1.0
-    t = np.clip(((c - a) * d).sum(axis=1) / dd, 0.0, 1.0)
-    p = a + t[:, None] * d - c
-    return np.hypot(p[:, 0], p[:, 1])
+_compiled_scan = None
+
+_SCAN_BLOCK = 64
+"""Source vertices per call of the compiled scan (the calls run on every core)."""
 
 
 def free_pairs(
@@ -114,101 +272,32 @@ def free_pairs(
         return np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64)
     if not len(objects):
         return np.triu_indices(n, 1)
-    arr, cen, inner, outer, verts = _object_bounds(objects, shapes)
-    width = 2.0 * math.pi / _BINS
-    free_u: list[np.ndarray] = []
-    free_v: list[np.ndarray] = []
-    # Targets the z-buffer leaves open, and the objects that may block each.
-    open_u: list[np.ndarray] = []
-    open_v: list[np.ndarray] = []
-    cand_pair: list[np.ndarray] = []  # index into the open pairs
-    cand_obj: list[np.ndarray] = []
-    n_open = 0
-    for s0 in range(0, n - 1, _CHUNK):
-        s1 = min(s0 + _CHUNK, n - 1)
-        src = xy[s0:s1]
-        s = len(src)
-        dx = cen[None, :, 0] - src[:, None, 0]
-        dy = cen[None, :, 1] - src[:, None, 1]
-        d = np.hypot(dx, dy)
-        phi = np.arctan2(dy, dx)
-        far = d >= 2.0 * outer[None, :]
-        fi, fj = np.nonzero(far)
-        ni, nj = np.nonzero(~far)
-        fd, fphi = d[fi, fj], phi[fi, fj]
-        bo = np.arcsin(outer[fj] / fd)
-        bi = np.arcsin(np.minimum(inner[fj] / fd, 1.0))
-        # Near objects: exact bearing extent from the polygon's vertices.
-        rel = verts[nj] - src[ni][:, None, :]
-        nphi = phi[ni, nj]
-        ang = np.arctan2(rel[..., 1], rel[..., 0]) - nphi[:, None]
-        ang = (ang + math.pi) % (2.0 * math.pi) - math.pi
-        nlo, nhi = nphi + ang.min(axis=1), nphi + ang.max(axis=1)
-        nmax = np.hypot(rel[..., 0], rel[..., 1]).max(axis=1) * (1.0 + _REL)
-        nmin = shapely.distance(shapely.points(src[ni]), arr[nj]) if len(ni) else np.zeros(0)
-        row = np.concatenate([fi, ni])
-        obj = np.concatenate([fj, nj])
-        # maybe[b]: nothing in bin b is nearer than this; block[b]: past this, bin b is blocked.
-        lo_t = (np.concatenate([fphi - bo, nlo]) + math.pi) / width
-        hi_t = (np.concatenate([fphi + bo, nhi]) + math.pi) / width
-        near_val = np.concatenate([fd - outer[fj], nmin * (1.0 - _REL)])
-        m_flat, m_which = _expand(row, np.floor(lo_t - _PAD).astype(np.int64), np.floor(hi_t + _PAD).astype(np.int64))
-        maybe = np.full(s * _BINS, np.inf)
-        np.minimum.at(maybe, m_flat, near_val[m_which])
-        blo_t = np.concatenate([(fphi - bi + math.pi) / width, lo_t[len(fi):]])
-        bhi_t = np.concatenate([(fphi + bi + math.pi) / width, hi_t[len(fi):]])
-        b_flat, b_which = _expand(row, np.ceil(blo_t + _PAD).astype(np.int64),
-                                  np.floor(bhi_t - _PAD).astype(np.int64) - 1)
-        block = np.full(s * _BINS, np.inf)
-        np.minimum.at(block, b_flat, np.concatenate([fd, nmax])[b_which])
-        # Targets: the vertices after the first source (pairs i < j only).
-        tgt = xy[s0 + 1:]
-        tx = tgt[None, :, 0] - src[:, None, 0]
-        ty = tgt[None, :, 1] - src[:, None, 1]
-        r = np.hypot(tx, ty)
-        k = np.floor((np.arctan2(ty, tx) + math.pi) / width).astype(np.int64) % _BINS
-        flat = np.arange(s)[:, None] * _BINS + k
-        upper = np.arange(s0 + 1, n)[None, :] > np.arange(s0, s1)[:, None]
-        free = (r < maybe[flat] * (1.0 - _REL)) & upper
-        unsure = ~free & upper & ~(r > block[flat] * (1.0 + _REL))
-        a, b = np.nonzero(free)
-        free_u.append(a + s0)
-        free_v.append(b + s0 + 1)
-        ui, vj = np.nonzero(unsure)
-        if not len(ui):
-            continue
-        # Candidate blockers of an open target: the objects whose bearing
-        # interval covers its bin and that can be nearer than the target.
-        order = np.argsort(m_flat.astype(np.uint16) if s * _BINS <= 1 << 16 else m_flat, kind="stable")
-        sf = m_flat[order]
-        fk = flat[ui, vj]
-        lo = np.searchsorted(sf, fk, "left")
-        cnt = np.searchsorted(sf, fk, "right") - lo
-        pair = np.repeat(np.arange(len(ui)), cnt)
-        entry = order[np.repeat(lo, cnt) + (np.arange(int(cnt.sum())) - np.repeat(np.cumsum(cnt) - cnt, cnt))]
-        j = obj[m_which[entry]]
-        keep = near_val[m_which[entry]] <= r[ui, vj][pair] * (1.0 + _REL)
-        pair, j = pair[keep], j[keep]
-        # Disk tests decide most candidates here; only the rest waits for the
-        # exact per-object test (kept across chunks so each object runs once).
-        a, b = src[ui[pair]], xy[vj[pair] + s0 + 1]
-        gap = _segment_point_distance(a, b, cen[j])
-        blocked = np.zeros(len(ui), dtype=bool)
-        blocked[pair[gap < inner[j]]] = True
-        exact = (gap >= inner[j]) & (gap <= outer[j]) & ~blocked[pair]
-        waiting = np.zeros(len(ui), dtype=bool)
-        waiting[pair[exact]] = True
-        done = ~blocked & ~waiting
-        free_u.append(ui[done] + s0)
-        free_v.append(vj[done] + s0 + 1)
-        wait = np.flatnonzero(waiting)
-        slot = np.full(len(ui), -1)
-        slot[wait] = np.arange(len(wait)) + n_open
-        open_u.append(ui[wait] + s0)
-        open_v.append(vj[wait] + s0 + 1)
-        cand_pair.append(slot[pair[exact]])
-        cand_obj.append(j[exact])
-        n_open += len(wait)
+    cen, inner, outer, verts = _object_bounds(objects, shapes)
+    global _compiled_scan
+    if _compiled_scan is None:
+        from numba import njit  # loaded only for sites large enough to need the z-buffer
+
+        _compiled_scan = njit(cache=True, nogil=True)(_scan)
+    xy = np.ascontiguousarray(xy)
+
+    def scan(block: tuple[int, int]) -> tuple[np.ndarray, ...]:
+        return _compiled_scan(xy, block[0], block[1], cen, inner, outer, verts, _BINS, _PAD, _REL)
+
+    blocks = [(s, min(s + _SCAN_BLOCK, n - 1)) for s in range(0, n - 1, _SCAN_BLOCK)]
+    workers = min(os.cpu_count() or 1, len(blocks))
+    if workers <= 1:
+        parts = [scan(b) for b in blocks]
+    else:  # the compiled scan releases the GIL (nogil): threads run it in parallel
+        with ThreadPoolExecutor(workers) as pool:
+            parts = list(pool.map(scan, blocks))
+    free_u = [p[0] for p in parts]
+    free_v = [p[1] for p in parts]
+    open_u = [p[2] for p in parts]
+    open_v = [p[3] for p in parts]
+    base = np.cumsum([0] + [len(p[2]) for p in parts])
+    cand_pair = [p[4] + base[i] for i, p in enumerate(parts)]
+    cand_obj = [p[5] for p in parts]
+    n_open = int(base[-1])
     fu, fv = np.concatenate(free_u), np.concatenate(free_v)
     if n_open:
         ou, ov = np.concatenate(open_u), np.concatenate(open_v)
