@@ -37,12 +37,22 @@ all-pairs Dijkstra over them takes a third of the time.
 
 from __future__ import annotations
 
+import contextlib
+import os
+from concurrent.futures import ThreadPoolExecutor
+
 import numpy as np
 
 __all__ = ["spanner_edges", "path_spanner_edges", "SPANNER_STRETCH", "SPANNER_MIN_EDGES"]
 
 SPANNER_STRETCH = 1.01
 """Distance bound on site-scale networks: d <= d_spanner <= 1.01 d (issue 10 allows 1 %)."""
+
+PATH_BATCH = 32_768
+"""Edges of the path spanner checked at once on every core (``planner.spanner_kernels``: the
+kept set is the sequential greedy's whatever the batch).  Measured on 2 cores, 2026-12-24: the
+3,000-object field's 7.1 million free pairs in 47 s instead of 72 s sequentially, the
+1,000-object field's 1.7 million in 5.8 s instead of 7.5 s (8,192 and 131,072: slower)."""
 
 SPANNER_MIN_EDGES = 200_000
 """From this many edges on, shortest paths run over the spanner.  Measured on the
@@ -94,147 +104,7 @@ def _greedy(order, u, v, c, n, stretch):  # pragma: no cover - compiled by numba
     return keep
 
 
-def _path_greedy(order, u, v, c, n, stretch, x, y, forced):  # pragma: no cover - compiled by numba
-    deg = np.zeros(n, dtype=np.int64)
-    for e in range(len(u)):
-        deg[u[e]] += 1
-        deg[v[e]] += 1
-    start = np.zeros(n + 1, dtype=np.int64)
-    for i in range(n):
-        start[i + 1] = start[i] + deg[i]
-    fill = np.zeros(n, dtype=np.int64)
-    nbr = np.empty(start[n], dtype=np.int64)
-    nbc = np.empty(start[n])
-    keep = np.zeros(len(u), dtype=np.bool_)
-    g = np.full(n, np.inf)
-    touched = np.empty(n, dtype=np.int64)
-    hk = np.empty(start[n] + 1)
-    hv = np.empty(start[n] + 1, dtype=np.int64)
-    mark = np.full(n, np.inf)
-    done_g = np.full(n, np.inf)
-    for e in range(len(u)):
-        if forced[e] and u[e] != v[e]:
-            a = u[e]
-            b = v[e]
-            keep[e] = True
-            nbr[start[a] + fill[a]] = b
-            nbc[start[a] + fill[a]] = c[e]
-            fill[a] += 1
-            nbr[start[b] + fill[b]] = a
-            nbc[start[b] + fill[b]] = c[e]
-            fill[b] += 1
-    for e in order:
-        a = u[e]
-        b = v[e]
-        if a == b or forced[e]:
-            continue
-        bound = stretch * c[e]
-        # two kept edges (or one) first: cheap, and it settles most edges
-        s0 = a
-        s1 = b
-        if fill[s0] > fill[s1]:
-            s0, s1 = s1, s0
-        for k in range(start[s0], start[s0] + fill[s0]):
-            if nbc[k] < mark[nbr[k]]:
-                mark[nbr[k]] = nbc[k]
-        two = mark[s1] <= bound
-        if not two:
-            for k in range(start[s1], start[s1] + fill[s1]):
-                if mark[nbr[k]] + nbc[k] <= bound:
-                    two = True
-                    break
-        for k in range(start[s0], start[s0] + fill[s0]):
-            mark[nbr[k]] = np.inf
-        if two:
-            continue
-        bx = x[b]
-        by = y[b]
-        # best-first search from a towards b (nearest to b first), pruned where
-        # cost so far + straight distance to b passes the bound; any path found is real
-        nt = 0
-        g[a] = 0.0
-        touched[nt] = a
-        nt += 1
-        hn = 1
-        hk[0] = 0.0
-        hv[0] = a
-        found = False
-        while hn > 0:
-            p = hv[0]
-            hn -= 1
-            if hn > 0:  # sift down the last item from the root
-                kk = hk[hn]
-                vv = hv[hn]
-                i = 0
-                while True:
-                    l = 2 * i + 1
-                    if l >= hn:
-                        break
-                    r = l + 1
-                    m = l
-                    if r < hn and hk[r] < hk[l]:
-                        m = r
-                    if hk[m] < kk:
-                        hk[i] = hk[m]
-                        hv[i] = hv[m]
-                        i = m
-                    else:
-                        break
-                hk[i] = kk
-                hv[i] = vv
-            if p == b:
-                found = True
-                break
-            gp = g[p]
-            if done_g[p] <= gp:
-                continue  # already expanded at this cost
-            done_g[p] = gp
-            for k in range(start[p], start[p] + fill[p]):
-                q = nbr[k]
-                nd = gp + nbc[k]
-                if nd < g[q]:
-                    rem = bound - nd
-                    if rem < 0.0:
-                        continue
-                    dx = x[q] - bx
-                    dy = y[q] - by
-                    h2 = dx * dx + dy * dy
-                    if h2 > rem * rem:
-                        continue
-                    fq = np.sqrt(h2)
-                    if g[q] == np.inf:
-                        touched[nt] = q
-                        nt += 1
-                    g[q] = nd
-                    i = hn
-                    hn += 1
-                    while i > 0:
-                        par = (i - 1) // 2
-                        if hk[par] > fq:
-                            hk[i] = hk[par]
-                            hv[i] = hv[par]
-                            i = par
-                        else:
-                            break
-                    hk[i] = fq
-                    hv[i] = q
-        for t in range(nt):
-            g[touched[t]] = np.inf
-            done_g[touched[t]] = np.inf
-        if found:
-            continue
-        keep[e] = True
-        nbr[start[a] + fill[a]] = b
-        nbc[start[a] + fill[a]] = c[e]
-        fill[a] += 1
-        nbr[start[b] + fill[b]] = a
-        nbc[start[b] + fill[b]] = c[e]
-        fill[b] += 1
-    return keep
-
-
 _compiled = None
-_compiled_path = None
 
 
 def spanner_edges(n_vertices: int, u: np.ndarray, v: np.ndarray, cost: np.ndarray, stretch: float) -> np.ndarray:
@@ -293,12 +163,9 @@ def path_spanner_edges(
     Boolean mask over the edges.  Every dropped edge ``(a, b)`` has a path of
     kept edges from ``a`` to ``b`` costing at most ``stretch * cost(a, b)``,
     so shortest-path distances over the kept edges are within ``[d, stretch * d]``.
+    The edges are checked in batches of ``PATH_BATCH`` on every core
+    (``planner.spanner_kernels``); the kept set is the sequential greedy's.
     """
-    global _compiled_path
-    if _compiled_path is None:
-        from numba import njit
-
-        _compiled_path = njit(cache=True, nogil=True)(_path_greedy)
     u = np.ascontiguousarray(u, dtype=np.int64)
     v = np.ascontiguousarray(v, dtype=np.int64)
     cost = np.ascontiguousarray(cost, dtype=np.float64)
@@ -306,6 +173,22 @@ def path_spanner_edges(
     forced = np.zeros(len(u), dtype=bool) if forced is None else np.ascontiguousarray(forced, dtype=np.bool_)
     if not len(u):
         return np.zeros(0, dtype=bool)
+    from planner import spanner_kernels as kern  # numba: compiled on the first site-scale network
+
     order = np.lexsort((np.arange(len(u)), cost)).astype(np.int64)
-    return _compiled_path(order, u, v, cost, int(n_vertices), float(stretch),
-                          np.ascontiguousarray(xy[:, 0]), np.ascontiguousarray(xy[:, 1]), forced)
+    x, y = np.ascontiguousarray(xy[:, 0]), np.ascontiguousarray(xy[:, 1])
+    n = int(n_vertices)
+    start, fill, nbr, nbc, keep = kern.setup(u, v, cost, n, forced)
+    workers = max(1, min(os.cpu_count() or 1, len(order) // PATH_BATCH))
+    work = [kern.scratch(n, int(start[n])) for _ in range(workers)]
+    graph = (u, v, cost, float(stretch), forced, x, y, start, fill, nbr, nbc)
+    with ThreadPoolExecutor(workers) if workers > 1 else contextlib.nullcontext() as pool:
+        for lo in range(0, len(order), PATH_BATCH):
+            hi = min(lo + PATH_BATCH, len(order))
+            dominated = np.zeros(hi - lo, dtype=np.bool_)
+            if pool is not None:  # the kept edges are read only here: every core checks a share
+                cuts = np.linspace(lo, hi, workers + 1).astype(int)
+                list(pool.map(lambda w: kern.check(order, cuts[w], cuts[w + 1], *graph, dominated[cuts[w] - lo:], *work[w]),
+                              range(workers)))
+            kern.commit(order, lo, hi, *graph, keep, dominated, *work[0])
+    return keep

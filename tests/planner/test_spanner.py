@@ -179,3 +179,37 @@ def test_site_scale_graph_is_a_spanner_of_the_complete_free_pair_graph(monkeypat
     assert np.array_equal(np.isinf(d), np.isinf(a))
     fin = np.isfinite(d)
     assert np.all(a[fin] >= d[fin] * (1 - 1e-12)) and np.all(a[fin] <= SPANNER_STRETCH * d[fin] * (1 + 1e-12))
+
+
+@pytest.mark.parametrize("batch", [1 << 40, 64, 7])
+def test_path_spanner_is_the_sequential_greedy_whatever_the_batch(batch, monkeypatch):
+    """Cheapest first, an edge is kept exactly when the edges kept before it hold no path
+    within the stretch (checked here with networkx); the batches checked on every core
+    (``planner.spanner_kernels``) keep that same set."""
+    import planner.spanner as spanner_module
+
+    monkeypatch.setattr(spanner_module, "PATH_BATCH", batch)
+    net, xy = _geometric_xy(6, n=50, blocked=0.4)
+    u, v, c = net._arrays
+    req = np.array([e.required for e in net.edges])
+    s = 1.05
+    keep = path_spanner_edges(net.n_vertices, u, v, c, s, xy, req)
+    g = nx.Graph()
+    g.add_nodes_from(range(net.n_vertices))
+
+    def add(e):
+        if not g.has_edge(int(u[e]), int(v[e])) or g[int(u[e])][int(v[e])]["weight"] > c[e]:
+            g.add_edge(int(u[e]), int(v[e]), weight=float(c[e]))
+
+    for e in np.flatnonzero(req):
+        add(e)
+    for e in np.lexsort((np.arange(len(u)), c)):
+        if req[e] or u[e] == v[e]:
+            continue
+        try:
+            joined = nx.dijkstra_path_length(g, int(u[e]), int(v[e])) <= s * c[e]
+        except nx.NetworkXNoPath:
+            joined = False
+        assert keep[e] == (not joined), (e, batch)
+        if keep[e]:
+            add(e)
