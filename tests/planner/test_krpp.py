@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import csv
+import math
 import itertools
 
 import pytest
@@ -534,3 +535,27 @@ def test_default_search_is_never_worse_than_the_patience_budget_alone(seed):
     budgeted = solve(net, sp, 4, iterations=small)
     check_plan(net, default, 4)
     assert default.max_length <= budgeted.max_length + 1e-9
+
+
+@pytest.mark.parametrize("seed", range(10))
+def test_the_total_bound_is_skipped_only_where_it_cannot_be_the_largest(seed):
+    """``lower_bound`` computes the total bound's exact deadheading only when a cheap upper bound
+    on it beats the round-trip and pair bounds: the cheap bound is above the exact one
+    (closed and open walks, k odd and even), and the lower bound is the max of all three."""
+    from planner.bounds import _total_bound_above, pair_bound, round_trip_bound, total_bound
+
+    net = random_network(9100 + seed, 12, 10, p_req=0.4, max_cost=15, depot=None)
+    sp = shortest_paths(net)
+    req = list(net.required)
+    other = (net.depot + 3) % net.n_vertices
+    skipped = 0
+    for k in (1, 2, 3, 7, 40):
+        for end in (net.depot, other):
+            exact = total_bound(net, sp, req, net.depot, end, k)
+            assert _total_bound_above(net, sp, req, net.depot, end, k) >= exact - 1e-9
+            full = max(round_trip_bound(net, sp, req, net.depot, end), exact / k,
+                       pair_bound(net, sp, req, net.depot, end, k))
+            got = lower_bound(net, sp, k, end=end)
+            assert got == (math.ceil(full - 1e-9) if all(float(e.cost).is_integer() for e in net.edges) else full)
+            skipped += _total_bound_above(net, sp, req, net.depot, end, k) / k <= got
+    assert skipped  # the skip is exercised (many robots: the round trip wins)
