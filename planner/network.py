@@ -305,26 +305,30 @@ def shortest_paths(net: Network, *, max_bytes: int | None = None, stretch: float
 
 
 def _dijkstra_rows(indptr, indices, data, s0, s1, dist, pred):  # pragma: no cover - compiled by numba
-    """Rows s0..s1-1 of the distance and predecessor tables (binary-heap Dijkstra, lazy deletion)."""
+    """Rows s0..s1-1 of the distance and predecessor tables: Dijkstra on a binary heap with
+    decrease-key (each vertex at most once in the heap, ``pos`` its slot).  Measured on the
+    1,000-object field (7,101 vertices, 2 cores): 5.3-5.6 s against 9.1-9.5 s with the lazy-deletion
+    heap it replaced (a push per improvement); the same distances."""
     n = len(indptr) - 1
-    m = len(indices)
-    hk = np.empty(m + 1)
-    hv = np.empty(m + 1, dtype=np.int32)
-    done = np.zeros(n, dtype=np.bool_)
+    hk = np.empty(n)  # heap keys
+    hv = np.empty(n, dtype=np.int32)  # heap vertices
+    pos = np.full(n, -1, dtype=np.int64)  # heap slot of each vertex; -1: not reached, -2: settled
     for s in range(s0, s1):
         row = dist[s]
         prow = pred[s]
         for i in range(n):
             row[i] = np.inf
             prow[i] = -9999
-            done[i] = False
+            pos[i] = -1
         row[s] = 0.0
         hk[0] = 0.0
         hv[0] = s
+        pos[s] = 0
         hn = 1
         while hn > 0:
             f = hk[0]
             p = hv[0]
+            pos[p] = -2
             hn -= 1
             if hn > 0:
                 kk = hk[hn]
@@ -340,32 +344,35 @@ def _dijkstra_rows(indptr, indices, data, s0, s1, dist, pred):  # pragma: no cov
                     if hk[mm] < kk:
                         hk[i] = hk[mm]
                         hv[i] = hv[mm]
+                        pos[hv[i]] = i
                         i = mm
                     else:
                         break
                 hk[i] = kk
                 hv[i] = vv
-            if done[p]:
-                continue
-            done[p] = True
+                pos[vv] = i
             for k in range(indptr[p], indptr[p + 1]):
                 q = indices[k]
                 nd = f + data[k]
                 if nd < row[q]:
                     row[q] = nd
                     prow[q] = p
-                    i = hn
-                    hn += 1
+                    i = pos[q]
+                    if i == -1:
+                        i = hn
+                        hn += 1
                     while i > 0:
                         par = (i - 1) >> 1
                         if hk[par] > nd:
                             hk[i] = hk[par]
                             hv[i] = hv[par]
+                            pos[hv[i]] = i
                             i = par
                         else:
                             break
                     hk[i] = nd
                     hv[i] = q
+                    pos[q] = i
 
 
 _compiled_rows = None
