@@ -23,7 +23,7 @@ import shapely
 
 import planner.projection
 from planner.coverage import coverage, path_intrusions
-from planner.mission import load
+from planner.mission import load, mission_files
 from planner.shapes import shape_of
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -38,7 +38,7 @@ def main() -> None:
     except ImportError:  # the graph is another module; the loops alone still measure the oracle
         build_graph = None
     print(f"{'mission':<12} {'paths':<8} {'objects':>7} {'segments':>8} {'coverage %':>10} {'best s':>7} {'median s':>9} {'intrusions s':>12}")
-    for path in sorted((ROOT / "missions").glob("*.toml")):
+    for path in mission_files(ROOT / "missions"):
         mission = load(path)
         r_min = mission.sensor.r_min
         inputs = {"S_min": [list(shapely.get_coordinates(shape_of(o).buffer(r_min).exterior)) for o in mission.objects]}

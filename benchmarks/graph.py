@@ -17,7 +17,7 @@ import time
 from pathlib import Path
 
 from planner.graph import build_graph, build_graph_timed
-from planner.mission import load
+from planner.mission import load, mission_files
 from planner.subdivision import subdivision_graph
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -40,7 +40,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--step", type=float, default=5.0)
     ap.add_argument("--weed", type=float, default=50.0)
     args = ap.parse_args(argv)
-    paths = args.missions or sorted((ROOT / "missions").glob("*.toml"))
+    paths = args.missions or mission_files(ROOT / "missions")
     head = (
         f"{'mission':<12} {'objs':>4} {'|V|':>5} {'|E|':>7} {'|E_R|':>5} {'ms(med)':>8} "
         f"{'EB |V|':>7} {'EB |E|':>7} {'EB |E_R|':>8} {'EB ms':>7} {'|V| ratio':>9}"

@@ -42,7 +42,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # this checkout's 
 from planner.cover_choice import choose_cover, covers_to_try  # noqa: E402
 from planner.graph import build_graph  # noqa: E402
 from planner.krpp import solve  # noqa: E402
-from planner.mission import load  # noqa: E402
+from planner.mission import load, mission_files  # noqa: E402
 from planner.network import network_from_graph, shortest_paths  # noqa: E402
 from planner.subdivision import subdivision_graph  # noqa: E402
 
@@ -205,7 +205,7 @@ def main(argv: list[str] | None = None) -> int:
         _scale_rows(sizes, robots, args.scale_method, args.scale_timeout)
         return 0
     ks = [int(x) for x in args.ks.split(",")]
-    paths = sorted(MISSIONS.glob("*.toml"))
+    paths = mission_files(MISSIONS)
     if args.missions:
         paths = [MISSIONS / f"{m}.toml" for m in args.missions.split(",")]
     missions = sorted(((load(p), p) for p in paths), key=lambda mp: len(mp[0].objects))

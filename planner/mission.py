@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import math
 import os
+from pathlib import Path
 import re
 import tomllib
 from typing import Any
@@ -59,7 +60,17 @@ __all__ = [
     "validate",
     "check_new_objects",
     "mission_schema",
+    "WORLD_SUFFIX",
+    "mission_files",
 ]
+
+WORLD_SUFFIX = "-world.toml"
+"""A ``missions/`` file ending so is a world file (``[[objects]]`` only: ``start --world``), not a mission."""
+
+
+def mission_files(folder: str | os.PathLike[str]) -> list[Path]:
+    """The mission files of ``folder`` (``*.toml`` but the world files), sorted."""
+    return sorted(p for p in Path(folder).glob("*.toml") if not p.name.endswith(WORLD_SUFFIX))
 
 
 # --------------------------------------------------------------------------

@@ -37,7 +37,7 @@ import numpy as np
 import pytest
 import shapely
 
-from planner.mission import Circle, Depot, Ellipse, Mission, Point, Sensor, SiteObject, Team, validate
+from planner.mission import WORLD_SUFFIX, Circle, Depot, Ellipse, Mission, Point, Sensor, SiteObject, Team, mission_files, validate
 from planner.shapes import shape_of
 
 __all__ = [
@@ -66,8 +66,8 @@ __all__ = [
 ]
 
 ROOT = Path(__file__).resolve().parent.parent
-SHIPPED_WORLDS: list[Path] = sorted((ROOT / "missions").glob("*-world.toml"))
-SHIPPED_MISSIONS: list[Path] = sorted(set((ROOT / "missions").glob("*.toml")) - set(SHIPPED_WORLDS))
+SHIPPED_MISSIONS: list[Path] = mission_files(ROOT / "missions")
+SHIPPED_WORLDS: list[Path] = sorted((ROOT / "missions").glob(f"*{WORLD_SUFFIX}"))
 SHARED = ROOT.parent / "shared"
 """The team's shared data beside the checkout; optional (README: the checks that need it skip)."""
 
