@@ -49,7 +49,7 @@ SPANNER_STRETCH = 1.01
 """Distance bound on site-scale networks: d <= d_spanner <= 1.01 d (issue 10 allows 1 %)."""
 
 PATH_BATCH = 32_768
-"""Edges of the path spanner checked at once on every core (``planner.spanner_kernels``: the
+"""Edges of the path spanner checked at once on every core (``planner.site_kernels``: the
 kept set is the sequential greedy's whatever the batch).  Measured on 2 cores, 2026-12-24: the
 3,000-object field's 7.1 million free pairs in 47 s instead of 72 s sequentially, the
 1,000-object field's 1.7 million in 5.8 s instead of 7.5 s (8,192 and 131,072: slower)."""
@@ -61,50 +61,6 @@ edges (exact Dijkstra about 1 s), 1,000 objects 579,000 (exact about 60 s; the
 spanner keeps 32 % of them and takes 0.4 s, Dijkstra over it about 13 s)."""
 
 
-def _greedy(order, u, v, c, n, stretch):  # pragma: no cover - compiled by numba, tested through spanner_edges
-    deg = np.zeros(n, dtype=np.int64)
-    for e in order:
-        deg[u[e]] += 1
-        deg[v[e]] += 1
-    start = np.zeros(n + 1, dtype=np.int64)
-    for i in range(n):
-        start[i + 1] = start[i] + deg[i]
-    fill = np.zeros(n, dtype=np.int64)
-    nbr = np.empty(start[n], dtype=np.int64)
-    nbc = np.empty(start[n])
-    mark = np.full(n, np.inf)
-    keep = np.zeros(len(u), dtype=np.bool_)
-    for e in order:
-        a = u[e]
-        b = v[e]
-        if a == b:
-            continue
-        # the endpoint with fewer kept edges is marked, the other scanned
-        if fill[a] > fill[b]:
-            a, b = b, a
-        for k in range(start[a], start[a] + fill[a]):
-            mark[nbr[k]] = nbc[k]
-        bound = stretch * c[e]
-        covered = mark[b] <= bound  # a kept parallel edge
-        for k in range(start[b], start[b] + fill[b]):
-            if mark[nbr[k]] + nbc[k] <= bound:
-                covered = True
-                break
-        for k in range(start[a], start[a] + fill[a]):
-            mark[nbr[k]] = np.inf
-        if covered:
-            continue
-        keep[e] = True
-        nbr[start[a] + fill[a]] = b
-        nbc[start[a] + fill[a]] = c[e]
-        fill[a] += 1
-        nbr[start[b] + fill[b]] = a
-        nbc[start[b] + fill[b]] = c[e]
-        fill[b] += 1
-    return keep
-
-
-_compiled = None
 
 
 def spanner_edges(n_vertices: int, u: np.ndarray, v: np.ndarray, cost: np.ndarray, stretch: float) -> np.ndarray:
@@ -126,19 +82,16 @@ def spanner_edges(n_vertices: int, u: np.ndarray, v: np.ndarray, cost: np.ndarra
     Boolean mask over the edges.  Shortest-path distances over the kept edges
     are within ``[d, stretch * d]`` of those over all edges (module docstring).
     """
-    global _compiled
-    if _compiled is None:
-        from numba import njit  # loaded only for networks large enough to need a spanner
-
-        _compiled = njit(cache=True, nogil=True)(_greedy)
     u = np.ascontiguousarray(u, dtype=np.int64)
     v = np.ascontiguousarray(v, dtype=np.int64)
     cost = np.ascontiguousarray(cost, dtype=np.float64)
     if not len(u):
         return np.zeros(0, dtype=bool)
+    from planner import site_kernels as kern  # numba: compiled on the first site-scale network
+
     # cheapest first, lowest id on ties (deterministic)
     order = np.lexsort((np.arange(len(u)), cost)).astype(np.int64)
-    return _compiled(order, u, v, cost, int(n_vertices), float(stretch))
+    return kern.two_hop(order, u, v, cost, int(n_vertices), float(stretch))
 
 
 def path_spanner_edges(
@@ -164,7 +117,7 @@ def path_spanner_edges(
     kept edges from ``a`` to ``b`` costing at most ``stretch * cost(a, b)``,
     so shortest-path distances over the kept edges are within ``[d, stretch * d]``.
     The edges are checked in batches of ``PATH_BATCH`` on every core
-    (``planner.spanner_kernels``); the kept set is the sequential greedy's.
+    (``planner.site_kernels``); the kept set is the sequential greedy's.
     """
     u = np.ascontiguousarray(u, dtype=np.int64)
     v = np.ascontiguousarray(v, dtype=np.int64)
@@ -173,7 +126,7 @@ def path_spanner_edges(
     forced = np.zeros(len(u), dtype=bool) if forced is None else np.ascontiguousarray(forced, dtype=np.bool_)
     if not len(u):
         return np.zeros(0, dtype=bool)
-    from planner import spanner_kernels as kern  # numba: compiled on the first site-scale network
+    from planner import site_kernels as kern  # numba: compiled on the first site-scale network
 
     order = np.lexsort((np.arange(len(u)), cost)).astype(np.int64)
     x, y = np.ascontiguousarray(xy[:, 0]), np.ascontiguousarray(xy[:, 1])

@@ -185,7 +185,7 @@ def test_site_scale_graph_is_a_spanner_of_the_complete_free_pair_graph(monkeypat
 def test_path_spanner_is_the_sequential_greedy_whatever_the_batch(batch, monkeypatch):
     """Cheapest first, an edge is kept exactly when the edges kept before it hold no path
     within the stretch (checked here with networkx); the batches checked on every core
-    (``planner.spanner_kernels``) keep that same set."""
+    (``planner.site_kernels``) keep that same set."""
     import planner.spanner as spanner_module
 
     monkeypatch.setattr(spanner_module, "PATH_BATCH", batch)
