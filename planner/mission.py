@@ -16,9 +16,9 @@ from __future__ import annotations
 
 import math
 import os
-from pathlib import Path
 import re
 import tomllib
+from pathlib import Path
 from typing import Any
 
 import msgspec

@@ -21,8 +21,6 @@ exactly.
 from __future__ import annotations
 
 import functools
-import os
-from concurrent.futures import ThreadPoolExecutor
 from typing import TYPE_CHECKING
 
 import msgspec
@@ -304,88 +302,11 @@ def shortest_paths(net: Network, *, max_bytes: int | None = None, stretch: float
     return ShortestPaths(net, np.ascontiguousarray(dist), pred, pair_keys, pair_edge, float(stretch) * net.stretch)
 
 
-def _dijkstra_rows(indptr, indices, data, s0, s1, dist, pred):  # pragma: no cover - compiled by numba
-    """Rows s0..s1-1 of the distance and predecessor tables: Dijkstra on a binary heap with
-    decrease-key (each vertex at most once in the heap, ``pos`` its slot).  Measured on the
-    1,000-object field (7,101 vertices, 2 cores): 5.3-5.6 s against 9.1-9.5 s with the lazy-deletion
-    heap it replaced (a push per improvement); the same distances."""
-    n = len(indptr) - 1
-    hk = np.empty(n)  # heap keys
-    hv = np.empty(n, dtype=np.int32)  # heap vertices
-    pos = np.full(n, -1, dtype=np.int64)  # heap slot of each vertex; -1: not reached, -2: settled
-    for s in range(s0, s1):
-        row = dist[s]
-        prow = pred[s]
-        for i in range(n):
-            row[i] = np.inf
-            prow[i] = -9999
-            pos[i] = -1
-        row[s] = 0.0
-        hk[0] = 0.0
-        hv[0] = s
-        pos[s] = 0
-        hn = 1
-        while hn > 0:
-            f = hk[0]
-            p = hv[0]
-            pos[p] = -2
-            hn -= 1
-            if hn > 0:
-                kk = hk[hn]
-                vv = hv[hn]
-                i = 0
-                while True:
-                    l = 2 * i + 1
-                    if l >= hn:
-                        break
-                    mm = l
-                    if l + 1 < hn and hk[l + 1] < hk[l]:
-                        mm = l + 1
-                    if hk[mm] < kk:
-                        hk[i] = hk[mm]
-                        hv[i] = hv[mm]
-                        pos[hv[i]] = i
-                        i = mm
-                    else:
-                        break
-                hk[i] = kk
-                hv[i] = vv
-                pos[vv] = i
-            for k in range(indptr[p], indptr[p + 1]):
-                q = indices[k]
-                nd = f + data[k]
-                if nd < row[q]:
-                    row[q] = nd
-                    prow[q] = p
-                    i = pos[q]
-                    if i == -1:
-                        i = hn
-                        hn += 1
-                    while i > 0:
-                        par = (i - 1) >> 1
-                        if hk[par] > nd:
-                            hk[i] = hk[par]
-                            hv[i] = hv[par]
-                            pos[hv[i]] = i
-                            i = par
-                        else:
-                            break
-                    hk[i] = nd
-                    hv[i] = q
-                    pos[q] = i
-
-
-_compiled_rows = None
-
-
 def _compiled_all_pairs(mat: csr_matrix) -> tuple[np.ndarray, np.ndarray]:
     """All-pairs Dijkstra of ``mat`` (directed CSR, both directions stored) on every core:
     the same distances as ``scipy.sparse.csgraph.shortest_path`` (predecessors may differ on ties)."""
-    global _compiled_rows
-    if _compiled_rows is None:
-        from numba import njit  # loaded only for networks large enough to need it
+    from planner.site_kernels import dijkstra_rows, on_every_core  # numba: loaded only for networks that need it
 
-        _compiled_rows = njit(cache=True, nogil=True)(_dijkstra_rows)
     n = mat.shape[0]
     indptr = mat.indptr.astype(np.int64)
     indices = mat.indices.astype(np.int32)
@@ -393,11 +314,5 @@ def _compiled_all_pairs(mat: csr_matrix) -> tuple[np.ndarray, np.ndarray]:
     dist = np.empty((n, n))
     pred = np.empty((n, n), dtype=np.int32)
     blocks = [(s, min(n, s + _ROW_BLOCK)) for s in range(0, n, _ROW_BLOCK)]
-    workers = min(os.cpu_count() or 1, len(blocks))
-    if workers <= 1:
-        for s0, s1 in blocks:
-            _compiled_rows(indptr, indices, data, s0, s1, dist, pred)
-    else:  # the compiled code releases the GIL (nogil): threads run it in parallel
-        with ThreadPoolExecutor(workers) as pool:
-            list(pool.map(lambda b: _compiled_rows(indptr, indices, data, b[0], b[1], dist, pred), blocks))
+    on_every_core(lambda b: dijkstra_rows(indptr, indices, data, b[0], b[1], dist, pred), blocks)
     return dist, pred

@@ -1,8 +1,10 @@
 """Compiled (numba) kernels of site-scale networks: the connectivity z-buffer of
-``planner.visibility.free_pairs`` and the greedy spanners of ``planner.spanner``.
+``planner.visibility.free_pairs``, the greedy spanners of ``planner.spanner`` and the
+all-pairs Dijkstra of ``planner.network``.
 
 Kept apart so that numba is imported, and these compiled (then cached), only when a site
-needs them: ``planner.visibility`` and ``planner.spanner`` are imported by every graph build.
+needs them: ``planner.visibility``, ``planner.spanner`` and ``planner.network`` are imported
+by every graph build.
 
 The greedy path spanner keeps an edge ``(a, b)``, cheapest first, unless the edges kept so far hold a
 path from ``a`` to ``b`` within ``stretch * cost(a, b)``.  Whether such a path exists
@@ -17,11 +19,27 @@ set is the sequential greedy's, edge for edge, whatever the batch size.
 from __future__ import annotations
 
 import math
+import os
+from collections.abc import Callable, Sequence
+from concurrent.futures import ThreadPoolExecutor
+from typing import TypeVar
 
 import numpy as np
 from numba import njit
 
-__all__ = ["zbuffer_scan", "two_hop", "setup", "check", "commit", "scratch"]
+T = TypeVar("T")
+R = TypeVar("R")
+
+__all__ = ["on_every_core", "zbuffer_scan", "dijkstra_rows", "two_hop", "setup", "check", "commit", "scratch"]
+
+
+def on_every_core(call: Callable[[T], R], blocks: Sequence[T]) -> list[R]:
+    """``[call(b) for b in blocks]``, on a thread per core: the kernels release the GIL (nogil)."""
+    workers = min(os.cpu_count() or 1, len(blocks))
+    if workers <= 1:
+        return [call(b) for b in blocks]
+    with ThreadPoolExecutor(workers) as pool:
+        return list(pool.map(call, blocks))
 
 
 @njit(cache=True, nogil=True)
@@ -379,3 +397,75 @@ def two_hop(order, u, v, c, n, stretch):  # pragma: no cover - compiled
         keep[e] = True
         _add(e, u, v, c, start, fill, nbr, nbc)
     return keep
+
+
+@njit(cache=True, nogil=True)
+def dijkstra_rows(indptr, indices, data, s0, s1, dist, pred):  # pragma: no cover - compiled
+    """Rows s0..s1-1 of the distance and predecessor tables: Dijkstra on a binary heap with
+    decrease-key (each vertex at most once in the heap, ``pos`` its slot).  Measured on the
+    1,000-object field (7,101 vertices, 2 cores): 5.3-5.6 s against 9.1-9.5 s with the lazy-deletion
+    heap it replaced (a push per improvement); the same distances."""
+    n = len(indptr) - 1
+    hk = np.empty(n)  # heap keys
+    hv = np.empty(n, dtype=np.int32)  # heap vertices
+    pos = np.full(n, -1, dtype=np.int64)  # heap slot of each vertex; -1: not reached, -2: settled
+    for s in range(s0, s1):
+        row = dist[s]
+        prow = pred[s]
+        for i in range(n):
+            row[i] = np.inf
+            prow[i] = -9999
+            pos[i] = -1
+        row[s] = 0.0
+        hk[0] = 0.0
+        hv[0] = s
+        pos[s] = 0
+        hn = 1
+        while hn > 0:
+            f = hk[0]
+            p = hv[0]
+            pos[p] = -2
+            hn -= 1
+            if hn > 0:
+                kk = hk[hn]
+                vv = hv[hn]
+                i = 0
+                while True:
+                    l = 2 * i + 1
+                    if l >= hn:
+                        break
+                    mm = l
+                    if l + 1 < hn and hk[l + 1] < hk[l]:
+                        mm = l + 1
+                    if hk[mm] < kk:
+                        hk[i] = hk[mm]
+                        hv[i] = hv[mm]
+                        pos[hv[i]] = i
+                        i = mm
+                    else:
+                        break
+                hk[i] = kk
+                hv[i] = vv
+                pos[vv] = i
+            for k in range(indptr[p], indptr[p + 1]):
+                q = indices[k]
+                nd = f + data[k]
+                if nd < row[q]:
+                    row[q] = nd
+                    prow[q] = p
+                    i = pos[q]
+                    if i == -1:
+                        i = hn
+                        hn += 1
+                    while i > 0:
+                        par = (i - 1) >> 1
+                        if hk[par] > nd:
+                            hk[i] = hk[par]
+                            hv[i] = hv[par]
+                            pos[hv[i]] = i
+                            i = par
+                        else:
+                            break
+                    hk[i] = nd
+                    hv[i] = q
+                    pos[q] = i

@@ -33,8 +33,6 @@ the number of free pairs.
 from __future__ import annotations
 
 import math
-import os
-from concurrent.futures import ThreadPoolExecutor
 from typing import Sequence
 
 import numpy as np
@@ -101,20 +99,14 @@ def free_pairs(
     if not len(objects):
         return np.triu_indices(n, 1)
     cen, inner, outer, verts = _object_bounds(objects, shapes)
-    from planner.site_kernels import zbuffer_scan  # numba: compiled on the first site that needs it
+    from planner.site_kernels import on_every_core, zbuffer_scan  # numba: compiled on the first site that needs it
 
     xy = np.ascontiguousarray(xy)
 
     def scan(block: tuple[int, int]) -> tuple[np.ndarray, ...]:
         return zbuffer_scan(xy, block[0], block[1], cen, inner, outer, verts, _BINS, _PAD, _REL)
 
-    blocks = [(s, min(s + _SCAN_BLOCK, n - 1)) for s in range(0, n - 1, _SCAN_BLOCK)]
-    workers = min(os.cpu_count() or 1, len(blocks))
-    if workers <= 1:
-        parts = [scan(b) for b in blocks]
-    else:  # the compiled scan releases the GIL (nogil): threads run it in parallel
-        with ThreadPoolExecutor(workers) as pool:
-            parts = list(pool.map(scan, blocks))
+    parts = on_every_core(scan, [(s, min(s + _SCAN_BLOCK, n - 1)) for s in range(0, n - 1, _SCAN_BLOCK)])
     free_u = [p[0] for p in parts]
     free_v = [p[1] for p in parts]
     open_u = [p[2] for p in parts]
