@@ -319,6 +319,27 @@ def _kept_across_graph_change(start: Any, finish: Any, edges_of: Callable[[int],
     return pts if math.dist(end, (finish.x, finish.y)) <= tol else None
 
 
+def _whole_edge(finish: Any, edges_of: Callable[[int], Any]) -> list[tuple[float, float]] | None:
+    """The waypoints of a finished edge whose start nobody recorded, when the finish says the robot
+    drove all of it: from a vertex of the edge (``from_vertex``) to its far end, where it is now.
+    An agent cut from the router finishes the edge it was on after the link heals: its CutReport's
+    trail stops where contact came back, the start was never heard, and the stretch from there to
+    the edge's end is in no pose.  Returned as a piece of its own (no line from the poses to it).
+    None for a leg that began mid-edge (``from_vertex`` -1) or ended elsewhere."""
+    edges = edges_of(finish.plan_seq)
+    if finish.from_vertex < 0 or not 0 <= finish.edge < len(edges):
+        return None
+    e = edges[finish.edge]
+    if finish.from_vertex not in (e.u, e.v):
+        return None
+    pts = driven_waypoints(e, finish.from_vertex)
+    if len(pts) < 2:
+        return None
+    end = pts[-1]
+    tol = 1e-6 * max(1.0, abs(end[0]), abs(end[1]))
+    return pts if math.dist(end, (finish.x, finish.y)) <= tol else None
+
+
 def driven_paths(log: Log, *, use_progress: bool = True) -> list[RobotPath]:
     """Each robot's driven path, from its recorded poses in log_time order.
 
@@ -337,6 +358,7 @@ def driven_paths(log: Log, *, use_progress: bool = True) -> list[RobotPath]:
         if _accepted(issued, lm, p.robot, p.plan_seq) and box[0] <= p.x <= box[2] and box[1] <= p.y <= box[3]:
             poses[p.robot].append((lm.log_time, p.x, p.y))
     windows: dict[str, list[tuple[int, int, list[tuple[float, float]]]]] = defaultdict(list)
+    unstarted: dict[str, list[list[tuple[float, float]]]] = defaultdict(list)
     if use_progress:
         open_: dict[str, tuple[int, Any]] = {}
         for lm, pr in typed_messages(log, m.Progress):
@@ -350,8 +372,13 @@ def driven_paths(log: Log, *, use_progress: bool = True) -> list[RobotPath]:
                     pts = _kept_across_graph_change(st[1], pr, edges_of)
                     if pts:
                         windows[pr.robot].append((st[0], lm.log_time, pts))
+                    elif pts := _whole_edge(pr, edges_of):  # the start heard was an earlier edge's
+                        unstarted[pr.robot].append(pts)
                     continue
-                if st is None:
+                if st is None:  # its start went unheard (a partition, a late recorder): see _whole_edge
+                    pts = _whole_edge(pr, edges_of)
+                    if pts:
+                        unstarted[pr.robot].append(pts)
                     continue
                 edges = edges_of(pr.plan_seq)  # the graph of that plan (add-object renumbers the edges)
                 if not 0 <= pr.edge < len(edges) or edges is not edges_of(st[1].plan_seq):
@@ -366,6 +393,8 @@ def driven_paths(log: Log, *, use_progress: bool = True) -> list[RobotPath]:
                         pts.reverse()
                 windows[pr.robot].append((st[0], lm.log_time, pts))
     cut_pieces = _cut_pieces(log, issued, edges_of, box) if use_progress else {}
+    for robot, pieces in unstarted.items():
+        cut_pieces.setdefault(robot, []).extend(pieces)
     out = []
     for robot in sorted(set(poses) | set(windows) | set(cut_pieces), key=bus.robot_order):
         seq: list[tuple[int, list[tuple[float, float]], bool]] = []

@@ -1055,6 +1055,9 @@ def _cut_report(cx: _Ctx, ev: CutReported) -> None:
         # back from a partition: a member again, free at the vertex it reports (Section V from there)
         e, a, b = ev.on
         r.status = Member.ACTIVE
+        # the report is the robot speaking: its heartbeat silence ends here, not at its next beat
+        # (which may still be queued behind the report; a tick between them must not lose it again)
+        r.last_hb = max(r.last_hb, ev.t)
         r.vertex, r.next_step, r.group = ev.vertex, 0, ()
         r.tour = Tour(ev.vertex, ev.vertex, (), 0.0)
         r.on_leg = (e, a, b, ev.plan_seq, -1) if 0 <= e < len(s.net.edges) and b == ev.vertex else None

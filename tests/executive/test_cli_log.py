@@ -20,7 +20,7 @@ from executive.log_plot import log_figure, log_site, revision_points
 from executive.log_tools import read_log
 from planner.coverage import coverage
 from planner.shapes import shape_of
-from tests.executive.recorder_support import record_fixture, rewrite_log, router, validate_strict, wait_until
+from tests.executive.recorder_support import mission_traffic, record_fixture, rewrite_log, router, validate_strict, wait_until
 
 runner = CliRunner()
 
@@ -312,3 +312,48 @@ def test_plot_of_a_large_fleet_keeps_the_legend_short():
     labels = [t.get_text() for t in fig.axes[0].get_legend().get_texts()]
     assert labels == ["robot paths (30)"]
     assert log_site(log).source == ""
+
+
+def _memory_log(traffic, keep=lambda i, key, msg: True):
+    """The log a recorder would write of ``traffic``'s puts (and the supervisor's graph), in memory,
+    without the ops ``keep`` rejects (``i``: the op's index)."""
+    from executive.log_tools import Log, LogMessage
+
+    ks = bus.KeySpace(traffic.mission.name)
+    graph_msg = m.GraphMessage(mission=traffic.mission.name, digest=m.graph_digest(traffic.graph),
+                               speed=traffic.mission.team.speed, graph=traffic.graph)
+    puts = [(ks.graph, graph_msg)] + [(k, v) for i, (op, k, v) in enumerate(traffic.ops) if op == "put" and keep(i, k, v)]
+    msgs = [LogMessage(topic=k, schema=f"bcov.{type(v).__name__}", log_time=(j + 1) * 10_000_000,
+                       publish_time=(j + 1) * 10_000_000, data=m.encode(v)) for j, (k, v) in enumerate(puts)]
+    return Log(path="<memory>", messages=msgs, metadata={}, channels={k: f"bcov.{type(v).__name__}" for k, v in puts},
+               complete=True)
+
+
+def test_an_edge_whose_start_went_unheard_is_still_a_driven_piece():
+    """A robot cut from its router finishes, after the heal, the edge it started out of contact: its
+    start and its poses were never heard, only its finish (the partition test once lost 10 % of an
+    object's boundary this way).  The finish names the edge and where it was driven from, so the
+    whole edge is a driven piece of its own, with no line drawn to it from the poses before."""
+    from executive.log_tools import driven_paths
+
+    traffic = mission_traffic()
+    ops = traffic.ops
+    prog = [(i, v) for i, (op, _k, v) in enumerate(ops) if op == "put" and isinstance(v, m.Progress) and v.robot == "r1" and v.plan_seq == 1]
+    starts = [(i, v) for i, v in prog if v.event == "start"]
+    # a required edge of r1 after its first: the cut swallows the previous edge's finish, this
+    # edge's start and every pose and heartbeat in between
+    k, (i_start, cut_edge) = next((k, sv) for k, sv in enumerate(starts) if k > 0 and traffic.graph.edges[sv[1].edge].required)
+    i_from = next(i for i, v in prog if v.event == "finish" and v.edge == starts[k - 1][1].edge)
+    i_to = next(i for i, v in prog if i > i_start and v.event == "finish")
+    unheard = set(range(i_from, i_to))
+    assert isinstance(ops[i_to][2], m.Progress) and ops[i_to][2].edge == cut_edge.edge
+    log = _memory_log(traffic, keep=lambda i, key, msg: i not in unheard)
+    r1 = next(p for p in driven_paths(log) if p.robot == "r1")
+    edge_pts = [tuple(w) for w in traffic.graph.edges[cut_edge.edge].waypoints]
+    assert any(_runs_in(piece, edge_pts) for piece in r1.pieces()), "the edge finished after the heal is missing"
+    # its own piece: no chord from the last pose heard to the edge
+    piece = next(pc for pc in r1.pieces() if _runs_in(pc, edge_pts))
+    assert len(piece) == len(edge_pts)
+    # and the whole log's paths still inspect the whole boundary
+    rep = coverage(traffic.mission.objects, traffic.mission.sensor, [pc for p in driven_paths(log) for pc in p.pieces()])
+    assert rep.overall_pct == pytest.approx(100.0)

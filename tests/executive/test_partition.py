@@ -107,11 +107,11 @@ def test_an_agent_cut_from_its_router_drives_on_and_is_credited_when_healed(tmp_
     assert reports and reports[0].plan_seq == first.plan_seq and edges <= {e for e, _, _ in reports[0].steps}
     chk = check_log(log)
     assert chk.difference == "" and chk.assignments > 0, chk
-    # the recorded paths (r1's cut-time driving comes from its report) cover the boundary. Not 99.9:
-    # once a few boundary metres were missing (99.89 %; not pinned down, likely the stretch between the
-    # reported trail's end and the first pose received after the heal: issue 12 note); the edges the
-    # cut drove (98.2 % without the trail) and everything else must be there
-    assert _recorded_coverage(log, run.mission) >= 99.5
+    # the recorded paths cover the boundary: r1's cut-time driving comes from its report, and the edge
+    # it was on when the link healed from that edge's finish (log_tools._whole_edge; without it the
+    # stretch from the trail's end to the edge's end was in no pose: 99.89 % once, 99.28 % once, when
+    # 10 % of west-silo was in that stretch).  Not 100: the trail is sampled positions
+    assert _recorded_coverage(log, run.mission) >= 99.9
 
 
 class MeshRun(CleanSetUp):

@@ -150,3 +150,28 @@ def test_stale_progress_of_a_revised_away_robot_revises_its_credited_edges_away(
     orders = [a.order for a in acts if isinstance(a, core.Publish)]
     assert orders and not new & {e for o in orders for e in o.edges}
     _no_double_booking(s2.orders.values())
+
+
+def test_a_rejoined_robot_is_not_lost_again_before_its_next_heartbeat(cut_state):
+    """The report is contact: a tick after it, before the robot's next beat reaches the core, must
+    not declare it lost for the silence of the partition (it did: "no heartbeat for 1.42 s", a
+    spurious loss and revision right after the rejoin, in a live partition test)."""
+    s, _ = core.step(cut_state, core.Joined(t=0.9, robot="r1"))
+    timeout, silent_since = s.config.heartbeat_timeout, s.robots["r1"].last_hb
+    s, _ = core.step(s, _report(s, t=1.0))
+    assert s.robots["r1"].status is core.Member.ACTIVE
+
+    def beats_of_the_others(s, t):
+        for n in ("r2", "r3"):
+            s, _ = core.step(s, core.Beat(t=t, robot=n, state="driving", plan_seq=s.plan_seq, session=f"zid-{n}"))
+        return s
+
+    t = 1.0 + 0.9 * timeout
+    assert t - silent_since > core.heartbeat_timeout(s, s.robots["r1"])  # late, counted from before the cut
+    s2, acts = core.step(beats_of_the_others(s, t), core.Tick(t=t))
+    assert s2.robots["r1"].status is core.Member.ACTIVE and "r1" not in s2.pending_lost
+    assert not [a for a in acts if isinstance(a, core.Emit) and a.kind == "lost"], acts
+    # its silence does count from the report on
+    t = 1.0 + 3.5 * timeout
+    s3, acts3 = core.step(beats_of_the_others(s2, t), core.Tick(t=t))
+    assert [a.robot for a in acts3 if isinstance(a, core.Emit) and a.kind == "lost"] == ["r1"], acts3
