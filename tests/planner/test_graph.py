@@ -302,25 +302,30 @@ def test_paper_graph_is_unchanged_by_the_option():
     assert build_graph(m, graph="paper") == build_graph_timed(m, lambda: 0.0, graph="paper")[0]
 
 
+def _small_dense_field_failure(args: tuple[str, str, int]) -> tuple[int, int, str] | None:
+    """Field ``k`` of :func:`test_small_dense_random_fields_with_both_graphs`: None, or why it fails."""
+    graph, cover, k = args
+    bands = [(5.0, 25.0), (5.0, 8.0), (2.0, 30.0), (5.0, 50.0)]
+    rng = random.Random(7100 + k)
+    r_min, r_max = bands[k % len(bands)]
+    m = random_mission(rng, rng.randint(2, 5), tight=True, r_min=r_min, r_max=r_max)
+    g = build_graph(m, graph=graph, cover=cover)
+    try:
+        check_structure(m, g)
+        check_required_geometry(m, g, whole=graph == "paper")
+        check_coverage(m, g)
+    except AssertionError as exc:
+        return k, len(m.objects), str(exc)[:300]
+    return None
+
+
 @pytest.mark.parametrize(("graph", "cover"), [("cover", name) for name in COVER_VARIANTS] + [("paper", "standard")])
-def test_small_dense_random_fields_with_both_graphs(graph, cover):
+def test_small_dense_random_fields_with_both_graphs(graph, cover, cores):
     """200 small dense fields (2-5 objects, each placed 2 r_min (1.03..1.15) from an earlier one;
     default, narrow, wide and very wide bands), with the cover graph (each of the covers the
     routing chooses among) and the paper's: E_R inspects 100% with no intrusion, required
-    polylines keep the band, the depot reaches every vertex."""
-    bands = [(5.0, 25.0), (5.0, 8.0), (2.0, 30.0), (5.0, 50.0)]
-    failures = []
-    for k in range(200):
-        rng = random.Random(7100 + k)
-        r_min, r_max = bands[k % len(bands)]
-        m = random_mission(rng, rng.randint(2, 5), tight=True, r_min=r_min, r_max=r_max)
-        g = build_graph(m, graph=graph, cover=cover)
-        try:
-            check_structure(m, g)
-            check_required_geometry(m, g, whole=graph == "paper")
-            check_coverage(m, g)
-        except AssertionError as exc:
-            failures.append((k, len(m.objects), str(exc)[:300]))
+    polylines keep the band, the depot reaches every vertex.  (On every core: ``cores``.)"""
+    failures = [f for f in cores(_small_dense_field_failure, [(graph, cover, k) for k in range(200)]) if f]
     # Known, reported: in field 129 (depot 8.9 from a circle of radius 11.6) every straight
     # segment from the depot to a vertex of the paper's graph meets an object, so the depot is
     # isolated; the cover graph has more S_min vertices and one of them is in sight.
@@ -359,10 +364,23 @@ def _random_specs(count: int, seed: int) -> list[tuple[int, int, int]]:
     return specs
 
 
-def _random_missions(count: int, seed: int, chunk: int = 0, chunks: int = 1):
-    for k, n, field_seed in _random_specs(count, seed)[chunk::chunks]:
-        r_min, r_max = BANDS[k % len(BANDS)]
-        yield k, random_mission(random.Random(field_seed), n, tight=k % 2 == 0, r_min=r_min, r_max=r_max)
+def _random_field(k: int, n: int, field_seed: int) -> Mission:
+    r_min, r_max = BANDS[k % len(BANDS)]
+    return random_mission(random.Random(field_seed), n, tight=k % 2 == 0, r_min=r_min, r_max=r_max)
+
+
+def _random_field_failure(spec: tuple[int, int, int]) -> tuple[int, int, str] | None:
+    """Field ``spec`` of :func:`_random_specs` for :func:`test_random_fields`: None, or why it fails."""
+    k, n, field_seed = spec
+    m = _random_field(k, n, field_seed)
+    g = build_graph(m)
+    try:
+        check_structure(m, g)
+        check_required_geometry(m, g)
+        check_coverage(m, g)
+    except AssertionError as exc:  # collected, so one run names every failing field
+        return k, len(m.objects), str(exc)[:300]
+    return None
 
 
 def test_random_specs_span_the_issue_range():
@@ -372,19 +390,13 @@ def test_random_specs_span_the_issue_range():
 
 
 @pytest.mark.parametrize("chunk", range(CHUNKS))
-def test_random_fields(chunk):
+def test_random_fields(chunk, cores):
     """200 seeded random missions in all (1-30 circles, ellipses and convex polygons; half of
     them with gaps near 2 r_min; narrow, default and wide sensor bands), an eighth per chunk:
-    the graph builds, E_R inspects 100%, required polylines keep the band, E_R ∪ E_C is connected."""
-    failures = []
-    for k, m in _random_missions(RANDOM_FIELDS, 20061, chunk, CHUNKS):
-        g = build_graph(m)
-        try:
-            check_structure(m, g)
-            check_required_geometry(m, g)
-            check_coverage(m, g)
-        except AssertionError as exc:  # collect, so one run names every failing field
-            failures.append((k, len(m.objects), str(exc)[:300]))
+    the graph builds, E_R inspects 100%, required polylines keep the band, E_R ∪ E_C is connected.
+    (On every core: ``cores``.)"""
+    specs = _random_specs(RANDOM_FIELDS, 20061)[chunk::CHUNKS]
+    failures = [f for f in cores(_random_field_failure, specs) if f]
     assert not failures, failures
 
 
