@@ -319,16 +319,34 @@ def _kept_across_graph_change(start: Any, finish: Any, edges_of: Callable[[int],
     return pts if math.dist(end, (finish.x, finish.y)) <= tol else None
 
 
+def _from_where_it_started(pts: list[tuple[float, float]], at: tuple[float, float]) -> list[tuple[float, float]]:
+    """The part of an edge's driven polyline ``pts`` from the point nearest ``at`` (the position of its
+    ``start`` Progress) on.  A leg starts at its first vertex except a turn-back: the agent restarts the
+    edge from the far vertex (``from_vertex``) where it turned, mid-edge, and drives back; the far
+    part was never driven.  Unchanged when ``at`` is the first waypoint."""
+    if len(pts) < 2 or math.dist(pts[0], at) <= 1e-6 * max(1.0, abs(at[0]), abs(at[1])):
+        return pts
+    from shapely import LineString, Point
+    from shapely.ops import substring
+
+    line = LineString(pts)
+    d = line.project(Point(at))
+    if d >= line.length:
+        return [pts[-1]]
+    return [tuple(p) for p in substring(line, d, line.length).coords]
+
+
 def _whole_edge(finish: Any, edges_of: Callable[[int], Any]) -> list[tuple[float, float]] | None:
     """The waypoints of a finished edge whose start nobody recorded, when the finish says the robot
     drove all of it: from a vertex of the edge (``from_vertex``) to its far end, where it is now.
     An agent cut from the router finishes the edge it was on after the link heals: its CutReport's
     trail stops where contact came back, the start was never heard, and the stretch from there to
     the edge's end is in no pose.  Returned as a piece of its own (no line from the poses to it).
-    None for a leg that began mid-edge (``from_vertex`` -1) or ended elsewhere."""
+    Only for a leg of the tour proper (``tour_index`` >= 0: a whole edge, vertex to vertex); None for
+    the legs before it, which may begin mid-edge (a turn-back), and for a leg that ended elsewhere."""
     edges = edges_of(finish.plan_seq)
-    if finish.from_vertex < 0 or not 0 <= finish.edge < len(edges):
-        return None
+    if finish.tour_index < 0 or finish.from_vertex < 0 or not 0 <= finish.edge < len(edges):
+        return None  # legs before the tour (a turn-back, the edge being finished) may begin mid-edge
     e = edges[finish.edge]
     if finish.from_vertex not in (e.u, e.v):
         return None
@@ -391,7 +409,7 @@ def driven_paths(log: Log, *, use_progress: bool = True) -> list[RobotPath]:
                     d1 = math.dist((st[1].x, st[1].y), pts[-1])
                     if d1 < d0:
                         pts.reverse()
-                windows[pr.robot].append((st[0], lm.log_time, pts))
+                windows[pr.robot].append((st[0], lm.log_time, _from_where_it_started(pts, (st[1].x, st[1].y))))
     cut_pieces = _cut_pieces(log, issued, edges_of, box) if use_progress else {}
     for robot, pieces in unstarted.items():
         cut_pieces.setdefault(robot, []).extend(pieces)

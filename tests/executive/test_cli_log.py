@@ -18,6 +18,7 @@ from executive import messages as m
 from executive.cli import app
 from executive.log_plot import log_figure, log_site, revision_points
 from executive.log_tools import read_log
+from planner.graph import driven_waypoints
 from planner.coverage import coverage
 from planner.shapes import shape_of
 from tests.executive.recorder_support import mission_traffic, record_fixture, rewrite_log, router, validate_strict, wait_until
@@ -357,3 +358,37 @@ def test_an_edge_whose_start_went_unheard_is_still_a_driven_piece():
     # and the whole log's paths still inspect the whole boundary
     rep = coverage(traffic.mission.objects, traffic.mission.sensor, [pc for p in driven_paths(log) for pc in p.pieces()])
     assert rep.overall_pct == pytest.approx(100.0)
+
+
+def test_a_turn_back_is_drawn_from_where_the_robot_turned():
+    """A revision can turn a robot back mid-edge (``Assignment.turn_back``): its agent then starts the
+    edge again, from the far vertex (``from_vertex``) but at the point where it turned (``x, y``),
+    and finishes it where it began.  The path is the half it drove there and back, not the whole
+    edge: the far half was never driven (nor inspected)."""
+    from executive.log_tools import driven_paths
+
+    traffic = mission_traffic()
+    ks = bus.KeySpace(traffic.mission.name)
+    ops = traffic.ops
+    i_first = next(i for i, (op, _k, v) in enumerate(ops) if op == "put" and isinstance(v, m.Progress) and v.robot == "r1"
+                   and v.event == "start" and len(traffic.graph.edges[v.edge].waypoints) >= 3)
+    go = ops[i_first][2]
+    e = traffic.graph.edges[go.edge]
+    pts = [tuple(p) for p in driven_waypoints(e, go.from_vertex)]
+    assert len(pts) >= 3, "the test needs an edge with an inside waypoint"
+    mid = len(pts) // 2
+    there, back = pts[: mid + 1], pts[mid::-1]
+    far_half = pts[mid:]
+    turn = [("put", ks.progress("r1"), m.Progress(robot="r1", plan_seq=1, tour_index=-1, edge=go.edge, fraction=0.0,
+                                                  x=there[-1][0], y=there[-1][1], event="start", edges_done=[],
+                                                  from_vertex=go.to_vertex, to_vertex=go.from_vertex))]
+    poses = [("put", ks.pose("r1"), m.Pose(robot="r1", x=x, y=y, heading=0.0, plan_seq=1, state="driving", remaining=1.0))
+             for x, y in there + back[1:]]
+    finish = [("put", ks.progress("r1"), m.Progress(robot="r1", plan_seq=1, tour_index=-1, edge=go.edge, fraction=1.0,
+                                                    x=back[-1][0], y=back[-1][1], event="finish", edges_done=[],
+                                                    from_vertex=go.to_vertex, to_vertex=go.from_vertex))]
+    head = [op for op in ops[:i_first] if not (op[0] == "put" and isinstance(op[2], (m.Pose, m.Progress)))]
+    traffic.ops = head + [ops[i_first]] + poses[: mid + 1] + turn + poses[mid + 1:] + finish
+    r1 = next(p for p in driven_paths(_memory_log(traffic)) if p.robot == "r1")
+    assert _runs_in(r1.waypoints, there), r1.waypoints
+    assert not _runs_in(r1.waypoints, far_half), "the far half of the edge was never driven"
