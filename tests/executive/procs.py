@@ -156,13 +156,14 @@ class Observer:
         return self._graph[1]
 
     def driven_paths(self, graph) -> list[list[tuple[float, float]]]:
-        """Each driven edge's polyline, from the progress reports: the edges finished, and the
-        required edges each robot reports done (cumulative, so it also covers time the
-        observer could not hear, e.g. while the router was down)."""
+        """Each driven edge's polyline, from the progress reports: the edges of the tour finished, and
+        the required edges each robot reports done (cumulative, so it also covers time the
+        observer could not hear, e.g. while the router was down).  Not the legs before a tour
+        (``tour_index`` -1): a turn-back finishes an edge it drove only part of."""
         edges: set[int] = set()
         with self.cond:
             for p in self.progress:
-                if p.event == "finish":
+                if p.event == "finish" and p.tour_index >= 0:
                     edges.add(p.edge)
                 edges.update(p.edges_done)
         return [[tuple(w) for w in graph.edges[e].waypoints] for e in sorted(edges) if 0 <= e < len(graph.edges)]
