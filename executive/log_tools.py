@@ -304,6 +304,11 @@ def _graphs_by_plan_seq(log: Log) -> Callable[[int], Any]:
     return edges
 
 
+def _at(p: tuple[float, float], q: tuple[float, float]) -> bool:
+    """``q`` is the point ``p`` (a Progress position against a waypoint), to float round-off."""
+    return math.dist(p, q) <= 1e-6 * max(1.0, abs(p[0]), abs(p[1]))
+
+
 def _kept_across_graph_change(start: Any, finish: Any, edges_of: Callable[[int], Any]) -> list[tuple[float, float]] | None:
     """The waypoints of ``start``'s edge when the robot kept driving it through a graph change
     (add-object, a detection): the agent then finishes it as a leg of no edge (-1), at the
@@ -314,9 +319,7 @@ def _kept_across_graph_change(start: Any, finish: Any, edges_of: Callable[[int],
     pts = driven_waypoints(edges[start.edge], start.from_vertex)
     if len(pts) < 2 or start.from_vertex < 0:
         return None
-    end = pts[-1]
-    tol = 1e-6 * max(1.0, abs(end[0]), abs(end[1]))
-    return pts if math.dist(end, (finish.x, finish.y)) <= tol else None
+    return pts if _at(pts[-1], (finish.x, finish.y)) else None
 
 
 def _from_where_it_started(pts: list[tuple[float, float]], at: tuple[float, float]) -> list[tuple[float, float]]:
@@ -324,7 +327,7 @@ def _from_where_it_started(pts: list[tuple[float, float]], at: tuple[float, floa
     ``start`` Progress) on.  A leg starts at its first vertex except a turn-back: the agent restarts the
     edge from the far vertex (``from_vertex``) where it turned, mid-edge, and drives back; the far
     part was never driven.  Unchanged when ``at`` is the first waypoint."""
-    if len(pts) < 2 or math.dist(pts[0], at) <= 1e-6 * max(1.0, abs(at[0]), abs(at[1])):
+    if len(pts) < 2 or _at(pts[0], at):
         return pts
     from shapely import LineString, Point
     from shapely.ops import substring
@@ -353,9 +356,7 @@ def _whole_edge(finish: Any, edges_of: Callable[[int], Any]) -> list[tuple[float
     pts = driven_waypoints(e, finish.from_vertex)
     if len(pts) < 2:
         return None
-    end = pts[-1]
-    tol = 1e-6 * max(1.0, abs(end[0]), abs(end[1]))
-    return pts if math.dist(end, (finish.x, finish.y)) <= tol else None
+    return pts if _at(pts[-1], (finish.x, finish.y)) else None
 
 
 def driven_paths(log: Log, *, use_progress: bool = True) -> list[RobotPath]:
