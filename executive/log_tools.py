@@ -391,12 +391,10 @@ def driven_paths(log: Log, *, use_progress: bool = True) -> list[RobotPath]:
                     pts = _kept_across_graph_change(st[1], pr, edges_of)
                     if pts:
                         windows[pr.robot].append((st[0], lm.log_time, pts))
-                    elif pts := _whole_edge(pr, edges_of):  # the start heard was an earlier edge's
-                        unstarted[pr.robot].append(pts)
-                    continue
+                        continue
+                    st = None  # the start heard was an earlier edge's
                 if st is None:  # its start went unheard (a partition, a late recorder): see _whole_edge
-                    pts = _whole_edge(pr, edges_of)
-                    if pts:
+                    if pts := _whole_edge(pr, edges_of):
                         unstarted[pr.robot].append(pts)
                     continue
                 edges = edges_of(pr.plan_seq)  # the graph of that plan (add-object renumbers the edges)

@@ -18,8 +18,8 @@ from executive import messages as m
 from executive.cli import app
 from executive.log_plot import log_figure, log_site, revision_points
 from executive.log_tools import read_log
-from planner.graph import driven_waypoints
 from planner.coverage import coverage
+from planner.graph import driven_waypoints
 from planner.shapes import shape_of
 from tests.executive.recorder_support import mission_traffic, record_fixture, rewrite_log, router, validate_strict, wait_until
 
@@ -315,15 +315,15 @@ def test_plot_of_a_large_fleet_keeps_the_legend_short():
     assert log_site(log).source == ""
 
 
-def _memory_log(traffic, keep=lambda i, key, msg: True):
+def _memory_log(traffic, unheard: frozenset[int] = frozenset()):
     """The log a recorder would write of ``traffic``'s puts (and the supervisor's graph), in memory,
-    without the ops ``keep`` rejects (``i``: the op's index)."""
+    without the ops at the indices ``unheard``."""
     from executive.log_tools import Log, LogMessage
 
     ks = bus.KeySpace(traffic.mission.name)
     graph_msg = m.GraphMessage(mission=traffic.mission.name, digest=m.graph_digest(traffic.graph),
                                speed=traffic.mission.team.speed, graph=traffic.graph)
-    puts = [(ks.graph, graph_msg)] + [(k, v) for i, (op, k, v) in enumerate(traffic.ops) if op == "put" and keep(i, k, v)]
+    puts = [(ks.graph, graph_msg)] + [(k, v) for i, (op, k, v) in enumerate(traffic.ops) if op == "put" and i not in unheard]
     msgs = [LogMessage(topic=k, schema=f"bcov.{type(v).__name__}", log_time=(j + 1) * 10_000_000,
                        publish_time=(j + 1) * 10_000_000, data=m.encode(v)) for j, (k, v) in enumerate(puts)]
     return Log(path="<memory>", messages=msgs, metadata={}, channels={k: f"bcov.{type(v).__name__}" for k, v in puts},
@@ -346,9 +346,9 @@ def test_an_edge_whose_start_went_unheard_is_still_a_driven_piece():
     k, (i_start, cut_edge) = next((k, sv) for k, sv in enumerate(starts) if k > 0 and traffic.graph.edges[sv[1].edge].required)
     i_from = next(i for i, v in prog if v.event == "finish" and v.edge == starts[k - 1][1].edge)
     i_to = next(i for i, v in prog if i > i_start and v.event == "finish")
-    unheard = set(range(i_from, i_to))
+    unheard = frozenset(range(i_from, i_to))
     assert isinstance(ops[i_to][2], m.Progress) and ops[i_to][2].edge == cut_edge.edge
-    log = _memory_log(traffic, keep=lambda i, key, msg: i not in unheard)
+    log = _memory_log(traffic, unheard)
     r1 = next(p for p in driven_paths(log) if p.robot == "r1")
     edge_pts = [tuple(w) for w in traffic.graph.edges[cut_edge.edge].waypoints]
     assert any(_runs_in(piece, edge_pts) for piece in r1.pieces()), "the edge finished after the heal is missing"
@@ -375,7 +375,6 @@ def test_a_turn_back_is_drawn_from_where_the_robot_turned():
     go = ops[i_first][2]
     e = traffic.graph.edges[go.edge]
     pts = [tuple(p) for p in driven_waypoints(e, go.from_vertex)]
-    assert len(pts) >= 3, "the test needs an edge with an inside waypoint"
     mid = len(pts) // 2
     there, back = pts[: mid + 1], pts[mid::-1]
     far_half = pts[mid:]

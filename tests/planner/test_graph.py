@@ -302,6 +302,18 @@ def test_paper_graph_is_unchanged_by_the_option():
     assert build_graph(m, graph="paper") == build_graph_timed(m, lambda: 0.0, graph="paper")[0]
 
 
+def _field_failure(k: int, m: Mission, g: InspectionGraph, *, whole: bool = False) -> tuple[int, int, str] | None:
+    """None when field ``k``'s graph passes the structure, band and coverage checks, else (k, objects,
+    why): the property tests collect these, so one run names every failing field."""
+    try:
+        check_structure(m, g)
+        check_required_geometry(m, g, whole=whole)
+        check_coverage(m, g)
+    except AssertionError as exc:
+        return k, len(m.objects), str(exc)[:300]
+    return None
+
+
 def _small_dense_field_failure(args: tuple[str, str, int]) -> tuple[int, int, str] | None:
     """Field ``k`` of :func:`test_small_dense_random_fields_with_both_graphs`: None, or why it fails."""
     graph, cover, k = args
@@ -309,14 +321,7 @@ def _small_dense_field_failure(args: tuple[str, str, int]) -> tuple[int, int, st
     rng = random.Random(7100 + k)
     r_min, r_max = bands[k % len(bands)]
     m = random_mission(rng, rng.randint(2, 5), tight=True, r_min=r_min, r_max=r_max)
-    g = build_graph(m, graph=graph, cover=cover)
-    try:
-        check_structure(m, g)
-        check_required_geometry(m, g, whole=graph == "paper")
-        check_coverage(m, g)
-    except AssertionError as exc:
-        return k, len(m.objects), str(exc)[:300]
-    return None
+    return _field_failure(k, m, build_graph(m, graph=graph, cover=cover), whole=graph == "paper")
 
 
 @pytest.mark.parametrize(("graph", "cover"), [("cover", name) for name in COVER_VARIANTS] + [("paper", "standard")])
@@ -373,14 +378,7 @@ def _random_field_failure(spec: tuple[int, int, int]) -> tuple[int, int, str] | 
     """Field ``spec`` of :func:`_random_specs` for :func:`test_random_fields`: None, or why it fails."""
     k, n, field_seed = spec
     m = _random_field(k, n, field_seed)
-    g = build_graph(m)
-    try:
-        check_structure(m, g)
-        check_required_geometry(m, g)
-        check_coverage(m, g)
-    except AssertionError as exc:  # collected, so one run names every failing field
-        return k, len(m.objects), str(exc)[:300]
-    return None
+    return _field_failure(k, m, build_graph(m))
 
 
 def test_random_specs_span_the_issue_range():
