@@ -66,20 +66,24 @@ def summary_lines(name: str, graph: InspectionGraph, timings: dict[str, float]) 
 
 
 def timed_graph(mission, progress, *, graph: str = "cover", cover: str = "standard",
-                label: str = "graph") -> tuple[InspectionGraph, dict[str, float]]:
-    """``build_graph_timed`` (of graph kind ``graph``, cover ``cover``) with each step shown on
-    ``progress`` (an ``executive.progress.Progress``) as ``label: step``."""
-    from planner.graph import GRAPH_STEPS, build_graph_timed
+                label: str = "graph", graphs=None) -> tuple[InspectionGraph, dict[str, float]]:
+    """The graph of kind ``graph``, cover ``cover`` (``planner.graph.MissionGraphs.build``, of
+    ``graphs`` when given: the steps the covers share are run by the first) with each step shown
+    on ``progress`` (an ``executive.progress.Progress``) as ``label: step``."""
+    from planner.graph import MissionGraphs
 
-    following = dict(zip(GRAPH_STEPS, GRAPH_STEPS[1:]))
+    if graphs is None:
+        graphs = MissionGraphs(mission, (cover,), graph)  # type: ignore[arg-type]
+    steps = graphs.steps()
+    following = dict(zip(steps, steps[1:]))
 
     def on_step(name: str, seconds: float) -> None:
         progress.done(f"{label}: {name}", seconds)
         if name in following:
             progress.phase(f"{label}: {following[name]}")
 
-    progress.phase(f"{label}: {GRAPH_STEPS[0]}")
-    return build_graph_timed(mission, time.perf_counter, on_step, graph=graph, cover=cover)  # type: ignore[arg-type]
+    progress.phase(f"{label}: {steps[0]}")
+    return graphs.build(cover, time.perf_counter, on_step)  # type: ignore[arg-type]
 
 
 @handles_errors

@@ -106,11 +106,13 @@ def plan_mission(mission, k: int, method: str, *, seed: int = 0, iterations: int
     from executive.cli_graph import timed_graph
     from executive.progress import Progress
     from planner.cover_choice import choose_cover, covers_to_try
+    from planner.graph import MissionGraphs
     from planner.krpp import solve
 
     progress = Progress(quiet=True) if progress is None else progress
     covers = covers_to_try(mission, method, cover)
     kind = "paper" if method == "paper" else "cover"  # paper: the Section III graph too
+    graphs = MissionGraphs(mission, covers, kind)  # type: ignore[arg-type]  # the covers share their common steps
     share = None if budget is None else budget / len(covers)
     spent = {"graph": 0.0, "shortest_paths": 0.0, "krpp": 0.0}
     t0 = time.perf_counter()
@@ -118,7 +120,7 @@ def plan_mission(mission, k: int, method: str, *, seed: int = 0, iterations: int
     def build(m, name):
         t = time.perf_counter()
         label = "graph" if len(covers) == 1 else f"graph ({name} cover)"
-        g, _ = timed_graph(m, progress, graph=kind, cover=name, label=label)
+        g, _ = timed_graph(m, progress, graph=kind, cover=name, label=label, graphs=graphs)
         spent["built_at"] = time.perf_counter()
         spent["graph"] += spent["built_at"] - t
         return g

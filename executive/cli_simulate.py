@@ -126,7 +126,7 @@ def simulate_cmd(
 ) -> None:
     """Simulate a mission with robot failures, retasking, new robots, ignored and new objects."""
     from planner.cover_choice import choose_cover, covers_to_try
-    from planner.graph import build_graph
+    from planner.graph import MissionGraphs, build_graph
     from planner.krpp import solve
     from planner.mission import MAX_ROBOTS, load, load_objects
     from planner.simulate import simulate
@@ -141,8 +141,10 @@ def simulate_cmd(
         fail(f"--robots must be between 1 and {MAX_ROBOTS} (got {k})")
     kind = "paper" if method == "paper" else "cover"  # --method paper: the paper's graph too
     # the cover `start` plans on (planner.cover_choice), with the plan its core makes on it
-    choice = choose_cover(m, covers_to_try(m, method, cover), lambda net, sp: solve(net, sp, k, method=method),
-                          build=lambda mission, name: build_graph(mission, graph=kind, cover=name))
+    covers = covers_to_try(m, method, cover)
+    graphs = MissionGraphs(m, covers, kind)  # type: ignore[arg-type]  # the covers share their common steps
+    choice = choose_cover(m, covers, lambda net, sp: solve(net, sp, k, method=method),
+                          build=lambda mission, name: graphs.build(name)[0])
     graph, net, sp, plan = choice.graph, choice.net, choice.sp, choice.plan
     planned = plan.max_length / m.team.speed
     events = parse_events(planned, fails=fail_, retasks=retask, add_robots=add_robot, ignores=ignore, add_objects=add_object, load_objects=load_objects)

@@ -187,7 +187,7 @@ class Supervisor:
         from executive.cli_plan import cover_line
         from executive.progress import phase_line
         from planner.cover_choice import choose_cover, covers_to_try
-        from planner.graph import build_graph_timed
+        from planner.graph import MissionGraphs
         from planner.krpp import solve
         from planner.mission import load
         from planner.network import network_from_graph, shortest_paths
@@ -204,13 +204,14 @@ class Supervisor:
         covers = ("standard",) if follows else covers_to_try(self.mission, method, self.config.cover)
         now = {"cover": covers[0], "built": 0.0}
 
+        graphs = MissionGraphs(self.mission, covers, "paper" if method == "paper" else "cover")  # sharing their common steps
+
         def build(mission, cover):
             now["cover"] = cover
             label = "graph" if len(covers) == 1 else f"graph ({cover} cover)"
             # each set-up phase is told on stderr as it ends: `start` shows them on a large site
-            graph, _ = build_graph_timed(mission, time.perf_counter,
-                                         lambda name, s: print(phase_line(f"{label}: {name}", s), file=sys.stderr, flush=True),
-                                         graph="paper" if method == "paper" else "cover", cover=cover)
+            graph, _ = graphs.build(cover, time.perf_counter,
+                                    lambda name, s: print(phase_line(f"{label}: {name}", s), file=sys.stderr, flush=True))
             now["built"] = time.perf_counter()
             return graph
 

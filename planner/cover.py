@@ -40,7 +40,7 @@ with polygons; 6 of the 23 longer by up to 1.6% (the search lands elsewhere).
 Circles and ellipses (128-gons, corners of 2.8 degrees) are not cut.
 
 What each candidate inspects is computed exactly with
-``planner.coverage.inspected_intervals_each`` (Section II), each object's
+``planner.coverage.inspected_intervals_of_unions`` (Section II), each object's
 boundary is cut into the elementary intervals of those inspected arcs, and a
 minimum-cost cover is solved per inspection region as a small integer
 program (``scipy.optimize.milp``, HiGHS): every elementary interval that some
@@ -78,13 +78,13 @@ from scipy.optimize import Bounds, LinearConstraint, milp
 from scipy.sparse import csr_matrix, hstack, identity
 from scipy.spatial import ConvexHull
 
-from planner.coverage import inspected_intervals_each
+from planner.coverage import inspected_intervals_of_unions
 from planner.geometry import polyline_length, ring_slice, segments_near, unwrap_ring_run
 from planner.gvg import Gvg
 from planner.mission import Sensor, SiteObject
 from planner.shapes import shapes_of
 
-__all__ = ["CoverEdge", "cover_edges"]
+__all__ = ["CoverCandidates", "CoverEdge", "cover_edges"]
 
 Key = Hashable
 
@@ -233,10 +233,60 @@ def _candidates(groups, rings, anchors, gvg: Gvg, tangents, directs, piece: floa
     return out
 
 
-def _coverage_matrix(objects, sensor, members: Sequence[int], cands: Sequence[_Cand]):
-    """Rows: elementary boundary intervals that some candidate inspects; columns: candidates."""
+def _region_arcs(objects, sensor, members: Sequence[int], rings, cand_sets: Sequence[Sequence[_Cand]]):
+    """What each candidate of each of ``cand_sets`` (one region's, one set per cover) inspects:
+    ``result[set][candidate]`` maps object ids to intervals (``inspected_intervals``).
+
+    The sets share their GVG, tangent and direct candidates, and their S_min pieces are cut
+    from the same curves at different points.  So every curve is cut at the union of the sets'
+    cuts, each part evaluated once, and a piece's intervals are those of its parts together
+    (``planner.coverage.inspected_intervals_of_unions``): the same intervals as evaluating
+    each piece on its own, at about the cost of one set."""
+    parts: list[np.ndarray] = []
+    index: dict[Key, int] = {}
+
+    def part(key: Key, points: np.ndarray) -> int:
+        if key not in index:
+            index[key] = len(parts)
+            parts.append(points)
+        return index[key]
+
+    cut_sets: dict[int, set[int]] = {}
+    for cands in cand_sets:
+        for c in cands:
+            if c.kind in ("boundary", "corner"):
+                cut_sets.setdefault(c.u[1], set()).add(c.u[2])
+    cuts = {j: sorted(x) for j, x in cut_sets.items()}
+    at = {j: {a: k for k, a in enumerate(x)} for j, x in cuts.items()}
+    unions: list[list[int]] = []
+    for cands in cand_sets:
+        for c in cands:
+            if c.kind not in ("boundary", "corner"):
+                unions.append([part((c.kind, c.u, c.v, c.points.tobytes()), c.points)])
+                continue
+            j, end = c.u[1], c.v[2]
+            x, k = cuts[j], at[j][c.u[2]]
+            members_of: list[int] = []
+            while True:  # the parts from c's first cut round to its last (once round if they meet)
+                a, b = x[k], x[(k + 1) % len(x)]
+                members_of.append(part(("ring", j, a, b), ring_slice(rings[j], a, b)))
+                k = (k + 1) % len(x)
+                if x[k] == end:
+                    break
+            unions.append(members_of)
     sub = [objects[j] for j in members]
-    arcs = inspected_intervals_each(sub, sensor, [[c.points] for c in cands])
+    arcs = inspected_intervals_of_unions(sub, sensor, [[p] for p in parts], unions)
+    out, lo = [], 0
+    for cands in cand_sets:
+        out.append(arcs[lo:lo + len(cands)])
+        lo += len(cands)
+    return out
+
+
+def _coverage_matrix(objects, members: Sequence[int], arcs):
+    """Rows: elementary boundary intervals that some candidate inspects; columns: candidates
+    (``arcs[candidate]``: what it inspects, :func:`_region_arcs`)."""
+    sub = [objects[j] for j in members]
     rows: list[np.ndarray] = []
     cols: list[np.ndarray] = []
     n_rows = 0
@@ -368,6 +418,87 @@ def _merge_runs(chosen: list[_Cand], anchors) -> list[_Cand]:
     return out
 
 
+class CoverCandidates:
+    """The candidates of one or several covers of a site and what each inspects (beyond the
+    paper; see the module docstring), evaluated once: :meth:`edges` solves one cover.
+
+    The covers differ in how finely the S_min curves are cut (``piece``) and in the common
+    tangents (``bridge``); what their candidates inspect is evaluated once for all of them
+    (:func:`_region_arcs`), so building the graphs of the four covers that
+    ``planner.cover_choice`` chooses among costs one coverage evaluation, not four.
+
+    Parameters
+    ----------
+    objects, sensor : the mission's objects and sensor (Section II).
+    groups : inspection regions, as object index tuples (``planner.regions.inspection_regions``).
+    rings : each object's S_min curve (``planner.geometry.offset_ring``), the one the vertex keys index.
+    anchors : per object, ring indices the S_min curve is always cut at (its cardinal points).
+    gvg : the truncated GVG (``planner.gvg.gvg_edges``).
+    tangents : ``(gvg node, object, ring index)`` tangent candidates (Section III).
+    directs : ``(gvg node, gvg node, object)`` direct candidates (Section III).
+    covers : ``(piece, bridge)`` of each cover: S_min curves are cut about every ``piece`` of
+        arc length (None: ``2 * r_min``), and curves closer than ``bridge`` get their outer
+        common tangents as candidates (None: ``r_max - r_min``; 0: none).
+    """
+
+    def __init__(
+        self,
+        objects: Sequence[SiteObject],
+        sensor: Sensor,
+        groups: Sequence[Sequence[int]],
+        rings: Sequence[np.ndarray],
+        anchors: Sequence[Sequence[int]],
+        gvg: Gvg,
+        tangents: Sequence[tuple[int, int, int]],
+        directs: Sequence[tuple[int, int, int]],
+        covers: Sequence[tuple[float | None, float | None]] = ((None, None),),
+    ):
+        r_min = sensor.r_min
+        shapes = shapes_of(list(objects))
+        corners = [_corner_runs(sh, r) for sh, r in zip(shapes, rings)]
+        bridges_at: dict[float, list] = {}
+        self.cands: list[list[_Cand]] = []
+        for piece, bridge in covers:
+            piece = 2.0 * r_min if piece is None else piece
+            bridge = (sensor.r_max - r_min) if bridge is None else bridge
+            if bridge not in bridges_at:
+                bridges_at[bridge] = _bridges(shapes, groups, rings, r_min, bridge) if bridge > 0 else []
+            self.cands.append(_candidates(groups, rings, anchors, gvg, tangents, directs, piece, bridges_at[bridge], corners))
+        self.objects, self.sensor, self.groups, self.rings, self.anchors = objects, sensor, groups, rings, anchors
+        self._arcs: dict[int, list] = {}  # per region: what each cover's candidates there inspect
+
+    def _region(self, gi: int) -> list:
+        """What each cover's candidates in region ``gi`` inspect (:func:`_region_arcs`), evaluated
+        on first use; kept for the other covers only when there are some (a site-scale graph of
+        one cover holds one region's at a time)."""
+        got = self._arcs.get(gi)
+        if got is None:
+            mine = [[c for c in cands if c.region == gi] for cands in self.cands]
+            got = _region_arcs(self.objects, self.sensor, self.groups[gi], self.rings, mine)
+            if len(self.cands) > 1:
+                self._arcs[gi] = got
+        return got
+
+    def edges(self, cover: int = 0, *, odd_cost: float | None = None) -> list[CoverEdge]:
+        """The required edges of cover number ``cover``: edges whose polylines together inspect
+        every boundary point that its candidates inspect, which (the S_min loops being
+        candidates) is all of it.  ``odd_cost``: price of an odd-degree vertex (default 0:
+        length only; see the module docstring)."""
+        odd_cost = 0.0 if odd_cost is None else odd_cost
+        chosen: list[_Cand] = []
+        for gi, members in enumerate(self.groups):
+            mine = [c for c in self.cands[cover] if c.region == gi]
+            if len(members) == 1:
+                chosen.extend(c for c in mine if c.kind == "boundary")
+                continue
+            n_rows, rows, cols, constraints = _coverage_matrix(self.objects, members, self._region(gi)[cover])
+            flags = _solve_region(n_rows, rows, cols, mine, odd_cost)
+            duty = _duties(mine, flags, constraints)
+            chosen.extend(c._replace(objects=tuple(sorted(duty[i])) or c.objects) for i, c in enumerate(mine) if flags[i])
+        chosen = [c._replace(kind="boundary") if c.kind == "corner" else c for c in chosen]
+        return [CoverEdge(c.u, c.v, c.kind, c.objects, c.points) for c in _merge_runs(chosen, self.anchors)]
+
+
 def cover_edges(
     objects: Sequence[SiteObject],
     sensor: Sensor,
@@ -382,45 +513,7 @@ def cover_edges(
     piece: float | None = None,
     bridge: float | None = None,
 ) -> list[CoverEdge]:
-    """The required edges of the cover graph (beyond the paper; see the module docstring).
-
-    Parameters
-    ----------
-    objects, sensor : the mission's objects and sensor (Section II).
-    groups : inspection regions, as object index tuples (``planner.regions.inspection_regions``).
-    rings : each object's S_min curve (``planner.geometry.offset_ring``), the one the vertex keys index.
-    anchors : per object, ring indices the S_min curve is always cut at (its cardinal points).
-    gvg : the truncated GVG (``planner.gvg.gvg_edges``).
-    tangents : ``(gvg node, object, ring index)`` tangent candidates (Section III).
-    directs : ``(gvg node, gvg node, object)`` direct candidates (Section III).
-    odd_cost : price of an odd-degree vertex (default 0: length only; see the module docstring).
-    piece : S_min curves are cut about every ``piece`` of arc length (default ``2 * r_min``).
-    bridge : S_min curves closer than this get their outer common tangents as candidates
-        (default ``r_max - r_min``; 0: none).
-
-    Returns
-    -------
-    list of CoverEdge
-        Edges whose polylines together inspect every boundary point that the
-        candidates inspect, which (the S_min loops being candidates) is all of it.
-    """
-    r_min = sensor.r_min
-    odd_cost = 0.0 if odd_cost is None else odd_cost
-    piece = 2.0 * r_min if piece is None else piece
-    bridge = (sensor.r_max - r_min) if bridge is None else bridge
-    shapes = shapes_of(list(objects))
-    bridges = _bridges(shapes, groups, rings, r_min, bridge) if bridge > 0 else []
-    corners = [_corner_runs(sh, r) for sh, r in zip(shapes, rings)]
-    cands = _candidates(groups, rings, anchors, gvg, tangents, directs, piece, bridges, corners)
-    chosen: list[_Cand] = []
-    for gi, members in enumerate(groups):
-        mine = [c for c in cands if c.region == gi]
-        if len(members) == 1:
-            chosen.extend(c for c in mine if c.kind == "boundary")
-            continue
-        n_rows, rows, cols, constraints = _coverage_matrix(objects, sensor, members, mine)
-        flags = _solve_region(n_rows, rows, cols, mine, odd_cost)
-        duty = _duties(mine, flags, constraints)
-        chosen.extend(c._replace(objects=tuple(sorted(duty[i])) or c.objects) for i, c in enumerate(mine) if flags[i])
-    chosen = [c._replace(kind="boundary") if c.kind == "corner" else c for c in chosen]
-    return [CoverEdge(c.u, c.v, c.kind, c.objects, c.points) for c in _merge_runs(chosen, anchors)]
+    """The required edges of the cover graph (beyond the paper; see the module docstring):
+    :class:`CoverCandidates` of one cover, ``(piece, bridge)``, solved."""
+    return CoverCandidates(objects, sensor, groups, rings, anchors, gvg, tangents, directs,
+                           ((piece, bridge),)).edges(odd_cost=odd_cost)

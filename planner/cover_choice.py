@@ -14,11 +14,13 @@ it is one of the candidates.
 
 Measured (benchmarks/baselines.py, one core): on the shipped missions and the
 20 seeded dense fields at k = 3 the chosen plan is up to 6% shorter than the
-standard cover's, and each of the four covers wins on some field.  It costs one
-graph and one plan per cover, so it is done on sites of at most
-``CHOICE_MAX_OBJECTS`` objects (where a plan takes about a second); larger
-sites, and ``--method paper`` (the paper's graph exactly), use the standard
-cover only.
+standard cover's, and each of the four covers wins on some field.  The covers'
+graphs share their shapes, regions, GVG, tangents and what every candidate piece
+inspects (``planner.graph.MissionGraphs``), so a further cover costs its integer
+programs, its connectivity and a plan (sparse: the four graphs 590 -> 350 ms).
+It is done on sites of at most ``CHOICE_MAX_OBJECTS`` objects (where a plan
+takes about a second); larger sites, and ``--method paper`` (the paper's graph
+exactly), use the standard cover only.
 
 The choice is a pure function of the mission, k and the solver settings, and
 it is recorded (``planner.mission_core.CoreConfig.cover``), so that a replay of
@@ -31,7 +33,7 @@ from typing import Callable, NamedTuple, Sequence
 
 from planner.cover_variants import COVER_VARIANTS, CoverName
 from planner.errors import PlannerError
-from planner.graph import InspectionGraph, build_graph
+from planner.graph import InspectionGraph, MissionGraphs
 from planner.krpp import Plan
 from planner.mission import Mission
 from planner.network import Network, ShortestPaths, network_from_graph, shortest_paths
@@ -96,13 +98,15 @@ def choose_cover(
     covers : names of ``planner.graph.COVER_VARIANTS`` (e.g. :func:`covers_to_try`), at least one.
         The first is kept on ties.
     plan : the planner, e.g. ``lambda net, sp: planner.krpp.solve(net, sp, k)``.
-    build : ``build(mission, cover) -> InspectionGraph`` (default ``planner.graph.build_graph``
-        of the cover graph); the shell injects a timed one.
+    build : ``build(mission, cover) -> InspectionGraph`` (default: the cover graphs of
+        ``planner.graph.MissionGraphs``, which share their common steps); the shell injects a
+        timed one.
     """
     if not covers:
         raise ValueError("choose_cover needs at least one cover")
     if build is None:
-        build = lambda m, c: build_graph(m, cover=c)  # noqa: E731
+        graphs = MissionGraphs(mission, covers)
+        build = lambda m, c: graphs.build(c)[0]  # noqa: E731
     best: CoverChoice | None = None
     seen: list[InspectionGraph] = []
     tried: list[tuple[CoverName, float | None]] = []

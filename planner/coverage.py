@@ -87,6 +87,7 @@ __all__ = [
     "path_intrusions",
     "inspected_intervals",
     "inspected_intervals_each",
+    "inspected_intervals_of_unions",
     "interval_shortfall",
 ]
 
@@ -356,9 +357,14 @@ class _Scene:
         """Merged inspected arc-length intervals of each object."""
         return self.arcs_of_groups([paths])[0]
 
-    def arcs_of_groups(self, groups: Sequence[Sequence[Sequence[Point]]]) -> list[list[list[tuple[float, float]]]]:
-        """``arcs`` of several path sets at once: result[group][object] -> intervals."""
+    def arcs_of_groups(self, groups: Sequence[Sequence[Sequence[Point]]],
+                       unions: Sequence[Sequence[int]] | None = None) -> list[list[list[tuple[float, float]]]]:
+        """``arcs`` of several path sets at once: result[group][object] -> intervals.
+
+        With ``unions``: result[u][object] -> the intervals of the path sets ``unions[u]`` taken
+        together (each segment's intervals are its own, so this is ``arcs`` of their paths)."""
         objs = self.objs
+        n_out = len(groups) if unions is None else len(unions)
         arrs: list[np.ndarray] = []
         labels: list[int] = []
         for g, paths in enumerate(groups):
@@ -366,9 +372,17 @@ class _Scene:
             arrs.extend(got)
             labels.extend([g] * len(got))
         A, B, lab = _segments(arrs, labels)
-        result: list[list[list[tuple[float, float]]]] = [[[] for _ in objs] for _ in groups]
+        result: list[list[list[tuple[float, float]]]] = [[[] for _ in objs] for _ in range(n_out)]
         if not objs or not len(A):
             return result
+        if unions is not None:  # each path set's unions, as CSR rows: a raw interval goes to each
+            of_group: list[list[int]] = [[] for _ in groups]
+            for u, members in enumerate(unions):
+                for g in members:
+                    of_group[g].append(u)
+            u_count = np.array([len(x) for x in of_group], dtype=np.int64)
+            u_start = np.concatenate(([0], np.cumsum(u_count)[:-1]))
+            u_ids = np.array([u for x in of_group for u in x], dtype=np.int64)
         if self._nb is None:
             self._nb = _neighbours(objs, self.r_hi)
             boxes = shapely.box(*np.asarray([o.bounds for o in objs]).T)
@@ -389,7 +403,14 @@ class _Scene:
                 continue
             others = [objs[j] for j in self._nb[i]]
             iv, ivlab = _object_arcs(obj, others, a, b, la, self.r_lo, self.r_hi, self.spacing, self.resolution)
-            if len(groups) == 1:
+            if unions is not None:
+                rep = u_count[ivlab]
+                row = np.repeat(np.arange(len(ivlab)), rep)
+                nth = np.arange(len(row)) - np.repeat(np.cumsum(rep) - rep, rep)
+                iv, ivlab = iv[row], u_ids[u_start[ivlab[row]] + nth]
+            if not len(iv):  # nothing of this object inspected: no intervals
+                continue
+            if unions is None and len(groups) == 1:
                 result[0][i] = merge(iv, obj.perimeter, 2.0 * self.tol)
                 continue
             # every path set's intervals clipped and sorted in one pass (by set, then start, end),
@@ -482,6 +503,27 @@ def inspected_intervals_each(
     for arcs in scene.arcs_of_groups(path_sets):
         out.append({o.id: a for o, a in zip(scene.objs, arcs)})
     return out
+
+
+def inspected_intervals_of_unions(
+    objects: Sequence[SiteObject],
+    sensor: Sensor,
+    path_sets: Sequence[Sequence[Sequence[Point]]],
+    unions: Sequence[Sequence[int]],
+    *,
+    spacing: float | None = None,
+    tolerance: float = DEFAULT_TOLERANCE,
+) -> list[dict[str, list[tuple[float, float]]]]:
+    """:func:`inspected_intervals` of unions of path sets, each segment evaluated once.
+
+    ``result[u]`` is what ``inspected_intervals`` returns for the paths of
+    ``path_sets[g]`` for every g in ``unions[u]``: what a segment inspects does
+    not depend on the path it belongs to, so each segment's intervals are
+    computed once and merged into every union it is in.  (``planner.cover``:
+    the pieces of one curve under several ways of cutting it.)
+    """
+    scene = _Scene(prepare_objects(objects), sensor, spacing, tolerance)
+    return [{o.id: a for o, a in zip(scene.objs, arcs)} for arcs in scene.arcs_of_groups(path_sets, unions)]
 
 
 def coverage(

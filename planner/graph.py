@@ -38,7 +38,7 @@ the same.
 from __future__ import annotations
 
 import heapq
-from typing import Callable, Literal, Sequence
+from typing import Callable, Literal, NamedTuple, Sequence
 
 import msgspec
 import numpy as np
@@ -62,7 +62,8 @@ from planner.regions import inspection_regions, multiview_regions, region_hulls
 from planner.shapes import shapes_of
 from planner.visibility import free_pairs
 
-__all__ = ["EdgeKind", "Vertex", "Edge", "GraphKind", "InspectionGraph", "GRAPH_STEPS", "driven_waypoints", "build_graph", "build_graph_timed"]
+__all__ = ["EdgeKind", "Vertex", "Edge", "GraphKind", "InspectionGraph", "GRAPH_STEPS", "MissionGraphs", "driven_waypoints", "build_graph",
+           "build_graph_timed"]
 
 GRAPH_STEPS = (
     "shapes", "inspection_regions", "multiview_regions", "gvg", "tangents", "coverage_split", "boundary",
@@ -395,151 +396,208 @@ def _connectivity(xy: np.ndarray, required, objects, shapes) -> tuple[np.ndarray
     return iu[keep], iv[keep], SPANNER_STRETCH
 
 
-def _construct(
-    mission: Mission, clock: Callable[[], float] | None, on_step: Callable[[str, float], None] | None = None,
-    graph: GraphKind = "cover", cover: CoverName = "standard",
-) -> tuple[InspectionGraph, dict[str, float]]:
-    variant = COVER_VARIANTS[cover]
-    timings: dict[str, float] = {}
-    last = [clock() if clock else 0.0]
+class _Shared(NamedTuple):
+    """What the graphs of one mission have in common, whatever the cover (Section III up to
+    the candidates): its shapes, regions, GVG, S_min curves and tangent / direct candidates."""
 
-    def lap(name: str) -> None:
-        if clock:
-            now = clock()
-            timings[name] = now - last[0]
-            last[0] = now
-            if on_step is not None:
-                on_step(name, timings[name])
+    shapes: list
+    tree: STRtree
+    groups: list
+    mv: list
+    gvg: object
+    rings: list
+    cand: list
+    direct: list
+    selected: list
+    plans: list
 
-    r_min, r_max = mission.sensor.r_min, mission.sensor.r_max
-    objects = mission.objects
-    ids = [o.id for o in objects]
-    shapes = shapes_of(list(objects))
-    tree = STRtree(shapes)
-    sample = min(r_min / 5.0, (r_max - r_min) / 4.0)
-    ring_spacing = min(r_min / 2.0, (r_max - r_min) / 2.0)
-    lap("shapes")
 
-    groups = inspection_regions(shapes, r_max)
-    group_of = np.empty(len(shapes), dtype=int)
-    for gi, g in enumerate(groups):
-        group_of[list(g)] = gi
-    hulls = region_hulls(shapes, groups, r_min)
-    lap("inspection_regions")
-    mv = multiview_regions(shapes, groups, hulls, r_max)
-    mv_objects = sorted({j for m in mv for j in m.objects})
-    lap("multiview_regions")
+class MissionGraphs:
+    """The inspection graphs of one mission under one or several covers (Section III; beyond
+    the paper for the cover graph), built one at a time, sharing what they have in common.
 
-    from planner.gvg import gvg_edges  # scipy: loaded on the first build, not on import (messages import this module)
+    ``planner.cover_choice`` builds the graph of each of four covers.  Their shapes, regions,
+    GVG and tangent candidates are the same, and so is what each candidate piece inspects
+    (``planner.cover.CoverCandidates``), so those are computed by the first :meth:`build` and
+    reused by the others; each graph is the one ``build_graph`` returns for its cover.
+    A value cache, no IO: pure like the rest of the planner.
 
-    gvg = gvg_edges(
-        shapes, tree, mv_objects, group_of, hulls, r_min, r_max,
-        spacing=sample, min_clearance=r_min * (1.0 + 2e-3), min_spur=3.0 * sample,
-    )
-    lap("gvg")
+    Parameters
+    ----------
+    mission : a validated mission (``planner.mission.load``).
+    covers : the covers that will be built (``COVER_VARIANTS`` names).
+    graph : "cover" or "paper" (:func:`build_graph`).
+    """
 
-    b = _Builder()
-    for c in gvg.chains:
-        u = b.vertex(("gvg", c.u), gvg.nodes[c.u])
-        v = b.vertex(("gvg", c.v), gvg.nodes[c.v])
-        b.edge(u, v, "gvg", (ids[c.objects[0]], ids[c.objects[1]]), c.points)
+    def __init__(self, mission: Mission, covers: Sequence[CoverName] = ("standard",), graph: GraphKind = "cover"):
+        self.mission, self.covers, self.graph = mission, tuple(covers), graph
+        self._shared: _Shared | None = None
+        self._cands = None
 
-    rings = [offset_ring(s, r_min, spacing=ring_spacing) for s in shapes]
-    # Tangent candidates from every GVG cut point to the S_min curves of its objects.
-    end_objects: dict[int, set[int]] = {}
-    for c in gvg.chains:
-        for node in (c.u, c.v):
-            if gvg.degree[node] == 1:
-                end_objects.setdefault(node, set()).update(c.objects)
-    cand: list[tuple[int, int, int]] = []  # (node, object, ring index)
-    for node, objs in end_objects.items():
-        for j in objs:
-            t = tangent_indices(gvg.nodes[node], rings[j])
-            if t is not None:
-                cand.extend((node, j, int(i)) for i in t)
-    if cand:
-        cs = np.array([gvg.nodes[n] for n, _, _ in cand])
-        ce = np.array([rings[j][i] for _, j, i in cand])
-        bad = segments_near(cs, ce, tree, r_min * (1.0 - 5e-4))
-        cand = [c for c, bd in zip(cand, bad) if not bd]
-    by_object: dict[int, list[int]] = {}
-    for k, (_, j, _) in enumerate(cand):
-        by_object.setdefault(j, []).append(k)
-    lap("tangents")
+    def steps(self) -> tuple[str, ...]:
+        """The steps (``GRAPH_STEPS``) the next :meth:`build` runs: the shared ones once."""
+        return GRAPH_STEPS if self._shared is None else GRAPH_STEPS[GRAPH_STEPS.index("boundary"):]
 
-    # Direct candidates: straight free segments between two GVG cut points of one object.
-    direct: list[tuple[int, int, int]] = []  # (node, node, object)
-    ends_of: dict[int, list[int]] = {}
-    for node, objs in end_objects.items():
-        for j in objs:
-            ends_of.setdefault(j, []).append(node)
-    chain_pairs = {frozenset((c.u, c.v)) for c in gvg.chains}
-    for j, nodes in ends_of.items():
-        nodes = sorted(nodes)
-        for x in range(len(nodes)):
-            for y in range(x + 1, len(nodes)):
-                if frozenset((nodes[x], nodes[y])) not in chain_pairs:
-                    direct.append((nodes[x], nodes[y], j))
-    if direct:
-        ds = np.array([gvg.nodes[a] for a, _, _ in direct])
-        de = np.array([gvg.nodes[b] for _, b, _ in direct])
-        bad = segments_near(ds, de, tree, r_min * (1.0 - 5e-4))
-        direct = [d for d, bd in zip(direct, bad) if not bd]
-    if graph == "paper":
-        selected, plans = _plan_boundaries(shapes, tree, rings, gvg, cand, direct, by_object, r_min, r_max)
-    else:  # the cover graph chooses its own required edges (below): the paper's split is not needed
-        selected, plans = [], [[] for _ in shapes]
-    lap("coverage_split")
+    def build(self, cover: CoverName = "standard", clock: Callable[[], float] | None = None,
+              on_step: Callable[[str, float], None] | None = None) -> tuple[InspectionGraph, dict[str, float]]:
+        """The graph of ``cover`` (one of ``covers``) and the duration of each step it ran,
+        measured with ``clock`` (seconds; none without one); ``on_step(name, seconds)`` is called
+        as each step ends (progress display)."""
+        if cover not in self.covers:
+            raise ValueError(f"cover {cover!r} is not one of {self.covers}")
+        timings: dict[str, float] = {}
+        last = [clock() if clock else 0.0]
 
-    for t in selected:
-        if t >= len(cand):
-            na, nb, j = direct[t - len(cand)]
-            u = b.vertex(("gvg", na), gvg.nodes[na])
-            v = b.vertex(("gvg", nb), gvg.nodes[nb])
-            b.edge(u, v, "direct", (ids[j],), np.array([gvg.nodes[na], gvg.nodes[nb]]))
-            continue
-        node, j, i = cand[t]
-        u = b.vertex(("gvg", node), gvg.nodes[node])
-        v = b.vertex(("ring", j, i), rings[j][i])
-        b.edge(u, v, "tangent", (ids[j],), np.array([gvg.nodes[node], rings[j][i]]))
-    for j in range(len(shapes)):
-        ring = rings[j]
-        runs = plans[j]
-        if runs is None:  # the whole S_min loop: split at the four cardinal points
-            card = _cardinal(ring)
-            runs = [(card[k], card[(k + 1) % len(card)]) for k in range(len(card))]
-        for a, c in runs:
-            u = b.vertex(("ring", j, a), ring[a])
-            v = b.vertex(("ring", j, c), ring[c])
-            b.edge(u, v, "boundary", (ids[j],), ring_slice(ring, a, c))
-    if graph == "cover":  # beyond the paper: E_R chosen as a covering problem out of all candidates
-        from planner.cover import cover_edges
+        def lap(name: str) -> None:
+            if clock:
+                now = clock()
+                timings[name] = now - last[0]
+                last[0] = now
+                if on_step is not None:
+                    on_step(name, timings[name])
 
-        b = _Builder()
-        for e in cover_edges(objects, mission.sensor, groups, rings, [_cardinal(r) for r in rings], gvg, cand, direct,
-                             piece=variant.piece * r_min, bridge=None if variant.bridges else 0.0):
-            b.edge(b.vertex(e.u, e.points[0]), b.vertex(e.v, e.points[-1]), e.kind, tuple(ids[j] for j in e.objects), e.points)
-    depot = b.vertex(("depot",), np.asarray(mission.depot.position, dtype=float))
-    lap("boundary")
+        mission, graph = self.mission, self.graph
+        if self._shared is None:
+            self._shared = self._common(lap)
+        shapes, tree, groups, mv, gvg, rings, cand, direct, selected, plans = self._shared
+        objects = mission.objects
+        ids = [o.id for o in objects]
+        r_min = mission.sensor.r_min
+        if graph == "cover":  # beyond the paper: E_R chosen as a covering problem out of all candidates
+            from planner.cover import CoverCandidates
 
-    xy = np.asarray(b.xy, dtype=float)
-    iu, iv, stretch = _connectivity(xy, b.edges, objects, shapes)
-    lap("connectivity")
+            if self._cands is None:
+                variants = [COVER_VARIANTS[c] for c in self.covers]
+                self._cands = CoverCandidates(objects, mission.sensor, groups, rings, [_cardinal(r) for r in rings], gvg,
+                                              cand, direct, [(v.piece * r_min, None if v.bridges else 0.0) for v in variants])
+            b = _Builder()
+            for e in self._cands.edges(self.covers.index(cover)):
+                b.edge(b.vertex(e.u, e.points[0]), b.vertex(e.v, e.points[-1]), e.kind, tuple(ids[j] for j in e.objects), e.points)
+        else:
+            b = _Builder()
+            for c in gvg.chains:
+                u = b.vertex(("gvg", c.u), gvg.nodes[c.u])
+                v = b.vertex(("gvg", c.v), gvg.nodes[c.v])
+                b.edge(u, v, "gvg", (ids[c.objects[0]], ids[c.objects[1]]), c.points)
+            for t in selected:
+                if t >= len(cand):
+                    na, nb, j = direct[t - len(cand)]
+                    u = b.vertex(("gvg", na), gvg.nodes[na])
+                    v = b.vertex(("gvg", nb), gvg.nodes[nb])
+                    b.edge(u, v, "direct", (ids[j],), np.array([gvg.nodes[na], gvg.nodes[nb]]))
+                    continue
+                node, j, i = cand[t]
+                u = b.vertex(("gvg", node), gvg.nodes[node])
+                v = b.vertex(("ring", j, i), rings[j][i])
+                b.edge(u, v, "tangent", (ids[j],), np.array([gvg.nodes[node], rings[j][i]]))
+            for j in range(len(shapes)):
+                ring = rings[j]
+                runs = plans[j]
+                if runs is None:  # the whole S_min loop: split at the four cardinal points
+                    card = _cardinal(ring)
+                    runs = [(card[k], card[(k + 1) % len(card)]) for k in range(len(card))]
+                for a, c in runs:
+                    u = b.vertex(("ring", j, a), ring[a])
+                    v = b.vertex(("ring", j, c), ring[c])
+                    b.edge(u, v, "boundary", (ids[j],), ring_slice(ring, a, c))
+        depot = b.vertex(("depot",), np.asarray(mission.depot.position, dtype=float))
+        lap("boundary")
 
-    vertices = tuple(Vertex(i, x, y) for i, (x, y) in enumerate(b.xy))
-    edges: list[Edge] = []
-    for u, v, kind, objs, pts in b.edges:
-        wp = tuple(map(tuple, np.asarray(pts, dtype=float).tolist()))  # the same Python floats
-        edges.append(Edge(len(edges), u, v, True, kind, polyline_length(pts), objs, wp))
-    lengths = np.hypot(xy[iv, 0] - xy[iu, 0], xy[iv, 1] - xy[iu, 1])
-    base = len(edges)
-    edges.extend(
-        Edge(base + k, int(u), int(v), False, "connect", float(c), (), (b.xy[u], b.xy[v]))
-        for k, (u, v, c) in enumerate(zip(iu.tolist(), iv.tolist(), lengths.tolist()))
-    )
-    graph = InspectionGraph(tuple(vertices), tuple(edges), depot, len(groups), len(mv), stretch)
-    lap("assemble")
-    return graph, timings
+        xy = np.asarray(b.xy, dtype=float)
+        iu, iv, stretch = _connectivity(xy, b.edges, objects, shapes)
+        lap("connectivity")
+
+        vertices = tuple(Vertex(i, x, y) for i, (x, y) in enumerate(b.xy))
+        edges: list[Edge] = []
+        for u, v, kind, objs, pts in b.edges:
+            wp = tuple(map(tuple, np.asarray(pts, dtype=float).tolist()))  # the same Python floats
+            edges.append(Edge(len(edges), u, v, True, kind, polyline_length(pts), objs, wp))
+        lengths = np.hypot(xy[iv, 0] - xy[iu, 0], xy[iv, 1] - xy[iu, 1])
+        base = len(edges)
+        edges.extend(
+            Edge(base + k, int(u), int(v), False, "connect", float(c), (), (b.xy[u], b.xy[v]))
+            for k, (u, v, c) in enumerate(zip(iu.tolist(), iv.tolist(), lengths.tolist()))
+        )
+        graph = InspectionGraph(tuple(vertices), tuple(edges), depot, len(groups), len(mv), stretch)
+        lap("assemble")
+        return graph, timings
+
+    def _common(self, lap: Callable[[str], None]) -> _Shared:
+        """The steps every cover's graph shares, from the shapes to the candidates."""
+        mission, graph = self.mission, self.graph
+        r_min, r_max = mission.sensor.r_min, mission.sensor.r_max
+        objects = mission.objects
+        shapes = shapes_of(list(objects))
+        tree = STRtree(shapes)
+        sample = min(r_min / 5.0, (r_max - r_min) / 4.0)
+        ring_spacing = min(r_min / 2.0, (r_max - r_min) / 2.0)
+        lap("shapes")
+
+        groups = inspection_regions(shapes, r_max)
+        group_of = np.empty(len(shapes), dtype=int)
+        for gi, g in enumerate(groups):
+            group_of[list(g)] = gi
+        hulls = region_hulls(shapes, groups, r_min)
+        lap("inspection_regions")
+        mv = multiview_regions(shapes, groups, hulls, r_max)
+        mv_objects = sorted({j for m in mv for j in m.objects})
+        lap("multiview_regions")
+
+        from planner.gvg import gvg_edges  # scipy: loaded on the first build, not on import (messages import this module)
+
+        gvg = gvg_edges(
+            shapes, tree, mv_objects, group_of, hulls, r_min, r_max,
+            spacing=sample, min_clearance=r_min * (1.0 + 2e-3), min_spur=3.0 * sample,
+        )
+        lap("gvg")
+
+        rings = [offset_ring(s, r_min, spacing=ring_spacing) for s in shapes]
+        # Tangent candidates from every GVG cut point to the S_min curves of its objects.
+        end_objects: dict[int, set[int]] = {}
+        for c in gvg.chains:
+            for node in (c.u, c.v):
+                if gvg.degree[node] == 1:
+                    end_objects.setdefault(node, set()).update(c.objects)
+        cand: list[tuple[int, int, int]] = []  # (node, object, ring index)
+        for node, objs in end_objects.items():
+            for j in objs:
+                t = tangent_indices(gvg.nodes[node], rings[j])
+                if t is not None:
+                    cand.extend((node, j, int(i)) for i in t)
+        if cand:
+            cs = np.array([gvg.nodes[n] for n, _, _ in cand])
+            ce = np.array([rings[j][i] for _, j, i in cand])
+            bad = segments_near(cs, ce, tree, r_min * (1.0 - 5e-4))
+            cand = [c for c, bd in zip(cand, bad) if not bd]
+        by_object: dict[int, list[int]] = {}
+        for k, (_, j, _) in enumerate(cand):
+            by_object.setdefault(j, []).append(k)
+        lap("tangents")
+
+        # Direct candidates: straight free segments between two GVG cut points of one object.
+        direct: list[tuple[int, int, int]] = []  # (node, node, object)
+        ends_of: dict[int, list[int]] = {}
+        for node, objs in end_objects.items():
+            for j in objs:
+                ends_of.setdefault(j, []).append(node)
+        chain_pairs = {frozenset((c.u, c.v)) for c in gvg.chains}
+        for j, nodes in ends_of.items():
+            nodes = sorted(nodes)
+            for x in range(len(nodes)):
+                for y in range(x + 1, len(nodes)):
+                    if frozenset((nodes[x], nodes[y])) not in chain_pairs:
+                        direct.append((nodes[x], nodes[y], j))
+        if direct:
+            ds = np.array([gvg.nodes[a] for a, _, _ in direct])
+            de = np.array([gvg.nodes[b] for _, b, _ in direct])
+            bad = segments_near(ds, de, tree, r_min * (1.0 - 5e-4))
+            direct = [d for d, bd in zip(direct, bad) if not bd]
+        if graph == "paper":
+            selected, plans = _plan_boundaries(shapes, tree, rings, gvg, cand, direct, by_object, r_min, r_max)
+        else:  # the cover graph chooses its own required edges (below): the paper's split is not needed
+            selected, plans = [], [[] for _ in shapes]
+        lap("coverage_split")
+        return _Shared(shapes, tree, groups, mv, gvg, rings, cand, direct, selected, plans)
 
 
 def build_graph(mission: Mission, *, graph: GraphKind = "cover", cover: CoverName = "standard") -> InspectionGraph:
@@ -574,7 +632,7 @@ def build_graph(mission: Mission, *, graph: GraphKind = "cover", cover: CoverNam
     inspects the corner point only), so a lone polygon's required edges are its
     sides' offset segments and a robot cuts each corner on a connectivity edge.
     """
-    return _construct(mission, None, None, graph, cover)[0]
+    return MissionGraphs(mission, (cover,), graph).build(cover)[0]
 
 
 def build_graph_timed(
@@ -583,4 +641,4 @@ def build_graph_timed(
 ) -> tuple[InspectionGraph, dict[str, float]]:
     """``build_graph`` plus the duration of each step, measured with ``clock`` (seconds);
     ``on_step(name, seconds)`` is called as each step ends (progress display)."""
-    return _construct(mission, clock, on_step, graph, cover)
+    return MissionGraphs(mission, (cover,), graph).build(cover, clock, on_step)

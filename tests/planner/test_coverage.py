@@ -568,3 +568,34 @@ def test_inspected_intervals_each_is_one_call_per_path_set():
     for paths, each in zip(sets, got):
         assert each == inspected_intervals(m.objects, m.sensor, paths)
     assert any(any(iv) for iv in got[1].values()) and not any(any(iv) for iv in got[3].values())
+
+
+def test_intervals_of_unions_are_those_of_the_pieces_taken_together():
+    """planner.cover evaluates the parts of the S_min curves once and takes each cover's pieces
+    as unions of parts: a union's intervals must be exactly those of its paths evaluated together,
+    including unions that go round a whole loop, share parts, or inspect nothing."""
+    from planner.coverage import inspected_intervals_of_unions
+    from planner.geometry import offset_ring, ring_slice
+    from planner.shapes import shapes_of
+
+    m = random_mission(random.Random(5), 6, tight=True)
+    rings = [offset_ring(s, m.sensor.r_min, spacing=m.sensor.r_min / 2.0) for s in shapes_of(list(m.objects))]
+    parts, unions, whole = [], [], []
+    for ring in rings[:3]:
+        cuts = list(range(0, len(ring), max(1, len(ring) // 7)))
+        first = len(parts)
+        parts += [[ring_slice(ring, a, b)] for a, b in zip(cuts, cuts[1:] + cuts[:1])]
+        mine = list(range(first, len(parts)))
+        unions += [mine[:2], mine[1:4], mine, mine[-1:] + mine[:1]]  # shared parts, the whole loop, across the cut
+        whole.append([ring_slice(ring, cuts[0], cuts[0])])
+    parts.append([[(900.0, 900.0), (910.0, 900.0)]])  # far from every object
+    unions += [[len(parts) - 1], [0, len(parts) - 1]]
+    got = inspected_intervals_of_unions(m.objects, m.sensor, parts, unions)
+    assert len(got) == len(unions)
+    for union, arcs in zip(unions, got):
+        assert arcs == inspected_intervals(m.objects, m.sensor, [p for g in union for p in parts[g]])
+    # a whole loop (its parts joined at the cuts) is what the unbroken loop inspects, and that is something
+    for ring_no, loop in enumerate(whole):
+        assert got[4 * ring_no + 2] == inspected_intervals(m.objects, m.sensor, loop)
+        assert any(got[4 * ring_no + 2].values())
+    assert not any(got[-2].values())

@@ -263,6 +263,35 @@ def test_build_is_deterministic_and_timings_name_the_steps():
     assert all(t == 1.0 for t in timings.values())
 
 
+def _shared_build_fields() -> list[Mission]:
+    fields = [load("missions/dense.toml"), load("missions/sparse.toml")]
+    for seed in (3, 11):  # dense random fields with close pairs, polygons and ellipses
+        fields.append(random_mission(random.Random(seed), 9, tight=True))
+    fields.append(random_mission(random.Random(7104), 4, tight=True, r_min=5.0, r_max=50.0))
+    return fields
+
+
+@pytest.mark.parametrize("order", ["listed", "reversed"])
+def test_covers_built_together_are_the_graphs_built_alone(order):
+    """MissionGraphs shares the steps and the candidates' coverage among the covers that
+    planner.cover_choice tries: each cover's graph must be exactly build_graph's, whichever is
+    built first, and only the first build runs the shared steps."""
+    from planner.graph import GRAPH_STEPS, MissionGraphs
+
+    names = list(COVER_VARIANTS) if order == "listed" else list(reversed(COVER_VARIANTS))
+    for m in _shared_build_fields():
+        graphs = MissionGraphs(m, tuple(COVER_VARIANTS))
+        assert graphs.steps() == GRAPH_STEPS
+        for i, name in enumerate(names):
+            ticks = iter(range(1000))
+            g, timings = graphs.build(name, lambda: float(next(ticks)))  # type: ignore[arg-type]
+            assert g == build_graph(m, cover=name), (m.name, name)
+            ran = GRAPH_STEPS if i == 0 else ("boundary", "connectivity", "assemble")
+            assert tuple(timings) == ran and graphs.steps() == ran[-3:]
+        with pytest.raises(ValueError, match="not one of"):
+            MissionGraphs(m, ("standard",)).build("fine")
+
+
 # ---- the cover graph (planner.cover, beyond the paper) -----------------------------
 
 
