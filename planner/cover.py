@@ -65,7 +65,8 @@ that builds the graph of a mission gets the same one.
 ``piece`` and ``bridge`` set the candidates; ``planner.cover_variants`` names four
 such sets, and ``planner.cover_choice`` plans on each and keeps the one whose
 plan has the shortest longest tour (the shortest cover is not always the one
-that routes best).
+that routes best).  :class:`CoverCandidates` holds the candidates of one or
+several such sets and evaluates what they inspect once for all of them.
 """
 
 from __future__ import annotations
@@ -84,7 +85,7 @@ from planner.gvg import Gvg
 from planner.mission import Sensor, SiteObject
 from planner.shapes import shapes_of
 
-__all__ = ["CoverCandidates", "CoverEdge", "cover_edges"]
+__all__ = ["CoverCandidates", "CoverEdge"]
 
 Key = Hashable
 
@@ -498,22 +499,3 @@ class CoverCandidates:
         chosen = [c._replace(kind="boundary") if c.kind == "corner" else c for c in chosen]
         return [CoverEdge(c.u, c.v, c.kind, c.objects, c.points) for c in _merge_runs(chosen, self.anchors)]
 
-
-def cover_edges(
-    objects: Sequence[SiteObject],
-    sensor: Sensor,
-    groups: Sequence[Sequence[int]],
-    rings: Sequence[np.ndarray],
-    anchors: Sequence[Sequence[int]],
-    gvg: Gvg,
-    tangents: Sequence[tuple[int, int, int]],
-    directs: Sequence[tuple[int, int, int]],
-    *,
-    odd_cost: float | None = None,
-    piece: float | None = None,
-    bridge: float | None = None,
-) -> list[CoverEdge]:
-    """The required edges of the cover graph (beyond the paper; see the module docstring):
-    :class:`CoverCandidates` of one cover, ``(piece, bridge)``, solved."""
-    return CoverCandidates(objects, sensor, groups, rings, anchors, gvg, tangents, directs,
-                           ((piece, bridge),)).edges(odd_cost=odd_cost)

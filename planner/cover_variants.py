@@ -15,7 +15,7 @@ CoverName = Literal["standard", "no-bridges", "fine", "coarse"]
 
 
 class CoverVariant(NamedTuple):
-    """Candidates of the cover graph (``planner.cover.cover_edges``): S_min curves cut about every
+    """Candidates of the cover graph (``planner.cover.CoverCandidates``): S_min curves cut about every
     ``piece`` r_min of arc length, and the outer common tangents of close pairs if ``bridges``."""
 
     piece: float
