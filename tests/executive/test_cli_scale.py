@@ -94,12 +94,14 @@ def test_the_supervisor_tells_each_set_up_phase_on_stderr(capfd):
 
     one = phases(cover="standard")
     assert one[:-1] == [f"graph: {s}" for s in GRAPH_STEPS] and one[-1].startswith("shortest paths (")
-    # by default a small site's graph and plan on each cover (planner.cover_choice), each phase told
+    # by default a small site's graph and plan on each cover (planner.cover_choice), each phase told;
+    # the steps the covers share (planner.graph.MissionGraphs) run once, in the first cover's graph
     seen = phases()
     at = 0
-    for cover in COVER_VARIANTS:
-        assert seen[at:at + len(GRAPH_STEPS)] == [f"graph ({cover} cover): {s}" for s in GRAPH_STEPS]
-        at += len(GRAPH_STEPS)
+    for i, cover in enumerate(COVER_VARIANTS):
+        steps = GRAPH_STEPS if i == 0 else GRAPH_STEPS[GRAPH_STEPS.index("boundary"):]
+        assert seen[at:at + len(steps)] == [f"graph ({cover} cover): {s}" for s in steps]
+        at += len(steps)
         assert seen[at].startswith("shortest paths (") and seen[at + 1].startswith(f"plan on the {cover} cover: max tour ")
         at += 2
     assert at == len(seen)
