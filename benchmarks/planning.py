@@ -7,7 +7,8 @@ gap to the lower bound; then the subdivision graph's ratios: total time, |V|
 and max tour (subdivision / ours).  The paper-like sparse mission at k = 5 is
 repeated and its median reported against the targets (graph + paper <= 200 ms,
 graph + improved <= 200 ms, issue 10; wall and CPU time), and so is the default ``plan`` (the cover
-chosen among ``planner.cover_choice``'s, one graph and plan each); the largest mission at k = 10 is also run in a fresh
+chosen among ``planner.cover_choice``'s, one graph and plan each), and the time of its graphs built
+alone and sharing their common steps (``planner.graph.MissionGraphs``); the largest mission at k = 10 is also run in a fresh
 child process to measure its peak memory (target <= 30 s and <= 2 GB).
 
     python benchmarks/planning.py [--missions sparse,dense] [--ks 1,3,5,10] [--repeats 5]
@@ -40,7 +41,7 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # this checkout's planner, not an installed copy
 
 from planner.cover_choice import choose_cover, covers_to_try  # noqa: E402
-from planner.graph import build_graph  # noqa: E402
+from planner.graph import MissionGraphs, build_graph  # noqa: E402
 from planner.krpp import solve  # noqa: E402
 from planner.mission import load, mission_files  # noqa: E402
 from planner.network import network_from_graph, shortest_paths  # noqa: E402
@@ -241,6 +242,18 @@ def main(argv: list[str] | None = None) -> int:
         print(f"sparse k=5 plan (default: {runs[0]['covers']} covers tried, {runs[0]['cover']} kept): median {med:.0f} ms wall "
               f"(min {min(totals):.0f}, max {max(totals):.0f}), median {cpu:.0f} ms CPU, max tour {runs[0]['max']:.2f}; "
               f"target <= 200 ms: {'met' if med <= 200.0 else 'NOT met'}")
+        covers = covers_to_try(m, "improved")
+        alone, shared = [], []
+        for _ in range(args.repeats):  # the graphs the default plan builds: each alone, or sharing their steps
+            t0 = time.perf_counter()
+            alone_graphs = [build_graph(m, cover=c) for c in covers]
+            t1 = time.perf_counter()
+            graphs = MissionGraphs(m, covers)
+            same = [graphs.build(c)[0] for c in covers] == alone_graphs
+            alone.append((t1 - t0) * 1e3)
+            shared.append((time.perf_counter() - t1) * 1e3)
+        print(f"sparse: the {len(covers)} cover graphs built alone {statistics.median(alone):.0f} ms, sharing their common "
+              f"steps {statistics.median(shared):.0f} ms (median wall; the same graphs: {same})")
     largest, lpath = missions[-1]
     out = subprocess.run([sys.executable, __file__, "--memory-probe", str(lpath), "10"], capture_output=True, text=True, check=True)
     probe = json.loads(out.stdout.strip().splitlines()[-1])
