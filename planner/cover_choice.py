@@ -41,9 +41,10 @@ from planner.network import Network, ShortestPaths, network_from_graph, shortest
 __all__ = ["CHOICE_MAX_OBJECTS", "CoverChoice", "choose_cover", "covers_to_try"]
 
 CHOICE_MAX_OBJECTS = 40
-"""Sites with more objects use the standard cover only.  Each cover tried costs a graph and a
-plan: about 0.3-1 s each for 10-20 objects, 4-7 s at 120 objects (field-120, k = 6), minutes at
-1,000 (the 60 s target of issue 10 is for one graph and one plan)."""
+"""Sites with more objects use the standard cover only.  Each cover tried costs a plan and its
+graph's own steps (the integer programs of its cover and its connectivity; the rest is shared):
+about 0.2-1 s each for 10-20 objects, 4-7 s at 120 objects (field-120, k = 6), minutes at 1,000
+(the 60 s target of issue 10 is for one graph and one plan)."""
 
 
 class CoverChoice(NamedTuple):
