@@ -128,7 +128,10 @@ def test_start_secure_records_what_a_plain_run_does(tmp_path):
         def printed_credentials() -> str | None:
             assert start.poll() is None, "".join(lines)
             found = [re.search(r"status --credentials (\S+)\)", x) for x in list(lines)]
-            return next((f.group(1) for f in found if f), None) if any("joined r3" in x for x in lines) else None
+            # every robot joined before the pause: one joining during it is sent the hold again
+            # (planner.mission_core._hold_if_paused), a third control message
+            joined = all(any(f"joined {r}" in x for x in list(lines)) for r in SECURE_ROBOTS)
+            return next((f.group(1) for f in found if f), None) if joined else None
 
         wait_until(printed_credentials, 90, lambda: "".join(lines), every=0.05)
         creds = printed_credentials()
