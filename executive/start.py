@@ -24,7 +24,7 @@ from executive import run_state, security
 from executive.live import LiveState, event_line, summary_lines
 from executive.messages import decode
 from executive.progress import PhaseTail, Progress
-from executive.signals import restore_signals, set_on_signals
+from executive.signals import STALL_SECONDS, restore_signals, set_on_signals
 
 __all__ = ["StartConfig", "run_start", "child_command"]
 
@@ -379,7 +379,10 @@ def run_start(cfg: StartConfig, stop: threading.Event | None = None) -> int:
         scope.close()
         kids.stop(agents)
         kids.stop(sups)
-        kids.stop(["recorder"], signal.SIGINT, timeout=10.0)
+        # the recorder finishes the log (what it holds, then the summary): it gets longer than its own
+        # stall watchdog, so a slow finish on a loaded machine completes and a stuck one leaves its
+        # threads' stacks in recorder.log before it is killed (a full suite once lost a footer at 10 s)
+        kids.stop(["recorder"], signal.SIGINT, timeout=STALL_SECONDS + 10.0)
         kids.stop(["view"])
         kids.stop([n for n in kids.procs if n.startswith("router")])  # last: the others' bus
         if creds is not None:
