@@ -120,7 +120,7 @@ def plan_mission(mission, k: int, method: str, *, seed: int = 0, iterations: int
     def build(m, name):
         t = time.perf_counter()
         label = "graph" if len(covers) == 1 else f"graph ({name} cover)"
-        g, _ = timed_graph(m, progress, graph=kind, cover=name, label=label, graphs=graphs)
+        g, _ = timed_graph(m, progress, cover=name, label=label, graphs=graphs)
         spent["built_at"] = time.perf_counter()
         spent["graph"] += spent["built_at"] - t
         return g

@@ -498,4 +498,3 @@ class CoverCandidates:
             chosen.extend(c._replace(objects=tuple(sorted(duty[i])) or c.objects) for i, c in enumerate(mine) if flags[i])
         chosen = [c._replace(kind="boundary") if c.kind == "corner" else c for c in chosen]
         return [CoverEdge(c.u, c.v, c.kind, c.objects, c.points) for c in _merge_runs(chosen, self.anchors)]
-

@@ -71,6 +71,9 @@ GRAPH_STEPS = (
 )
 """The construction steps, in order: the keys of ``build_graph_timed``'s timings."""
 
+_OWN_STEPS = GRAPH_STEPS[GRAPH_STEPS.index("boundary"):]
+"""The steps each cover's graph runs itself; :class:`MissionGraphs` shares the ones before."""
+
 EdgeKind = Literal["gvg", "direct", "tangent", "boundary", "connect"]
 
 
@@ -432,11 +435,11 @@ class MissionGraphs:
     def __init__(self, mission: Mission, covers: Sequence[CoverName] = ("standard",), graph: GraphKind = "cover"):
         self.mission, self.covers, self.graph = mission, tuple(covers), graph
         self._shared: _Shared | None = None
-        self._cands = None
+        self._cands = None  # planner.cover.CoverCandidates of every cover, made by the first cover graph
 
     def steps(self) -> tuple[str, ...]:
         """The steps (``GRAPH_STEPS``) the next :meth:`build` runs: the shared ones once."""
-        return GRAPH_STEPS if self._shared is None else GRAPH_STEPS[GRAPH_STEPS.index("boundary"):]
+        return GRAPH_STEPS if self._shared is None else _OWN_STEPS
 
     def build(self, cover: CoverName = "standard", clock: Callable[[], float] | None = None,
               on_step: Callable[[str, float], None] | None = None) -> tuple[InspectionGraph, dict[str, float]]:
@@ -463,6 +466,7 @@ class MissionGraphs:
         objects = mission.objects
         ids = [o.id for o in objects]
         r_min = mission.sensor.r_min
+        b = _Builder()
         if graph == "cover":  # beyond the paper: E_R chosen as a covering problem out of all candidates
             from planner.cover import CoverCandidates
 
@@ -470,11 +474,9 @@ class MissionGraphs:
                 variants = [COVER_VARIANTS[c] for c in self.covers]
                 self._cands = CoverCandidates(objects, mission.sensor, groups, rings, [_cardinal(r) for r in rings], gvg,
                                               cand, direct, [(v.piece * r_min, None if v.bridges else 0.0) for v in variants])
-            b = _Builder()
             for e in self._cands.edges(self.covers.index(cover)):
                 b.edge(b.vertex(e.u, e.points[0]), b.vertex(e.v, e.points[-1]), e.kind, tuple(ids[j] for j in e.objects), e.points)
         else:
-            b = _Builder()
             for c in gvg.chains:
                 u = b.vertex(("gvg", c.u), gvg.nodes[c.u])
                 v = b.vertex(("gvg", c.v), gvg.nodes[c.v])
