@@ -459,7 +459,7 @@ class MissionGraphs:
                 if on_step is not None:
                     on_step(name, timings[name])
 
-        mission, graph = self.mission, self.graph
+        mission, graph_kind = self.mission, self.graph
         if self._shared is None:
             self._shared = self._common(lap)
         shapes, tree, groups, mv, gvg, rings, cand, direct, selected, plans = self._shared
@@ -467,7 +467,7 @@ class MissionGraphs:
         ids = [o.id for o in objects]
         r_min = mission.sensor.r_min
         b = _Builder()
-        if graph == "cover":  # beyond the paper: E_R chosen as a covering problem out of all candidates
+        if graph_kind == "cover":  # beyond the paper: E_R chosen as a covering problem out of all candidates
             from planner.cover import CoverCandidates
 
             if self._cands is None:

@@ -16,6 +16,7 @@ from planner.mission import Mission, load
 from planner.shapes import shapes_of
 from tests.common import (
     CANONICAL,
+    ROOT,
     SHIPPED_MISSIONS,
     circle,
     ellipse,
@@ -264,7 +265,7 @@ def test_build_is_deterministic_and_timings_name_the_steps():
 
 
 def _shared_build_fields() -> list[Mission]:
-    fields = [load("missions/dense.toml"), load("missions/sparse.toml")]
+    fields = [load(ROOT / "missions" / "dense.toml"), load(ROOT / "missions" / "sparse.toml")]
     for seed in (3, 11):  # dense random fields with close pairs, polygons and ellipses
         fields.append(random_mission(random.Random(seed), 9, tight=True))
     fields.append(random_mission(random.Random(7104), 4, tight=True, r_min=5.0, r_max=50.0))
@@ -309,7 +310,7 @@ def test_cover_is_no_longer_than_the_paper_edges_or_the_loops(name):
     minimum cover is no longer than either (up to the solver's optimality gap, MIP_GAP)."""
     from planner.cover import MIP_GAP
 
-    m = load(f"missions/{name}.toml")
+    m = load(ROOT / "missions" / f"{name}.toml")
     cover, paper = build_graph(m), build_graph(m, graph="paper")
     check_all(m, cover)
     assert _required_length(cover) <= _required_length(paper) * (1 + MIP_GAP)
